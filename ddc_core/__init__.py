@@ -1,0 +1,24 @@
+"""ddc_core: energy-optimal control of a Discrete Displacement Cylinder drive.
+
+The plant (ideal force and full hydraulic model), loss models, trajectories, PID+FSA,
+MPC1 and MPC2 with exact and DE solvers, the simulation loop, metrics, sweeps and the
+paper's reproduction.
+"""
+
+from .config import (Mpc1Config, Mpc2Config, PidFsaConfig, PlantConfig, SimulationConfig,
+                     SystemConfig, TrajectoryConfig, TrajectorySegment)
+from .controllers import Controller, PidFsa
+from .levels import ForceLevels
+from .metrics import Metrics
+from .plants import Plant, PlantState
+from .results import SimulationResult
+from .simulation import build_controller, simulate
+from .trajectory import Trajectory
+
+__all__ = [
+    "Controller", "ForceLevels", "Metrics", "Mpc1Config", "Mpc2Config", "PidFsa",
+    "PidFsaConfig", "Plant", "PlantConfig", "PlantState", "SimulationConfig",
+    "SimulationResult", "SystemConfig", "Trajectory", "TrajectoryConfig",
+    "TrajectorySegment", "build_controller", "simulate",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,174 @@
+"""The ``ddc`` command line: simulate, bench, reproduce, serve, dashboard."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from pydantic import ValidationError
+
+__all__ = ["main", "config_from_args", "format_validation_error"]
+
+
+class InputError(Exception):
+    """Bad input from the command line; reported on stderr with exit code 2."""
+
+
+def format_validation_error(error: ValidationError) -> str:
+    """One line per problem: ``field: message (got value)``."""
+    lines = []
+    for item in error.errors():
+        loc = ".".join(str(p) for p in item["loc"] if p not in ("pid", "mpc1", "mpc2"))
+        msg = item["msg"].removeprefix("Value error, ")
+        where = f"{loc}: " if loc and not msg.startswith(loc.split(".")[-1]) else ""
+        got = item.get("input")
+        shown = "" if isinstance(got, dict) else f" (got {got!r})"
+        lines.append(f"{where}{msg}{shown}")
+    return "\n".join(lines)
+
+
+def _add_simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", choices=["pid", "mpc1", "mpc2"], default="pid")
+    p.add_argument("--plant", choices=["ideal", "hydraulic"], default="ideal")
+    p.add_argument("--plant-step", type=float, help="integration step in s")
+    p.add_argument("--duration", type=float, help="simulated time in s (default: trajectory)")
+    p.add_argument("--trajectory", type=Path, help="CSV of t_s,x_m samples")
+    p.add_argument("--output-rate", type=float, help="time series rate in Hz (default 100)")
+    g = p.add_argument_group("PID+FSA")
+    g.add_argument("--w4", type=float, help="FSA weight on shift loss, N/J (default 0)")
+    g.add_argument("--kc", type=float)
+    g.add_argument("--kp", type=float)
+    g.add_argument("--ki", type=float)
+    g.add_argument("--kd", type=float)
+    g.add_argument("--tau-d", type=float, help="derivative filter time in s")
+    g.add_argument("--pid-ts", type=float, help="PID sample time in s (default 0.001)")
+    g.add_argument("--fsa-period", type=float, help="FSA period in s (default 0.05)")
+    g = p.add_argument_group("MPC")
+    g.add_argument("--w1", type=float, help="MPC1 weight on energy (default 0)")
+    g.add_argument("--w2", type=float, help="MPC1 weight on squared position error")
+    g.add_argument("--delta-mm", type=float, help="MPC2 tracking bound in mm (default 3)")
+    g.add_argument("--th", type=float, help="prediction horizon T_H in s (default 0.5)")
+    g.add_argument("--ts", type=float, help="MPC sample time T_s in s (default 0.1)")
+    g.add_argument("--solver", choices=["exact", "de"], help="integer solver (default exact)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--csv", type=Path, help="write the time series to this CSV file")
+    p.add_argument("--plot", type=Path, help="write a PNG of position, level, pressures, power")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def config_from_args(args: argparse.Namespace):
+    """Build a :class:`~ddc_core.config.SimulationConfig` from parsed ``simulate`` flags."""
+    from .config import SimulationConfig
+    from .trajectory import read_trajectory_csv
+
+    pick = {
+        "pid": {"w4": "w4", "kc": "kc", "kp": "kp", "ki": "ki", "kd": "kd", "tau_d": "tau_d_s",
+                "pid_ts": "sample_time_s", "fsa_period": "fsa_period_s"},
+        "mpc1": {"w1": "w1", "w2": "w2", "th": "horizon_s", "ts": "sample_time_s",
+                 "solver": "solver"},
+        "mpc2": {"th": "horizon_s", "ts": "sample_time_s", "solver": "solver"},
+    }[args.controller]
+    controller = {"kind": args.controller}
+    for flag, field in pick.items():
+        if getattr(args, flag) is not None:
+            controller[field] = getattr(args, flag)
+    if args.controller == "mpc2" and args.delta_mm is not None:
+        controller["delta_m"] = args.delta_mm * 1e-3
+    foreign = [f for f in ("w4", "kc", "kp", "ki", "kd", "tau_d", "pid_ts", "fsa_period", "w1",
+                           "w2", "delta_mm", "th", "ts", "solver")
+               if getattr(args, f) is not None and f not in pick
+               and not (f == "delta_mm" and args.controller == "mpc2")]
+    if foreign:
+        names = ", ".join("--" + f.replace("_", "-") for f in foreign)
+        raise InputError(f"{names}: not a parameter of --controller {args.controller}")
+    data = {"controller": controller, "plant": {"kind": args.plant}}
+    if args.plant_step is not None:
+        data["plant"]["step_s"] = args.plant_step
+    if args.duration is not None:
+        data["duration_s"] = args.duration
+    if args.output_rate is not None:
+        data["output_rate_hz"] = args.output_rate
+    if args.trajectory is not None:
+        if not args.trajectory.is_file():
+            raise InputError(f"--trajectory: no such file {args.trajectory}")
+        try:
+            data["trajectory"] = read_trajectory_csv(args.trajectory)
+        except ValueError as exc:
+            raise InputError(str(exc)) from exc
+    return SimulationConfig.model_validate(data)
+
+
+class _ProgressBar:
+    def __init__(self, stream):
+        self.stream = stream
+
+    def __call__(self, fraction: float) -> None:
+        filled = int(fraction * 40)
+        self.stream.write(f"\r[{'#' * filled}{'.' * (40 - filled)}] {fraction * 100:5.1f}%")
+        if fraction >= 1.0:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulation import simulate
+
+    config = config_from_args(args)
+    show = not args.no_progress and sys.stderr.isatty()
+    result = simulate(config, progress=_ProgressBar(sys.stderr) if show else None)
+    if args.csv:
+        args.csv.write_text(result.timeseries_csv())
+    if args.plot:
+        from .plotting import plot_run
+
+        plot_run(result, args.plot)
+    if args.json:
+        print(json.dumps(result.summary(), indent=2))
+    else:
+        m = result.metrics
+        print(f"{result.status}: {result.message}")
+        print(f"e_mse {m.e_mse_mm2:.3f} mm^2  e_rms {m.e_rms_mm:.3f} mm  e_max {m.e_max_mm:.3f} mm")
+        print(f"P_used {m.p_used_kw:.3f} kW  E_used {m.e_used_kj:.1f} kJ  "
+              f"N_shift {m.n_shift}  valve switchings {m.valve_switchings}")
+        print(f"wall {m.wall_time_s:.3f} s  real-time factor {m.real_time_factor:.0f}x")
+    return 0 if result.status != "stroke_exceeded" else 1
+
+
+def _cmd_not_built(name: str):
+    def run(args: argparse.Namespace) -> int:
+        print(f"ddc {name}: not built yet", file=sys.stderr)
+        return 2
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(prog="ddc", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("simulate", help="run one closed-loop simulation")
+    _add_simulate_args(p)
+    p.set_defaults(func=_cmd_simulate)
+    for name in ("serve", "dashboard", "bench", "reproduce"):
+        sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(
+            func=_cmd_not_built(name))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``ddc`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValidationError as exc:
+        print(f"error: {format_validation_error(exc)}", file=sys.stderr)
+        return 2
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
