@@ -1,0 +1,131 @@
+"""Parameter sweeps: expand a grid over a base config, run it on any executor, Pareto fronts.
+
+A grid maps dotted field paths of :class:`SimulationConfig` (``"controller.w4"``,
+``"plant.kind"``, ``"controller.horizon_s"``) to lists of values; the sweep is their
+cartesian product. The executor is anything with ``concurrent.futures``' ``submit``: a
+local process pool here, the server's pool or a Dask client elsewhere.
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+from pydantic import ValidationError
+
+from .config import SimulationConfig
+
+__all__ = ["MAX_SWEEP_POINTS", "apply_overrides", "expand_grid", "pareto_front", "run_point",
+           "sweep", "SweepPoint", "local_executor"]
+
+MAX_SWEEP_POINTS = 2000
+
+
+def apply_overrides(base: SimulationConfig, overrides: dict[str, Any]) -> SimulationConfig:
+    """``base`` with each dotted-path field replaced, validated as a whole.
+
+    Raises
+    ------
+    ValueError
+        Naming the path when it does not exist; pydantic's ValidationError (naming the
+        field) when a value is out of range.
+    """
+    data = base.model_dump(mode="json")
+    if "controller.kind" in overrides:
+        # A new controller kind starts from that kind's defaults.
+        data["controller"] = {"kind": overrides["controller.kind"]}
+    for path, value in overrides.items():
+        node = data
+        *parents, leaf = path.split(".")
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        fresh_controller = parents == ["controller"] and "controller.kind" in overrides
+        if not isinstance(node, dict) or (leaf not in node and not fresh_controller):
+            raise ValueError(f"{path}: no such field")
+        node[leaf] = value
+    return SimulationConfig.model_validate(data)
+
+
+def expand_grid(base: SimulationConfig, grid: dict[str, Sequence[Any]],
+                max_points: int = MAX_SWEEP_POINTS) -> list[tuple[dict, SimulationConfig]]:
+    """All (overrides, config) pairs of the cartesian product of ``grid`` over ``base``."""
+    if not grid:
+        raise ValueError("grid: give at least one parameter with a list of values")
+    for path, values in grid.items():
+        if not isinstance(values, (list, tuple)) or len(values) == 0:
+            raise ValueError(f"grid.{path}: needs a non-empty list of values")
+    count = 1
+    for values in grid.values():
+        count *= len(values)
+    if count > max_points:
+        raise ValueError(f"grid: {count} points, more than the allowed {max_points}")
+    keys = list(grid)
+    points = []
+    for combo in itertools.product(*(grid[k] for k in keys)):
+        overrides = dict(zip(keys, combo))
+        try:
+            points.append((overrides, apply_overrides(base, overrides)))
+        except ValidationError as exc:
+            raise ValueError(f"grid point {overrides}: {exc.errors()[0]['msg']}") from exc
+    return points
+
+
+def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
+    """Indices of the points (energy, error) that no other point beats in both, by energy."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    front, best_error = [], float("inf")
+    for i in order:
+        if points[i][1] < best_error:
+            front.append(i)
+            best_error = points[i][1]
+    return front
+
+
+def run_point(config_json: str) -> dict:
+    """Simulate one JSON config and return its summary (picklable, for any executor)."""
+    from .simulation import simulate
+
+    result = simulate(SimulationConfig.model_validate_json(config_json))
+    return result.summary()
+
+
+@dataclass
+class SweepPoint:
+    """One finished grid point."""
+
+    overrides: dict
+    config: SimulationConfig
+    summary: dict
+
+
+def local_executor(workers: int | None = None) -> ProcessPoolExecutor:
+    """A process pool with the forkserver start method (safe beside threads)."""
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method))
+
+
+def sweep(base: SimulationConfig, grid: dict[str, Sequence[Any]],
+          executor: Executor | None = None,
+          progress: Callable[[int, int], None] | None = None) -> list[SweepPoint]:
+    """Run every grid point on ``executor`` (default: a local process pool), in grid order.
+
+    ``progress(done, total)`` is called as points finish.
+    """
+    points = expand_grid(base, grid)
+    own = executor is None
+    executor = executor or local_executor()
+    try:
+        futures = {executor.submit(run_point, cfg.model_dump_json()): i
+                   for i, (_, cfg) in enumerate(points)}
+        summaries: list[dict | None] = [None] * len(points)
+        for done, future in enumerate(as_completed(futures), start=1):
+            summaries[futures[future]] = future.result()
+            if progress is not None:
+                progress(done, len(points))
+    finally:
+        if own:
+            executor.shutdown()
+    return [SweepPoint(o, c, s) for (o, c), s in zip(points, summaries)]
