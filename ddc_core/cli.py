@@ -136,6 +136,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if result.status != "stroke_exceeded" else 1
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    bar = _ProgressBar(sys.stderr) if sys.stderr.isatty() else None
+    rep = reproduce(args.out, quick=args.quick, workers=args.workers,
+                    progress=(lambda done, total: bar(done / total)) if bar else None)
+    print(f"wrote {rep.out_dir / 'report.md'} in {rep.elapsed_s:.1f} s")
+    for claim in rep.claims:
+        print(f"claim {claim.number}: {'reproduced' if claim.reproduced else 'NOT reproduced'}"
+              f" - {claim.evidence}")
+    return 0
+
+
 def _cmd_not_built(name: str):
     def run(args: argparse.Namespace) -> int:
         print(f"ddc {name}: not built yet", file=sys.stderr)
@@ -150,7 +163,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run one closed-loop simulation")
     _add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
-    for name in ("serve", "dashboard", "bench", "reproduce"):
+    p = sub.add_parser("reproduce", help="reproduce the paper's studies and Table 3")
+    p.add_argument("--out", type=Path, required=True, help="output folder for the report")
+    p.add_argument("--quick", action="store_true", help="small grids on an 8 s trajectory")
+    p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    p.set_defaults(func=_cmd_reproduce)
+    for name in ("serve", "dashboard", "bench"):
         sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(
             func=_cmd_not_built(name))
     return parser

@@ -19,7 +19,7 @@ from pydantic import ValidationError
 from .config import SimulationConfig
 
 __all__ = ["MAX_SWEEP_POINTS", "apply_overrides", "expand_grid", "pareto_front", "run_point",
-           "sweep", "SweepPoint", "local_executor"]
+           "run_many", "sweep", "SweepPoint", "local_executor"]
 
 MAX_SWEEP_POINTS = 2000
 
@@ -107,25 +107,32 @@ def local_executor(workers: int | None = None) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method))
 
 
-def sweep(base: SimulationConfig, grid: dict[str, Sequence[Any]],
-          executor: Executor | None = None,
-          progress: Callable[[int, int], None] | None = None) -> list[SweepPoint]:
-    """Run every grid point on ``executor`` (default: a local process pool), in grid order.
+def run_many(configs: Sequence[SimulationConfig], executor: Executor | None = None,
+             progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """Simulate ``configs`` on ``executor`` (default: a local process pool); summaries in order.
 
-    ``progress(done, total)`` is called as points finish.
+    ``progress(done, total)`` is called as runs finish.
     """
-    points = expand_grid(base, grid)
     own = executor is None
     executor = executor or local_executor()
     try:
         futures = {executor.submit(run_point, cfg.model_dump_json()): i
-                   for i, (_, cfg) in enumerate(points)}
-        summaries: list[dict | None] = [None] * len(points)
+                   for i, cfg in enumerate(configs)}
+        summaries: list[dict] = [{}] * len(configs)
         for done, future in enumerate(as_completed(futures), start=1):
             summaries[futures[future]] = future.result()
             if progress is not None:
-                progress(done, len(points))
+                progress(done, len(configs))
     finally:
         if own:
             executor.shutdown()
+    return summaries
+
+
+def sweep(base: SimulationConfig, grid: dict[str, Sequence[Any]],
+          executor: Executor | None = None,
+          progress: Callable[[int, int], None] | None = None) -> list[SweepPoint]:
+    """Run every point of ``grid`` over ``base``; see :func:`run_many`."""
+    points = expand_grid(base, grid)
+    summaries = run_many([cfg for _, cfg in points], executor, progress)
     return [SweepPoint(o, c, s) for (o, c), s in zip(points, summaries)]

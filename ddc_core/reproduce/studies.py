@@ -1,0 +1,113 @@
+"""The paper's parameter studies (Fig. 6-8) and Table 3, as sweeps over one base config.
+
+Plants: Fig. 6 uses the ideal force (the paper says so); Fig. 7, Fig. 8 and Table 3 use
+the hydraulic plant (the paper's Table 3 and Fig. 8 are on the full model; Fig. 7 is not
+stated, and the hydraulic plant keeps it comparable with Table 3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..config import (SimulationConfig, TrajectoryConfig, TrajectorySegment,
+                      MAX_HORIZON_STEPS)
+from .paper_data import TABLE3
+
+__all__ = ["Study", "studies", "table3_configs", "quick_trajectory", "base_config",
+           "TUNING", "horizon_for"]
+
+
+@dataclass
+class Study:
+    """One figure panel: a parameter path, its values and the configs they give."""
+
+    key: str
+    title: str
+    parameter: str
+    unit: str
+    values: list[float]
+    configs: list[SimulationConfig]
+    log_x: bool = False
+    notes: list[str] = field(default_factory=list)
+
+
+def quick_trajectory() -> TrajectoryConfig:
+    """An 8 s trajectory (hold, one move, hold, back) for ``--quick`` runs."""
+    segments = [(1, 0.0), (3, 0.05), (1, 0.05), (3, 0.0)]
+    return TrajectoryConfig(segments=[TrajectorySegment(duration_s=d, target_m=x)
+                                      for d, x in segments])
+
+
+def base_config(controller: dict, plant: str, quick: bool) -> SimulationConfig:
+    """A run of ``controller`` on ``plant`` over the default (or quick) trajectory."""
+    data = {"controller": controller, "plant": {"kind": plant}, "output_rate_hz": 50.0}
+    if quick:
+        data["trajectory"] = quick_trajectory()
+    return SimulationConfig.model_validate(data)
+
+
+def horizon_for(sample_time_s: float, horizon_s: float) -> tuple[float, bool]:
+    """The horizon closest to ``horizon_s`` that is a whole number (1..30) of steps.
+
+    Returns the horizon and whether the 30-step cap shortened it.
+    """
+    steps = max(1, round(horizon_s / sample_time_s))
+    capped = steps > MAX_HORIZON_STEPS
+    return min(steps, MAX_HORIZON_STEPS) * sample_time_s, capped
+
+
+def studies(quick: bool) -> list[Study]:
+    """Fig. 6a, 6b, 7a, 7b and 8 as lists of configs."""
+    th_values = [0.1, 0.3, 0.5, 1.0] if quick else [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
+    ts_values = [0.05, 0.1, 0.2] if quick else [0.04, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
+    w1_values = [0.0, 1e-5, 1e-4] if quick else [0.0, 2e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4]
+    delta_mm = [1.0, 3.0, 10.0] if quick else [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0]
+    w4_values = [0.0, 75.0, 300.0] if quick else [0.0, 25.0, 50.0, 75.0, 100.0, 180.0, 300.0,
+                                                  500.0]
+    mpc1 = {"kind": "mpc1", "w1": 0.0}
+    fig6a = Study("fig6a", "Fig. 6a: MPC1 (W1 = 0), ideal force, T_s = 0.1 s", "T_H", "s",
+                  th_values, [base_config(mpc1 | {"horizon_s": th, "sample_time_s": 0.1},
+                                          "ideal", quick) for th in th_values])
+    ts_configs, notes = [], []
+    for ts in ts_values:
+        th, capped = horizon_for(ts, 1.0)
+        if capped or abs(th - 1.0) > 1e-9:
+            notes.append(f"T_s = {ts:g} s runs with T_H = {th:.3g} s "
+                         f"(a whole number of steps, at most {MAX_HORIZON_STEPS})")
+        ts_configs.append(base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts}, "ideal",
+                                      quick))
+    fig6b = Study("fig6b", "Fig. 6b: MPC1 (W1 = 0), ideal force, T_H = 1 s", "T_s", "s",
+                  ts_values, ts_configs, notes=notes)
+    fig7a = Study("fig7a", "Fig. 7a: MPC1, hydraulic plant", "W1", "", w1_values,
+                  [base_config({"kind": "mpc1", "w1": w1}, "hydraulic", quick)
+                   for w1 in w1_values], log_x=True)
+    fig7b = Study("fig7b", "Fig. 7b: MPC2, hydraulic plant", "delta", "mm", delta_mm,
+                  [base_config({"kind": "mpc2", "delta_m": d * 1e-3}, "hydraulic", quick)
+                   for d in delta_mm])
+    fig8 = Study("fig8", "Fig. 8: PID+FSA (FSA period 50 ms), hydraulic plant", "W4", "N/J",
+                 w4_values, [base_config({"kind": "pid", "w4": w4}, "hydraulic", quick)
+                             for w4 in w4_values])
+    return [fig6a, fig6b, fig7a, fig7b, fig8]
+
+
+def table3_configs(quick: bool) -> list[SimulationConfig]:
+    """The paper's nine Table 3 rows (T_H = 0.5 s, T_s = 0.1 s, hydraulic plant)."""
+    configs = []
+    for kind, w1, w4, delta_mm, *_ in TABLE3:
+        controller = {"kind": kind}
+        if kind == "mpc1":
+            controller["w1"] = w1
+        elif kind == "mpc2":
+            controller["delta_m"] = delta_mm * 1e-3
+        else:
+            controller["w4"] = w4
+        configs.append(base_config(controller, "hydraulic", quick))
+    return configs
+
+
+# Re-tuning of the starred rows: (controller kind, parameter path, low, high, log scale).
+TUNING = [
+    ("mpc1", "controller.w1", 1e-7, 1e-3, True),
+    ("mpc2", "controller.delta_m", 0.2e-3, 20e-3, True),
+    ("pid", "controller.w4", 0.0, 1000.0, False),
+]
