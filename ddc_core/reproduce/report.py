@@ -61,6 +61,25 @@ def _tuned(tuned: dict[str, dict], target: float) -> list[str]:
     return lines
 
 
+def _de(comparisons: list[dict]) -> list[str]:
+    lines = [
+        "The exact solver and the paper's differential evolution (scipy, integrality, "
+        "default generations and population) on the same closed-loop steps of one run "
+        "each (hydraulic plant, T_H = 0.5 s, T_s = 0.1 s):", "",
+        "| controller | steps compared | DE found the optimum | DE excess cost median / max | "
+        "DE broke the band where exact met it | exact never worse | median time exact / DE |",
+        "|---|---|---|---|---|---|---|"]
+    for c in comparisons:
+        excess = ("n/a" if c["de_excess_median"] is None else
+                  f"{c['de_excess_median'] * 100:.2f} % / {c['de_excess_max'] * 100:.2f} %")
+        lines.append(
+            f"| {_NAMES[c['controller']]} | {c['steps_compared']} | "
+            f"{c['de_found_optimum_share'] * 100:.0f} % | {excess} | {c['de_band_violations']} | "
+            f"{'yes' if c['exact_never_worse'] else 'NO'} | "
+            f"{c['exact_time_median_s'] * 1e3:.3f} ms / {c['de_time_median_s'] * 1e3:.0f} ms |")
+    return lines
+
+
 def write_report(rep: "Reproduction", studies: list["Study"], target: float) -> None:
     """Write ``rep.out_dir / "report.md"`` from the measured data."""
     mode = "quick (small grids, 8 s trajectory)" if rep.quick else "full"
@@ -85,7 +104,9 @@ def write_report(rep: "Reproduction", studies: list["Study"], target: float) -> 
         for note in s.notes:
             lines.append(f"- {s.key}: {note}")
     lines += ["", "## Beyond the paper: energy against error", "",
-              "![Pareto fronts](pareto.png)", "",
+              "![Pareto fronts](pareto.png)", ""]
+    lines += ["## Beyond the paper: how far from optimal was DE?", ""] + _de(rep.de_comparison)
+    lines += ["",
               "## Where ours differ from the paper, and why", "",
               "- Chamber volumes (Vd = 2 L, L0 = 0.3 m), bulk modulus (1 GPa) and valve size "
               "(150 L/min at 5 bar) are assumed (GUIDE section 1): the paper does not give "

@@ -13,6 +13,7 @@ from typing import Callable
 from ..sweeps import local_executor, run_many, run_point
 from ..tuning import tune_for_error
 from .claims import Claim, judge_claims
+from .de_compare import compare_de_on_run
 from .figures import plot_pareto, plot_study_pair
 from .paper_data import TABLE3
 from .report import write_report
@@ -36,6 +37,7 @@ class Reproduction:
     study_rows: dict[str, list[dict]]
     table3_rows: list[dict]
     tuned: dict[str, dict]
+    de_comparison: list[dict]
     claims: list[Claim]
 
 
@@ -86,8 +88,11 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
         if progress is not None:
             progress(min(done[0], total), total)
 
+    de_configs = [base_config({"kind": "mpc1", "w1": 1e-5}, "hydraulic", quick),
+                  base_config({"kind": "mpc2", "delta_m": 3e-3}, "hydraulic", quick)]
     pool = executor or local_executor(workers)
     try:
+        de_jobs = [pool.submit(compare_de_on_run, c, 20 if quick else 10) for c in de_configs]
         summaries = run_many(configs, pool, progress=tick)
 
         def evaluate(config):
@@ -102,6 +107,7 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
                                          iterations, log_scale)
                     for kind, path, low, high, log_scale in TUNING}
             tunings = {kind: job.result() for kind, job in jobs.items()}
+        de_comparison = [job.result() for job in de_jobs]
     finally:
         if executor is None:
             pool.shutdown()
@@ -135,10 +141,12 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
         hydraulic[label] = hydraulic[label] + [row]
     plot_pareto(hydraulic, out / "pareto.png")
     elapsed = time.perf_counter() - start
-    result = Reproduction(out, quick, elapsed, study_rows, table3_rows, tuned, claims)
+    result = Reproduction(out, quick, elapsed, study_rows, table3_rows, tuned, de_comparison,
+                          claims)
     (out / "data" / "results.json").write_text(json.dumps({
         "quick": quick, "elapsed_s": elapsed, "target_e_mse_mm2": TARGET_E_MSE_MM2,
         "studies": study_rows, "table3": table3_rows, "tuned": tuned,
+        "de_comparison": de_comparison,
         "claims": [asdict(c) for c in claims],
         "notes": {s.key: s.notes for s in all_studies}}, indent=1))
     write_report(result, all_studies, TARGET_E_MSE_MM2)
