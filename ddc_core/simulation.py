@@ -203,7 +203,7 @@ def _run_pid_fused(run: _Run, reporter: _Progress, should_stop) -> None:
             run.rec_pos = -1 - pos
             run.done_steps = int(plant.current[2])
             run.status = "stroke_exceeded"
-            run.controller_steps = run.done_steps // run.per_control + 1
+            run.controller_steps = -(-run.done_steps // run.per_control)
             return
         run.rec_pos = pos
         run.done_steps = k1 * run.per_control

@@ -1,0 +1,164 @@
+"""The closed loop: PID+FSA tracking and energy, determinism, fused vs generic loop,
+progress, cancellation and the stroke check."""
+
+import numpy as np
+import pytest
+
+from ddc_core.config import PidFsaConfig, PlantConfig, SimulationConfig
+from ddc_core.controllers.pid import PidFsa
+from ddc_core.simulation import simulate
+
+TIMING_FIELDS = {"wall_time_s", "real_time_factor", "controller_time_median_s",
+                 "controller_time_p99_s", "controller_time_max_s"}
+
+
+def physics(result) -> dict:
+    """The metrics without the wall-clock fields."""
+    return {k: v for k, v in result.metrics.model_dump().items() if k not in TIMING_FIELDS}
+
+
+def assert_same_run(a, b):
+    assert a.status == b.status and a.message == b.message
+    assert a.timeseries.keys() == b.timeseries.keys()
+    for name in a.timeseries:
+        np.testing.assert_array_equal(a.timeseries[name], b.timeseries[name], err_msg=name)
+    assert physics(a) == physics(b)
+
+
+class ConstantLevel:
+    """A user's controller: always the same level."""
+
+    def __init__(self, level: int, sample_time_s: float = 0.01):
+        self.level = level
+        self.sample_time_s = sample_time_s
+        self.calls = 0
+
+    def reset(self, plant):
+        self.calls = 0
+
+    def step(self, t_s, state, reference):
+        self.calls += 1
+        return self.level
+
+    def stats(self):
+        return {"calls": self.calls}
+
+
+@pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
+def test_pid_fsa_tracks_the_default_trajectory(kind):
+    result = simulate(SimulationConfig(plant=PlantConfig(kind=kind)))
+    assert result.ok and result.message == "simulated 38 s"
+    m = result.metrics
+    assert m.simulated_s == pytest.approx(38.0)
+    assert m.e_rms_mm < 3.0
+    assert m.e_max_mm < 10.0
+    assert m.e_mse_mm2 == pytest.approx(m.e_rms_mm**2)
+    ts = result.timeseries
+    assert ts["t_s"][-1] == pytest.approx(38.0)
+    assert np.max(ts["x_ref_m"]) == pytest.approx(0.10)
+    assert np.min(ts["x_ref_m"]) == pytest.approx(-0.08)
+    assert np.max(ts["x_m"]) > 0.095
+    assert abs(ts["x_m"][-1]) < 3e-3
+    assert m.n_shift > 100  # a discrete drive tracks by shifting
+
+
+@pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
+def test_w4_75_draws_less_energy_than_w4_0(kind):
+    def run(w4):
+        return simulate(SimulationConfig(plant=PlantConfig(kind=kind),
+                                         controller=PidFsaConfig(w4=w4))).metrics
+
+    greedy, thrifty = run(0.0), run(75.0)
+    # Tab. 3's direction: weighing the shift loss saves energy and shifts.
+    assert thrifty.p_used_kw < 0.8 * greedy.p_used_kw
+    assert thrifty.energy.shift_loss_kj < greedy.energy.shift_loss_kj
+    assert thrifty.n_shift < greedy.n_shift
+    assert thrifty.e_rms_mm < 3.0
+
+
+def test_same_config_gives_identical_arrays():
+    config = SimulationConfig(plant=PlantConfig(kind="hydraulic"), duration_s=5.0)
+    assert_same_run(simulate(config), simulate(config))
+
+
+@pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
+def test_fused_pid_loop_equals_the_generic_step_loop(kind):
+    config = SimulationConfig(plant=PlantConfig(kind=kind), controller=PidFsaConfig(w4=20.0),
+                              duration_s=6.0)
+    fused, generic = simulate(config), simulate(config, fused=False)
+    assert_same_run(fused, generic)
+    assert generic.metrics.controller_time_median_s is not None
+    assert fused.metrics.controller_steps == generic.metrics.controller_steps == 6000
+
+
+def test_progress_is_monotone_and_reaches_one():
+    seen = []
+    result = simulate(SimulationConfig(duration_s=20.0), progress=seen.append, fused=False)
+    assert result.ok
+    assert len(seen) >= 2
+    assert seen[-1] == 1.0
+    assert all(0.0 <= f <= 1.0 for f in seen)
+    assert all(b >= a for a, b in zip(seen, seen[1:]))
+    fused_seen = []
+    simulate(SimulationConfig(duration_s=20.0), progress=fused_seen.append)
+    assert fused_seen[-1] == 1.0 and fused_seen == sorted(fused_seen)
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_should_stop_cancels_the_run(fused):
+    polls = []
+
+    def stop():
+        polls.append(1)
+        return len(polls) > 3
+
+    result = simulate(SimulationConfig(), should_stop=stop, fused=fused)
+    assert result.status == "cancelled" and not result.ok
+    assert 0.0 < result.metrics.simulated_s < 10.0
+    assert result.message.startswith("cancelled after")
+    assert result.timeseries["t_s"][-1] <= result.metrics.simulated_s + 1e-9
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_leaving_the_stroke_is_reported(fused):
+    # W4 so large that the FSA never leaves level 27 (+381 kN): the lightly damped load
+    # overshoots its rest position 0.152 m past the 0.25 m stroke.
+    config = SimulationConfig(controller=PidFsaConfig(w4=1e6), initial_level=27)
+    result = simulate(config, fused=fused)
+    assert result.status == "stroke_exceeded" and not result.ok
+    assert "left the stroke" in result.message and "0.25 m" in result.message
+    m = result.metrics
+    assert 0.5 < m.simulated_s < 3.0
+    assert m.controller_steps == round(m.simulated_s / 1e-3)
+    assert m.n_shift == 0
+    x = result.timeseries["x_m"]
+    assert np.all(np.abs(x[:-1]) <= 0.25)
+    assert x[-1] > 0.24
+    assert simulate(config, fused=not fused).message == result.message
+
+
+def test_user_controller_drives_the_generic_loop():
+    controller = ConstantLevel(20)
+    config = SimulationConfig(duration_s=2.0, initial_level=20)
+    result = simulate(config, controller=controller)
+    assert result.ok
+    assert result.metrics.controller_steps == controller.calls == 200
+    assert result.metrics.controller == {"calls": 200}
+    assert result.metrics.n_shift == 0
+    np.testing.assert_array_equal(result.timeseries["level"], 20.0)
+    force = result.timeseries["force_n"][0]
+    # Under a constant force from rest the load first accelerates toward F/K.
+    assert np.all(np.sign(result.timeseries["x_m"][1:]) == np.sign(force))
+
+
+def test_a_controller_answering_a_bad_level_is_an_error():
+    with pytest.raises(ValueError, match="allowed 1..27"):
+        simulate(SimulationConfig(duration_s=1.0), controller=ConstantLevel(28))
+
+
+def test_initial_level_defaults_to_least_force_and_can_be_set():
+    result = simulate(SimulationConfig(duration_s=0.5))
+    assert result.timeseries["level"][0] == 12  # -2.0 kN, the level nearest zero force
+    chosen = simulate(SimulationConfig(duration_s=0.5, initial_level=3))
+    assert chosen.timeseries["level"][0] == 3
+    assert isinstance(PidFsa(PidFsaConfig()), PidFsa)
