@@ -19,7 +19,7 @@ from .config import SimulationConfig
 from .controllers.base import Controller
 from .controllers.pid import PidFsa, fsa_select, pid_update
 from .metrics import compute_metrics
-from .plants import _BETA, _L0, _VD, Plant
+from .plants import _BETA, _L0, _VD, Plant, advance_hydraulic, advance_ideal
 from .results import SimulationResult
 from .trajectory import Trajectory
 
@@ -45,21 +45,51 @@ def record_stride(step_s: float) -> int:
 
 
 @numba.njit(cache=True)
-def _pid_block(advance, k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref,
-               gains, w4, fsa_every, plant_steps, stride, rec, rec_levels, rec_pos, sc, ad,
-               bd, areas, dirs, line_p, level_p, level_lines, forces):
-    """PID samples ``k0..k1-1`` with FSA and plant in one kernel (same code as ``step``)."""
+def _pid_decide(k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs,
+                level_p, forces):
+    """PID sample ``k`` and, when due, the FSA; the chosen level lands in ``level_box[0]``."""
+    f_ref = pid_update(memory, x_ref[k] - s[0], gains, forces[0], forces[-1])
+    if k % fsa_every == 0:
+        level_box[0] = fsa_select(f_ref, level_box[0], s[0], w4, forces, level_p, areas, dirs,
+                                  sc[_VD], sc[_L0], sc[_BETA])
+
+
+# One fused kernel per plant rather than one taking the plant kernel as an argument:
+# numba cannot cache a kernel with a function argument (it recompiled it, about 1 s, in
+# every new process), and a flag would compile both plants on a cold start.
+@numba.njit(cache=True)
+def _pid_block_ideal(k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref,
+                     gains, w4, fsa_every, plant_steps, stride, rec, rec_levels, rec_pos, sc,
+                     ad, bd, areas, dirs, line_p, level_p, level_lines, forces):
+    """PID samples ``k0..k1-1`` with FSA and the ideal plant in one kernel."""
     for k in range(k0, k1):
-        f_ref = pid_update(memory, x_ref[k] - s[0], gains, forces[0], forces[-1])
-        if k % fsa_every == 0:
-            level_box[0] = fsa_select(f_ref, level_box[0], s[0], w4, forces, level_p, areas,
-                                      dirs, sc[_VD], sc[_L0], sc[_BETA])
-        rec_pos = advance(s, u, shifting, current, ledger, level_box[0], plant_steps, stride,
-                          rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
-                          level_lines)
+        _pid_decide(k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs,
+                    level_p, forces)
+        rec_pos = advance_ideal(s, u, shifting, current, ledger, level_box[0], plant_steps,
+                                stride, rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs,
+                                line_p, level_p, level_lines)
         if rec_pos < 0:
             return rec_pos
     return rec_pos
+
+
+@numba.njit(cache=True)
+def _pid_block_hydraulic(k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref,
+                         gains, w4, fsa_every, plant_steps, stride, rec, rec_levels, rec_pos,
+                         sc, ad, bd, areas, dirs, line_p, level_p, level_lines, forces):
+    """PID samples ``k0..k1-1`` with FSA and the hydraulic plant in one kernel."""
+    for k in range(k0, k1):
+        _pid_decide(k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs,
+                    level_p, forces)
+        rec_pos = advance_hydraulic(s, u, shifting, current, ledger, level_box[0],
+                                    plant_steps, stride, rec, rec_levels, rec_pos, sc, ad, bd,
+                                    areas, dirs, line_p, level_p, level_lines)
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
+
+
+_PID_BLOCKS = {"ideal": _pid_block_ideal, "hydraulic": _pid_block_hydraulic}
 
 
 class _Run:
@@ -184,21 +214,26 @@ def _run_generic(run: _Run, reporter: _Progress, should_stop) -> None:
 def _run_pid_fused(run: _Run, reporter: _Progress, should_stop) -> None:
     ctrl: PidFsa = run.controller
     plant = run.plant
-    n_samples = run.n_plant // run.per_control
+    # Whole PID samples, then (like the generic loop) a last one cut short by the duration.
+    n_full, tail_steps = divmod(run.n_plant, run.per_control)
+    n_samples = n_full + (tail_steps > 0)
     times = np.arange(n_samples) * ctrl.sample_time_s
     x_ref, _ = run.reference.sample(times)
     level_box = np.array([ctrl.level_index], dtype=np.int64)
     block = max(1, int(round(1.0 / ctrl.sample_time_s)))  # one simulated second per call
-    for k0 in range(0, n_samples, block):
+    calls = [(k0, min(k0 + block, n_full), run.per_control) for k0 in range(0, n_full, block)]
+    if tail_steps:
+        calls.append((n_full, n_samples, tail_steps))
+    fused_block = _PID_BLOCKS[plant.kind]
+    for k0, k1, plant_steps in calls:
         if should_stop is not None and should_stop():
             run.status = "cancelled"
             return
-        k1 = min(k0 + block, n_samples)
-        pos = _pid_block(plant.kernel, k0, k1, plant.s, plant.u, plant.shifting,
-                         plant.current, plant.ledger, ctrl.memory, level_box, x_ref,
-                         ctrl.gains, ctrl.w4, ctrl.fsa_every, run.per_control, run.stride,
-                         run.rec, run.rec_levels, run.rec_pos, *plant.kernel_params(),
-                         plant.levels.forces_n)
+        pos = fused_block(k0, k1, plant.s, plant.u, plant.shifting, plant.current,
+                          plant.ledger, ctrl.memory, level_box, x_ref, ctrl.gains, ctrl.w4,
+                          ctrl.fsa_every, plant_steps, run.stride, run.rec,
+                          run.rec_levels, run.rec_pos, *plant.kernel_params(),
+                          plant.levels.forces_n)
         if pos < 0:
             run.rec_pos = -1 - pos
             run.done_steps = int(plant.current[2])
@@ -206,7 +241,7 @@ def _run_pid_fused(run: _Run, reporter: _Progress, should_stop) -> None:
             run.controller_steps = -(-run.done_steps // run.per_control)
             return
         run.rec_pos = pos
-        run.done_steps = k1 * run.per_control
+        run.done_steps = int(plant.current[2])
         run.controller_steps = k1
         reporter(run.done_steps)
     ctrl.steps = n_samples

@@ -91,6 +91,15 @@ def test_fused_pid_loop_equals_the_generic_step_loop(kind):
     assert fused.metrics.controller_steps == generic.metrics.controller_steps == 6000
 
 
+def test_fused_loop_runs_a_last_sample_cut_short_by_the_duration():
+    # 2.0006 s at 0.2 ms is 10003 plant steps: 2000 whole PID samples and one of 3 steps.
+    config = SimulationConfig(plant=PlantConfig(kind="hydraulic"), duration_s=2.0006)
+    fused, generic = simulate(config), simulate(config, fused=False)
+    assert fused.metrics.simulated_s == pytest.approx(2.0006)
+    assert fused.metrics.controller_steps == generic.metrics.controller_steps == 2001
+    assert_same_run(fused, generic)
+
+
 def test_progress_is_monotone_and_reaches_one():
     seen = []
     result = simulate(SimulationConfig(duration_s=20.0), progress=seen.append, fused=False)
