@@ -171,3 +171,14 @@ def test_initial_level_defaults_to_least_force_and_can_be_set():
     chosen = simulate(SimulationConfig(duration_s=0.5, initial_level=3))
     assert chosen.timeseries["level"][0] == 3
     assert isinstance(PidFsa(PidFsaConfig()), PidFsa)
+
+
+def test_stored_result_round_trips_at_float32_precision():
+    result = simulate(SimulationConfig(plant=PlantConfig(kind="hydraulic"), duration_s=3.0))
+    blob = result.to_npz_bytes()
+    back = type(result).timeseries_from_npz_bytes(blob)
+    assert list(back) == list(result.timeseries)
+    for name, values in result.timeseries.items():
+        np.testing.assert_array_equal(back[name], values.astype(np.float32), err_msg=name)
+    raw_float32_bytes = sum(v.size * 4 for v in result.timeseries.values())
+    assert len(blob) < 0.8 * raw_float32_bytes
