@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -64,33 +65,39 @@ def real_time_factor(kind: str, repeats: int) -> dict:
 
     config = SimulationConfig(plant=PlantConfig(kind=kind))
     simulate(config)  # warm-up: JIT compile or load the cache
-    factors = []
+    factors, cpu_factors = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = simulate(config)
-        factors.append(result.metrics.simulated_s / (time.perf_counter() - t0))
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        factors.append(result.metrics.simulated_s / wall)
+        cpu_factors.append(result.metrics.simulated_s / cpu)
     return {"median": statistics.median(factors), "min": min(factors), "max": max(factors),
-            "repeats": repeats, "step_s": config.plant.resolved_step_s,
-            "simulated_s": result.metrics.simulated_s}
+            "cpu_median": statistics.median(cpu_factors), "repeats": repeats,
+            "step_s": config.plant.resolved_step_s, "simulated_s": result.metrics.simulated_s}
 
 
-def cli_wall_s(args: list[str], cache_dir: str) -> float:
-    """Wall time of ``python -m ddc_core.cli`` with ``args`` and the given numba cache."""
+def cli_times_s(args: list[str], cache_dir: str) -> tuple[float, float]:
+    """Wall and CPU (user + sys) time of ``python -m ddc_core.cli`` with ``args``."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT),
            "PYTHONDONTWRITEBYTECODE": "1"}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "ddc_core.cli", *args], cwd=ROOT, env=env,
                    check=True, capture_output=True)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def first_run(plant: str) -> dict:
-    """First (cold cache) and second (warm cache) ``ddc simulate`` wall times."""
+    """First (cold cache) and second (warm cache) ``ddc simulate`` wall and CPU times."""
     with tempfile.TemporaryDirectory(prefix="ddc-numba-") as cache:
         args = ["simulate", "--plant", plant, "--json"]
-        cold = cli_wall_s(args, cache)
-        warm = cli_wall_s(args, cache)
-    return {"cold_s": cold, "warm_s": warm}
+        cold, cold_cpu = cli_times_s(args, cache)
+        warm, warm_cpu = cli_times_s(args, cache)
+    return {"cold_s": cold, "warm_s": warm, "cold_cpu_s": cold_cpu, "warm_cpu_s": warm_cpu}
 
 
 def long_run() -> dict:
@@ -123,16 +130,20 @@ def main() -> None:
         value = measured[key]
         verdict[key] = {"value": value, "target": f"{op} {target:g}",
                         "met": value >= target if op == ">=" else value <= target}
+    load = os.getloadavg()
     report = {
         "machine": {"cpu": platform.processor() or platform.machine(),
                     "cpus_visible": os.cpu_count(), "python": platform.python_version(),
-                    "numpy": numpy.__version__, "numba": numba.__version__},
+                    "numpy": numpy.__version__, "numba": numba.__version__,
+                    "load_average_1_5_15": load},
         "measured_at_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "real_time_factor": rtf, "first_run": first, "long_run_600s": long,
         "targets": verdict,
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"load average {load[0]:.2f} on {os.cpu_count()} CPUs; wall-clock figures below, "
+          f"CPU-time figures (less sensitive to other load) after them")
     print(f"{'quantity':<44}{'measured':>12}{'target':>12}  met")
     rows = [
         ("real-time factor, hydraulic (PID+FSA)", "rtf_hydraulic", "x"),
@@ -145,9 +156,13 @@ def main() -> None:
         v = verdict[key]
         print(f"{label:<44}{v['value']:>11.1f}{unit or ' '}{v['target']:>12}  "
               f"{'yes' if v['met'] else 'NO'}")
-    print(f"{'second ddc simulate, warm cache, ideal [s]':<44}{first['ideal']['warm_s']:>11.2f}")
-    print(f"{'first / second ddc simulate, hydraulic [s]':<44}"
-          f"{first['hydraulic']['cold_s']:>6.2f} / {first['hydraulic']['warm_s']:.2f}")
+    for plant in ("ideal", "hydraulic"):
+        f = first[plant]
+        print(f"{f'ddc simulate {plant}, cold / warm cache [s]':<44}"
+              f"{f['cold_s']:>6.2f} / {f['warm_s']:.2f}  (CPU {f['cold_cpu_s']:.2f} / "
+              f"{f['warm_cpu_s']:.2f})")
+    for kind in ("ideal", "hydraulic"):
+        print(f"{f'real-time factor {kind}, CPU time':<44}{rtf[kind]['cpu_median']:>11.1f}x")
     print(f"{'RSS before the 600 s run [MB]':<44}{long['rss_before_run_kb'] / 1024:>11.1f}")
     print(f"wrote {RESULTS.relative_to(ROOT)}")
 

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.linalg import expm
 
 from .config import SystemConfig
 from .levels import ForceLevels
@@ -417,6 +416,25 @@ def zoh_matrices(system: SystemConfig, step_s: float) -> tuple[np.ndarray, np.nd
     block = np.zeros((3, 3))
     block[:2, :2] = ac * step_s
     block[:2, 2] = bc * step_s
-    full = expm(block)
+    full = _small_expm(block)
     return np.ascontiguousarray(full[:2, :2]), np.ascontiguousarray(full[:2, 2])
+
+
+def _small_expm(a: np.ndarray) -> np.ndarray:
+    """exp(a) of a small matrix: Taylor series after scaling to norm <= 1/4, then squaring.
+
+    Plain numpy on purpose: ``scipy.linalg.expm`` went through a threaded BLAS that took
+    several milliseconds per call on a loaded machine (more than a whole 38 s ideal run).
+    """
+    norm = float(np.abs(a).sum(axis=1).max())
+    squarings = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
+    scaled = a / 2.0**squarings
+    term = np.eye(len(a))
+    total = term.copy()
+    for n in range(1, 18):  # the 18th term is below 0.25^18 / 18! ~ 1e-27
+        term = term @ scaled / n
+        total = total + term
+    for _ in range(squarings):
+        total = total @ total
+    return total
 
