@@ -9,13 +9,16 @@ that both paths give the same run. Every other controller goes through ``step``.
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Callable
 
 import numba
 import numpy as np
 
+from . import plants
 from .config import SimulationConfig
+from .controllers import pid
 from .controllers.base import Controller
 from .controllers.pid import PidFsa, fsa_select, pid_update
 from .metrics import compute_metrics
@@ -90,6 +93,27 @@ def _pid_block_hydraulic(k0, k1, s, u, shifting, current, ledger, memory, level_
 
 
 _PID_BLOCKS = {"ideal": _pid_block_ideal, "hydraulic": _pid_block_hydraulic}
+
+
+def _drop_stale_kernel_cache(kernels, callee_modules) -> None:
+    """Empty the on-disk cache of ``kernels`` when a module they call into is newer.
+
+    numba checks a cached kernel against its own source file only, so after an edit of
+    plants.py or pid.py the fused kernels would load the old machine code of the plant and
+    PID they inline. (Uses numba's cache internals; where they differ, does nothing.)
+    """
+    newest = max(os.path.getmtime(module.__file__) for module in callee_modules)
+    for kernel in kernels:
+        cache = getattr(kernel, "_cache", None)
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        try:
+            if index and os.path.exists(index) and os.path.getmtime(index) < newest:
+                cache.flush()
+        except OSError:  # a read-only cache: numba will not write to it either
+            pass
+
+
+_drop_stale_kernel_cache(_PID_BLOCKS.values(), [plants, pid])
 
 
 class _Run:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ddc_core.config import PidFsaConfig, PlantConfig, SimulationConfig
-from ddc_core.controllers.pid import PidFsa
+from ddc_core.controllers.pid import PidFsa, pid_update
 from ddc_core.simulation import simulate
 
 TIMING_FIELDS = {"wall_time_s", "real_time_factor", "controller_time_median_s",
@@ -89,6 +89,35 @@ def test_fused_pid_loop_equals_the_generic_step_loop(kind):
     assert_same_run(fused, generic)
     assert generic.metrics.controller_time_median_s is not None
     assert fused.metrics.controller_steps == generic.metrics.controller_steps == 6000
+
+
+def test_pid_discretisation_matches_its_closed_form():
+    kc, kp, ki, kd, tau, h = 40e6, 1.0, 1.0, 0.5, 0.064, 1e-3
+    gains = np.array([kc, kp, ki, kd, tau, h])
+    memory, error = np.zeros(3), 1e-4  # small enough never to saturate
+    forces = [pid_update(memory, error, gains, -329.2e3, 381.2e3) for _ in range(200)]
+    k = np.arange(200)
+    integral = k * ki * error * h  # forward Euler: sample k sees the sum of k samples
+    derivative = kd * error / (tau + h) * (tau / (tau + h)) ** k  # filtered step response
+    np.testing.assert_allclose(forces, kc * (kp * error + integral + derivative), rtol=1e-12)
+
+
+def test_pid_anti_windup_freezes_the_integral_while_saturated():
+    gains = np.array([40e6, 1.0, 1.0, 0.5, 0.064, 1e-3])
+    f_min, f_max = -329.2e3, 381.2e3
+    memory = np.zeros(3)
+    # 2 s at a 20 mm error asks for 800 kN: the force sits at level 27's 381.2 kN.
+    held = [pid_update(memory, 0.02, gains, f_min, f_max) for _ in range(2000)]
+    assert held == [f_max] * 2000
+    assert memory[0] == 0.0  # without anti-windup it would hold 0.04 m s
+    # As soon as the error shrinks the output leaves saturation (no wound-up integral).
+    after = [pid_update(memory, 0.002, gains, f_min, f_max) for _ in range(300)]
+    assert after[-1] < f_max
+    assert memory[0] == pytest.approx(300 * 0.002 * 1e-3)
+    # Saturated but with the error pulling back inside, the integral keeps integrating.
+    memory = np.array([0.05, 0.0, 0.0])
+    pid_update(memory, -0.001, gains, f_min, f_max)
+    assert memory[0] == pytest.approx(0.05 - 0.001e-3)
 
 
 def test_fused_loop_runs_a_last_sample_cut_short_by_the_duration():
