@@ -60,13 +60,13 @@ def orifice_flow(dp, kv, p_t):
     return kv * dp / np.sqrt(np.sqrt(dp * dp + p_t * p_t))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _orifice_gain(dp, kv, p_t):
     s = dp * dp + p_t * p_t
     return kv * (0.5 * dp * dp + p_t * p_t) / (s * np.sqrt(np.sqrt(s)))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _chamber_flows(p, u, line_p, sc, q, g):
     """Net inflow ``q[i]`` of each chamber and its gain ``g[i] = -dq/dp``."""
     n, m = u.shape
@@ -82,7 +82,7 @@ def _chamber_flows(p, u, line_p, sc, q, g):
         g[i] = gi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _valve_power(p, u, line_p, sc, drawn, returned, valve, h):
     """Add ``h`` times the line and valve powers at pressures ``p`` (for the trapezoid)."""
     n, m = u.shape
@@ -184,7 +184,7 @@ def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
         s[2 + i] = p1[i]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
     """One exact ZOH step of the load under constant ``force``, with modelled losses."""
     n = areas.shape[0]
@@ -213,7 +213,7 @@ def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
     s[1] = v1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_lines):
     """Charge the compression loss of shifting every chamber to ``new_level`` at once."""
     n = areas.shape[0]
@@ -234,7 +234,7 @@ def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_l
         s[2 + i] = pb
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
     """Write one row (x, v, F, p..., cumulative net line energies) of the record."""
     n = areas.shape[0]
@@ -252,7 +252,7 @@ def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
     rec_levels[rec_pos] = level + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _count_shift(current, level, level_lines):
     """Book a level change: one shift, and two valve actions per chamber changing line."""
     for i in range(level_lines.shape[1]):
