@@ -92,7 +92,12 @@ def _pid_block_hydraulic(k0, k1, s, u, shifting, current, ledger, memory, level_
     return rec_pos
 
 
-_PID_BLOCKS = {"ideal": _pid_block_ideal, "hydraulic": _pid_block_hydraulic}
+_PID_BLOCKS = {advance_ideal: _pid_block_ideal, advance_hydraulic: _pid_block_hydraulic}
+
+
+def _pid_block(advance, k0, k1, *args):
+    """The fused PID+FSA kernel for the plant kernel ``advance``; same arguments after it."""
+    return _PID_BLOCKS[advance](k0, k1, *args)
 
 
 def _drop_stale_kernel_cache(kernels, callee_modules) -> None:
@@ -248,16 +253,15 @@ def _run_pid_fused(run: _Run, reporter: _Progress, should_stop) -> None:
     calls = [(k0, min(k0 + block, n_full), run.per_control) for k0 in range(0, n_full, block)]
     if tail_steps:
         calls.append((n_full, n_samples, tail_steps))
-    fused_block = _PID_BLOCKS[plant.kind]
     for k0, k1, plant_steps in calls:
         if should_stop is not None and should_stop():
             run.status = "cancelled"
             return
-        pos = fused_block(k0, k1, plant.s, plant.u, plant.shifting, plant.current,
-                          plant.ledger, ctrl.memory, level_box, x_ref, ctrl.gains, ctrl.w4,
-                          ctrl.fsa_every, plant_steps, run.stride, run.rec,
-                          run.rec_levels, run.rec_pos, *plant.kernel_params(),
-                          plant.levels.forces_n)
+        pos = _pid_block(plant.kernel, k0, k1, plant.s, plant.u, plant.shifting,
+                         plant.current, plant.ledger, ctrl.memory, level_box, x_ref,
+                         ctrl.gains, ctrl.w4, ctrl.fsa_every, plant_steps, run.stride,
+                         run.rec, run.rec_levels, run.rec_pos, *plant.kernel_params(),
+                         plant.levels.forces_n)
         if pos < 0:
             run.rec_pos = -1 - pos
             run.done_steps = int(plant.current[2])
