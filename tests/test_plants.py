@@ -134,8 +134,9 @@ def test_energy_balance_closes_on_the_default_run(kind):
     balance = e.piston_work_kj + e.valve_loss_kj + e.fluid_energy_change_kj + e.residual_kj
     assert e.net_kj == pytest.approx(balance, rel=1e-9)
     # Piston work goes into the load: its mechanical energy and the damper.
+    assert e.piston_work_kj > 1.0
     assert e.piston_work_kj == pytest.approx(
-        e.mechanical_energy_change_kj + e.damper_loss_kj, abs=0.002 * e.drawn_kj)
+        e.mechanical_energy_change_kj + e.damper_loss_kj, rel=1e-4)
     assert e.valve_loss_kj == pytest.approx(e.shift_loss_kj + e.motion_loss_kj, rel=1e-12)
     assert result.metrics.e_used_kj == pytest.approx(e.net_kj)
 

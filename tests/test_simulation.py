@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ddc_core.config import PidFsaConfig, PlantConfig, SimulationConfig
-from ddc_core.controllers.pid import PidFsa, pid_update
+from ddc_core.controllers.pid import pid_update
 from ddc_core.simulation import simulate
 
 TIMING_FIELDS = {"wall_time_s", "real_time_factor", "controller_time_median_s",
@@ -199,7 +199,7 @@ def test_initial_level_defaults_to_least_force_and_can_be_set():
     assert result.timeseries["level"][0] == 12  # -2.0 kN, the level nearest zero force
     chosen = simulate(SimulationConfig(duration_s=0.5, initial_level=3))
     assert chosen.timeseries["level"][0] == 3
-    assert isinstance(PidFsa(PidFsaConfig()), PidFsa)
+    assert chosen.timeseries["force_n"][0] == pytest.approx(-231.6e3)
 
 
 def test_stored_result_round_trips_at_float32_precision():
