@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.linalg import expm
 
 from .config import SystemConfig
 from .levels import ForceLevels
@@ -61,13 +60,13 @@ def orifice_flow(dp, kv, p_t):
     return kv * dp / np.sqrt(np.sqrt(dp * dp + p_t * p_t))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _orifice_gain(dp, kv, p_t):
     s = dp * dp + p_t * p_t
     return kv * (0.5 * dp * dp + p_t * p_t) / (s * np.sqrt(np.sqrt(s)))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _chamber_flows(p, u, line_p, sc, q, g):
     """Net inflow ``q[i]`` of each chamber and its gain ``g[i] = -dq/dp``."""
     n, m = u.shape
@@ -83,7 +82,7 @@ def _chamber_flows(p, u, line_p, sc, q, g):
         g[i] = gi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _valve_power(p, u, line_p, sc, drawn, returned, valve, h):
     """Add ``h`` times the line and valve powers at pressures ``p`` (for the trapezoid)."""
     n, m = u.shape
@@ -185,7 +184,7 @@ def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
         s[2 + i] = p1[i]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
     """One exact ZOH step of the load under constant ``force``, with modelled losses."""
     n = areas.shape[0]
@@ -214,7 +213,7 @@ def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
     s[1] = v1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_lines):
     """Charge the compression loss of shifting every chamber to ``new_level`` at once."""
     n = areas.shape[0]
@@ -235,7 +234,7 @@ def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_l
         s[2 + i] = pb
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
     """Write one row (x, v, F, p..., cumulative net line energies) of the record."""
     n = areas.shape[0]
@@ -253,7 +252,7 @@ def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
     rec_levels[rec_pos] = level + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _count_shift(current, level, level_lines):
     """Book a level change: one shift, and two valve actions per chamber changing line."""
     for i in range(level_lines.shape[1]):
@@ -417,6 +416,25 @@ def zoh_matrices(system: SystemConfig, step_s: float) -> tuple[np.ndarray, np.nd
     block = np.zeros((3, 3))
     block[:2, :2] = ac * step_s
     block[:2, 2] = bc * step_s
-    full = expm(block)
+    full = _small_expm(block)
     return np.ascontiguousarray(full[:2, :2]), np.ascontiguousarray(full[:2, 2])
+
+
+def _small_expm(a: np.ndarray) -> np.ndarray:
+    """exp(a) of a small matrix: Taylor series after scaling to norm <= 1/4, then squaring.
+
+    Plain numpy on purpose: ``scipy.linalg.expm`` went through a threaded BLAS that took
+    several milliseconds per call on a loaded machine (more than a whole 38 s ideal run).
+    """
+    norm = float(np.abs(a).sum(axis=1).max())
+    squarings = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
+    scaled = a / 2.0**squarings
+    term = np.eye(len(a))
+    total = term.copy()
+    for n in range(1, 18):  # the 18th term is below 0.25^18 / 18! ~ 1e-27
+        term = term @ scaled / n
+        total = total + term
+    for _ in range(squarings):
+        total = total @ total
+    return total
 
