@@ -163,7 +163,9 @@ class Mpc1Config(_MpcBase):
 
     kind: Literal["mpc1"] = "mpc1"
     w1: float = Field(0.0, ge=0, le=1.0, description="Weight on energy loss (1/J scale).")
-    w2: float = Field(1e4, ge=0, le=1e12, description="Weight on squared position error.")
+    w2: float = Field(
+        1e2, ge=0, le=1e12,
+        description="Weight W2 on e^2 against edot^2 (weight 1), in 1/s^2; see docs/mpc.md.")
 
 
 class Mpc2Config(_MpcBase):

@@ -1,0 +1,132 @@
+"""MPC1 and MPC2 (eq. 5-17) as controllers of the simulation's step interface.
+
+Each step builds the step's :class:`~ddc_core.mpc.MpcProblem` from the measured
+position and velocity, the applied level and the reference preview, solves it (exactly
+by branch and bound, or by differential evolution as the paper did) and applies the
+first level. The prediction uses the load model alone, whatever the plant; the one-step
+prediction error against the next measurement is reported in :meth:`Mpc.stats`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..config import Mpc1Config, Mpc2Config
+from ..mpc import MpcModel, MpcProblem, SolveResult
+from ..plants import Plant, PlantState
+from ..trajectory import Trajectory
+
+__all__ = ["Mpc"]
+
+
+class Mpc:
+    """MPC1 or MPC2 as a :class:`~ddc_core.controllers.base.Controller`.
+
+    Parameters
+    ----------
+    config : Mpc1Config or Mpc2Config
+        T_s, T_H, weights (W1, W2) or bound (delta), solver and its options.
+    """
+
+    def __init__(self, config: Mpc1Config | Mpc2Config):
+        self.config = config
+        self.sample_time_s = config.sample_time_s
+        self.model: MpcModel | None = None
+
+    def reset(self, plant: Plant) -> None:
+        """Build the prediction model for ``plant``'s system and clear the counters."""
+        self.model = MpcModel(plant.system, self.config)
+        self._plan: np.ndarray | None = None
+        self._predicted: np.ndarray | None = None
+        self.last_result: SolveResult | None = None
+        self._solve_times: list[float] = []
+        self._prediction_errors: list[float] = []
+        self._nodes: list[int] = []
+        self._infeasible = 0
+        self._unproven = 0
+        self._worst_gap = 0.0
+        if self.config.solver == "exact":  # load the compiled kernel before the first step
+            n = self.model.horizon_steps
+            MpcProblem(self.model, 0.0, 0.0, 1, np.zeros(n), np.zeros(n)).solve_exact(
+                node_budget=1)
+
+    def update(self, **params) -> None:
+        """Change W1, W2 (MPC1) or delta_m (MPC2) live, from the next step on.
+
+        Raises
+        ------
+        ValueError
+            For an unknown name or a value outside the config's allowed range.
+        """
+        allowed = {"mpc1": ("w1", "w2"), "mpc2": ("delta_m",)}[self.config.kind]
+        unknown = sorted(set(params) - set(allowed))
+        if unknown:
+            raise ValueError(f"{', '.join(unknown)}: not live-tunable for {self.config.kind} "
+                             f"(allowed: {', '.join(allowed)}; T_s or T_H need a new Mpc)")
+        model_cls = Mpc1Config if self.config.kind == "mpc1" else Mpc2Config
+        self.config = model_cls.model_validate({**self.config.model_dump(), **params})
+        if self.model is not None:
+            self.model.set_weights(**params)
+
+    def step(self, t_s: float, state: PlantState, reference: Trajectory) -> int:
+        """Solve this step's problem and return the first level of the optimum."""
+        model = self.model
+        if self._predicted is not None:
+            self._prediction_errors.append(state.x_m - self._predicted[0])
+        problem = MpcProblem.from_reference(model, t_s, state.x_m, state.v_m_s, state.level,
+                                            reference)
+        t0 = time.perf_counter()
+        result = self._solve(problem)
+        self._solve_times.append(time.perf_counter() - t0)
+        self._record(result)
+        first = int(result.levels[0])
+        self._plan = result.levels
+        f = model.forces_n[first - 1]
+        self._predicted = model.a @ problem.state + model.b * f
+        return first
+
+    def _solve(self, problem: MpcProblem) -> SolveResult:
+        c = self.config
+        if c.solver == "de":
+            return problem.solve_de(c.de_maxiter, c.de_popsize, c.seed + len(self._nodes))
+        warm = None
+        if self._plan is not None:
+            warm = np.concatenate([self._plan[1:], self._plan[-1:]])
+        return problem.solve_exact(warm, c.node_budget)
+
+    def _record(self, result: SolveResult) -> None:
+        self.last_result = result
+        self._nodes.append(result.nodes)
+        self._infeasible += result.infeasible
+        if result.solver == "exact" and not result.optimal:
+            self._unproven += 1
+            self._worst_gap = max(self._worst_gap, result.gap)
+
+    def stats(self) -> dict:
+        """Solver counters of the run (goes into ``Metrics.controller``).
+
+        ``infeasible_steps``: MPC2 steps where no sequence met the band.
+        ``unproven_steps``/``worst_gap``: exact steps a node budget stopped early.
+        ``prediction_error_*``: next measured position minus the model's one-step
+        prediction (the load model against the plant actually run).
+        """
+        times = np.asarray(self._solve_times)
+        nodes = np.asarray(self._nodes)
+        errors = np.abs(np.asarray(self._prediction_errors))
+        return {
+            "kind": self.config.kind,
+            "solver": self.config.solver,
+            "horizon_steps": self.model.horizon_steps if self.model else 0,
+            "steps": int(len(times)),
+            "nodes_total": int(nodes.sum()),
+            "nodes_max": int(nodes.max()) if nodes.size else 0,
+            "solve_time_median_s": float(np.median(times)) if times.size else None,
+            "solve_time_max_s": float(times.max()) if times.size else None,
+            "infeasible_steps": int(self._infeasible),
+            "unproven_steps": int(self._unproven),
+            "worst_gap": float(self._worst_gap),
+            "prediction_error_rms_m": float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
+            "prediction_error_max_m": float(errors.max()) if errors.size else 0.0,
+        }

@@ -1,0 +1,223 @@
+"""One step's MPC integer problem: build it, evaluate any batch of sequences, solve it.
+
+Levels are 1-based throughout this public API (as the controller returns them).
+
+Cost of a sequence ``k_1..k_N`` from state ``s_0``, previous level ``k_0``, position
+``x_0`` (eq. 5-6, 12-17), with ``s_n = A s_{n-1} + B F(k_n)``, ``e_n = x_ref,n - x_n``:
+
+* energy ``E = sum_n S(x_0)[k_{n-1}, k_n] + kt T_s abs(v_n)^3`` in J (eq. 15-17);
+* tracking ``T = sum_n W2 e_n^2 + (v_ref,n - v_n)^2`` (eq. 14, Q = diag(W2, 1));
+* MPC1: ``J1 = (W1 E + T) / T_H``; MPC2: ``J2 = E / T_H`` with ``abs(e_n) <= delta``,
+  violation ``V = max_n max(0, abs(e_n) - delta)``. The MPC2 optimum is the least V
+  first (feasible when 0), then the least J2 among the sequences whose V is within
+  ``VIOLATION_TIE_M`` of that least.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exact import MODE_ENERGY, MODE_TRACKING, VIOLATION_TIE_M, solve_kernel
+from .model import MpcModel
+
+__all__ = ["MpcProblem", "SolveResult", "VIOLATION_TIE_M"]
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """What a solver found for one step.
+
+    Attributes
+    ----------
+    levels : ndarray of int, shape (N,)
+        The sequence, 1-based.
+    cost : float
+        Its objective (J1, or J2), by the solver's own arithmetic; equal to what
+        :meth:`MpcProblem.evaluate` gives to rounding (1e-12 relative).
+    violation_m : float
+        Its largest band violation (MPC2; 0 for MPC1).
+    optimal : bool
+        True when proven optimal (gap 0); False when a budget stopped the search early.
+    lower_bound : float
+        A proven lower bound on the optimal cost (equal to ``cost`` when optimal; for
+        DE, nan).
+    nodes : int
+        Nodes visited (exact) or objective evaluations (DE).
+    infeasible : bool
+        MPC2: no sequence meets the band.
+    solver : str
+    """
+
+    levels: np.ndarray
+    cost: float
+    violation_m: float
+    optimal: bool
+    lower_bound: float
+    nodes: int
+    infeasible: bool
+    solver: str
+
+    @property
+    def gap(self) -> float:
+        """Relative optimality gap ``(cost - lower_bound) / abs(cost)``; 0 when proven."""
+        if self.optimal:
+            return 0.0
+        return float((self.cost - self.lower_bound) / max(abs(self.cost), 1e-300))
+
+
+class MpcProblem:
+    """The integer problem of one MPC step.
+
+    Parameters
+    ----------
+    model : MpcModel
+        Prediction model and weights of the controller.
+    x_m, v_m_s : float
+        Present position and velocity.
+    previous_level : int
+        The level applied now (1-based); the first shift is from it.
+    x_ref_m, v_ref_m_s : array_like, shape (N,)
+        Reference positions and velocities at ``t + n T_s``, n = 1..N.
+    """
+
+    def __init__(self, model: MpcModel, x_m: float, v_m_s: float, previous_level: int,
+                 x_ref_m, v_ref_m_s):
+        n, levels = model.horizon_steps, model.level_count
+        if not 1 <= int(previous_level) <= levels:
+            raise ValueError(f"previous_level: must be 1..{levels}, got {previous_level}")
+        self.model = model
+        self.state = np.array([float(x_m), float(v_m_s)])
+        self.previous_level = int(previous_level)
+        self.x_ref_m = np.ascontiguousarray(x_ref_m, dtype=float)
+        self.v_ref_m_s = np.ascontiguousarray(v_ref_m_s, dtype=float)
+        for name, arr in (("x_ref_m", self.x_ref_m), ("v_ref_m_s", self.v_ref_m_s)):
+            if arr.shape != (n,):
+                raise ValueError(f"{name}: needs shape ({n},) for N = {n}, got {arr.shape}")
+        self.shift_table_j = model.shift_table(float(x_m))
+
+    @classmethod
+    def from_reference(cls, model: MpcModel, t_s: float, x_m: float, v_m_s: float,
+                       previous_level: int, reference) -> "MpcProblem":
+        """Build with the preview ``reference.sample(t_s + n T_s)``, n = 1..N."""
+        times = t_s + model.sample_time_s * np.arange(1, model.horizon_steps + 1)
+        x_ref, v_ref = reference.sample(times)
+        return cls(model, x_m, v_m_s, previous_level, x_ref, v_ref)
+
+    @property
+    def horizon_steps(self) -> int:
+        """N."""
+        return self.model.horizon_steps
+
+    def parameters(self) -> np.ndarray:
+        """(energy weight, throttle weight, tracking weight, W2, delta) for the kernels."""
+        m = self.model
+        return np.array([m.energy_weight, m.energy_weight * m.throttle_coefficient
+                         * m.sample_time_s, m.tracking_weight, m.w2, m.delta_m])
+
+    def evaluate(self, levels) -> tuple[np.ndarray, np.ndarray]:
+        """Cost and band violation of a batch of sequences, vectorised.
+
+        Parameters
+        ----------
+        levels : array_like of int, shape (S, N) or (N,)
+            1-based level sequences.
+
+        Returns
+        -------
+        cost : ndarray, shape (S,)
+            J1 (MPC1) or J2 (MPC2; computed whether or not the band is met).
+        violation_m : ndarray, shape (S,)
+            ``max_n max(0, abs(e_n) - delta)``; zeros for MPC1.
+        """
+        m = self.model
+        seqs = np.atleast_2d(np.asarray(levels))
+        n = m.horizon_steps
+        if seqs.shape[1] != n:
+            raise ValueError(f"levels: needs {n} columns (N), got {seqs.shape[1]}")
+        if seqs.size and (seqs.min() < 1 or seqs.max() > m.level_count):
+            raise ValueError(f"levels: must be 1..{m.level_count}")
+        idx = seqs.astype(np.int64) - 1
+        forces = m.forces_n[idx]
+        from_levels = np.concatenate(
+            [np.full((len(idx), 1), self.previous_level - 1), idx[:, :-1]], axis=1)
+        shift = self.shift_table_j[from_levels, idx].sum(axis=1)
+        x = np.full(len(idx), self.state[0])
+        v = np.full(len(idx), self.state[1])
+        throttle = np.zeros(len(idx))
+        tracking = np.zeros(len(idx))
+        violation = np.zeros(len(idx))
+        a, b = m.a, m.b
+        for step in range(n):
+            x, v = (a[0, 0] * x + a[0, 1] * v + b[0] * forces[:, step],
+                    a[1, 0] * x + a[1, 1] * v + b[1] * forces[:, step])
+            throttle += np.abs(v) ** 3
+            e = self.x_ref_m[step] - x
+            tracking += m.w2 * e**2 + (self.v_ref_m_s[step] - v) ** 2
+            violation = np.maximum(violation, np.abs(e) - m.delta_m)
+        energy = shift + m.throttle_coefficient * m.sample_time_s * throttle
+        cost = m.energy_weight * energy + m.tracking_weight * tracking
+        if m.kind == "mpc1":
+            violation = np.zeros(len(idx))
+        return cost, np.maximum(violation, 0.0)
+
+    def brute_force(self, chunk: int = 1 << 18) -> SolveResult:
+        """The optimum by evaluating all K^N sequences (small N only)."""
+        m = self.model
+        k, n = m.level_count, m.horizon_steps
+        total = k**n
+        if total > 5e7:
+            raise ValueError(f"brute_force: K^N = {total} sequences is too many (max 5e7)")
+        place = k ** np.arange(n - 1, -1, -1, dtype=np.int64)
+        best_viol, best_cost, best = np.inf, np.inf, None
+        for start in range(0, total, chunk):
+            ids = np.arange(start, min(start + chunk, total), dtype=np.int64)
+            block = ids[:, None] // place[None, :] % k + 1
+            cost, viol = self.evaluate(block)
+            tied = viol <= viol.min() + VIOLATION_TIE_M
+            i = int(np.flatnonzero(tied)[np.argmin(cost[tied])])
+            if viol[i] < best_viol - VIOLATION_TIE_M or (
+                    viol[i] <= best_viol + VIOLATION_TIE_M and cost[i] < best_cost):
+                best_viol, best_cost, best = float(viol[i]), float(cost[i]), block[i]
+        return SolveResult(best, best_cost, best_viol, True, best_cost, total,
+                           best_viol > 0, "brute_force")
+
+    def solve_exact(self, warm_start=None, node_budget: int | None = None,
+                    cost_to_go_bound: bool = True) -> SolveResult:
+        """Global optimum by branch and bound (:mod:`ddc_core.mpc.exact`).
+
+        Parameters
+        ----------
+        warm_start : array_like of int, shape (N,), optional
+            First incumbent, 1-based; default: hold the previous level.
+        node_budget : int, optional
+            Stop after this many nodes; the result then says ``optimal=False`` and
+            carries the proven ``lower_bound``.
+        cost_to_go_bound : bool
+            Use the cost-to-go bounds (off: partial costs only; for checks).
+        """
+        m = self.model
+        n = m.horizon_steps
+        if warm_start is None:
+            warm = np.full(n, self.previous_level - 1, dtype=np.int64)
+        else:
+            warm = np.asarray(warm_start, dtype=np.int64) - 1
+            if warm.shape != (n,) or warm.min() < 0 or warm.max() >= m.level_count:
+                raise ValueError(f"warm_start: needs {n} levels in 1..{m.level_count}")
+        mode = MODE_TRACKING if m.kind == "mpc1" else MODE_ENERGY
+        budget = np.int64(node_budget if node_budget is not None else 2**62)
+        best, value, nodes, lower, complete, infeasible, least = solve_kernel(
+            mode, self.state, self.previous_level - 1, self.x_ref_m, self.v_ref_m_s,
+            m.forces_n, self.shift_table_j, self.parameters(), m.a, m.b, m.powers, m.reach,
+            m.step_response, m.track_pwp, m.track_wp, m.track_w, warm, budget,
+            cost_to_go_bound)
+        return SolveResult(best + 1, float(value), float(least), bool(complete),
+                           float(value if complete else lower), int(nodes),
+                           bool(infeasible), "exact")
+
+    def solve_de(self, maxiter: int = 60, popsize: int = 15, seed: int = 0) -> SolveResult:
+        """Differential evolution with integrality, as the paper (see :mod:`.de`)."""
+        from .de import solve_de
+
+        return solve_de(self, maxiter=maxiter, popsize=popsize, seed=seed)
