@@ -136,6 +136,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if result.status != "stroke_exceeded" else 1
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .mpc.bench import run_from_args
+
+    return run_from_args(args)
+
+
 def _cmd_not_built(name: str):
     def run(args: argparse.Namespace) -> int:
         print(f"ddc {name}: not built yet", file=sys.stderr)
@@ -150,7 +156,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run one closed-loop simulation")
     _add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
-    for name in ("serve", "dashboard", "bench", "reproduce"):
+    p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration")
+    from .mpc.bench import add_arguments
+
+    add_arguments(p)
+    p.set_defaults(func=_cmd_bench)
+    for name in ("serve", "dashboard", "reproduce"):
         sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(
             func=_cmd_not_built(name))
     return parser

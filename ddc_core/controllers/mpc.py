@@ -40,6 +40,7 @@ class Mpc:
         self.model = MpcModel(plant.system, self.config)
         self._plan: np.ndarray | None = None
         self._predicted: np.ndarray | None = None
+        self.last_problem: MpcProblem | None = None
         self.last_result: SolveResult | None = None
         self._solve_times: list[float] = []
         self._prediction_errors: list[float] = []
@@ -80,6 +81,7 @@ class Mpc:
         t0 = time.perf_counter()
         result = self._solve(problem)
         self._solve_times.append(time.perf_counter() - t0)
+        self.last_problem = problem
         self._record(result)
         first = int(result.levels[0])
         self._plan = result.levels
@@ -104,6 +106,16 @@ class Mpc:
             self._unproven += 1
             self._worst_gap = max(self._worst_gap, result.gap)
 
+    @property
+    def solve_times_s(self) -> np.ndarray:
+        """Wall time of every step's solve so far."""
+        return np.asarray(self._solve_times)
+
+    @property
+    def nodes_per_step(self) -> np.ndarray:
+        """Nodes visited (exact) or evaluations (DE) of every step so far."""
+        return np.asarray(self._nodes)
+
     def stats(self) -> dict:
         """Solver counters of the run (goes into ``Metrics.controller``).
 
@@ -112,8 +124,7 @@ class Mpc:
         ``prediction_error_*``: next measured position minus the model's one-step
         prediction (the load model against the plant actually run).
         """
-        times = np.asarray(self._solve_times)
-        nodes = np.asarray(self._nodes)
+        times, nodes = self.solve_times_s, self.nodes_per_step
         errors = np.abs(np.asarray(self._prediction_errors))
         return {
             "kind": self.config.kind,
