@@ -1,4 +1,4 @@
-"""Benchmark of the exact MPC solver (same as ``ddc bench``); see docs/mpc.md.
+"""Benchmark of the exact MPC solver; the same as ``ddc bench`` (see docs/mpc.md).
 
 Usage: ``python3 benchmarks/solver.py [--quick] [--out benchmarks/results]``.
 """
@@ -8,7 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ddc_core.mpc.bench import main  # noqa: E402
+from ddc_core.cli import main  # noqa: E402
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["bench", *sys.argv[1:]]))

@@ -137,9 +137,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .mpc.bench import run_from_args
+    from .mpc.bench import run_and_write
 
-    return run_from_args(args)
+    return run_and_write(args.out, quick=args.quick)
 
 
 def _cmd_not_built(name: str):
@@ -157,9 +157,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
     p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration")
-    from .mpc.bench import add_arguments
-
-    add_arguments(p)
+    p.add_argument("--quick", action="store_true",
+                   help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes)")
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results"),
+                   help="folder for solver.json and solver.md (default benchmarks/results)")
     p.set_defaults(func=_cmd_bench)
     for name in ("serve", "dashboard", "reproduce"):
         sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(

@@ -12,7 +12,6 @@ on the hydraulic plant gives the real-time factor. Used by ``ddc bench`` and
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import time
@@ -26,7 +25,7 @@ from ..simulation import simulate
 from .exact import VIOLATION_TIE_M
 from .problem import MpcProblem
 
-__all__ = ["CASES", "run_benchmark", "format_table", "main", "TARGETS"]
+__all__ = ["CASES", "TARGETS", "run_benchmark", "format_table", "run_and_write"]
 
 CASES = {
     "MPC1 W1=0": {"kind": "mpc1", "w1": 0.0},
@@ -267,29 +266,18 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``ddc bench``: run, print the table, write JSON and Markdown."""
-    parser = argparse.ArgumentParser(prog="ddc bench", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    return run_from_args(parser.parse_args(argv))
+def run_and_write(out_dir: Path, quick: bool = False) -> int:
+    """``ddc bench``: run, print the table, write JSON and Markdown under ``out_dir``.
 
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``bench`` flags: --quick and --out."""
-    parser.add_argument("--quick", action="store_true",
-                        help="N in {5, 10}, 10 s runs, one sampled step (about a minute)")
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"),
-                        help="folder for solver.json and solver.md (default benchmarks/results)")
-
-
-def run_from_args(args: argparse.Namespace) -> int:
-    """Run with parsed ``bench`` flags; exit code 0 when every target is met, else 1."""
-    report = run_benchmark(quick=args.quick, progress=lambda msg: print(msg, flush=True))
+    Returns 0 when every target is met, else 1.
+    """
+    report = run_benchmark(quick=quick, progress=lambda msg: print(msg, flush=True))
     table = format_table(report)
     print(table)
-    args.out.mkdir(parents=True, exist_ok=True)
-    stem = "solver_quick" if args.quick else "solver"
-    (args.out / f"{stem}.json").write_text(json.dumps(report, indent=2))
-    (args.out / f"{stem}.md").write_text(table + "\n")
-    print(f"wrote {args.out / (stem + '.json')} and {stem}.md")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = "solver_quick" if quick else "solver"
+    (out_dir / f"{stem}.json").write_text(json.dumps(report, indent=2))
+    (out_dir / f"{stem}.md").write_text(table + "\n")
+    print(f"wrote {out_dir / (stem + '.json')} and {stem}.md")
     return 0 if all(c["met"] for c in report["targets"]) else 1

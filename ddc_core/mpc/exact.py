@@ -231,15 +231,21 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     ncand = np.zeros(n, dtype=np.int64)
     pos = np.zeros(n, dtype=np.int64)
     seq = np.empty(n, dtype=np.int64)
+    # The node being expanded: its state, level and partial cost.
+    node_x, node_v, node_level, node_cost = s0[0], s0[1], prev, 0.0
     best = warm.copy()
     inc = _path_value(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
-    ncand[0] = _expand(mode, 0, n, s0[0], s0[1], prev, 0.0, inc, xr, vr, forces, shift,
-                       min_shift, prm, a, b, powers, reach, steps, pwp, coef, use_bound,
-                       cand, bnd, cx, cv, cg)
     d = 0
+    expand = True
     nodes = 0
     complete = True
     while d >= 0:
+        if expand:  # the only call site, which keeps compile time down
+            ncand[d] = _expand(mode, d, n, node_x, node_v, node_level, node_cost, inc, xr, vr,
+                               forces, shift, min_shift, prm, a, b, powers, reach, steps, pwp,
+                               coef, use_bound, cand, bnd, cx, cv, cg)
+            pos[d] = 0
+            expand = False
         if pos[d] >= ncand[d] or not bnd[d, pos[d]] < inc:
             d -= 1
             if d >= 0:
@@ -257,11 +263,9 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
                 best[:] = seq
             pos[d] += 1
             continue
-        ncand[d + 1] = _expand(mode, d + 1, n, cx[d, k], cv[d, k], k, cg[d, k], inc, xr, vr,
-                               forces, shift, min_shift, prm, a, b, powers, reach, steps,
-                               pwp, coef, use_bound, cand, bnd, cx, cv, cg)
-        pos[d + 1] = 0
+        node_x, node_v, node_level, node_cost = cx[d, k], cv[d, k], k, cg[d, k]
         d += 1
+        expand = True
     lower = inc
     if not complete:
         for level in range(d + 1):
@@ -290,28 +294,34 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
     best, value, nodes, lower, complete, infeasible, least_violation
         ``value`` is the objective (J1, or J2 within the band widened by the least
         violation when ``infeasible``); ``lower`` a proven lower bound on it.
+
+    Notes
+    -----
+    MPC2 runs up to three searches: energy within the band; if none meets it, the least
+    largest violation (mode 2); then energy within the band widened by that violation.
     """
     coef = np.zeros((xr.shape[0] + 1, 6))
     if mode == MODE_TRACKING and use_bound:
         coef = _prepare_tracking(xr, vr, track_wp, track_w)
-    best, value, nodes, lower, complete = _branch_and_bound(
-        mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach, steps, pwp, coef,
-        warm, budget, use_bound)
-    if mode == MODE_TRACKING or value < np.inf or not complete:
-        return best, value, nodes, lower, complete, value == np.inf, 0.0
-    # No sequence meets the band: least largest violation first, then energy within it.
-    best, least, used, _, complete = _branch_and_bound(
-        MODE_VIOLATION, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach, steps,
-        pwp, coef, warm, budget - nodes, use_bound)
-    nodes += used
-    wide = prm.copy()
-    wide[4] = prm[4] + least + VIOLATION_TIE_M
-    if complete:
+    phase, params, start = mode, prm, warm
+    nodes, infeasible, least = 0, False, 0.0
+    while True:
         best, value, used, lower, complete = _branch_and_bound(
-            MODE_ENERGY, s0, prev, xr, vr, forces, shift, wide, a, b, powers, reach, steps,
-            pwp, coef, best, budget - nodes, use_bound)
+            phase, s0, prev, xr, vr, forces, shift, params, a, b, powers, reach, steps, pwp,
+            coef, start, budget - nodes, use_bound)
         nodes += used
-    else:
-        value = _path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, wide, a, b)
-        lower = 0.0
-    return best, value, nodes, lower, complete, True, least
+        if phase == MODE_ENERGY and value == np.inf and complete and not infeasible:
+            infeasible = True  # no sequence meets the band: least violation first
+            phase = MODE_VIOLATION
+            continue
+        if phase == MODE_VIOLATION:
+            least = value
+            params = prm.copy()
+            params[4] = prm[4] + least + VIOLATION_TIE_M
+            if complete:  # then the least energy within the widened band
+                phase, start = MODE_ENERGY, best
+                continue
+            value = _path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
+                                a, b)
+            lower = 0.0
+        return best, value, nodes, lower, complete, infeasible, least
