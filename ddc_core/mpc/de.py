@@ -38,9 +38,11 @@ def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15,
     """
     model = problem.model
     n, k = model.horizon_steps, model.level_count
+    evaluations = [0]
 
     def merit(x):
         levels = np.clip(np.rint(np.atleast_2d(x.T)), 1, k).astype(np.int64)
+        evaluations[0] += len(levels)
         cost, violation = problem.evaluate(levels)
         return cost + DE_VIOLATION_PENALTY * violation
 
@@ -51,4 +53,4 @@ def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15,
     levels = np.clip(np.rint(found.x), 1, k).astype(np.int64)
     cost, violation = problem.evaluate(levels)
     return SolveResult(levels, float(cost[0]), float(violation[0]), False, float("nan"),
-                       int(found.nfev), bool(violation[0] > 0), "de")
+                       evaluations[0], bool(violation[0] > 0), "de")

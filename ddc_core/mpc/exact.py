@@ -10,9 +10,10 @@ admissible cost-to-go:
   continuous, unbounded forces, ``(r - P s_d)' W_R (r - P s_d)``, with
   ``W_R = Q - Q H (H'QH)^+ H'Q``. It is a quadratic in ``s_d`` whose coefficients are
   precomputed per step (:func:`_prepare_tracking`), so the bound costs O(1) per node.
-  With W1 > 0 the remainder either holds the level to the end (its exact cost, O(R))
-  or shifts at least once (the cheapest shift from this level plus that quadratic
-  bound); the bound is the smaller of the two.
+  With W1 > 0 the remainder either holds the level to the end (its exact cost) or holds
+  it for j samples (exact cost) and then shifts (at least the cheapest shift from this
+  level plus the quadratic bound from the state reached); the bound is the least over
+  these R + 1 cases, O(R).
 * MPC2 (mode 1): reachability (with forces free in [F_min, F_max], the position at each
   remaining sample must be able to meet ``[x_ref - delta, x_ref + delta]``, else the
   node is infeasible), at least one more shift when holding the level cannot stay in
@@ -103,18 +104,32 @@ def _tracking_to_go(d, n, x, v, pwp, coef, wt):
 
 
 @numba.njit(cache=True)
-def _hold_cost(d, n, x, v, f, xr, vr, prm, powers, steps):
-    """Exact tracking plus throttling cost of holding force f over samples d+1..N."""
+def _hold_or_shift(d, n, x, v, f, shift_cost, limit, xr, vr, prm, powers, steps, pwp,
+                   coef):
+    """MPC1 cost-to-go bound from depth d for W1 > 0.
+
+    Either the level (force f) is held to the end, at its exact cost, or it is held for
+    j = 0..R-1 samples (exact cost) and then left, for at least ``shift_cost`` plus the
+    quadratic tracking bound from the state reached; the least of these. Stops early
+    once the answer is known to be at least ``limit``.
+    """
     ct, wt, w2 = prm[1], prm[2], prm[3]
-    total = 0.0
+    keep = 1.0 - _BOUND_MARGIN
+    least = shift_cost + _tracking_to_go(d, n, x, v, pwp, coef, wt)
+    held = 0.0
     for j in range(1, n - d + 1):
         xj = powers[j, 0, 0] * x + powers[j, 0, 1] * v + steps[j, 0] * f
         vj = powers[j, 1, 0] * x + powers[j, 1, 1] * v + steps[j, 1] * f
         ex = xr[d + j - 1] - xj
         ev = vr[d + j - 1] - vj
         av = abs(vj)
-        total += ct * av * av * av + wt * (w2 * ex * ex + ev * ev)
-    return total * (1.0 - _BOUND_MARGIN)
+        held += ct * av * av * av + wt * (w2 * ex * ex + ev * ev)
+        if held * keep >= least or (held * keep >= limit and least >= limit):
+            return least
+        if d + j < n:
+            least = min(least, held * keep + shift_cost
+                        + _tracking_to_go(d + j, n, xj, vj, pwp, coef, wt))
+    return min(least, held * keep)
 
 
 @numba.njit(cache=True)
@@ -164,13 +179,13 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
         bound = cost
         if use_bound and not last:
             if mode == MODE_TRACKING:
-                # Either the level is held to the end, or one more shift is paid.
-                shifting = (prm[0] * min_shift[k]
-                            + _tracking_to_go(d + 1, n, x1, v1, pwp, coef, prm[2]))
-                if prm[0] > 0.0:
-                    holding = _hold_cost(d + 1, n, x1, v1, f, xr, vr, prm, powers, steps)
-                    shifting = min(shifting, holding)
-                bound += shifting
+                quadratic = _tracking_to_go(d + 1, n, x1, v1, pwp, coef, prm[2])
+                if prm[0] > 0.0 and cost + quadratic < inc:  # (the quadratic is below it)
+                    bound += _hold_or_shift(d + 1, n, x1, v1, f, prm[0] * min_shift[k],
+                                            inc - cost, xr, vr, prm, powers, steps, pwp,
+                                            coef)
+                else:
+                    bound += quadratic
             else:
                 extra, must_shift = _band_to_go(mode, d + 1, n, x1, v1, f, xr, prm, powers,
                                                 reach, steps)
