@@ -65,9 +65,12 @@ def test_sixteen_levels_equal_brute_force(config):
     check_against_brute_force(config, SYSTEM_16, (1, 2, 3, 4), 5, 0.01, seed=3)
 
 
-@pytest.mark.parametrize("config", [Mpc1Config(), Mpc1Config(w1=1e-5), Mpc2Config(delta_m=1e-3)])
-def test_horizon_five_sampled_equals_brute_force(config):
-    check_against_brute_force(config, SYSTEM, (5,), 1, 0.006, seed=4)
+@pytest.mark.parametrize("config, spread_m, infeasible", [
+    (Mpc1Config(), 0.006, 0), (Mpc1Config(w1=1e-5), 0.006, 0),
+    (Mpc2Config(delta_m=1e-3), 0.003, 0), (Mpc2Config(delta_m=1e-3), 0.03, 1)])
+def test_horizon_five_sampled_equals_brute_force(config, spread_m, infeasible):
+    found = check_against_brute_force(config, SYSTEM, (5,), 1, spread_m, seed=4)
+    assert found == infeasible
 
 
 def test_budget_stops_early_with_a_valid_gap():

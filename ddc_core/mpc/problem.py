@@ -46,7 +46,8 @@ class SolveResult:
     nodes : int
         Nodes visited (exact) or objective evaluations (DE).
     infeasible : bool
-        MPC2: no sequence meets the band.
+        MPC2: the sequence violates the band (for the exact solver and brute force:
+        no sequence meets it).
     solver : str
     """
 
