@@ -202,7 +202,15 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
             cv[d, k] = v1
             cg[d, k] = cost
             count += 1
-    # Insertion sort by bound; a stable order keeps ties in level order.
+    # Sort by bound, stably (ties stay in level order): insertion sort for the usual
+    # few survivors, merge sort for many (large K).
+    if count > 32:
+        order = np.argsort(bnd[d, :count], kind="mergesort")
+        levels_sorted = cand[d, :count][order]
+        bounds_sorted = bnd[d, :count][order]
+        cand[d, :count] = levels_sorted
+        bnd[d, :count] = bounds_sorted
+        return count
     for i in range(1, count):
         kb, bb = cand[d, i], bnd[d, i]
         j = i - 1
