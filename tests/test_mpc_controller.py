@@ -86,6 +86,8 @@ def test_update_changes_weights_live_and_rejects_bad_input():
     mpc.update(w1=2e-5, w2=50.0)
     assert mpc.model.w1 == 2e-5 and mpc.model.energy_weight == pytest.approx(2e-5 / 0.5)
     assert mpc.config.w2 == 50.0
+    mpc.update(w2=70.0)  # keeps the W1 set before
+    assert (mpc.model.w1, mpc.model.w2, mpc.config.w1) == (2e-5, 70.0, 2e-5)
     with pytest.raises(ValueError, match="horizon_s: not live-tunable"):
         mpc.update(horizon_s=1.0)
     with pytest.raises(ValueError, match="w1"):

@@ -119,7 +119,8 @@ class Mpc:
     def stats(self) -> dict:
         """Solver counters of the run (goes into ``Metrics.controller``).
 
-        ``infeasible_steps``: MPC2 steps where no sequence met the band.
+        ``infeasible_steps``: MPC2 steps where no sequence met the band (with DE: where
+        DE's sequence did not).
         ``unproven_steps``/``worst_gap``: exact steps a node budget stopped early.
         ``prediction_error_*``: next measured position minus the model's one-step
         prediction (the load model against the plant actually run).

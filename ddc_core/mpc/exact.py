@@ -202,24 +202,21 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
             cv[d, k] = v1
             cg[d, k] = cost
             count += 1
-    # Sort by bound, stably (ties stay in level order): insertion sort for the usual
-    # few survivors, merge sort for many (large K).
-    if count > 32:
-        order = np.argsort(bnd[d, :count], kind="mergesort")
-        levels_sorted = cand[d, :count][order]
-        bounds_sorted = bnd[d, :count][order]
-        cand[d, :count] = levels_sorted
-        bnd[d, :count] = bounds_sorted
-        return count
-    for i in range(1, count):
-        kb, bb = cand[d, i], bnd[d, i]
-        j = i - 1
-        while j >= 0 and bnd[d, j] > bb:
-            cand[d, j + 1] = cand[d, j]
-            bnd[d, j + 1] = bnd[d, j]
-            j -= 1
-        cand[d, j + 1] = kb
-        bnd[d, j + 1] = bb
+    # Shell sort by bound (gaps 1, 4, 13, ...: insertion sort for the usual few survivors).
+    gap = 1
+    while gap < count // 3:
+        gap = 3 * gap + 1
+    while gap > 0:
+        for i in range(gap, count):
+            kb, bb = cand[d, i], bnd[d, i]
+            j = i - gap
+            while j >= 0 and bnd[d, j] > bb:
+                cand[d, j + gap] = cand[d, j]
+                bnd[d, j + gap] = bnd[d, j]
+                j -= gap
+            cand[d, j + gap] = kb
+            bnd[d, j + gap] = bb
+        gap //= 3
     return count
 
 

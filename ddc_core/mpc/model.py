@@ -81,7 +81,10 @@ class MpcModel:
         self.a, self.b = zoh_matrices(system, self.sample_time_s)
         self.powers = _matrix_powers(self.a, self.horizon_steps)
         self._build_reach()
-        self.set_weights(**{k: getattr(c, k) for k in ("w1", "w2", "delta_m") if hasattr(c, k)})
+        self.w1 = float(getattr(c, "w1", 0.0))
+        self.w2 = float(getattr(c, "w2", 0.0))
+        self.delta_m = float(getattr(c, "delta_m", 0.0))
+        self.set_weights()
 
     @property
     def level_count(self) -> int:
@@ -94,17 +97,16 @@ class MpcModel:
 
     def set_weights(self, w1: float | None = None, w2: float | None = None,
                     delta_m: float | None = None) -> None:
-        """Set W1, W2 (MPC1) or delta (MPC2) and rebuild what depends on them."""
+        """Set W1, W2 (MPC1) or delta (MPC2), keeping the others, and rebuild what
+        depends on them. Values are not range-checked here (the config models do that)."""
         th = self.horizon_s
         if self.kind == "mpc1":
-            self.w1 = float(self.config.w1 if w1 is None else w1)
-            self.w2 = float(self.config.w2 if w2 is None else w2)
-            self.delta_m = 0.0
+            self.w1 = float(self.w1 if w1 is None else w1)
+            self.w2 = float(self.w2 if w2 is None else w2)
             self.energy_weight = self.w1 / th
             self.tracking_weight = 1.0 / th
         else:
-            self.w1 = self.w2 = 0.0
-            self.delta_m = float(self.config.delta_m if delta_m is None else delta_m)
+            self.delta_m = float(self.delta_m if delta_m is None else delta_m)
             self.energy_weight = 1.0 / th
             self.tracking_weight = 0.0
         self._build_tracking_bound()
