@@ -83,6 +83,16 @@ def test_budget_stops_early_with_a_valid_gap():
     assert stopped.gap == pytest.approx((stopped.cost - stopped.lower_bound) / stopped.cost)
 
 
+def test_budget_before_any_feasible_sequence_reports_the_warm_start():
+    model = MpcModel(SYSTEM, Mpc2Config(horizon_s=0.4, delta_m=1e-3))
+    problem = MpcProblem(model, 0.0, 0.0, 1, [0.001, 0.003, 0.006, 0.01], np.zeros(4))
+    stopped = problem.solve_exact(node_budget=1)
+    cost, violation = problem.evaluate(stopped.levels)
+    assert not stopped.optimal and stopped.infeasible and stopped.violation_m > 0
+    assert (stopped.cost, stopped.violation_m) == (cost[0], violation[0])
+    assert not problem.solve_exact().infeasible  # the band can be met
+
+
 def test_cost_to_go_bounds_prune_without_changing_the_optimum():
     rng = np.random.default_rng(6)
     for config in (Mpc1Config(horizon_s=0.5, w1=1e-5), Mpc2Config(horizon_s=0.5)):

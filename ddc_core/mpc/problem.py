@@ -213,6 +213,10 @@ class MpcProblem:
             m.forces_n, self.shift_table_j, self.parameters(), m.a, m.b, m.powers, m.reach,
             m.step_response, m.track_pwp, m.track_wp, m.track_w, warm, budget,
             cost_to_go_bound)
+        if not np.isfinite(value):  # a budget stopped MPC2 before any sequence met the band
+            cost, violation = self.evaluate(best + 1)
+            return SolveResult(best + 1, float(cost[0]), float(violation[0]), False, 0.0,
+                               int(nodes), bool(violation[0] > 0), "exact")
         return SolveResult(best + 1, float(value), float(least), bool(complete),
                            float(value if complete else lower), int(nodes),
                            bool(infeasible), "exact")
