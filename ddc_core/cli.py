@@ -149,6 +149,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .mpc.bench import run_and_write
+
+    return run_and_write(args.out, quick=args.quick)
+
+
 def _cmd_not_built(name: str):
     def run(args: argparse.Namespace) -> int:
         print(f"ddc {name}: not built yet", file=sys.stderr)
@@ -168,7 +174,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="small grids on an 8 s trajectory")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.set_defaults(func=_cmd_reproduce)
-    for name in ("serve", "dashboard", "bench"):
+    p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration")
+    p.add_argument("--quick", action="store_true",
+                   help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes)")
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results"),
+                   help="folder for solver.json and solver.md (default benchmarks/results)")
+    p.set_defaults(func=_cmd_bench)
+    for name in ("serve", "dashboard"):
         sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(
             func=_cmd_not_built(name))
     return parser

@@ -1,6 +1,7 @@
 """Controllers: PID+FSA, MPC1 and MPC2, all behind one step interface."""
 
 from .base import Controller
+from .mpc import Mpc
 from .pid import PidFsa
 
-__all__ = ["Controller", "PidFsa"]
+__all__ = ["Controller", "Mpc", "PidFsa"]
