@@ -7,7 +7,7 @@ paper's reproduction.
 
 from .config import (Mpc1Config, Mpc2Config, PidFsaConfig, PlantConfig, SimulationConfig,
                      SystemConfig, TrajectoryConfig, TrajectorySegment)
-from .controllers import Controller, PidFsa
+from .controllers import Controller, Mpc, PidFsa
 from .levels import ForceLevels
 from .metrics import Metrics
 from .plants import Plant, PlantState
@@ -16,7 +16,7 @@ from .simulation import build_controller, simulate
 from .trajectory import Trajectory
 
 __all__ = [
-    "Controller", "ForceLevels", "Metrics", "Mpc1Config", "Mpc2Config", "PidFsa",
+    "Controller", "ForceLevels", "Metrics", "Mpc", "Mpc1Config", "Mpc2Config", "PidFsa",
     "PidFsaConfig", "Plant", "PlantConfig", "PlantState", "SimulationConfig",
     "SimulationResult", "SystemConfig", "Trajectory", "TrajectoryConfig",
     "TrajectorySegment", "build_controller", "simulate",

@@ -21,6 +21,9 @@ class Claim:
     reproduced: bool
     evidence: str
 
+    def __post_init__(self):
+        self.reproduced = bool(self.reproduced)  # numpy comparisons give numpy bools
+
 
 def trend(x, y) -> float:
     """Spearman rank correlation of ``y`` against ``x`` (+1 rising, -1 falling)."""

@@ -38,7 +38,7 @@ class _ComparingMpc:
                 "t_s": t_s, "exact_cost": exact.cost, "de_cost": de.cost,
                 "exact_violation_m": exact.violation_m, "de_violation_m": de.violation_m,
                 "exact_time_s": float(self.inner.solve_times_s[-1]),
-                "de_time_s": time.perf_counter() - t0, "exact_optimal": exact.optimal})
+                "de_time_s": time.perf_counter() - t0, "exact_optimal": bool(exact.optimal)})
         self.count += 1
         return level
 
