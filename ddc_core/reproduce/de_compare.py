@@ -53,9 +53,10 @@ def compare_de_on_run(config: SimulationConfig, every: int) -> dict:
     -------
     dict
         ``samples`` (per step: both costs, violations, times) and a summary: share of
-        steps where DE found the optimum (1e-9 relative), median and max relative
-        excess cost of DE, steps where DE broke MPC2's band although the exact solver
-        met it, and the median times of both solvers.
+        steps where DE found the optimum (1e-9 relative), DE's median relative excess
+        cost and its largest excess in the objective's own units (a near-zero optimum
+        makes relative maxima meaningless), steps where DE broke MPC2's band although
+        the exact solver met it, and the median times of both solvers.
     """
     controller = _ComparingMpc(config.controller, every)
     simulate(config, controller=controller)
@@ -72,7 +73,7 @@ def compare_de_on_run(config: SimulationConfig, every: int) -> dict:
         "controller": config.controller.kind, "steps_compared": len(s),
         "de_found_optimum_share": float(np.mean(~band_worse & (np.abs(excess) <= 1e-9))),
         "de_excess_median": float(np.median(same_band)) if same_band.size else None,
-        "de_excess_max": float(same_band.max()) if same_band.size else None,
+        "de_excess_abs_max": float((de - exact)[~band_worse].max()) if same_band.size else None,
         "de_band_violations": int(band_worse.sum()),
         "exact_never_worse": bool(np.all(exact_better_band | (excess >= -1e-9))),
         "exact_time_median_s": float(np.median([x["exact_time_s"] for x in s])),

@@ -66,12 +66,13 @@ def _de(comparisons: list[dict]) -> list[str]:
         "The exact solver and the paper's differential evolution (scipy, integrality, "
         "default generations and population) on the same closed-loop steps of one run "
         "each (hydraulic plant, T_H = 0.5 s, T_s = 0.1 s):", "",
-        "| controller | steps compared | DE found the optimum | DE excess cost median / max | "
+        "| controller | steps compared | DE found the optimum | DE excess cost: median (relative)"
+        " / max (objective units) | "
         "DE broke the band where exact met it | exact never worse | median time exact / DE |",
         "|---|---|---|---|---|---|---|"]
     for c in comparisons:
         excess = ("n/a" if c["de_excess_median"] is None else
-                  f"{c['de_excess_median'] * 100:.2f} % / {c['de_excess_max'] * 100:.2f} %")
+                  f"{c['de_excess_median'] * 100:.1f} % / {c['de_excess_abs_max']:.3g}")
         lines.append(
             f"| {_NAMES[c['controller']]} | {c['steps_compared']} | "
             f"{c['de_found_optimum_share'] * 100:.0f} % | {excess} | {c['de_band_violations']} | "
