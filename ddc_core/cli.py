@@ -143,6 +143,14 @@ def _cmd_not_built(name: str):
     return run
 
 
+def _add_serve_args(p: argparse.ArgumentParser) -> None:
+    """Register ``serve``: its flags and runner live in ``server.cli`` (no web imports here)."""
+    from server.cli import add_serve_args, run_serve
+
+    add_serve_args(p)
+    p.set_defaults(func=run_serve)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="ddc", description=__doc__)
@@ -150,7 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run one closed-loop simulation")
     _add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
-    for name in ("serve", "dashboard", "bench", "reproduce"):
+    p = sub.add_parser("serve", help="serve the job API (and the dashboard, if built)")
+    _add_serve_args(p)
+    for name in ("dashboard", "bench", "reproduce"):
         sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(
             func=_cmd_not_built(name))
     return parser

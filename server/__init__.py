@@ -1,0 +1,9 @@
+"""server: the ddc job API (FastAPI) with a SQLite store and local or Dask executors.
+
+``ddc serve`` runs it; ``server.app.create_app(settings)`` builds the ASGI app. The
+store is the source of truth: executors only compute. Importing this package imports
+nothing from the web stack, so ``ddc_core.cli`` can register ``serve`` cheaply.
+"""
+
+__all__ = ["app", "auth", "cli", "deps", "dispatcher", "executors", "limits", "models",
+           "routes", "settings", "store", "views", "worker"]

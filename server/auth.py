@@ -1,0 +1,44 @@
+"""API keys: ``DDC_API_KEYS`` names a file of keys; each key sees only its own work.
+
+The file holds one key per line; blank lines and lines starting with ``#`` are skipped.
+The store keeps a short hash of the key as the owner, never the key itself. Without a
+key file every request acts as the single owner ``anonymous``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+from pathlib import Path
+
+from fastapi import HTTPException, Request
+
+__all__ = ["load_keys", "owner_of", "ANONYMOUS"]
+
+ANONYMOUS = "anonymous"
+
+
+def load_keys(path: Path | None) -> dict[str, str] | None:
+    """Map each key in ``path`` to its owner id; None when no file is set."""
+    if path is None:
+        return None
+    keys = [line.strip() for line in Path(path).read_text().splitlines()]
+    keys = [k for k in keys if k and not k.startswith("#")]
+    if not keys:
+        raise ValueError(f"api_keys_file: {path} holds no keys")
+    return {k: "key_" + hashlib.sha256(k.encode()).hexdigest()[:16] for k in keys}
+
+
+def owner_of(request: Request) -> str:
+    """The owner id of the request's ``Authorization: Bearer KEY`` (401 without one)."""
+    keys: dict[str, str] | None = request.app.state.keys
+    if keys is None:
+        return ANONYMOUS
+    scheme, _, token = request.headers.get("authorization", "").partition(" ")
+    if scheme.lower() == "bearer":
+        token = token.strip()
+        for key, owner in keys.items():
+            if hmac.compare_digest(key.encode(), token.encode()):
+                return owner
+    raise HTTPException(401, "missing or unknown API key: send 'Authorization: Bearer KEY'",
+                        headers={"WWW-Authenticate": "Bearer"})

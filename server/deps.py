@@ -1,0 +1,32 @@
+"""FastAPI dependencies as ``Annotated`` aliases: the store, settings, dispatcher, owner."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from .auth import owner_of
+from .dispatcher import Dispatcher
+from .settings import Settings
+from .store import Store
+
+__all__ = ["StoreDep", "SettingsDep", "DispatcherDep", "OwnerDep"]
+
+
+def _store(request: Request) -> Store:
+    return request.app.state.store
+
+
+def _settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def _dispatcher(request: Request) -> Dispatcher:
+    return request.app.state.dispatcher
+
+
+StoreDep = Annotated[Store, Depends(_store)]
+SettingsDep = Annotated[Settings, Depends(_settings)]
+DispatcherDep = Annotated[Dispatcher, Depends(_dispatcher)]
+OwnerDep = Annotated[str, Depends(owner_of)]

@@ -1,0 +1,86 @@
+"""Request limits: body size (413), simulated duration and sweep size (422), queued work (429).
+
+422 answers use FastAPI's validation shape, ``{"detail": [{"loc", "msg", "input",
+"ctx": {"limit"}}]}``, so clients read every rejection the same way.
+"""
+
+from __future__ import annotations
+
+import json
+
+from fastapi import HTTPException
+
+from ddc_core import SimulationConfig, Trajectory
+
+__all__ = ["BodySizeLimit", "limit_error", "check_duration", "check_queue", "RETRY_AFTER_S"]
+
+RETRY_AFTER_S = 5
+
+
+def limit_error(loc: list, message: str, value, limit) -> HTTPException:
+    """A 422 naming the field, the value and the limit."""
+    return HTTPException(422, [{"type": "limit", "loc": ["body", *loc], "msg": message,
+                                "input": value, "ctx": {"limit": limit}}])
+
+
+def effective_duration_s(config: SimulationConfig) -> float:
+    """The simulated time of ``config``: ``duration_s`` or the trajectory's length."""
+    return config.duration_s or Trajectory(config.trajectory).duration_s
+
+
+def check_duration(config: SimulationConfig, max_duration_s: float, loc: list) -> None:
+    """422 when ``config`` simulates longer than the server allows."""
+    duration = effective_duration_s(config)
+    if duration > max_duration_s:
+        raise limit_error([*loc, "duration_s"],
+                          f"duration_s: simulated duration {duration:g} s is above this "
+                          f"server's limit of {max_duration_s:g} s", duration, max_duration_s)
+
+
+def check_queue(active: int, new: int, limit: int) -> None:
+    """429 (with Retry-After) when ``new`` more runs would pass the per-key limit."""
+    if active + new > limit:
+        raise HTTPException(
+            429, f"queued work limit: {active} runs queued or running, {new} more would pass "
+                 f"this key's limit of {limit}", headers={"Retry-After": str(RETRY_AFTER_S)})
+
+
+class BodySizeLimit:
+    """ASGI middleware: 413 for bodies above ``max_bytes`` (declared or streamed)."""
+
+    def __init__(self, app, max_bytes: int):
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        declared = dict(scope["headers"]).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
+            return await self._reject(send)
+        seen = 0
+
+        async def counted_receive():
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.max_bytes:
+                    raise _TooLarge()
+            return message
+        try:
+            await self.app(scope, counted_receive, send)
+        except _TooLarge:
+            await self._reject(send)
+
+    async def _reject(self, send) -> None:
+        body = json.dumps({"detail": f"request body above the limit of {self.max_bytes} "
+                                     f"bytes"}).encode()
+        await send({"type": "http.response.start", "status": 413,
+                    "headers": [(b"content-type", b"application/json"),
+                                (b"content-length", str(len(body)).encode())]})
+        await send({"type": "http.response.body", "body": body})
+
+
+class _TooLarge(Exception):
+    pass

@@ -1,0 +1,148 @@
+"""The API's own models (requests beyond the core config, and every response).
+
+Request bodies reuse the core's pydantic models (:class:`ddc_core.SimulationConfig`), so
+the OpenAPI document publishes exactly what ``simulate`` accepts.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, model_validator
+
+from ddc_core import Metrics, SimulationConfig
+
+__all__ = ["RunStatus", "RunLinks", "RunPublic", "RunsPublic", "SweepCreate", "SweepPoint",
+           "SweepPublic", "ForceLevelPublic", "SystemPublic", "HealthPublic", "TimeseriesPublic"]
+
+RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+class RunLinks(BaseModel):
+    """Where to go next for a run."""
+
+    self: str
+    events: str
+    timeseries: str
+    cancel: str
+
+
+class RunPublic(BaseModel):
+    """One run as the API shows it."""
+
+    id: str
+    status: RunStatus
+    progress: float = Field(ge=0, le=1, description="Finished fraction of the simulated time.")
+    created_at: datetime
+    started_at: datetime | None = Field(description="When the latest attempt was dispatched.")
+    finished_at: datetime | None
+    error: str | None = Field(description="Why the run failed (null unless failed).")
+    message: str | None = Field(description="simulate()'s message once finished.")
+    stroke_exceeded: bool = Field(description="The run left the stroke (its status is failed).")
+    cancel_requested: bool
+    attempt: int = Field(description="Dispatches so far; above 1 after a lost worker.")
+    worker: str | None = Field(description="host:pid or Dask address of the latest attempt.")
+    sweep_id: str | None
+    sweep_index: int | None
+    config: SimulationConfig
+    metrics: Metrics | None = Field(description="Present once the run has a result.")
+    links: RunLinks
+
+
+class RunsPublic(BaseModel):
+    """A page of runs, newest first."""
+
+    data: list[RunPublic]
+    count: int = Field(description="All runs matching the filters, over every page.")
+    next_cursor: str | None = Field(description="Pass as ?cursor= for the next page.")
+
+
+class TimeseriesPublic(BaseModel):
+    """A run's time series, one list per column (units in the column names)."""
+
+    run_id: str
+    columns: list[str]
+    data: dict[str, list[float]]
+
+
+class SweepCreate(BaseModel):
+    """A sweep: a base config and either a grid (cartesian product) or explicit points.
+
+    Keys are dotted config paths such as ``controller.w4`` or ``plant.kind``.
+    """
+
+    base: SimulationConfig = Field(default_factory=SimulationConfig)
+    grid: dict[str, list[Any]] | None = Field(
+        None, description="path -> values; every combination becomes a point.",
+        examples=[{"controller.w4": [0.0, 10.0, 100.0]}])
+    points: list[dict[str, Any]] | None = Field(
+        None, description="Explicit list of {path: value} overrides, one per point.")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "SweepCreate":
+        if (self.grid is None) == (self.points is None):
+            raise ValueError("grid: give exactly one of grid or points")
+        if self.points is not None and not self.points:
+            raise ValueError("points: needs at least one point")
+        return self
+
+
+class SweepPoint(BaseModel):
+    """One point of a sweep, with its headline metrics once finished."""
+
+    index: int
+    run_id: str
+    overrides: dict[str, Any]
+    status: RunStatus
+    error: str | None
+    e_mse_mm2: float | None
+    e_rms_mm: float | None
+    e_max_mm: float | None
+    e_used_kj: float | None
+    p_used_kw: float | None
+    n_shift: int | None
+
+
+class SweepPublic(BaseModel):
+    """A sweep: progress, the metrics table and the Pareto front of energy vs error."""
+
+    id: str
+    created_at: datetime
+    total: int
+    finished: int
+    progress: float = Field(ge=0, le=1)
+    counts: dict[RunStatus, int]
+    points: list[SweepPoint]
+    pareto_front: list[int] = Field(
+        description="Indices of succeeded points no other beats in both e_used_kj and "
+                    "e_mse_mm2, by ascending energy.")
+
+
+class ForceLevelPublic(BaseModel):
+    """One of the K valve combinations."""
+
+    level: int
+    force_n: float
+    lines: list[int] = Field(description="0-based supply line of each chamber.")
+    pressures_pa: list[float]
+    steady_position_m: float
+
+
+class SystemPublic(BaseModel):
+    """The default system's force levels, the default run config and the server limits."""
+
+    levels: list[ForceLevelPublic]
+    defaults: SimulationConfig
+    controller_kinds: list[str]
+    limits: dict[str, float]
+
+
+class HealthPublic(BaseModel):
+    """Liveness and the queue at a glance."""
+
+    status: Literal["ok"]
+    version: str
+    executor: str
+    queued: int
+    running: int

@@ -1,0 +1,7 @@
+"""The ``/v1`` routers."""
+
+from .runs import router as runs_router
+from .sweeps import router as sweeps_router
+from .system import router as system_router
+
+__all__ = ["runs_router", "sweeps_router", "system_router"]

@@ -1,0 +1,153 @@
+"""``/v1/runs``: submit, list, show, stream, time series and cancel single runs."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Header, HTTPException, Query, Response
+from fastapi.responses import PlainTextResponse, StreamingResponse
+
+from ddc_core import Metrics, SimulationConfig, SimulationResult
+
+from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
+from ..limits import check_duration, check_queue
+from ..models import RunPublic, RunsPublic, RunStatus, TimeseriesPublic
+from ..store import FINAL_STATUSES
+from ..views import run_public
+
+__all__ = ["router", "SSE_POLL_S"]
+
+router = APIRouter(prefix="/v1/runs", tags=["runs"])
+
+SSE_POLL_S = 0.25
+SSE_HEARTBEAT_S = 15.0
+_NOT_FOUND = {404: {"description": "No such run for this key."}}
+
+
+def _owned_run(store, run_id: str, owner: str) -> dict:
+    row = store.get_run(run_id, owner)
+    if row is None:
+        raise HTTPException(404, f"run {run_id!r} not found")
+    return row
+
+
+@router.post("", status_code=202, response_model=RunPublic, responses={
+    409: {"description": "Idempotency-Key reused with a different body."},
+    429: {"description": "This key has too much queued work; see Retry-After."}})
+def submit_run(config: SimulationConfig, store: StoreDep, settings: SettingsDep,
+               dispatcher: DispatcherDep, owner: OwnerDep, response: Response,
+               idempotency_key: Annotated[str | None, Header(max_length=200)] = None
+               ) -> RunPublic:
+    """Queue one simulation. The same ``Idempotency-Key`` returns the same run."""
+    check_duration(config, settings.max_duration_s, [])
+    config_json = config.model_dump_json()
+    if idempotency_key is not None:
+        existing = store.find_idempotent(owner, idempotency_key)
+        if existing is not None:
+            return _replay(existing, config_json, response)
+    check_queue(store.count_active(owner), 1, settings.max_queued_per_key)
+    row, created = store.create_run(owner, config_json, idempotency_key)
+    if not created:
+        return _replay(row, config_json, response)
+    dispatcher.wake()
+    response.headers["Location"] = f"/v1/runs/{row['id']}"
+    return run_public(row)
+
+
+def _replay(row: dict, config_json: str, response: Response) -> RunPublic:
+    if row["config_json"] != config_json:
+        raise HTTPException(409, "Idempotency-Key was already used with a different body")
+    response.headers["Location"] = f"/v1/runs/{row['id']}"
+    return run_public(row)
+
+
+@router.get("", response_model=RunsPublic)
+def list_runs(store: StoreDep, owner: OwnerDep,
+              status: RunStatus | None = None,
+              sweep_id: Annotated[str | None, Query(max_length=100)] = None,
+              limit: Annotated[int, Query(ge=1, le=500)] = 50,
+              cursor: Annotated[str | None, Query(pattern=r"^[0-9]{1,18}$",
+                                                  description="next_cursor of the last page")]
+              = None) -> RunsPublic:
+    """This key's runs, newest first, ``limit`` per page."""
+    rows, count = store.list_runs(owner, status, limit + 1,
+                                  int(cursor) if cursor is not None else None, sweep_id)
+    more = len(rows) > limit
+    rows = rows[:limit]
+    return RunsPublic(data=[run_public(r) for r in rows], count=count,
+                      next_cursor=str(rows[-1]["seq"]) if more else None)
+
+
+@router.get("/{run_id}", response_model=RunPublic, responses=_NOT_FOUND)
+def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> RunPublic:
+    """Status, progress, timestamps, error and (once finished) metrics of one run."""
+    return run_public(_owned_run(store, run_id, owner))
+
+
+@router.delete("/{run_id}", response_model=RunPublic, responses={
+    **_NOT_FOUND, 409: {"description": "The run has already finished."}})
+def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
+               owner: OwnerDep) -> RunPublic:
+    """Cancel: a queued run never starts; a running one stops at its next controller step."""
+    row = _owned_run(store, run_id, owner)
+    if row["status"] in FINAL_STATUSES:
+        raise HTTPException(409, f"run {run_id!r} already {row['status']}")
+    row = store.request_cancel(run_id)
+    dispatcher.cancel(run_id)
+    return run_public(row)
+
+
+@router.get("/{run_id}/timeseries", responses={
+    **_NOT_FOUND, 409: {"description": "The run has no time series yet."},
+    200: {"content": {"text/csv": {}}, "model": TimeseriesPublic}})
+def get_timeseries(run_id: str, store: StoreDep, owner: OwnerDep,
+                   format: Literal["json", "csv"] = "json"):
+    """The run's time series as JSON columns or CSV (units in the column names)."""
+    row = _owned_run(store, run_id, owner)
+    blob = store.timeseries_npz(run_id)
+    if blob is None:
+        raise HTTPException(409, f"run {run_id!r} is {row['status']} and has no time series")
+    series = SimulationResult.timeseries_from_npz_bytes(blob)
+    if format == "csv":
+        result = SimulationResult(
+            SimulationConfig.model_validate_json(row["config_json"]), "completed",
+            row["message"] or "", Metrics.model_validate_json(row["metrics_json"]), series)
+        return PlainTextResponse(result.timeseries_csv(), media_type="text/csv")
+    return TimeseriesPublic(run_id=run_id, columns=list(series),
+                            data={k: v.tolist() for k, v in series.items()})
+
+
+@router.get("/{run_id}/events", responses={
+    **_NOT_FOUND, 200: {"content": {"text/event-stream": {}},
+                        "description": "progress events, then one state event."}})
+async def stream_events(run_id: str, store: StoreDep, owner: OwnerDep) -> StreamingResponse:
+    """Server-sent events: ``progress`` while queued or running, then the final ``state``."""
+    _owned_run(store, run_id, owner)
+    return StreamingResponse(_events(store, run_id), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-cache"})
+
+
+async def _events(store, run_id: str):
+    last = None
+    quiet_s = 0.0
+    while True:
+        row = store.get_run(run_id)
+        if row["status"] in FINAL_STATUSES:
+            yield _sse("state", run_public(row).model_dump_json())
+            return
+        now = (row["status"], round(row["progress"], 4))
+        if now != last:
+            last, quiet_s = now, 0.0
+            yield _sse("progress", json.dumps({"id": run_id, "status": row["status"],
+                                               "progress": row["progress"]}))
+        elif quiet_s >= SSE_HEARTBEAT_S:
+            quiet_s = 0.0
+            yield ": keep-alive\n\n"
+        await asyncio.sleep(SSE_POLL_S)
+        quiet_s += SSE_POLL_S
+
+
+def _sse(event: str, data: str) -> str:
+    return f"event: {event}\ndata: {data}\n\n"

@@ -1,0 +1,113 @@
+"""What runs inside a worker process: one simulation, with progress out and cancel in.
+
+``run_in_local_worker`` talks to the SQLite file directly (local pool, same machine);
+``run_in_dask_worker`` uses Dask's event log for progress and a Dask ``Event`` for
+cancellation (a cluster shares no file). Both return the same picklable outcome dict.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+from typing import Callable
+
+from ddc_core import SimulationConfig, simulate
+
+__all__ = ["run_in_local_worker", "run_in_dask_worker", "execute", "PROGRESS_TOPIC",
+           "cancel_event_name"]
+
+PROGRESS_TOPIC = "ddc-progress"
+PROGRESS_PERIOD_S = 0.2
+CANCEL_POLL_PERIOD_S = 0.1
+
+_watchdog_started = False
+
+
+def cancel_event_name(run_id: str) -> str:
+    """Name of the Dask ``Event`` that asks ``run_id`` to stop."""
+    return f"ddc-cancel-{run_id}"
+
+
+def execute(config_json: str, progress: Callable[[float], None],
+            should_stop: Callable[[], bool]) -> dict:
+    """Simulate ``config_json``; return status, message, metrics JSON and npz bytes."""
+    result = simulate(SimulationConfig.model_validate_json(config_json), progress=progress,
+                      should_stop=_throttled(should_stop, CANCEL_POLL_PERIOD_S))
+    return {"status": result.status, "message": result.message,
+            "metrics_json": result.metrics.model_dump_json(), "npz": result.to_npz_bytes()}
+
+
+def _throttled(check: Callable[[], bool], period_s: float) -> Callable[[], bool]:
+    last = [float("-inf")]
+
+    def throttled() -> bool:
+        now = time.monotonic()
+        if now - last[0] < period_s:
+            return False
+        last[0] = now
+        return check()
+    return throttled
+
+
+def _progress_writer(send: Callable[[float], None]) -> Callable[[float], None]:
+    last = [float("-inf")]
+
+    def write(fraction: float) -> None:
+        now = time.monotonic()
+        if now - last[0] >= PROGRESS_PERIOD_S or fraction >= 1.0:
+            last[0] = now
+            send(fraction)
+    return write
+
+
+def _exit_with_server(server_pid: int) -> None:
+    """Start (once per process) a thread that ends this worker when the server is gone."""
+    global _watchdog_started
+    if _watchdog_started:
+        return
+    _watchdog_started = True
+    import psutil
+
+    def watch() -> None:
+        while True:
+            try:
+                alive = psutil.Process(server_pid).status() != psutil.STATUS_ZOMBIE
+            except psutil.NoSuchProcess:
+                alive = False
+            if not alive:
+                os._exit(1)
+            time.sleep(0.5)
+    threading.Thread(target=watch, name="ddc-server-watchdog", daemon=True).start()
+
+
+def run_in_local_worker(db_path: str, run_id: str, attempt: int, config_json: str,
+                        server_pid: int) -> dict:
+    """Local-pool entry point: progress and the cancel flag go through the SQLite file."""
+    from .store import Store
+
+    _exit_with_server(server_pid)
+    store = Store(db_path, create=False)
+    store.mark_worker(run_id, attempt, f"{socket.gethostname()}:{os.getpid()}")
+    try:
+        return execute(config_json,
+                       _progress_writer(lambda f: store.set_progress(run_id, attempt, f)),
+                       lambda: store.cancel_requested(run_id))
+    finally:
+        store.close()
+
+
+def run_in_dask_worker(run_id: str, attempt: int, config_json: str) -> dict:
+    """Dask entry point: progress as worker events, cancellation as a Dask ``Event``."""
+    from distributed import Event, get_worker
+
+    worker = get_worker()
+    worker.log_event(PROGRESS_TOPIC, {"run_id": run_id, "attempt": attempt,
+                                      "worker": worker.address})
+    cancel = Event(cancel_event_name(run_id))
+
+    def send(fraction: float) -> None:
+        worker.log_event(PROGRESS_TOPIC, {"run_id": run_id, "attempt": attempt,
+                                          "progress": fraction})
+    return execute(config_json, _progress_writer(send), cancel.is_set)
