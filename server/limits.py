@@ -59,19 +59,28 @@ class BodySizeLimit:
         if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
             return await self._reject(send)
         seen = 0
+        rejected = False
 
         async def counted_receive():
-            nonlocal seen
+            # A streamed body that grows past the limit is answered here, at once; what
+            # the app sends after that (its own error for the cut body) is dropped.
+            nonlocal seen, rejected
             message = await receive()
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
-                if seen > self.max_bytes:
+                if seen > self.max_bytes and not rejected:
+                    rejected = True
+                    await self._reject(send)
                     raise _TooLarge()
             return message
+
+        async def guarded_send(message):
+            if not rejected:
+                await send(message)
         try:
-            await self.app(scope, counted_receive, send)
+            await self.app(scope, counted_receive, guarded_send)
         except _TooLarge:
-            await self._reject(send)
+            pass
 
     async def _reject(self, send) -> None:
         body = json.dumps({"detail": f"request body above the limit of {self.max_bytes} "
