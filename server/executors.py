@@ -115,9 +115,9 @@ class DaskExecutor(JobExecutor):
         self.client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
 
     def _on_event(self, event) -> None:
-        _, message = event
-        if "worker" in message:
-            self.store.mark_worker(message["run_id"], message["attempt"], message["worker"])
+        _, message = event  # Dask adds a "worker" key to every message
+        if "started_on" in message:
+            self.store.mark_worker(message["run_id"], message["attempt"], message["started_on"])
         else:
             self.store.set_progress(message["run_id"], message["attempt"], message["progress"])
 

@@ -104,10 +104,16 @@ def run_in_dask_worker(run_id: str, attempt: int, config_json: str) -> dict:
 
     worker = get_worker()
     worker.log_event(PROGRESS_TOPIC, {"run_id": run_id, "attempt": attempt,
-                                      "worker": worker.address})
+                                      "started_on": worker.address})
     cancel = Event(cancel_event_name(run_id))
 
     def send(fraction: float) -> None:
         worker.log_event(PROGRESS_TOPIC, {"run_id": run_id, "attempt": attempt,
                                           "progress": fraction})
-    return execute(config_json, _progress_writer(send), cancel.is_set)
+    try:
+        return execute(config_json, _progress_writer(send), cancel.is_set)
+    except ReferenceError:
+        # In a Dask worker numba's cache save of the fused PID kernel (which takes a
+        # kernel as an argument) fails with "underlying object has vanished" on the first
+        # compile; the compiled code is kept in memory, so running again works.
+        return execute(config_json, _progress_writer(send), cancel.is_set)
