@@ -9,6 +9,7 @@ from fastapi import FastAPI
 
 import ddc_core
 
+from .allow import AllowAllMethods
 from .auth import load_keys
 from .dispatcher import Dispatcher
 from .executors import make_executor
@@ -55,6 +56,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.keys = keys
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AllowAllMethods, routes_app=app)
     for router in (runs_router, sweeps_router, system_router):
         app.include_router(router)
     return app

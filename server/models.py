@@ -7,14 +7,28 @@ the OpenAPI document publishes exactly what ``simulate`` accepts.
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, Field, WrapValidator, model_validator
 
 from ddc_core import Metrics, SimulationConfig
 
-__all__ = ["RunStatus", "RunLinks", "RunPublic", "RunsPublic", "SweepCreate", "SweepPoint",
+__all__ = ["SimulationRequest", "RunStatus", "RunLinks", "RunPublic", "RunsPublic", "SweepCreate", "SweepPoint",
            "SweepPublic", "ForceLevelPublic", "SystemPublic", "HealthPublic", "TimeseriesPublic"]
+
+
+
+def _arithmetic_as_value_error(data, handler):
+    # Extreme inputs (5e-324 Hz) can overflow inside the core's cross-field checks; that
+    # is bad input, answered 422 like any other, not a server error.
+    try:
+        return handler(data)
+    except ArithmeticError as exc:
+        raise ValueError(f"a value is out of the computable range ({exc})") from None
+
+
+SimulationRequest = Annotated[SimulationConfig, WrapValidator(_arithmetic_as_value_error)]
+"""The run request body: :class:`ddc_core.SimulationConfig`."""
 
 RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
@@ -72,7 +86,7 @@ class SweepCreate(BaseModel):
     Keys are dotted config paths such as ``controller.w4`` or ``plant.kind``.
     """
 
-    base: SimulationConfig = Field(default_factory=SimulationConfig)
+    base: SimulationRequest = Field(default_factory=SimulationConfig)
     grid: dict[str, list[Any]] | None = Field(
         None, description="path -> values; every combination becomes a point.",
         examples=[{"controller.w4": [0.0, 10.0, 100.0]}])

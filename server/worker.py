@@ -33,8 +33,15 @@ def cancel_event_name(run_id: str) -> str:
 def execute(config_json: str, progress: Callable[[float], None],
             should_stop: Callable[[], bool]) -> dict:
     """Simulate ``config_json``; return status, message, metrics JSON and npz bytes."""
-    result = simulate(SimulationConfig.model_validate_json(config_json), progress=progress,
-                      should_stop=_throttled(should_stop, CANCEL_POLL_PERIOD_S))
+    config = SimulationConfig.model_validate_json(config_json)
+    stop = _throttled(should_stop, CANCEL_POLL_PERIOD_S)
+    try:
+        result = simulate(config, progress=progress, should_stop=stop)
+    except ReferenceError:
+        # numba cannot cache the fused PID kernel (it takes a kernel as an argument): on
+        # a process's first compile, saving its cache index may fail with "underlying
+        # object has vanished". The compiled code is kept in memory, so a rerun works.
+        result = simulate(config, progress=progress, should_stop=stop)
     return {"status": result.status, "message": result.message,
             "metrics_json": result.metrics.model_dump_json(), "npz": result.to_npz_bytes()}
 
@@ -110,10 +117,4 @@ def run_in_dask_worker(run_id: str, attempt: int, config_json: str) -> dict:
     def send(fraction: float) -> None:
         worker.log_event(PROGRESS_TOPIC, {"run_id": run_id, "attempt": attempt,
                                           "progress": fraction})
-    try:
-        return execute(config_json, _progress_writer(send), cancel.is_set)
-    except ReferenceError:
-        # In a Dask worker numba's cache save of the fused PID kernel (which takes a
-        # kernel as an argument) fails with "underlying object has vanished" on the first
-        # compile; the compiled code is kept in memory, so running again works.
-        return execute(config_json, _progress_writer(send), cancel.is_set)
+    return execute(config_json, _progress_writer(send), cancel.is_set)

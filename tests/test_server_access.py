@@ -44,7 +44,7 @@ def test_each_key_sees_only_its_own_work(server):
         run = alice.post("/v1/runs", json={"duration_s": 1.0}).json()
         sweep = alice.post("/v1/sweeps", json={"base": {"duration_s": 1.0},
                                                "points": [{"controller.w4": 1.0}]}).json()
-        wait_run(alice, run["id"])
+        assert wait_run(alice, run["id"])["status"] == "succeeded"
         for path in (f"/v1/runs/{run['id']}", f"/v1/runs/{run['id']}/timeseries",
                      f"/v1/runs/{run['id']}/events", f"/v1/sweeps/{sweep['id']}"):
             assert bob.get(path).status_code == 404, path

@@ -13,7 +13,7 @@ from ddc_core import Metrics, SimulationConfig, SimulationResult
 
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
 from ..limits import check_duration, check_queue
-from ..models import RunPublic, RunsPublic, RunStatus, TimeseriesPublic
+from ..models import RunPublic, RunsPublic, RunStatus, SimulationRequest, TimeseriesPublic
 from ..store import FINAL_STATUSES
 from ..views import run_public
 
@@ -36,7 +36,7 @@ def _owned_run(store, run_id: str, owner: str) -> dict:
 @router.post("", status_code=202, response_model=RunPublic, responses={
     409: {"description": "Idempotency-Key reused with a different body."},
     429: {"description": "This key has too much queued work; see Retry-After."}})
-def submit_run(config: SimulationConfig, store: StoreDep, settings: SettingsDep,
+def submit_run(config: SimulationRequest, store: StoreDep, settings: SettingsDep,
                dispatcher: DispatcherDep, owner: OwnerDep, response: Response,
                idempotency_key: Annotated[str | None, Header(max_length=200)] = None
                ) -> RunPublic:
