@@ -39,7 +39,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         requeued = store.recover()
         if requeued:
             log.warning("queued again %d runs left running by the last stop", requeued)
-        executor = make_executor(settings.executor, store, settings.workers)
+        executor = make_executor(settings.executor, store, settings.workers,
+                                 settings.worker_niceness)
         dispatcher = Dispatcher(store, executor, settings.max_attempts)
         app.state.store, app.state.dispatcher = store, dispatcher
         dispatcher.start()

@@ -29,7 +29,7 @@ def load_keys(path: Path | None) -> dict[str, str] | None:
     return {k: "key_" + hashlib.sha256(k.encode()).hexdigest()[:16] for k in keys}
 
 
-def owner_of(request: Request) -> str:
+async def owner_of(request: Request) -> str:
     """The owner id of the request's ``Authorization: Bearer KEY`` (401 without one)."""
     keys: dict[str, str] | None = request.app.state.keys
     if keys is None:

@@ -1,4 +1,8 @@
-"""FastAPI dependencies as ``Annotated`` aliases: the store, settings, dispatcher, owner."""
+"""FastAPI dependencies as ``Annotated`` aliases: the store, settings, dispatcher, owner.
+
+They are ``async`` because they only read ``app.state``: FastAPI would run a plain
+function in its thread pool, a hop per dependency per request.
+"""
 
 from __future__ import annotations
 
@@ -14,15 +18,15 @@ from .store import Store
 __all__ = ["StoreDep", "SettingsDep", "DispatcherDep", "OwnerDep"]
 
 
-def _store(request: Request) -> Store:
+async def _store(request: Request) -> Store:
     return request.app.state.store
 
 
-def _settings(request: Request) -> Settings:
+async def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def _dispatcher(request: Request) -> Dispatcher:
+async def _dispatcher(request: Request) -> Dispatcher:
     return request.app.state.dispatcher
 
 

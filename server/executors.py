@@ -56,14 +56,16 @@ class LocalPoolExecutor(JobExecutor):
     """A forkserver (or spawn) process pool of ``workers`` on this machine.
 
     Workers write progress to the SQLite file and read the cancel flag from it.
-    A killed worker breaks the pool; :meth:`recover` starts a fresh one.
+    A killed worker breaks the pool; :meth:`recover` starts a fresh one. One run per
+    worker is in flight, so 'running' means a worker has it.
     """
 
     lost_errors = (BrokenProcessPool,)
 
-    def __init__(self, db_path: Path, workers: int):
+    def __init__(self, db_path: Path, workers: int, niceness: int = 0):
         self.db_path = str(db_path)
         self.workers = workers
+        self.niceness = niceness
         self._lock = threading.Lock()
         self._pool = local_executor(workers)
 
@@ -71,7 +73,8 @@ class LocalPoolExecutor(JobExecutor):
         return self.workers
 
     def submit(self, run: dict) -> Future:
-        args = (self.db_path, run["id"], run["attempt"], run["config_json"], os.getpid())
+        args = (self.db_path, run["id"], run["attempt"], run["config_json"], os.getpid(),
+                self.niceness)
         try:
             return self._pool.submit(run_in_local_worker, *args)
         except BrokenProcessPool:
@@ -150,8 +153,8 @@ class DaskExecutor(JobExecutor):
         self.client.close()
 
 
-def make_executor(spec: str, store: Store, workers: int) -> JobExecutor:
+def make_executor(spec: str, store: Store, workers: int, niceness: int = 0) -> JobExecutor:
     """``local`` gives a :class:`LocalPoolExecutor`; ``dask://HOST:PORT`` a Dask one."""
     if spec == "local":
-        return LocalPoolExecutor(store.path, workers)
+        return LocalPoolExecutor(store.path, workers, niceness)
     return DaskExecutor("tcp://" + spec.removeprefix("dask://"), store)

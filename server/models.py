@@ -49,7 +49,8 @@ class RunPublic(BaseModel):
     status: RunStatus
     progress: float = Field(ge=0, le=1, description="Finished fraction of the simulated time.")
     created_at: datetime
-    started_at: datetime | None = Field(description="When the latest attempt was dispatched.")
+    started_at: datetime | None = Field(
+        description="When a worker started the latest attempt (until then: its dispatch).")
     finished_at: datetime | None
     error: str | None = Field(description="Why the run failed (null unless failed).")
     message: str | None = Field(description="simulate()'s message once finished.")

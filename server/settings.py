@@ -30,6 +30,8 @@ class Settings:
     max_duration_s : longest simulated duration of one run (422 above).
     max_sweep_points : most points one sweep may have (422 above).
     max_attempts : tries of a run whose worker process died before it is failed.
+    worker_niceness : added to the local workers' nice value (0..19), so that the API
+        stays quick while simulations use every core.
     dashboard_port : port of the viser dashboard; 0 disables it.
     """
 
@@ -44,12 +46,13 @@ class Settings:
     max_duration_s: float = MAX_DURATION_S
     max_sweep_points: int = MAX_SWEEP_POINTS
     max_attempts: int = 2
+    worker_niceness: int = 10
     dashboard_port: int = 8080
 
     def __post_init__(self) -> None:
         checks = {"port": (0, 65535), "workers": (1, 256), "max_queued_per_key": (1, 10**7),
                   "max_body_bytes": (1024, 1 << 30), "max_duration_s": (1e-3, MAX_DURATION_S),
-                  "max_sweep_points": (1, MAX_SWEEP_POINTS), "max_attempts": (1, 100),
+                  "max_sweep_points": (1, MAX_SWEEP_POINTS), "max_attempts": (1, 100), "worker_niceness": (0, 19),
                   "dashboard_port": (0, 65535)}
         for name, (low, high) in checks.items():
             value = getattr(self, name)

@@ -1,7 +1,9 @@
 """The SQLite store (WAL): runs, sweeps and results; the single source of truth.
 
 Every process (the API and the local pool's workers) opens its own connection with a
-busy timeout, so workers write progress straight into the same file. A run row moves
+busy timeout, so workers write progress straight into the same file. Inside a process
+writes take a lock first: SQLite's busy handler backs off in steps of up to 100 ms, so
+threads that queued on the file itself would wait far longer than the writes take. A run row moves
 queued -> running -> succeeded | failed | cancelled; ``attempt`` counts dispatches, and
 worker writes carry it, so a stale worker can never overwrite a newer attempt.
 """
@@ -13,6 +15,7 @@ import sqlite3
 import threading
 import time
 import uuid
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -84,10 +87,11 @@ class Store:
     def __init__(self, path: Path, create: bool = True):
         self.path = Path(path)
         self._local = threading.local()
+        self._write_lock = threading.Lock()
         if create:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            with self._conn() as conn:
-                conn.executescript(_SCHEMA)
+            with self._write_lock:
+                self._conn().executescript(_SCHEMA)
 
     def _conn(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
@@ -102,7 +106,21 @@ class Store:
         return conn
 
     def _write(self, sql: str, args: Iterable[Any] = ()) -> sqlite3.Cursor:
-        return self._conn().execute(sql, tuple(args))
+        with self._write_lock:
+            return self._conn().execute(sql, tuple(args))
+
+    @contextmanager
+    def _transaction(self):
+        """One write transaction (BEGIN IMMEDIATE .. COMMIT, ROLLBACK on error)."""
+        with self._write_lock:
+            conn = self._conn()
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
 
     def close(self) -> None:
         """Close this thread's connection."""
@@ -197,21 +215,14 @@ class Store:
 
     def claim_next(self) -> dict | None:
         """Mark the oldest queued run running (attempt + 1) and return it, or None."""
-        conn = self._conn()
-        conn.execute("BEGIN IMMEDIATE")
-        try:
+        with self._transaction() as conn:
             row = conn.execute("SELECT id FROM runs WHERE status = 'queued' "
                                "ORDER BY seq LIMIT 1").fetchone()
-            if row is None:
-                conn.execute("COMMIT")
-                return None
-            conn.execute("UPDATE runs SET status = 'running', attempt = attempt + 1, "
-                         "started_at = ?, progress = 0, worker = NULL WHERE id = ?", (time.time(), row["id"]))
-            conn.execute("COMMIT")
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
-        return self.get_run(row["id"])
+            if row is not None:
+                conn.execute("UPDATE runs SET status = 'running', attempt = attempt + 1, "
+                             "started_at = ?, progress = 0, worker = NULL WHERE id = ?",
+                             (time.time(), row["id"]))
+        return None if row is None else self.get_run(row["id"])
 
     def set_progress(self, run_id: str, attempt: int, progress: float) -> None:
         """Record a running attempt's progress (ignored for any other attempt)."""
@@ -219,9 +230,9 @@ class Store:
                     "AND status = 'running'", (progress, run_id, attempt))
 
     def mark_worker(self, run_id: str, attempt: int, worker: str) -> None:
-        """Record which worker (host:pid or Dask address) runs ``attempt``."""
-        self._write("UPDATE runs SET worker = ? WHERE id = ? AND attempt = ? "
-                    "AND status = 'running'", (worker, run_id, attempt))
+        """Record which worker (host:pid or Dask address) started ``attempt``, and when."""
+        self._write("UPDATE runs SET worker = ?, started_at = ? WHERE id = ? AND attempt = ? "
+                    "AND status = 'running'", (worker, time.time(), run_id, attempt))
 
     def cancel_requested(self, run_id: str) -> bool:
         """True once a DELETE asked this run to stop."""
@@ -233,9 +244,7 @@ class Store:
                    message: str | None = None, stroke_exceeded: bool = False,
                    metrics_json: str | None = None, npz: bytes | None = None) -> bool:
         """Store the outcome of ``attempt``; False when that attempt is no longer current."""
-        conn = self._conn()
-        conn.execute("BEGIN IMMEDIATE")
-        try:
+        with self._transaction() as conn:
             cur = conn.execute(
                 "UPDATE runs SET status = ?, error = ?, message = ?, stroke_exceeded = ?, "
                 "metrics_json = ?, finished_at = ?, progress = CASE WHEN ? = 'succeeded' "
@@ -245,10 +254,6 @@ class Store:
             if cur.rowcount and npz is not None:
                 conn.execute("INSERT OR REPLACE INTO timeseries (run_id, npz) VALUES (?, ?)",
                              (run_id, npz))
-            conn.execute("COMMIT")
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
         return bool(cur.rowcount)
 
     def requeue_run(self, run_id: str, attempt: int) -> bool:
@@ -284,9 +289,7 @@ class Store:
         """Insert a sweep and one queued run per (overrides, config_json) point."""
         sweep_id = "swp_" + uuid.uuid4().hex
         now = time.time()
-        conn = self._conn()
-        conn.execute("BEGIN IMMEDIATE")
-        try:
+        with self._transaction() as conn:
             conn.execute("INSERT INTO sweeps (id, owner, created_at, base_json, grid_json, total)"
                          " VALUES (?, ?, ?, ?, ?, ?)",
                          (sweep_id, owner, now, base_json, json.dumps(grid), len(points)))
@@ -295,10 +298,6 @@ class Store:
                 "sweep_index, overrides_json) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?)",
                 [("run_" + uuid.uuid4().hex, owner, cfg, now, sweep_id, i, json.dumps(ov))
                  for i, (ov, cfg) in enumerate(points)])
-            conn.execute("COMMIT")
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
         return sweep_id
 
     def get_sweep(self, sweep_id: str, owner: str | None = None) -> dict | None:

@@ -59,23 +59,29 @@ def _throttled(check: Callable[[], bool], period_s: float) -> Callable[[], bool]
 
 
 def _progress_writer(send: Callable[[float], None]) -> Callable[[float], None]:
-    last = [float("-inf")]
+    """Send progress at most every PROGRESS_PERIOD_S; the final 1.0 comes with the result."""
+    last = [time.monotonic()]
 
     def write(fraction: float) -> None:
         now = time.monotonic()
-        if now - last[0] >= PROGRESS_PERIOD_S or fraction >= 1.0:
+        if now - last[0] >= PROGRESS_PERIOD_S and fraction < 1.0:
             last[0] = now
             send(fraction)
     return write
 
 
-def _exit_with_server(server_pid: int) -> None:
-    """Start (once per process) a thread that ends this worker when the server is gone."""
+def _prepare_local_worker(server_pid: int, niceness: int) -> None:
+    """Once per process: yield the CPU to the API, and end when the server is gone."""
     global _watchdog_started
     if _watchdog_started:
         return
     _watchdog_started = True
     import psutil
+
+    # Simulations are batch work on the API's machine: run them below the API's
+    # priority, so that submitting and polling stay quick while every core computes.
+    if niceness:
+        os.nice(niceness)
 
     def watch() -> None:
         while True:
@@ -90,11 +96,11 @@ def _exit_with_server(server_pid: int) -> None:
 
 
 def run_in_local_worker(db_path: str, run_id: str, attempt: int, config_json: str,
-                        server_pid: int) -> dict:
+                        server_pid: int, niceness: int) -> dict:
     """Local-pool entry point: progress and the cancel flag go through the SQLite file."""
     from .store import Store
 
-    _exit_with_server(server_pid)
+    _prepare_local_worker(server_pid, niceness)
     store = Store(db_path, create=False)
     store.mark_worker(run_id, attempt, f"{socket.gethostname()}:{os.getpid()}")
     try:
