@@ -31,7 +31,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     (runs still in flight are queued again at the next start).
     """
     settings = settings or Settings.from_env()
-    keys = load_keys(settings.api_keys_file)
+    keys = load_keys(settings.api_keys)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):

@@ -25,7 +25,7 @@ def load_keys(path: Path | None) -> dict[str, str] | None:
     keys = [line.strip() for line in Path(path).read_text().splitlines()]
     keys = [k for k in keys if k and not k.startswith("#")]
     if not keys:
-        raise ValueError(f"api_keys_file: {path} holds no keys")
+        raise ValueError(f"DDC_API_KEYS: {path} holds no keys")
     return {k: "key_" + hashlib.sha256(k.encode()).hexdigest()[:16] for k in keys}
 
 

@@ -12,7 +12,8 @@ from fastapi import HTTPException
 
 from ddc_core import SimulationConfig, Trajectory
 
-__all__ = ["BodySizeLimit", "limit_error", "check_duration", "check_queue", "RETRY_AFTER_S"]
+__all__ = ["BodySizeLimit", "limit_error", "effective_duration_s", "check_duration", "check_queue",
+           "RETRY_AFTER_S"]
 
 RETRY_AFTER_S = 5
 

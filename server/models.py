@@ -13,8 +13,8 @@ from pydantic import BaseModel, Field, WrapValidator, model_validator
 
 from ddc_core import Metrics, SimulationConfig
 
-__all__ = ["SimulationRequest", "RunStatus", "RunLinks", "RunPublic", "RunsPublic", "SweepCreate", "SweepPoint",
-           "SweepPublic", "ForceLevelPublic", "SystemPublic", "HealthPublic", "TimeseriesPublic"]
+__all__ = ["SimulationRequest", "RunStatus", "RunLinks", "RunPublic", "RunsPublic",
+           "SweepCreate", "SweepPoint", "SweepPublic", "ForceLevelPublic", "SystemPublic", "HealthPublic", "TimeseriesPublic"]
 
 
 

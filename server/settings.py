@@ -24,7 +24,7 @@ class Settings:
     data_dir : folder of the SQLite store (created if missing); default ``./ddc-data``.
     workers : simulation processes of the local pool (at least 1).
     executor : ``local`` or ``dask://HOST:PORT`` (a running Dask scheduler).
-    api_keys_file : file with one API key per line; unset means no authentication.
+    api_keys : file with one API key per line (DDC_API_KEYS); unset: no authentication.
     max_queued_per_key : queued plus running runs one key may have before 429.
     max_body_bytes : largest request body accepted (413 above).
     max_duration_s : longest simulated duration of one run (422 above).
@@ -40,7 +40,7 @@ class Settings:
     data_dir: Path = DEFAULT_DATA_DIR
     workers: int = field(default_factory=lambda: max(1, min(2, os.cpu_count() or 1)))
     executor: str = "local"
-    api_keys_file: Path | None = None
+    api_keys: Path | None = None
     max_queued_per_key: int = 5000
     max_body_bytes: int = 4 * 1024 * 1024
     max_duration_s: float = MAX_DURATION_S
@@ -52,8 +52,8 @@ class Settings:
     def __post_init__(self) -> None:
         checks = {"port": (0, 65535), "workers": (1, 256), "max_queued_per_key": (1, 10**7),
                   "max_body_bytes": (1024, 1 << 30), "max_duration_s": (1e-3, MAX_DURATION_S),
-                  "max_sweep_points": (1, MAX_SWEEP_POINTS), "max_attempts": (1, 100), "worker_niceness": (0, 19),
-                  "dashboard_port": (0, 65535)}
+                  "max_sweep_points": (1, MAX_SWEEP_POINTS), "max_attempts": (1, 100),
+                  "worker_niceness": (0, 19), "dashboard_port": (0, 65535)}
         for name, (low, high) in checks.items():
             value = getattr(self, name)
             if not low <= value <= high:

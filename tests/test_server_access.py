@@ -16,7 +16,7 @@ def server(tmp_path_factory):
     folder = tmp_path_factory.mktemp("access")
     keys = folder / "keys.txt"
     keys.write_text("# lab keys\nkey-alice\n\nkey-bob\n")
-    env = {"DDC_API_KEYS_FILE": str(keys), "DDC_MAX_QUEUED_PER_KEY": "2",
+    env = {"DDC_API_KEYS": str(keys), "DDC_MAX_QUEUED_PER_KEY": "2",
            "DDC_MAX_DURATION_S": "10", "DDC_MAX_SWEEP_POINTS": "5",
            "DDC_MAX_BODY_BYTES": "4096"}
     with ServerProcess(folder / "data", ["--workers", "1"], env=env) as srv:

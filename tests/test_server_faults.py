@@ -8,7 +8,6 @@ import time
 
 import httpx
 import psutil
-import pytest
 
 from server.process import ServerProcess, wait_run
 
