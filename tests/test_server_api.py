@@ -240,3 +240,10 @@ def test_body_above_the_limit_is_413(client):
     assert response.status_code == 413
     assert "limit" in response.json()["detail"]
     assert client.get("/v1/health").status_code == 200
+
+
+def test_405_lists_every_method_of_the_path(client):
+    response = client.request("OPTIONS", "/v1/runs")
+    assert response.status_code == 405 and response.headers["allow"] == "GET, POST"
+    response = client.put("/v1/runs/run_x", json={})
+    assert response.status_code == 405 and response.headers["allow"] == "DELETE, GET"
