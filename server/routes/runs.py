@@ -1,4 +1,9 @@
-"""``/v1/runs``: submit, list, show, stream, time series and cancel single runs."""
+"""``/v1/runs``: submit, list, show, stream, time series and cancel single runs.
+
+Submit, show and cancel are ``async``: each is one or two short SQLite statements, and
+running them on the event loop saves the thread-pool hop that dominated their latency
+under load. Listing and time series, which can take milliseconds, stay in the pool.
+"""
 
 from __future__ import annotations
 
@@ -36,7 +41,7 @@ def _owned_run(store, run_id: str, owner: str) -> dict:
 @router.post("", status_code=202, response_model=RunPublic, responses={
     409: {"description": "Idempotency-Key reused with a different body."},
     429: {"description": "This key has too much queued work; see Retry-After."}})
-def submit_run(config: SimulationRequest, store: StoreDep, settings: SettingsDep,
+async def submit_run(config: SimulationRequest, store: StoreDep, settings: SettingsDep,
                dispatcher: DispatcherDep, owner: OwnerDep, response: Response,
                idempotency_key: Annotated[str | None, Header(max_length=200)] = None
                ) -> RunPublic:
@@ -81,14 +86,14 @@ def list_runs(store: StoreDep, owner: OwnerDep,
 
 
 @router.get("/{run_id}", response_model=RunPublic, responses=_NOT_FOUND)
-def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> RunPublic:
+async def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> RunPublic:
     """Status, progress, timestamps, error and (once finished) metrics of one run."""
     return run_public(_owned_run(store, run_id, owner))
 
 
 @router.delete("/{run_id}", response_model=RunPublic, responses={
     **_NOT_FOUND, 409: {"description": "The run has already finished."}})
-def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
+async def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
                owner: OwnerDep) -> RunPublic:
     """Cancel: a queued run never starts; a running one stops at its next controller step."""
     row = _owned_run(store, run_id, owner)
