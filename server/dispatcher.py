@@ -114,7 +114,6 @@ class Dispatcher:
                     f"worker process died on each of {attempt} attempts ({exc})"))
         except BaseException as exc:
             self._finish_error(run_id, attempt, exc)
-            return
         finally:
             with self._lock:
                 self._inflight.pop(run_id, None)

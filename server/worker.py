@@ -22,7 +22,7 @@ PROGRESS_TOPIC = "ddc-progress"
 PROGRESS_PERIOD_S = 0.2
 CANCEL_POLL_PERIOD_S = 0.1
 
-_watchdog_started = False
+_worker_prepared = False
 
 
 def cancel_event_name(run_id: str) -> str:
@@ -72,10 +72,10 @@ def _progress_writer(send: Callable[[float], None]) -> Callable[[float], None]:
 
 def _prepare_local_worker(server_pid: int, niceness: int) -> None:
     """Once per process: yield the CPU to the API, and end when the server is gone."""
-    global _watchdog_started
-    if _watchdog_started:
+    global _worker_prepared
+    if _worker_prepared:
         return
-    _watchdog_started = True
+    _worker_prepared = True
     import psutil
 
     # Simulations are batch work on the API's machine: run them below the API's

@@ -42,9 +42,9 @@ def _owned_run(store, run_id: str, owner: str) -> dict:
     409: {"description": "Idempotency-Key reused with a different body."},
     429: {"description": "This key has too much queued work; see Retry-After."}})
 async def submit_run(config: SimulationRequest, store: StoreDep, settings: SettingsDep,
-               dispatcher: DispatcherDep, owner: OwnerDep, response: Response,
-               idempotency_key: Annotated[str | None, Header(max_length=200)] = None
-               ) -> RunPublic:
+                     dispatcher: DispatcherDep, owner: OwnerDep, response: Response,
+                     idempotency_key: Annotated[str | None, Header(max_length=200)] = None
+                     ) -> RunPublic:
     """Queue one simulation. The same ``Idempotency-Key`` returns the same run."""
     check_duration(config, settings.max_duration_s, [])
     config_json = config.model_dump_json()
@@ -94,7 +94,7 @@ async def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> RunPublic:
 @router.delete("/{run_id}", response_model=RunPublic, responses={
     **_NOT_FOUND, 409: {"description": "The run has already finished."}})
 async def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
-               owner: OwnerDep) -> RunPublic:
+                     owner: OwnerDep) -> RunPublic:
     """Cancel: a queued run never starts; a running one stops at its next controller step."""
     row = _owned_run(store, run_id, owner)
     if row["status"] in FINAL_STATUSES:
