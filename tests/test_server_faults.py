@@ -77,3 +77,18 @@ def test_killed_worker_is_retried_then_failed_and_server_keeps_serving(tmp_path)
         assert client.get("/v1/health").json()["status"] == "ok"
         after = client.post("/v1/runs", json={"duration_s": 1.0}).json()["id"]
         assert wait_run(client, after, timeout_s=60)["status"] == "succeeded"
+
+
+def test_graceful_stop_requeues_the_running_run(tmp_path):
+    data = tmp_path / "data"
+    with ServerProcess(data, ["--workers", "1"]) as server, \
+            httpx.Client(base_url=server.url, timeout=30) as client:
+        run_id = client.post("/v1/runs", json=RUN).json()["id"]
+        running = wait_run(client, run_id, until=("running",), check=lambda r: r["worker"])
+        server.stop()
+        assert server.process.returncode in (0, -15)
+        assert wait_gone(worker_pid(running), timeout_s=5)
+    with ServerProcess(data, ["--workers", "1"]) as again, \
+            httpx.Client(base_url=again.url, timeout=30) as client:
+        done = wait_run(client, run_id, timeout_s=60)
+        assert done["status"] == "succeeded" and done["attempt"] == 2
