@@ -37,6 +37,8 @@ class _Model(BaseModel):
 
 def _is_multiple(value: float, step: float) -> bool:
     ratio = value / step
+    if not math.isfinite(ratio):
+        return False
     return ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6
 
 

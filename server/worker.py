@@ -35,13 +35,7 @@ def execute(config_json: str, progress: Callable[[float], None],
     """Simulate ``config_json``; return status, message, metrics JSON and npz bytes."""
     config = SimulationConfig.model_validate_json(config_json)
     stop = _throttled(should_stop, CANCEL_POLL_PERIOD_S)
-    try:
-        result = simulate(config, progress=progress, should_stop=stop)
-    except ReferenceError:
-        # numba cannot cache the fused PID kernel (it takes a kernel as an argument): on
-        # a process's first compile, saving its cache index may fail with "underlying
-        # object has vanished". The compiled code is kept in memory, so a rerun works.
-        result = simulate(config, progress=progress, should_stop=stop)
+    result = simulate(config, progress=progress, should_stop=stop)
     return {"status": result.status, "message": result.message,
             "metrics_json": result.metrics.model_dump_json(), "npz": result.to_npz_bytes()}
 
