@@ -143,6 +143,14 @@ def _cmd_not_built(name: str):
     return run
 
 
+def _add_dashboard_args(p: argparse.ArgumentParser) -> None:
+    """Register ``dashboard``: its flags and runner live in ``web.cli`` (no web imports here)."""
+    from web.cli import add_dashboard_args, run_dashboard
+
+    add_dashboard_args(p)
+    p.set_defaults(func=run_dashboard)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
     parser = argparse.ArgumentParser(prog="ddc", description=__doc__)
@@ -150,9 +158,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run one closed-loop simulation")
     _add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
-    for name in ("serve", "dashboard", "bench", "reproduce"):
+    for name in ("serve", "bench", "reproduce"):
         sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(
             func=_cmd_not_built(name))
+    p = sub.add_parser("dashboard", help="serve the live 3D dashboard alone")
+    _add_dashboard_args(p)
     return parser
 
 

@@ -1,0 +1,85 @@
+"""From the dashboard's control values to a validated SimulationConfig."""
+
+import pytest
+from pydantic import ValidationError
+
+from ddc_core.config import PlantConfig, SimulationConfig
+from web.controls import (W1_SLIDER, W4_SLIDER, ControlValues, LogSlider,
+                          config_from_controls, snap_horizon_s)
+from web.presets import TRAJECTORY_PRESETS
+
+
+def test_log_slider_lowest_position_is_zero_and_others_are_decades():
+    s = LogSlider(off_exponent=-3.0, max_exponent=2.0, step=0.1)
+    assert s.value(-3.0) == 0.0
+    assert s.value(-2.0) == pytest.approx(0.01)
+    assert s.value(1.5) == pytest.approx(10 ** 1.5)
+    assert s.position(0.0) == -3.0
+    assert s.position(100.0) == pytest.approx(2.0)
+    assert s.position(1e6) == pytest.approx(2.0)       # clipped to the top
+    assert s.position(1e-9) == pytest.approx(-2.9)     # tiny but not zero: not "off"
+    for pos in (-2.0, -0.5, 1.0):
+        assert s.position(s.value(pos)) == pytest.approx(pos)
+
+
+def test_slider_ranges_fit_the_config_limits():
+    assert W1_SLIDER.value(W1_SLIDER.max_exponent) <= 1.0     # Mpc1Config.w1 <= 1
+    assert W4_SLIDER.value(W4_SLIDER.max_exponent) <= 1e6     # PidFsaConfig.w4 <= 1e6
+
+
+@pytest.mark.parametrize("horizon, ts, expected", [
+    (0.5, 0.1, 0.5), (0.47, 0.1, 0.5), (0.01, 0.1, 0.1), (3.0, 0.05, 1.5), (0.6, 0.25, 0.5)])
+def test_horizon_snaps_to_whole_steps_within_the_limit(horizon, ts, expected):
+    assert snap_horizon_s(horizon, ts) == pytest.approx(expected)
+
+
+def test_pid_values_give_a_pid_config_with_w4_and_keep_other_gains():
+    base = SimulationConfig(controller={"kind": "pid", "kc": 3e7})
+    cfg = config_from_controls(ControlValues(controller="PID+FSA", w4=50.0), base)
+    assert cfg.controller.kind == "pid"
+    assert cfg.controller.w4 == 50.0 and cfg.controller.kc == 3e7
+
+
+def test_mpc_values_give_mpc_configs():
+    base = SimulationConfig()
+    m1 = config_from_controls(ControlValues(controller="MPC1", w1=1e-4, sample_time_s=0.05,
+                                            horizon_s=0.42), base)
+    assert m1.controller.kind == "mpc1" and m1.controller.w1 == 1e-4
+    assert m1.controller.sample_time_s == 0.05
+    assert m1.controller.horizon_s == pytest.approx(0.4)
+    m2 = config_from_controls(ControlValues(controller="MPC2", delta_mm=5.0), m1)
+    assert m2.controller.kind == "mpc2" and m2.controller.delta_m == pytest.approx(5e-3)
+
+
+def test_plant_and_trajectory_choices_and_base_fields_survive():
+    base = SimulationConfig(system={"mass_kg": 5e5}, plant=PlantConfig(kind="ideal",
+                                                                        step_s=5e-4))
+    name = "steps +-50 mm (16 s)"
+    same = config_from_controls(ControlValues(plant="ideal", trajectory=name), base)
+    assert same.plant.step_s == 5e-4        # kept while the kind is the same
+    assert same.trajectory == TRAJECTORY_PRESETS[name]
+    assert same.system.mass_kg == 5e5
+    hyd = config_from_controls(ControlValues(plant="hydraulic"), base)
+    assert hyd.plant.kind == "hydraulic" and hyd.plant.resolved_step_s == 2e-4
+
+
+def test_bad_choices_name_the_field():
+    with pytest.raises(ValueError, match="controller"):
+        config_from_controls(ControlValues(controller="LQR"), SimulationConfig())
+    with pytest.raises(ValueError, match="trajectory"):
+        config_from_controls(ControlValues(trajectory="nope"), SimulationConfig())
+    with pytest.raises(ValidationError, match="sample_time_s"):
+        # 0.0005 s is no whole multiple of the ideal plant's 1 ms step
+        config_from_controls(ControlValues(controller="MPC1", sample_time_s=0.0005,
+                                           horizon_s=0.001), SimulationConfig())
+
+
+def test_every_preset_starts_and_ends_at_rest_at_zero_and_validates():
+    from ddc_core.trajectory import Trajectory
+
+    for name, traj in TRAJECTORY_PRESETS.items():
+        SimulationConfig(trajectory=traj)
+        ref = Trajectory(traj)
+        (x0, xe), (v0, ve) = ref.sample([0.0, ref.duration_s])
+        assert abs(x0) < 1e-12 and abs(xe) < 1e-9, name
+        assert abs(v0) < 1e-3 and abs(ve) < 1e-3, name

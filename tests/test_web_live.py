@@ -1,0 +1,176 @@
+"""The live session's stepping loop: same numbers as a batch run, live retuning."""
+
+import numpy as np
+import pytest
+
+from ddc_core.config import (Mpc1Config, PidFsaConfig, PlantConfig, SimulationConfig,
+                             SystemConfig)
+from ddc_core.simulation import build_controller, simulate
+from ddc_core.trajectory import Trajectory
+from web.live import LiveSimulation, LoopingReference
+from web.presets import TRAJECTORY_PRESETS
+
+
+class FakeMpc:
+    """Stands in for ``ddc_core.controllers.mpc.Mpc`` (built on another branch): the same
+    interface, with a plain policy, the level nearest the spring force K x_ref."""
+
+    def __init__(self, config):
+        self.config = config
+        self.sample_time_s = config.sample_time_s
+        self.w1 = getattr(config, "w1", None)
+        self.updates = []
+
+    def reset(self, plant):
+        self.plant = plant
+
+    def update(self, **params):
+        self.updates.append(params)
+        for key, value in params.items():
+            setattr(self, key, value)
+
+    def step(self, t_s, state, reference):
+        x_ref = float(reference.sample(t_s)[0][0])
+        force = self.plant.system.stiffness_n_per_m * x_ref
+        return int(np.argmin(np.abs(self.plant.levels.forces_n - force))) + 1
+
+    def stats(self):
+        return {}
+
+
+def fake_factory(config):
+    if config.controller.kind == "pid":
+        return build_controller(config)
+    return FakeMpc(config.controller)
+
+
+def test_live_pid_run_matches_the_batch_loop_step_for_step():
+    config = SimulationConfig(duration_s=2.0)
+    batch = simulate(config, fused=False)
+    live = LiveSimulation(config)
+    live.advance(1.0)
+    live.advance(2.0)
+    assert live.t_s == pytest.approx(2.0)
+    assert live.plant.state.x_m == batch.timeseries["x_m"][-1]
+    assert live.metrics().n_shift == batch.metrics.n_shift
+    assert live.metrics().e_used_kj == pytest.approx(batch.metrics.e_used_kj, rel=1e-12)
+    # The 20 ms samples see the same error as the 1 ms record, to within a few percent.
+    assert live.metrics().e_rms_mm == pytest.approx(batch.metrics.e_rms_mm, rel=0.1)
+
+
+def test_w4_change_applies_at_the_next_step_without_restarting():
+    live = LiveSimulation(SimulationConfig())
+    live.advance(0.5)
+    controller, t_before = live.controller, live.t_s
+    version = live.request(live.config.model_copy(update={"controller": PidFsaConfig(w4=80.0)}))
+    assert live.controller.w4 == 0.0              # queued, not yet applied
+    live.advance(0.52)
+    assert live.controller is controller          # same PID memory, new weight
+    assert live.controller.w4 == 80.0
+    assert live.applied_version == version and live.frame().settings_version == version
+    assert live.t_s > t_before                    # time went on
+
+
+def test_tunable_mpc_weight_updates_and_timing_change_rebuilds():
+    live = LiveSimulation(SimulationConfig(controller=Mpc1Config()), fake_factory)
+    live.advance(0.3)
+    first = live.controller
+    live.request(live.config.model_copy(update={"controller": Mpc1Config(w1=1e-3)}))
+    live.advance(0.5)
+    assert live.controller is first and first.updates == [{"w1": 1e-3}]
+    live.request(live.config.model_copy(update={"controller": Mpc1Config(
+        w1=1e-3, sample_time_s=0.05, horizon_s=0.5)}))
+    live.advance(0.7)
+    assert live.controller is not first
+    assert live.controller.sample_time_s == 0.05 and live.controller.w1 == 1e-3
+    assert live.t_s > 0.69                        # no restart
+
+
+def test_unavailable_controller_keeps_the_running_one_and_says_why():
+    def no_mpc(config):
+        if config.controller.kind != "pid":
+            raise ImportError("No module named 'ddc_core.controllers.mpc'")
+        return build_controller(config)
+
+    live = LiveSimulation(SimulationConfig(), no_mpc)
+    live.advance(0.2)
+    pid = live.controller
+    live.request(live.config.model_copy(update={"controller": Mpc1Config()}))
+    live.advance(0.4)
+    assert live.controller is pid and live.config.controller.kind == "pid"
+    assert "MPC1 is not available" in live.controller_message
+    assert "still running PID" in live.controller_message
+    assert live.t_s == pytest.approx(0.4, abs=0.021)
+
+
+def test_plant_change_keeps_the_load_state_and_the_counters():
+    live = LiveSimulation(SimulationConfig())
+    live.advance(3.0)
+    before = live.plant.state
+    shifts, energy = live.metrics().n_shift, live.metrics().e_used_kj
+    live.request(live.config.model_copy(update={"plant": PlantConfig(kind="hydraulic")}))
+    live.advance(3.001)                          # reaches the next controller step
+    assert live.plant.kind == "hydraulic"
+    assert live.plant.state.x_m == pytest.approx(before.x_m, abs=1e-4)
+    live.advance(4.0)
+    assert live.t_s == pytest.approx(4.0, abs=0.021)
+    assert live.metrics().n_shift >= shifts
+    assert live.metrics().e_used_kj != energy
+    t = live.history()["t_s"]
+    assert np.all(np.diff(t) > 0)                # one clock across the plant change
+
+
+def test_trajectory_change_restarts_the_reference_at_the_present_time():
+    live = LiveSimulation(SimulationConfig())
+    live.advance(4.5)                            # default chain is moving to +0.10 m
+    assert live.frame().x_ref_m > 0.06
+    name = "fine steps +-5 mm (12 s)"
+    live.request(live.config.model_copy(update={"trajectory": TRAJECTORY_PRESETS[name]}))
+    live.advance(4.501)
+    t_switch = live.reference.t0_s
+    assert t_switch == pytest.approx(4.5, abs=0.021)
+    ref = Trajectory(TRAJECTORY_PRESETS[name])
+    assert live.frame().x_ref_m == pytest.approx(
+        float(ref.sample(live.t_s - t_switch)[0][0]))
+
+
+def test_looping_reference_repeats_after_its_end():
+    traj = Trajectory(TRAJECTORY_PRESETS["steps +-50 mm (16 s)"])
+    loop = LoopingReference(traj, t0_s=2.0)
+    t = np.array([3.0, 7.5, 12.0])
+    np.testing.assert_allclose(loop.sample(t + traj.duration_s)[0], traj.sample(t - 2.0)[0])
+    np.testing.assert_allclose(loop.sample(1.0)[0], traj.sample(0.0)[0])   # before t0
+
+
+def test_leaving_the_stroke_stops_with_a_message_and_reset_restarts():
+    class FullForce(FakeMpc):
+        def step(self, t_s, state, reference):
+            return self.plant.levels.count
+
+    soft = SystemConfig(stiffness_n_per_m=1e6)   # F_max / K = 0.38 m > 0.25 m stroke
+    live = LiveSimulation(SimulationConfig(system=soft, controller=Mpc1Config()),
+                          lambda c: FullForce(c.controller))
+    live.advance(10.0)
+    assert live.status == "stroke_exceeded"
+    assert "left the stroke" in live.frame().message
+    t_stop = live.t_s
+    assert live.advance(20.0) == t_stop          # stays stopped
+    live.request_reset()
+    live.advance(0.1)
+    assert live.status == "running" and live.t_s == pytest.approx(0.1, abs=0.021)
+    assert live.metrics().n_shift <= 1
+
+
+def test_window_holds_the_last_seconds_in_time_order():
+    live = LiveSimulation(SimulationConfig(), sample_period_s=0.02, window_s=1.0)
+    live.advance(2.5)
+    h = live.history()
+    assert len(h["t_s"]) == 50
+    assert h["t_s"][-1] == pytest.approx(2.5) and h["t_s"][0] == pytest.approx(1.52)
+    assert np.all(np.diff(h["t_s"]) > 0)
+    assert set(h) >= {"x_m", "x_ref_m", "level", "power_w", "energy_j", "p1_pa", "p3_pa"}
+    # Cumulative energy is the integral of the sampled power.
+    np.testing.assert_allclose(np.diff(h["energy_j"]), h["power_w"][1:] * 0.02, rtol=1e-9)
+    m = live.metrics()
+    assert m.p_used_kw == pytest.approx(m.e_used_kj / live.t_s)
+    assert m.solve_time_mean_s > 0 and m.solve_time_max_s >= m.solve_time_last_s

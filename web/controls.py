@@ -1,0 +1,110 @@
+"""What the dashboard's controls mean: from slider positions to a SimulationConfig.
+
+Kept apart from the viser widgets so that the mapping is unit-tested: log sliders
+(whose lowest position means "off", i.e. weight 0), the horizon snapped to a whole
+number of controller steps, and the controller, plant and trajectory choices.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ddc_core.config import (MAX_HORIZON_STEPS, Mpc1Config, Mpc2Config, PidFsaConfig,
+                             PlantConfig, SimulationConfig)
+
+from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
+
+__all__ = ["CONTROLLER_LABELS", "LogSlider", "W1_SLIDER", "W4_SLIDER", "ControlValues",
+           "config_from_controls", "snap_horizon_s"]
+
+CONTROLLER_LABELS = {"MPC1": "mpc1", "MPC2": "mpc2", "PID+FSA": "pid"}
+
+
+@dataclass(frozen=True)
+class LogSlider:
+    """A slider over log10 of a weight; its lowest position stands for weight 0.
+
+    Attributes
+    ----------
+    off_exponent, max_exponent, step : float
+        Slider range and step, in decades. Positions above ``off_exponent`` map to
+        ``10 ** position``.
+    """
+
+    off_exponent: float
+    max_exponent: float
+    step: float
+
+    def value(self, position: float) -> float:
+        """The weight at slider ``position``."""
+        if position <= self.off_exponent + 1e-9:
+            return 0.0
+        return float(10.0 ** min(position, self.max_exponent))
+
+    def position(self, value: float) -> float:
+        """The slider position that shows ``value`` (0 is the lowest position)."""
+        if value <= 0.0:
+            return self.off_exponent
+        pos = round(math.log10(value) / self.step) * self.step
+        return float(min(max(pos, self.off_exponent + self.step), self.max_exponent))
+
+
+# W1 weighs energy (1/J) against W2-weighted squared error; the config allows 0..1.
+W1_SLIDER = LogSlider(off_exponent=-8.0, max_exponent=0.0, step=0.1)
+# W4 is in N/J: 100 N/J weighs a 1 kJ shift like a 100 kN force error.
+W4_SLIDER = LogSlider(off_exponent=-1.0, max_exponent=4.0, step=0.1)
+
+
+@dataclass(frozen=True)
+class ControlValues:
+    """The dashboard's settings as the controls hold them (display units)."""
+
+    controller: str = "PID+FSA"
+    w1: float = 0.0
+    delta_mm: float = 3.0
+    sample_time_s: float = 0.1
+    horizon_s: float = 0.5
+    w4: float = 0.0
+    plant: str = "ideal"
+    trajectory: str = DEFAULT_TRAJECTORY
+
+
+def snap_horizon_s(horizon_s: float, sample_time_s: float) -> float:
+    """The nearest horizon that is 1..MAX_HORIZON_STEPS whole controller steps."""
+    steps = min(max(round(horizon_s / sample_time_s), 1), MAX_HORIZON_STEPS)
+    return round(steps * sample_time_s, 6)
+
+
+def config_from_controls(values: ControlValues, base: SimulationConfig) -> SimulationConfig:
+    """``base`` with the controller, plant and trajectory that ``values`` choose.
+
+    Fields the dashboard does not show (gains, solver, system...) keep ``base``'s
+    values. Raises pydantic's ``ValidationError`` naming the field when the
+    combination is not allowed.
+    """
+    if values.controller not in CONTROLLER_LABELS:
+        raise ValueError(f"controller: must be one of {list(CONTROLLER_LABELS)}, "
+                         f"got {values.controller!r}")
+    if values.trajectory not in TRAJECTORY_PRESETS:
+        raise ValueError(f"trajectory: must be one of {list(TRAJECTORY_PRESETS)}, "
+                         f"got {values.trajectory!r}")
+    kind = CONTROLLER_LABELS[values.controller]
+    keep = base.controller.model_dump() if base.controller.kind == kind else {}
+    keep.pop("kind", None)
+    if kind == "pid":
+        controller = PidFsaConfig(**{**keep, "w4": values.w4})
+    else:
+        mpc = {**keep, "sample_time_s": values.sample_time_s,
+               "horizon_s": snap_horizon_s(values.horizon_s, values.sample_time_s)}
+        if kind == "mpc1":
+            controller = Mpc1Config(**{**mpc, "w1": values.w1})
+        else:
+            controller = Mpc2Config(**{**mpc, "delta_m": values.delta_mm * 1e-3})
+    plant = PlantConfig(kind=values.plant, step_s=base.plant.step_s
+                        if base.plant.kind == values.plant else None)
+    return SimulationConfig.model_validate({
+        **base.model_dump(exclude={"controller", "plant", "trajectory"}),
+        "controller": controller.model_dump(), "plant": plant.model_dump(),
+        "trajectory": TRAJECTORY_PRESETS[values.trajectory].model_dump()})
+

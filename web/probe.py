@@ -1,0 +1,135 @@
+"""A headless viser client that speaks the websocket protocol: for tests and benchmarks.
+
+It connects like a browser tab (subprotocol ``viser-v<version>``), sends the camera
+message that makes viser count it as connected, decodes every frame the server sends
+(zstd-compressed msgpack plus raw buffers), remembers the GUI elements by label, and
+can move a GUI input as a user would. It renders nothing.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import msgspec
+import viser
+import zstandard
+from websockets.sync.client import connect
+
+__all__ = ["ProbeClient"]
+
+
+class ProbeClient:
+    """One fake browser tab on a viser server.
+
+    Parameters
+    ----------
+    url : str
+        ``ws://host:port``.
+    on_message : callable, optional
+        Called as ``on_message(message_dict, received_perf_counter)`` for every decoded
+        server message, from the receiving thread.
+
+    Attributes
+    ----------
+    gui : dict
+        GUI element label -> uuid, for every element created for this client.
+    content : dict
+        uuid -> last markdown text of markdown elements.
+    frames : list of float
+        ``time.perf_counter()`` of each websocket frame received.
+    """
+
+    def __init__(self, url: str, on_message=None):
+        self.gui: dict[str, str] = {}
+        self.content: dict[str, str] = {}
+        self.frames: list[float] = []
+        self.on_message = on_message
+        self._lock = threading.Lock()
+        self._zstd = zstandard.ZstdDecompressor()
+        self._ws = connect(url, subprotocols=[f"viser-v{viser.__version__}"],
+                           max_size=None, open_timeout=10)
+        self.closed = threading.Event()
+        self._thread = threading.Thread(target=self._receive, daemon=True)
+        self._thread.start()
+        self.send_camera()
+
+    def send(self, message: dict) -> None:
+        """Send one client message, e.g. ``{"type": "GuiUpdateMessage", ...}``."""
+        self._ws.send(msgspec.msgpack.encode(message))
+
+    def send_camera(self) -> None:
+        """The camera message a browser sends on load (connects the client)."""
+        self.send({"type": "ViewerCameraMessage", "wxyz": (1.0, 0.0, 0.0, 0.0),
+                   "position": (0.0, -3.0, 1.0), "fov": 1.0, "near": 0.01, "far": 100.0,
+                   "image_height": 720, "image_width": 1280, "look_at": (0.0, 0.0, 0.0),
+                   "up_direction": (0.0, 0.0, 1.0)})
+
+    def set_value(self, label: str, value) -> float:
+        """Move the GUI input labelled ``label`` to ``value``; returns the send time."""
+        uuid = self.wait_for_gui(label)
+        sent = time.perf_counter()
+        self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
+        return sent
+
+    def wait_for_gui(self, label: str, timeout_s: float = 15.0) -> str:
+        """The uuid of the GUI element labelled ``label``, once it has arrived."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            with self._lock:
+                if label in self.gui:
+                    return self.gui[label]
+            time.sleep(0.02)
+        raise TimeoutError(f"no GUI element labelled {label!r} within {timeout_s} s")
+
+    def markdown_containing(self, text: str) -> str | None:
+        """The present content of a markdown element that contains ``text``, if any."""
+        with self._lock:
+            return next((c for c in self.content.values() if text in c), None)
+
+    def wait_for_markdown(self, text: str, timeout_s: float = 15.0) -> str:
+        """Wait until some markdown element contains ``text``; returns its content."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            found = self.markdown_containing(text)
+            if found is not None:
+                return found
+            time.sleep(0.02)
+        raise TimeoutError(f"no markdown containing {text!r} within {timeout_s} s")
+
+    def close(self) -> None:
+        """Disconnect."""
+        self._ws.close()
+        self._thread.join(timeout=5)
+
+    def _receive(self) -> None:
+        try:
+            for raw in self._ws:
+                now = time.perf_counter()
+                inner_len = int.from_bytes(raw[:8], "little")
+                packed_len = int.from_bytes(raw[8:16], "little")
+                inner = self._zstd.decompress(raw[16:16 + packed_len],
+                                              max_output_size=inner_len)
+                batch = msgspec.msgpack.decode(inner)
+                self.frames.append(now)
+                for message in batch["messages"]:
+                    self._track(message)
+                    if self.on_message is not None:
+                        self.on_message(message, now)
+        except Exception:  # connection closed or server gone: the probe just ends
+            pass
+        finally:
+            self.closed.set()
+
+    def _track(self, message: dict) -> None:
+        kind = message.get("type", "")
+        props = message.get("props")
+        with self._lock:
+            if isinstance(props, dict) and "label" in props and "uuid" in message:
+                self.gui.setdefault(props["label"], message["uuid"])
+            if kind == "GuiMarkdownMessage":
+                self.content[message["uuid"]] = props.get("_markdown", "")
+            elif kind == "GuiUpdateMessage" and message.get("uuid") in self.content:
+                updates = message.get("updates", {})
+                if "_markdown" in updates:
+                    self.content[message["uuid"]] = updates["_markdown"]

@@ -1,0 +1,192 @@
+"""The 3D DDC scene of one client: built once from the layout, updated per frame.
+
+Only what changed is sent: viser skips a property assignment equal to the present
+value, and colours are whole RGB values, so a level held still costs no messages
+beyond the moving parts and the labels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+
+from ddc_core.config import SystemConfig
+
+from .geometry import CylinderLayout, pressure_rgb, valve_rgb
+from .live import LiveFrame
+
+__all__ = ["DdcScene"]
+
+_BAR = 1e5
+_ROOT = "/ddc"
+_LINE_RGB = (120, 120, 130)
+_BODY_RGB = (170, 190, 210)
+_GHOST_RGB = (255, 80, 60)
+_SCALE_STEPS = 9
+
+
+class DdcScene:
+    """The DDC schematic on ``scene`` (a client's :class:`viser.SceneApi`).
+
+    Parameters
+    ----------
+    scene : viser.SceneApi
+        Where to draw (``client.scene`` for a per-session scene).
+    system : SystemConfig
+        The cylinder, load and lines to draw.
+    """
+
+    def __init__(self, scene: viser.SceneApi, system: SystemConfig):
+        self.scene = scene
+        self.system = system
+        self.layout = CylinderLayout.from_system(system)
+        self.p_min_pa = min(system.line_pressures_pa)
+        self.p_max_pa = max(system.line_pressures_pa)
+        self.exaggeration = 1.0
+        self._build()
+
+    # -- construction ---------------------------------------------------------------
+
+    def _build(self) -> None:
+        lay, sc = self.layout, self.scene
+        height, depth = lay.body_height_m, lay.depth_m
+        body_len = lay.right_cap_x_m - lay.left_cap_x_m
+        sc.add_box(f"{_ROOT}/body", color=_BODY_RGB,
+                   dimensions=(body_len + 0.04, depth + 0.02, height + 0.02),
+                   opacity=0.18, cast_shadow=False, receive_shadow=False)
+        for x in (lay.left_cap_x_m - 0.01, lay.right_cap_x_m + 0.01):
+            sc.add_box(f"{_ROOT}/cap_{'l' if x < 0 else 'r'}", color=(110, 120, 135),
+                       dimensions=(0.02, depth + 0.02, height + 0.02), position=(x, 0, 0))
+        self.chambers = []
+        self.chamber_labels = []
+        for i, (z, h) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m)):
+            self.chambers.append(sc.add_box(
+                f"{_ROOT}/chamber_{i + 1}", color=(128, 128, 128),
+                dimensions=(1.0, depth * 0.96, h * 0.94), opacity=0.85, position=(0, 0, z)))
+            side_x = lay.left_cap_x_m - 0.05 if lay.directions[i] > 0 else lay.right_cap_x_m + 0.05
+            self.chamber_labels.append(sc.add_label(
+                f"{_ROOT}/chamber_{i + 1}_label", f"p{i + 1}", position=(side_x, -depth / 2, z),
+                anchor="center-right" if lay.directions[i] > 0 else "center-left",
+                font_screen_scale=0.8))
+        self.moving = sc.add_frame(f"{_ROOT}/moving", show_axes=False)
+        sc.add_box(f"{_ROOT}/moving/piston", color=(60, 70, 85),
+                   dimensions=(lay.piston_thickness_m, depth, height))
+        rod_wxyz = (np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0)  # cylinder axis -> x
+        sc.add_cylinder(f"{_ROOT}/moving/rod", radius=lay.rod_radius_m,
+                        height=lay.rod_length_m, color=(150, 155, 165), wxyz=rod_wxyz,
+                        position=(lay.rod_centre_x(0.0), 0, 0))
+        m = lay.mass_size_m
+        sc.add_box(f"{_ROOT}/moving/mass", color=(90, 110, 160), dimensions=(m, m, m),
+                   position=(lay.mass_centre_x(0.0), 0, 0))
+        self.mass_label = sc.add_label(f"{_ROOT}/moving/mass_label", "x",
+                                       position=(lay.mass_centre_x(0.0), 0, m / 2 + 0.04),
+                                       anchor="bottom-center")
+        self.ghost = sc.add_box(f"{_ROOT}/ghost", color=_GHOST_RGB, dimensions=(m, m, m),
+                                wireframe=True, position=(lay.mass_centre_x(0.0), 0, 0))
+        self.ghost_label = sc.add_label(f"{_ROOT}/ghost/label", "reference",
+                                        position=(0, 0, -m / 2 - 0.04), anchor="top-center",
+                                        font_screen_scale=0.7)
+        sc.add_box(f"{_ROOT}/wall", color=(100, 100, 100), dimensions=(0.03, m * 1.4, m * 1.4),
+                   position=(lay.wall_x_m + 0.015, 0, 0))
+        self.spring = sc.add_line_segments(f"{_ROOT}/spring", lay.spring_segments(0.0),
+                                           colors=(200, 160, 40), thickness=3.0,
+                                           thickness_units="screen")
+        self.damper = sc.add_line_segments(f"{_ROOT}/damper", lay.damper_segments(0.0),
+                                           colors=(70, 70, 70), thickness=3.0,
+                                           thickness_units="screen")
+        self._build_lines_and_valves()
+        self._build_pressure_scale()
+        self.level_label = sc.add_label(
+            f"{_ROOT}/level_label", "level", position=(lay.left_cap_x_m, 0,
+                                                      height / 2 + 0.08),
+            anchor="bottom-left")
+        self.scale_label = sc.add_label(
+            f"{_ROOT}/scale_label", "x drawn 1:1", position=(lay.left_cap_x_m, 0,
+                                                            height / 2 + 0.03),
+            anchor="bottom-left", font_screen_scale=0.7)
+
+    def _build_lines_and_valves(self) -> None:
+        lay, sc = self.layout, self.scene
+        valves = lay.valve_positions()
+        n, m = valves.shape[:2]
+        x0, x1 = lay.left_cap_x_m - 0.1, lay.right_cap_x_m + 0.1
+        line_rgb = pressure_rgb(self.system.line_pressures_pa, self.p_min_pa, self.p_max_pa)
+        for j, y in enumerate(lay.line_y_m):
+            sc.add_cylinder(
+                f"{_ROOT}/line_{j + 1}", radius=0.012, height=x1 - x0,
+                color=tuple(int(c) for c in line_rgb[j]),
+                wxyz=(np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0),
+                position=((x0 + x1) / 2, y, lay.manifold_z_m))
+            sc.add_label(f"{_ROOT}/line_{j + 1}_label",
+                         f"line {j + 1}: {self.system.line_pressures_pa[j] / _BAR:g} bar",
+                         position=(x0 - 0.02, y, lay.manifold_z_m), anchor="center-right",
+                         font_screen_scale=0.7)
+        segments = []
+        for i in range(n):
+            port = (lay.port_x_m[i], 0.0, lay.lane_z_m[i])
+            top = (lay.port_x_m[i], 0.0, valves[i, 0, 2] + 0.03)
+            segments.append((port, top))
+            segments.append(((lay.port_x_m[i], lay.line_y_m[0], top[2]),
+                             (lay.port_x_m[i], lay.line_y_m[-1], top[2])))
+            for j in range(m):
+                segments.append((valves[i, j] + (0, 0, 0.03),
+                                 (valves[i, j][0], valves[i, j][1], lay.manifold_z_m)))
+        sc.add_line_segments(f"{_ROOT}/hoses", np.asarray(segments, dtype=float),
+                             colors=_LINE_RGB, thickness=2.0, thickness_units="screen")
+        self.valves = [[sc.add_box(f"{_ROOT}/valve_{i + 1}_{j + 1}", color=(90, 90, 90),
+                                   dimensions=(0.035, 0.035, 0.035), position=valves[i, j])
+                        for j in range(m)] for i in range(n)]
+
+    def _build_pressure_scale(self) -> None:
+        lay, sc = self.layout, self.scene
+        x = lay.left_cap_x_m - 0.35
+        z0 = -lay.body_height_m / 2
+        step = lay.body_height_m * 1.6 / _SCALE_STEPS
+        pressures = np.linspace(self.p_min_pa, self.p_max_pa, _SCALE_STEPS)
+        colors = pressure_rgb(pressures, self.p_min_pa, self.p_max_pa)
+        for k, rgb in enumerate(colors):
+            sc.add_box(f"{_ROOT}/scale/step_{k}", color=tuple(int(c) for c in rgb),
+                       dimensions=(0.04, 0.04, step), position=(x, 0, z0 + (k + 0.5) * step),
+                       cast_shadow=False)
+        for p in self.system.line_pressures_pa:
+            frac = (p - self.p_min_pa) / (self.p_max_pa - self.p_min_pa)
+            sc.add_label(f"{_ROOT}/scale/tick_{p / _BAR:g}", f"{p / _BAR:g} bar",
+                         position=(x + 0.03, 0, z0 + step * (0.5 + frac * (_SCALE_STEPS - 1))),
+                         anchor="center-left", font_screen_scale=0.7)
+        sc.add_label(f"{_ROOT}/scale/title", "chamber pressure",
+                     position=(x, 0, z0 + step * _SCALE_STEPS + 0.03), anchor="bottom-center",
+                     font_screen_scale=0.7)
+
+    # -- per frame ------------------------------------------------------------------
+
+    def update(self, frame: LiveFrame) -> None:
+        """Show ``frame``: piston, rod, mass, chambers, valves, ghost and labels."""
+        lay = self.layout
+        xd = lay.display_x(frame.x_m, self.exaggeration)
+        self.moving.position = (xd, 0.0, 0.0)
+        centres, lengths = lay.chamber_extents(xd)
+        colors = pressure_rgb(frame.pressures_pa, self.p_min_pa, self.p_max_pa)
+        for i, box in enumerate(self.chambers):
+            box.position = (float(centres[i]), 0.0, float(lay.lane_z_m[i]))
+            box.scale = (float(lengths[i]), 1.0, 1.0)
+            box.color = tuple(int(c) for c in colors[i])
+            self.chamber_labels[i].text = f"p{i + 1} {frame.pressures_pa[i] / _BAR:5.1f} bar"
+        vcol = valve_rgb(frame.valve_openings)
+        for i, row in enumerate(self.valves):
+            for j, box in enumerate(row):
+                box.color = tuple(int(c) for c in vcol[i, j])
+        xr = lay.display_x(frame.x_ref_m, self.exaggeration)
+        self.ghost.position = (lay.mass_centre_x(xr), 0.0, 0.0)
+        self.spring.points = lay.spring_segments(xd).astype(np.float32)
+        self.damper.points = lay.damper_segments(xd).astype(np.float32)
+        self.mass_label.text = (f"x {frame.x_m * 1e3:+7.2f} mm  "
+                                f"ref {frame.x_ref_m * 1e3:+7.2f} mm")
+        self.level_label.text = (f"level {frame.level}/{len(self.system.line_pressures_pa) ** len(self.system.chamber_areas_m2)}"
+                                 f"   F {frame.force_n / 1e3:+7.1f} kN   t {frame.t_s:6.2f} s")
+
+    def set_exaggeration(self, factor: float) -> None:
+        """Draw the position ``factor`` times enlarged (clipped to the stroke)."""
+        self.layout.display_x(0.0, factor)
+        self.exaggeration = float(factor)
+        self.scale_label.text = ("x drawn 1:1" if factor == 1 else
+                                 f"x drawn x{factor:g} (clipped to the stroke)")
