@@ -13,13 +13,12 @@ import viser
 from ddc_core.config import PlantConfig, SimulationConfig
 from ddc_core.simulation import build_controller
 
+from .defaults import DEFAULT_MAX_SESSIONS
 from .live import ControllerFactory, LiveSimulation
 from .runs import RunsClient, RunsPoller
 from .session import DashboardSession, SessionOptions
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
-
-DEFAULT_MAX_SESSIONS = 16
 
 
 def warm_up() -> None:
@@ -72,6 +71,8 @@ class Dashboard:
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.server.scene.add_grid("/grid", width=4.0, height=2.0, cell_size=0.1,
                                    position=(0.4, 0.0, -0.62))
+        self.server.initial_camera.position = (0.75, -1.75, 0.6)
+        self.server.initial_camera.look_at = (0.75, 0.0, -0.12)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 

@@ -5,15 +5,16 @@ from __future__ import annotations
 import argparse
 import threading
 
+from .defaults import DEFAULT_HOST, DEFAULT_MAX_SESSIONS, DEFAULT_PORT
+
 __all__ = ["add_dashboard_args", "run_dashboard"]
 
 
 def add_dashboard_args(parser: argparse.ArgumentParser) -> None:
     """The ``dashboard`` subcommand's flags."""
-    from .app import DEFAULT_MAX_SESSIONS
-
-    parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
-    parser.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    parser.add_argument("--host", default=DEFAULT_HOST, help="address to listen on")
+    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
+                        help=f"port (default {DEFAULT_PORT})")
     parser.add_argument("--api-url", help="job API base URL, e.g. http://127.0.0.1:8000; "
                         "without it the runs panel says the API is not connected")
     parser.add_argument("--max-sessions", type=int, default=DEFAULT_MAX_SESSIONS,

@@ -3,7 +3,8 @@
 It connects like a browser tab (subprotocol ``viser-v<version>``), sends the camera
 message that makes viser count it as connected, decodes every frame the server sends
 (zstd-compressed msgpack plus raw buffers), remembers the GUI elements by label, and
-can move a GUI input as a user would. It renders nothing.
+can move a GUI input as a user would. It renders nothing. :func:`launch_chromium`
+starts the real browser the browser test and the benchmark use.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import viser
 import zstandard
 from websockets.sync.client import connect
 
-__all__ = ["ProbeClient"]
+__all__ = ["ProbeClient", "CHROMIUM_ARGS", "launch_chromium"]
 
 
 class ProbeClient:
@@ -133,3 +134,19 @@ class ProbeClient:
                 updates = message.get("updates", {})
                 if "_markdown" in updates:
                     self.content[message["uuid"]] = updates["_markdown"]
+
+
+CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+
+
+def launch_chromium(playwright):
+    """Debian's chromium, headless, with software GL (Playwright's own builds are not
+    used: they cannot be downloaded here). Raises FileNotFoundError without chromium."""
+    import shutil
+
+    path = shutil.which("chromium")
+    if path is None:
+        raise FileNotFoundError("chromium: not installed (apt-get install -y chromium)")
+    return playwright.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)

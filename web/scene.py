@@ -62,12 +62,10 @@ class DdcScene:
         for i, (z, h) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m)):
             self.chambers.append(sc.add_box(
                 f"{_ROOT}/chamber_{i + 1}", color=(128, 128, 128),
-                dimensions=(1.0, depth * 0.96, h * 0.94), opacity=0.85, position=(0, 0, z)))
-            side_x = lay.left_cap_x_m - 0.05 if lay.directions[i] > 0 else lay.right_cap_x_m + 0.05
+                dimensions=(1.0, depth * 0.96, h * 0.94), position=(0, 0, z)))
             self.chamber_labels.append(sc.add_label(
-                f"{_ROOT}/chamber_{i + 1}_label", f"p{i + 1}", position=(side_x, -depth / 2, z),
-                anchor="center-right" if lay.directions[i] > 0 else "center-left",
-                font_screen_scale=0.8))
+                f"{_ROOT}/chamber_{i + 1}_label", f"p{i + 1}", position=(0, -depth / 2, z),
+                anchor="center-center", font_screen_scale=0.7))
         self.moving = sc.add_frame(f"{_ROOT}/moving", show_axes=False)
         sc.add_box(f"{_ROOT}/moving/piston", color=(60, 70, 85),
                    dimensions=(lay.piston_thickness_m, depth, height))
@@ -134,7 +132,7 @@ class DdcScene:
         sc.add_line_segments(f"{_ROOT}/hoses", np.asarray(segments, dtype=float),
                              colors=_LINE_RGB, thickness=2.0, thickness_units="screen")
         self.valves = [[sc.add_box(f"{_ROOT}/valve_{i + 1}_{j + 1}", color=(90, 90, 90),
-                                   dimensions=(0.035, 0.035, 0.035), position=valves[i, j])
+                                   dimensions=(0.05, 0.05, 0.05), position=valves[i, j])
                         for j in range(m)] for i in range(n)]
 
     def _build_pressure_scale(self) -> None:
@@ -170,6 +168,8 @@ class DdcScene:
             box.position = (float(centres[i]), 0.0, float(lay.lane_z_m[i]))
             box.scale = (float(lengths[i]), 1.0, 1.0)
             box.color = tuple(int(c) for c in colors[i])
+            self.chamber_labels[i].position = (float(centres[i]), -lay.depth_m / 2 - 0.01,
+                                               float(lay.lane_z_m[i]))
             self.chamber_labels[i].text = f"p{i + 1} {frame.pressures_pa[i] / _BAR:5.1f} bar"
         vcol = valve_rgb(frame.valve_openings)
         for i, row in enumerate(self.valves):
@@ -181,8 +181,8 @@ class DdcScene:
         self.damper.points = lay.damper_segments(xd).astype(np.float32)
         self.mass_label.text = (f"x {frame.x_m * 1e3:+7.2f} mm  "
                                 f"ref {frame.x_ref_m * 1e3:+7.2f} mm")
-        self.level_label.text = (f"level {frame.level}/{len(self.system.line_pressures_pa) ** len(self.system.chamber_areas_m2)}"
-                                 f"   F {frame.force_n / 1e3:+7.1f} kN   t {frame.t_s:6.2f} s")
+        self.level_label.text = (f"level {frame.level}/{self.system.level_count}   "
+                                 f"F {frame.force_n / 1e3:+7.1f} kN   t {frame.t_s:6.2f} s")
 
     def set_exaggeration(self, factor: float) -> None:
         """Draw the position ``factor`` times enlarged (clipped to the stroke)."""

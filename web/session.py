@@ -103,8 +103,6 @@ class DashboardSession:
             self.controls = ControlPanel(gui, self._on_settings, self._on_transport,
                                          self._on_view)
             self.runs = RunsPanel(gui, runs_client is not None, self._on_submit)
-            client.camera.position = (0.3, -2.6, 1.1)
-            client.camera.look_at = (0.35, 0.0, -0.05)
         self._thread = threading.Thread(target=self._loop, daemon=True,
                                         name=f"ddc-session-{client.client_id}")
         self._thread.start()
@@ -193,10 +191,9 @@ class DashboardSession:
                 self._recent.clear()
                 self.achieved_speed = 0.0
                 self.behind = False
-            try:
-                self._send_frame()
-            except RuntimeError:  # handles removed: the client is gone
+            if self._stop.is_set():
                 return
+            self._send_frame()
             next_tick += period
             pause = next_tick - time.perf_counter()
             if pause < 0:

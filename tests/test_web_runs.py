@@ -1,0 +1,111 @@
+"""The runs panel against a tiny real job API (FastAPI + uvicorn on a free port)."""
+
+import socket
+import threading
+import time
+import uuid
+
+import pytest
+import uvicorn
+from fastapi import FastAPI
+
+from ddc_core.config import SimulationConfig
+from web.app import Dashboard
+from web.probe import ProbeClient
+from web.runs import RunsClient, RunsPoller, format_runs_markdown
+
+
+def make_fake_api():
+    """The two routes of the job API contract, keeping runs in a list."""
+    app = FastAPI()
+    app.state.runs = []
+
+    @app.post("/v1/runs", status_code=202)
+    def create(config: SimulationConfig):
+        run = {"id": uuid.uuid4().hex, "status": "completed", "progress": 1.0,
+               "config": config.model_dump(mode="json"),
+               "metrics": {"e_rms_mm": 1.25, "e_max_mm": 3.5, "p_used_kw": 7.75,
+                           "n_shift": 42}}
+        app.state.runs.insert(0, run)
+        return {"id": run["id"], "status": "queued"}
+
+    @app.get("/v1/runs")
+    def recent(limit: int = 10):
+        return {"data": app.state.runs[:limit], "count": len(app.state.runs)}
+
+    return app
+
+
+@pytest.fixture
+def fake_api():
+    app = make_fake_api()
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    end = time.monotonic() + 10
+    while not server.started and time.monotonic() < end:
+        time.sleep(0.02)
+    yield app, f"http://127.0.0.1:{port}"
+    server.should_exit = True
+    thread.join(timeout=10)
+    sock.close()
+
+
+def test_client_submits_a_config_and_lists_runs(fake_api):
+    app, url = fake_api
+    client = RunsClient(url)
+    config = SimulationConfig(controller={"kind": "pid", "w4": 12.0})
+    answer = client.submit(config)
+    assert answer["status"] == "queued" and len(answer["id"]) == 32
+    runs = client.recent(limit=10)
+    assert [r["id"] for r in runs] == [answer["id"]]
+    assert SimulationConfig.model_validate(app.state.runs[0]["config"]) == config
+
+
+def test_poller_reports_an_unreachable_api():
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()                                   # nothing listens there now
+    poller = RunsPoller(RunsClient(f"http://127.0.0.1:{port}", timeout_s=0.5), period_s=0.2)
+    try:
+        end = time.monotonic() + 5
+        while not poller.error and time.monotonic() < end:
+            time.sleep(0.05)
+        assert "not reachable" in poller.error and poller.runs == []
+    finally:
+        poller.stop()
+
+
+def test_markdown_table_shows_status_progress_and_metrics():
+    text = format_runs_markdown([
+        {"id": "abcdef123456", "status": "completed", "progress": 1.0,
+         "metrics": {"e_rms_mm": 1.234, "e_max_mm": 2.5, "p_used_kw": 6.0, "n_shift": 9}},
+        {"id": "0123456789", "status": "running", "progress": 0.4, "metrics": None}])
+    rows = text.splitlines()
+    assert rows[2] == "| abcdef12 | completed | 100 | 1.23 | 2.50 | 6.00 | 9 |"
+    assert rows[3] == "| 01234567 | running | 40 | - | - | - | - |"
+    assert format_runs_markdown([]) == "_no runs yet_"
+
+
+def test_submit_button_posts_the_session_settings_and_the_panel_lists_the_run(fake_api):
+    app, url = fake_api
+    dashboard = Dashboard("127.0.0.1", 0, api_url=url, runs_period_s=0.3)
+    probe = ProbeClient(f"ws://127.0.0.1:{dashboard.port}")
+    try:
+        probe.set_value("W4 (log10)", 2.0)
+        probe.wait_for_markdown("W4 100 N/J")
+        probe.set_value("Submit run", True)
+        probe.wait_for_markdown("submitted run")
+        assert len(app.state.runs) == 1
+        submitted = SimulationConfig.model_validate(app.state.runs[0]["config"])
+        assert submitted.controller.kind == "pid"
+        assert submitted.controller.w4 == pytest.approx(100.0)
+        table = probe.wait_for_markdown("| completed |")
+        assert "7.75" in table and "| 42 |" in table
+    finally:
+        probe.close()
+        dashboard.stop()

@@ -1,0 +1,186 @@
+"""Sessions on a real viser server (free port), driven by headless protocol clients."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from ddc_core.simulation import build_controller
+from web.app import Dashboard
+from web.geometry import pressure_rgb, valve_rgb
+from web.probe import ProbeClient
+
+
+def wait_until(predicate, timeout_s=10.0, what="condition"):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.02)
+    raise TimeoutError(f"{what} not reached within {timeout_s} s")
+
+
+class SceneRecorder:
+    """Keeps the last position and property values the server sent per scene node."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.position = {}
+        self.props = {}
+
+    def __call__(self, message, _received):
+        name = message.get("name")
+        kind = message.get("type")
+        with self.lock:
+            if kind == "SetPositionMessage":
+                self.position[name] = tuple(message["position"])
+            elif kind == "SceneNodeUpdateMessage":
+                self.props.setdefault(name, {}).update(message["updates"])
+
+
+@pytest.fixture
+def dashboard():
+    made = []
+
+    def make(**kwargs):
+        d = Dashboard("127.0.0.1", 0, **kwargs)
+        made.append(d)
+        return d
+
+    yield make
+    for d in made:
+        d.stop()
+
+
+def connect(d, **kwargs):
+    probe = ProbeClient(f"ws://127.0.0.1:{d.port}", **kwargs)
+    probe.wait_for_gui("Submit run")
+    return probe
+
+
+def test_each_client_gets_its_own_independent_session(dashboard):
+    d = dashboard()
+    a, b = connect(d), connect(d)
+    try:
+        wait_until(lambda: len(d.sessions) == 2, what="two sessions")
+        sa, sb = (d.sessions[k] for k in sorted(d.sessions))
+        assert sa.simulation is not sb.simulation
+        a.set_value("W4 (log10)", 2.0)
+        wait_until(lambda: sa.simulation.controller.w4 == pytest.approx(100.0), what="W4")
+        b.set_value("Plant", "hydraulic")
+        wait_until(lambda: sb.simulation.plant.kind == "hydraulic", what="plant")
+        assert sb.simulation.controller.w4 == 0.0
+        assert sa.simulation.plant.kind == "ideal"
+        # Each tab's readout shows its own settings.
+        assert "W4 100 N/J" in a.wait_for_markdown("in effect")
+        assert "hydraulic plant" in b.wait_for_markdown("hydraulic plant")
+        assert a.markdown_containing("hydraulic plant") is None
+    finally:
+        a.close()
+        b.close()
+
+
+def test_sessions_are_capped_with_a_message_and_end_on_disconnect(dashboard):
+    d = dashboard(max_sessions=2)
+    a, b = connect(d), connect(d)
+    wait_until(lambda: len(d.sessions) == 2, what="two sessions")
+    c = ProbeClient(f"ws://127.0.0.1:{d.port}")
+    try:
+        assert "All 2 live sessions are in use" in c.wait_for_markdown("Dashboard full")
+        assert len(d.sessions) == 2 and len(d.rejected) == 1
+        first = d.sessions[min(d.sessions)]
+        a.close()
+        wait_until(lambda: len(d.sessions) == 1 and not first.alive, what="session ended")
+        c.close()
+        wait_until(lambda: not d.rejected, what="rejected client gone")
+        e = connect(d)                          # the freed slot is usable again
+        wait_until(lambda: len(d.sessions) == 2, what="new session")
+        e.close()
+    finally:
+        b.close()
+        c.close()
+
+
+def test_scene_shows_the_simulation_state(dashboard):
+    d = dashboard()
+    recorder = SceneRecorder()
+    probe = connect(d, on_message=recorder)
+    try:
+        wait_until(lambda: d.sessions, what="session")
+        session = next(iter(d.sessions.values()))
+        wait_until(lambda: session.simulation.t_s > 2.5, what="t > 2.5 s")
+        probe.set_value("Pause", True)
+        wait_until(lambda: not session.playing, what="pause")
+        time.sleep(0.3)                         # frames after the pause show the held state
+        frame = session.simulation.frame()
+        lay = session.scene.layout
+        with recorder.lock:
+            moving = recorder.position["/ddc/moving"]
+            props = {k: dict(v) for k, v in recorder.props.items()}
+        assert moving[0] == pytest.approx(lay.display_x(frame.x_m), abs=1e-6)
+        assert moving[0] != 0.0                 # the piston did move
+        centres, lengths = lay.chamber_extents(lay.display_x(frame.x_m))
+        colors = pressure_rgb(frame.pressures_pa, 20e5, 180e5)   # the 20..180 bar lines
+        valves = valve_rgb(frame.valve_openings)
+        for i in range(3):
+            chamber = props[f"/ddc/chamber_{i + 1}"]
+            assert chamber["scale"][0] == pytest.approx(lengths[i], rel=1e-6)
+            assert tuple(chamber["color"]) == tuple(int(c) for c in colors[i])
+            for j in range(3):
+                shown = props.get(f"/ddc/valve_{i + 1}_{j + 1}", {}).get(
+                    "color", (90, 90, 90))
+                assert tuple(shown) == tuple(int(c) for c in valves[i, j])
+        # Exactly one valve per chamber is open (green).
+        assert (valves[:, :, 1] > 150).sum(axis=1).tolist() == [1, 1, 1]
+        assert "level" in session.scene.level_label.text
+    finally:
+        probe.close()
+
+
+def test_without_an_api_the_runs_panel_says_so(dashboard):
+    d = dashboard(api_url=None)
+    probe = connect(d)
+    try:
+        assert "Job API not connected" in probe.wait_for_markdown("not connected")
+        session = next(iter(d.sessions.values()))
+        assert session.runs.submit.disabled
+    finally:
+        probe.close()
+
+
+def test_unavailable_mpc_shows_a_message_and_the_dropdown_goes_back(dashboard):
+    def no_mpc(config):
+        if config.controller.kind != "pid":
+            raise ImportError("No module named 'ddc_core.controllers.mpc'")
+        return build_controller(config)
+
+    d = dashboard(controller_factory=no_mpc)
+    probe = connect(d)
+    try:
+        wait_until(lambda: d.sessions, what="session")
+        session = next(iter(d.sessions.values()))
+        probe.set_value("Controller", "MPC2")
+        text = probe.wait_for_markdown("not available")
+        assert "MPC2 is not available in this build" in text
+        wait_until(lambda: session.controls.controller.value == "PID+FSA", what="revert")
+        t = session.simulation.t_s
+        wait_until(lambda: session.simulation.t_s > t + 0.2, what="still running")
+        assert session.simulation.config.controller.kind == "pid"
+    finally:
+        probe.close()
+
+
+def test_settings_reach_the_screen_and_latency_is_recorded(dashboard):
+    d = dashboard()
+    probe = connect(d)
+    try:
+        wait_until(lambda: d.sessions, what="session")
+        session = next(iter(d.sessions.values()))
+        probe.set_value("W4 (log10)", 1.0)
+        probe.wait_for_markdown("W4 10 N/J")
+        wait_until(lambda: len(session.latencies_s) >= 1, what="latency")
+        assert 0 < session.latencies_s[-1] < 5
+        assert np.isfinite(session.achieved_speed)
+    finally:
+        probe.close()
