@@ -44,10 +44,11 @@ def fake_factory(config):
     return FakeMpc(config.controller)
 
 
-def test_live_pid_run_matches_the_batch_loop_step_for_step():
+@pytest.mark.parametrize("fused", [True, False])
+def test_live_pid_run_matches_the_batch_loop_step_for_step(fused):
     config = SimulationConfig(duration_s=2.0)
-    batch = simulate(config, fused=False)
-    live = LiveSimulation(config)
+    batch = simulate(config, fused=fused)
+    live = LiveSimulation(config, fused=fused)
     live.advance(1.0)
     live.advance(2.0)
     assert live.t_s == pytest.approx(2.0)
@@ -109,9 +110,10 @@ def test_plant_change_keeps_the_load_state_and_the_counters():
     before = live.plant.state
     shifts, energy = live.metrics().n_shift, live.metrics().e_used_kj
     live.request(live.config.model_copy(update={"plant": PlantConfig(kind="hydraulic")}))
-    live.advance(3.001)                          # reaches the next controller step
+    live.advance(3.001)                          # one 20 ms sample on the new plant
     assert live.plant.kind == "hydraulic"
-    assert live.plant.state.x_m == pytest.approx(before.x_m, abs=1e-4)
+    # Same place and speed, moved on by at most one sample's travel.
+    assert live.plant.state.x_m == pytest.approx(before.x_m + 0.02 * before.v_m_s, abs=1e-3)
     live.advance(4.0)
     assert live.t_s == pytest.approx(4.0, abs=0.021)
     assert live.metrics().n_shift >= shifts

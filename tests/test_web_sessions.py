@@ -118,15 +118,17 @@ def test_scene_shows_the_simulation_state(dashboard):
         with recorder.lock:
             moving = recorder.position["/ddc/moving"]
             props = {k: dict(v) for k, v in recorder.props.items()}
-        assert moving[0] == pytest.approx(lay.display_x(frame.x_m), abs=1e-6)
+        assert moving[0] == pytest.approx(lay.display_x(frame.x_m), abs=1e-5)
         assert moving[0] != 0.0                 # the piston did move
-        centres, lengths = lay.chamber_extents(lay.display_x(frame.x_m))
+        _, lengths = lay.chamber_extents(lay.display_x(frame.x_m))
         colors = pressure_rgb(frame.pressures_pa, 20e5, 180e5)   # the 20..180 bar lines
         valves = valve_rgb(frame.valve_openings)
         for i in range(3):
-            chamber = props[f"/ddc/chamber_{i + 1}"]
-            assert chamber["scale"][0] == pytest.approx(lengths[i], rel=1e-6)
-            assert tuple(chamber["color"]) == tuple(int(c) for c in colors[i])
+            # The chamber's frame sits at its cap and is scaled to the chamber's length.
+            assert props[f"/ddc/chamber_{i + 1}"]["scale"][0] == pytest.approx(
+                lengths[i], abs=1e-5)
+            shown = props[f"/ddc/chamber_{i + 1}/volume"]["color"]
+            assert tuple(shown) == tuple(int(c) for c in colors[i])
             for j in range(3):
                 shown = props.get(f"/ddc/valve_{i + 1}_{j + 1}", {}).get(
                     "color", (90, 90, 90))

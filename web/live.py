@@ -25,7 +25,8 @@ import numpy as np
 from ddc_core.config import SimulationConfig
 from ddc_core.controllers.base import Controller
 from ddc_core.plants import LEDGER_LINES, Plant
-from ddc_core.simulation import build_controller
+from ddc_core.controllers.pid import PidFsa
+from ddc_core.simulation import _pid_block, build_controller
 from ddc_core.trajectory import Trajectory
 
 __all__ = ["LiveSimulation", "LiveFrame", "LiveMetrics", "LoopingReference",
@@ -129,12 +130,17 @@ class LiveSimulation:
         Period of the plot and metric samples.
     window_s : float
         Length of the sliding window kept for the plots.
+    fused : bool
+        Let the built-in PID+FSA run whole sample periods in one numba call, as
+        ``simulate`` does (same numbers, about fifty times less Python per second);
+        every other controller is always called through ``step``.
     """
 
     def __init__(self, config: SimulationConfig,
                  controller_factory: ControllerFactory = build_controller,
-                 sample_period_s: float = 0.02, window_s: float = 10.0):
+                 sample_period_s: float = 0.02, window_s: float = 10.0, fused: bool = True):
         self.factory = controller_factory
+        self.fused = fused
         self.sample_period_s = sample_period_s
         self.window_s = window_s
         self._lock = threading.Lock()
@@ -170,6 +176,12 @@ class LiveSimulation:
         """The newest settings, applied or still queued."""
         with self._lock:
             return self._pending if self._pending is not None else self.config
+
+    @property
+    def reset_pending(self) -> bool:
+        """Whether :meth:`request_reset` was called and the reset is still to come."""
+        with self._lock:
+            return self._pending_reset
 
     def request_reset(self) -> None:
         """Restart from t = 0 at the next :meth:`advance` (or now, if not advancing)."""
@@ -236,6 +248,7 @@ class LiveSimulation:
             return False
         controller.reset(self.plant)
         self.controller = controller
+        self._controller_t0_s = self.t_s
         self.controller_kind = config.controller.kind
         self.controller_message = ""
         return True
@@ -300,8 +313,8 @@ class LiveSimulation:
         Returns
         -------
         float
-            The simulation time reached (a sample boundary; may pass ``until_t_s`` by
-            less than one sample period).
+            The simulation time reached (``until_t_s`` rounded up to a whole plant
+            step, or a whole PID sample for the fused PID+FSA).
         """
         with self._lock:
             do_reset = self._pending_reset
@@ -310,38 +323,83 @@ class LiveSimulation:
         if self.status != "running":
             return self.t_s
         wall_end = None if wall_budget_s is None else time.perf_counter() + wall_budget_s
-        empty = np.zeros((0, 3 + self.plant.n_chambers + self.plant.n_lines))
-        empty_levels = np.zeros(0, dtype=np.int64)
-        n_levels = self.plant.levels.count
         while self.t_s < until_t_s - 1e-12:
+            steps_left = max(1, math.ceil((until_t_s - self.t_s) / self.plant.step_s - 1e-9))
             if self._steps_to_control == 0:
                 if wall_end is not None and time.perf_counter() > wall_end:
                     break
                 self._apply_pending()
-                empty = np.zeros((0, 3 + self.plant.n_chambers + self.plant.n_lines))
-                n_levels = self.plant.levels.count
-                t0 = time.perf_counter()
-                level = int(self.controller.step(self.t_s, self.plant.state, self.reference))
-                self._record_solve_time(time.perf_counter() - t0)
-                if not 1 <= level <= n_levels:
-                    raise ValueError(f"controller returned level {level}, allowed 1..{n_levels}")
-                self._level = level
-                self._steps_to_control = self._steps_per(self.controller.sample_time_s)
-            chunk = min(self._steps_to_control, self._steps_to_sample)
-            pos = self.plant.advance(self._level, chunk, empty, empty_levels, 0, 1)
-            if pos < 0:
-                self.status = "stroke_exceeded"
-                self.message = (f"the load left the stroke (abs(x) <= "
-                                f"{self.config.system.stroke_limit_m} m) at t = "
-                                f"{self.t_s:.2f} s; press reset")
-                self._record_sample()
+                if self._fusable():
+                    per_control = self._steps_per(self.controller.sample_time_s)
+                    samples = min(self._steps_to_sample // per_control,
+                                  math.ceil(steps_left / per_control))
+                    if samples > 0:
+                        if not self._advance_pid_fused(samples):
+                            break
+                        continue
+                self._control_step()
+            chunk = min(self._steps_to_control, self._steps_to_sample, steps_left)
+            pos = self.plant.advance(self._level, chunk, *self._no_record())
+            if not self._after_chunk(pos, chunk):
                 break
-            self._steps_to_control -= chunk
-            self._steps_to_sample -= chunk
-            if self._steps_to_sample == 0:
-                self._record_sample()
-                self._steps_to_sample = self._per_sample
         return self.t_s
+
+    def _no_record(self) -> tuple:
+        """Record buffers with no rows (the live loop samples the state itself)."""
+        cols = 3 + self.plant.n_chambers + self.plant.n_lines
+        return np.zeros((0, cols)), np.zeros(0, dtype=np.int64), 0, 1
+
+    def _control_step(self) -> None:
+        """One call of the controller's ``step``; its level applies until the next."""
+        n_levels = self.plant.levels.count
+        t0 = time.perf_counter()
+        level = int(self.controller.step(self.t_s, self.plant.state, self.reference))
+        self._record_solve_time(time.perf_counter() - t0)
+        if not 1 <= level <= n_levels:
+            raise ValueError(f"controller returned level {level}, allowed 1..{n_levels}")
+        self._level = level
+        self._steps_to_control = self._steps_per(self.controller.sample_time_s)
+
+    def _after_chunk(self, pos: int, steps: int) -> bool:
+        """Book ``steps`` plant steps; False when the load left the stroke."""
+        if pos < 0:
+            self.status = "stroke_exceeded"
+            self.message = (f"the load left the stroke (abs(x) <= "
+                            f"{self.config.system.stroke_limit_m} m) at t = "
+                            f"{self.t_s:.2f} s; press reset")
+            self._record_sample()
+            return False
+        self._steps_to_control = max(self._steps_to_control - steps, 0)
+        self._steps_to_sample -= steps
+        if self._steps_to_sample == 0:
+            self._record_sample()
+            self._steps_to_sample = self._per_sample
+        return True
+
+    def _fusable(self) -> bool:
+        return self.fused and type(self.controller) is PidFsa
+
+    def _advance_pid_fused(self, samples: int) -> bool:
+        """``samples`` PID+FSA samples in one numba call (``simulate``'s fused kernel,
+        the same code as ``PidFsa.step``); the solve time booked is per sample."""
+        ctrl, plant = self.controller, self.plant
+        per_control = self._steps_per(ctrl.sample_time_s)
+        k0 = ctrl.steps % ctrl.fsa_every          # keeps the FSA on its period
+        times = self._controller_t0_s + (ctrl.steps + np.arange(samples)) * ctrl.sample_time_s
+        x_ref = np.empty(k0 + samples)
+        x_ref[k0:] = self.reference.sample(times)[0]
+        level_box = np.array([ctrl.level_index], dtype=np.int64)
+        rec, rec_levels, rec_pos, stride = self._no_record()
+        t0 = time.perf_counter()
+        pos = _pid_block(plant.kernel, k0, k0 + samples, plant.s, plant.u, plant.shifting,
+                         plant.current, plant.ledger, ctrl.memory, level_box, x_ref,
+                         ctrl.gains, ctrl.w4, ctrl.fsa_every, per_control, stride, rec,
+                         rec_levels, rec_pos, *plant.kernel_params(), plant.levels.forces_n)
+        self._record_solve_time((time.perf_counter() - t0) / samples)
+        ctrl.steps += samples
+        ctrl.level_index = int(level_box[0])
+        self._level = ctrl.level_index + 1
+        return self._after_chunk(pos, samples * per_control)
 
     def _record_solve_time(self, seconds: float) -> None:
         self._solve_times[self._n_solve % len(self._solve_times)] = seconds

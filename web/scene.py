@@ -43,6 +43,7 @@ class DdcScene:
         self.p_min_pa = min(system.line_pressures_pa)
         self.p_max_pa = max(system.line_pressures_pa)
         self.exaggeration = 1.0
+        self._sent: dict = {}
         self._build()
 
     # -- construction ---------------------------------------------------------------
@@ -57,15 +58,23 @@ class DdcScene:
         for x in (lay.left_cap_x_m - 0.01, lay.right_cap_x_m + 0.01):
             sc.add_box(f"{_ROOT}/cap_{'l' if x < 0 else 'r'}", color=(110, 120, 135),
                        dimensions=(0.02, depth + 0.02, height + 0.02), position=(x, 0, 0))
+        # Each chamber is a frame at its cap, scaled in x to the chamber's length: one
+        # message per frame moves the box and its label (children) with the piston.
         self.chambers = []
+        self.chamber_boxes = []
         self.chamber_labels = []
-        for i, (z, h) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m)):
-            self.chambers.append(sc.add_box(
-                f"{_ROOT}/chamber_{i + 1}", color=(128, 128, 128),
-                dimensions=(1.0, depth * 0.96, h * 0.94), position=(0, 0, z)))
+        for i, (z, h, d) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m, lay.directions)):
+            cap = lay.left_cap_x_m if d > 0 else lay.right_cap_x_m
+            frame = sc.add_frame(f"{_ROOT}/chamber_{i + 1}", show_axes=False,
+                                 position=(cap, 0.0, float(z)))
+            self.chambers.append(frame)
+            self.chamber_boxes.append(sc.add_box(
+                f"{_ROOT}/chamber_{i + 1}/volume", color=(128, 128, 128),
+                dimensions=(1.0, depth * 0.96, h * 0.94), position=(0.5 * d, 0.0, 0.0)))
             self.chamber_labels.append(sc.add_label(
-                f"{_ROOT}/chamber_{i + 1}_label", f"p{i + 1}", position=(0, -depth / 2, z),
-                anchor="center-center", font_screen_scale=0.7))
+                f"{_ROOT}/chamber_{i + 1}/label", f"p{i + 1}",
+                position=(0.5 * d, -depth / 2 - 0.01, 0.0), anchor="center-center",
+                font_screen_scale=0.7))
         self.moving = sc.add_frame(f"{_ROOT}/moving", show_axes=False)
         sc.add_box(f"{_ROOT}/moving/piston", color=(60, 70, 85),
                    dimensions=(lay.piston_thickness_m, depth, height))
@@ -89,9 +98,11 @@ class DdcScene:
         self.spring = sc.add_line_segments(f"{_ROOT}/spring", lay.spring_segments(0.0),
                                            colors=(200, 160, 40), thickness=3.0,
                                            thickness_units="screen")
-        self.damper = sc.add_line_segments(f"{_ROOT}/damper", lay.damper_segments(0.0),
-                                           colors=(70, 70, 70), thickness=3.0,
-                                           thickness_units="screen")
+        damper = lay.damper_segments(0.0)
+        sc.add_line_segments(f"{_ROOT}/moving/damper_rod", damper[:2], colors=(70, 70, 70),
+                             thickness=3.0, thickness_units="screen")
+        sc.add_line_segments(f"{_ROOT}/damper_cup", damper[2:], colors=(70, 70, 70),
+                             thickness=3.0, thickness_units="screen")
         self._build_lines_and_valves()
         self._build_pressure_scale()
         self.level_label = sc.add_label(
@@ -157,32 +168,39 @@ class DdcScene:
 
     # -- per frame ------------------------------------------------------------------
 
+    def _set(self, handle, attr: str, value) -> None:
+        """Assign ``handle.attr = value`` only when it differs from what was last sent
+        (cheaper than letting viser compare)."""
+        key = (id(handle), attr)
+        if self._sent.get(key) != value:
+            setattr(handle, attr, value)
+            self._sent[key] = value
+
     def update(self, frame: LiveFrame) -> None:
         """Show ``frame``: piston, rod, mass, chambers, valves, ghost and labels."""
         lay = self.layout
-        xd = lay.display_x(frame.x_m, self.exaggeration)
-        self.moving.position = (xd, 0.0, 0.0)
-        centres, lengths = lay.chamber_extents(xd)
+        xd = round(lay.display_x(frame.x_m, self.exaggeration), 5)
+        self._set(self.moving, "position", (xd, 0.0, 0.0))
+        _, lengths = lay.chamber_extents(xd)
         colors = pressure_rgb(frame.pressures_pa, self.p_min_pa, self.p_max_pa)
-        for i, box in enumerate(self.chambers):
-            box.position = (float(centres[i]), 0.0, float(lay.lane_z_m[i]))
-            box.scale = (float(lengths[i]), 1.0, 1.0)
-            box.color = tuple(int(c) for c in colors[i])
-            self.chamber_labels[i].position = (float(centres[i]), -lay.depth_m / 2 - 0.01,
-                                               float(lay.lane_z_m[i]))
-            self.chamber_labels[i].text = f"p{i + 1} {frame.pressures_pa[i] / _BAR:5.1f} bar"
+        for i, chamber in enumerate(self.chambers):
+            self._set(chamber, "scale", (round(float(lengths[i]), 5), 1.0, 1.0))
+            self._set(self.chamber_boxes[i], "color", tuple(int(c) for c in colors[i]))
+            self._set(self.chamber_labels[i], "text",
+                      f"p{i + 1} {frame.pressures_pa[i] / _BAR:5.1f} bar")
         vcol = valve_rgb(frame.valve_openings)
         for i, row in enumerate(self.valves):
             for j, box in enumerate(row):
-                box.color = tuple(int(c) for c in vcol[i, j])
-        xr = lay.display_x(frame.x_ref_m, self.exaggeration)
-        self.ghost.position = (lay.mass_centre_x(xr), 0.0, 0.0)
-        self.spring.points = lay.spring_segments(xd).astype(np.float32)
-        self.damper.points = lay.damper_segments(xd).astype(np.float32)
-        self.mass_label.text = (f"x {frame.x_m * 1e3:+7.2f} mm  "
-                                f"ref {frame.x_ref_m * 1e3:+7.2f} mm")
-        self.level_label.text = (f"level {frame.level}/{self.system.level_count}   "
-                                 f"F {frame.force_n / 1e3:+7.1f} kN   t {frame.t_s:6.2f} s")
+                self._set(box, "color", tuple(int(c) for c in vcol[i, j]))
+        xr = round(lay.display_x(frame.x_ref_m, self.exaggeration), 5)
+        self._set(self.ghost, "position", (lay.mass_centre_x(xr), 0.0, 0.0))
+        if self._sent.get("spring_x") != xd:
+            self.spring.points = lay.spring_segments(xd).astype(np.float32)
+            self._sent["spring_x"] = xd
+        self._set(self.mass_label, "text", f"x {frame.x_m * 1e3:+7.2f} mm  "
+                                           f"ref {frame.x_ref_m * 1e3:+7.2f} mm")
+        self._set(self.level_label, "text", f"level {frame.level}/{self.system.level_count}"
+                                            f"   F {frame.force_n / 1e3:+7.1f} kN")
 
     def set_exaggeration(self, factor: float) -> None:
         """Draw the position ``factor`` times enlarged (clipped to the stroke)."""

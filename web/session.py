@@ -4,7 +4,8 @@ paces them.
 The thread runs at ``frame_rate_hz`` (30 by default): each tick it advances the
 simulation to wall time x speed (spending at most half a frame on it), then sends one
 batched update (``client.atomic()``) of the scene and readouts; the charts are redrawn
-every ``plot_every`` ticks. When the simulation cannot keep up, the debt is capped at
+every ``plot_every`` ticks. A tick that comes late is made up for (up to three
+frames), so that the rate holds at 30/s on a loaded machine. When the simulation cannot keep up, the debt is capped at
 ``max_lag_s`` of wall time (so it never runs away) and the panel says it is behind.
 """
 
@@ -31,6 +32,8 @@ from .scene import DdcScene
 __all__ = ["DashboardSession", "SessionOptions"]
 
 _LABELS = {kind: label for label, kind in CONTROLLER_LABELS.items()}
+# A late frame is made up for by sending the next ones at once, up to this many.
+_CATCH_UP_FRAMES = 3
 
 
 @dataclass(frozen=True)
@@ -48,7 +51,7 @@ class SessionOptions:
     """
 
     frame_rate_hz: float = 30.0
-    plot_every: int = 2
+    plot_every: int = 3
     max_lag_s: float = 0.25
 
     def __post_init__(self):
@@ -168,14 +171,15 @@ class DashboardSession:
         period = 1.0 / self.options.frame_rate_hz
         sim = self.simulation
         target = sim.t_s
-        last = time.perf_counter()
-        next_tick = last
+        next_tick = time.perf_counter()
+        dropped_s = 0.0
         while not self._stop.is_set():
-            now = time.perf_counter()
-            wall_dt, last = now - last, now
+            if sim.reset_pending:
+                sim.reset()
+                target = sim.t_s
             t_before = sim.t_s
             if self.playing and sim.status == "running":
-                target = max(target, t_before) + wall_dt * self.speed
+                target += (period + dropped_s) * self.speed    # one frame of wall time
                 lag_cap = t_before + self.options.max_lag_s * self.speed
                 capped = target > lag_cap
                 target = min(target, lag_cap)
@@ -196,7 +200,9 @@ class DashboardSession:
             self._send_frame()
             next_tick += period
             pause = next_tick - time.perf_counter()
-            if pause < 0:
+            dropped_s = 0.0
+            if pause < -_CATCH_UP_FRAMES * period:   # too far behind: drop those frames
+                dropped_s = -pause
                 next_tick = time.perf_counter()
             self._stop.wait(max(pause, 0.0))
 
