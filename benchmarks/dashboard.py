@@ -158,14 +158,15 @@ async ([target]) => {
 """
 
 
-def browser_latency(port: int, changes: int, screenshot: Path | None) -> list[float]:
+def browser_latency(port: int, changes: int, screenshot: Path | None,
+                    viewport: tuple[int, int]) -> list[float]:
     """Slider keydown to painted readout, measured inside a chromium tab."""
     from playwright.sync_api import sync_playwright
 
     out = []
     with sync_playwright() as p:
         browser = launch_chromium(p)
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
         page.goto(f"http://127.0.0.1:{port}")
         page.wait_for_selector("canvas", timeout=60000)
         page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
@@ -177,19 +178,33 @@ def browser_latency(port: int, changes: int, screenshot: Path | None) -> list[fl
             if ms >= 0:
                 out.append(ms / 1e3)
             time.sleep(0.3)
-        if screenshot is not None:
-            close = page.locator("button.mantine-Notification-closeButton")
-            if close.count():
-                close.first.click()
-            page.get_by_text("Controller tuning").first.click()   # fold it: show the plots
-            time.sleep(3.0)
-            page.screenshot(path=str(screenshot))
         browser.close()
+    if screenshot is not None:
+        take_screenshot(port, screenshot)
     return out
 
 
+def take_screenshot(port: int, path: Path) -> None:
+    """A 1400x900 view of a fresh tab, 12 s into the default trajectory."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = launch_chromium(p)
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.goto(f"http://127.0.0.1:{port}")
+        page.wait_for_selector("canvas", timeout=60000)
+        page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
+        close = page.locator("button.mantine-Notification-closeButton")
+        if close.count():
+            close.first.click()
+        time.sleep(12.0)
+        page.screenshot(path=str(path))
+        browser.close()
+
+
 def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
-                 browser: bool, screenshot: Path | None) -> dict:
+                 browser: bool, screenshot: Path | None,
+                 viewport: tuple[int, int] = (1400, 900)) -> dict:
     proc, port = start_server()
     server = psutil.Process(proc.pid)
     probes, watchers = [], []
@@ -236,7 +251,7 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
         rss_n = server.memory_info().rss
         browser_lat = []
         if browser and shutil.which("chromium"):
-            browser_lat = browser_latency(port, changes, screenshot)
+            browser_lat = browser_latency(port, changes, screenshot, viewport)
         result = {
             "sessions": n_sessions, "speed": speed, "window_s": seconds,
             "updates_per_s": {"min": float(np.min(rates)), "median": float(np.median(rates)),
@@ -246,6 +261,7 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
             "behind_fraction_max": float(np.max(behind)),
             "latency_ws_s": _stats(latencies),
             "latency_browser_s": _stats(np.array(browser_lat)),
+            "browser_viewport": list(viewport) if browser_lat else None,
             "server_cpu_cores": cpu_load,
             "server_rss_mb": {"idle": rss0 / 2**20, "loaded": rss_n / 2**20,
                               "per_session": (rss_n - rss0) / 2**20 / n_sessions},
@@ -291,6 +307,7 @@ def main(argv=None) -> int:
     parser.add_argument("--changes", type=int, default=10, help="slider changes per client")
     parser.add_argument("--no-browser", action="store_true", help="skip the chromium part")
     parser.add_argument("--screenshot", type=Path, help="save a 1400x900 screenshot here")
+    parser.add_argument("--viewport", default="1400x900", help="browser size WxH")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     results = []
@@ -298,8 +315,9 @@ def main(argv=None) -> int:
         for n in (int(s) for s in args.sessions.split(",")):
             shot = args.screenshot if (n == 1 and speed == "1x") else None
             print(f"scenario: {n} session(s) at {speed} ...", flush=True)
+            viewport = tuple(int(v) for v in args.viewport.split("x"))
             results.append(run_scenario(n, speed, args.seconds, args.changes,
-                                        not args.no_browser, shot))
+                                        not args.no_browser, shot, viewport))
     print_table(results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({

@@ -124,10 +124,10 @@ def test_scene_shows_the_simulation_state(dashboard):
         colors = pressure_rgb(frame.pressures_pa, 20e5, 180e5)   # the 20..180 bar lines
         valves = valve_rgb(frame.valve_openings)
         for i in range(3):
-            # The chamber's frame sits at its cap and is scaled to the chamber's length.
+            # The chamber's unit box sits at its cap and is scaled to its length.
             assert props[f"/ddc/chamber_{i + 1}"]["scale"][0] == pytest.approx(
                 lengths[i], abs=1e-5)
-            shown = props[f"/ddc/chamber_{i + 1}/volume"]["color"]
+            shown = props[f"/ddc/chamber_{i + 1}"]["color"]
             assert tuple(shown) == tuple(int(c) for c in colors[i])
             for j in range(3):
                 shown = props.get(f"/ddc/valve_{i + 1}_{j + 1}", {}).get(

@@ -71,8 +71,8 @@ class Dashboard:
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.server.scene.add_grid("/grid", width=4.0, height=2.0, cell_size=0.1,
                                    position=(0.4, 0.0, -0.62))
-        self.server.initial_camera.position = (0.75, -1.75, 0.6)
-        self.server.initial_camera.look_at = (0.75, 0.0, -0.12)
+        self.server.initial_camera.position = (0.72, -1.45, 0.5)
+        self.server.initial_camera.look_at = (0.72, 0.0, -0.1)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 

@@ -23,6 +23,24 @@ _LINE_RGB = (120, 120, 130)
 _BODY_RGB = (170, 190, 210)
 _GHOST_RGB = (255, 80, 60)
 _SCALE_STEPS = 9
+# Shadows cost a second render pass, and software GL (no GPU) pays for it per frame.
+_NO_SHADOW = {"cast_shadow": False, "receive_shadow": False}
+
+
+def _unit_box(direction: float, depth_m: float, height_m: float):
+    """A box mesh from x = 0 to x = direction (one metre), centred in y and z."""
+    x = np.array([0.0, direction])
+    y = np.array([-depth_m / 2, depth_m / 2])
+    z = np.array([-height_m / 2, height_m / 2])
+    vertices = np.array([(x[i], y[j], z[k]) for i in (0, 1) for j in (0, 1) for k in (0, 1)],
+                        dtype=np.float32)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4),
+             (1, 5, 7, 3)]
+    faces = np.array([(a, b, c) for a, b, c, d in quads] + [(a, c, d) for a, b, c, d in quads],
+                     dtype=np.uint32)
+    if direction < 0:  # mirrored in x: keep the faces' normals pointing outwards
+        faces = faces[:, ::-1].copy()
+    return vertices, faces
 
 
 class DdcScene:
@@ -52,48 +70,48 @@ class DdcScene:
         lay, sc = self.layout, self.scene
         height, depth = lay.body_height_m, lay.depth_m
         body_len = lay.right_cap_x_m - lay.left_cap_x_m
-        sc.add_box(f"{_ROOT}/body", color=_BODY_RGB,
+        self._box(f"{_ROOT}/body", color=_BODY_RGB,
                    dimensions=(body_len + 0.04, depth + 0.02, height + 0.02),
-                   opacity=0.18, cast_shadow=False, receive_shadow=False)
+                   opacity=0.18)
         for x in (lay.left_cap_x_m - 0.01, lay.right_cap_x_m + 0.01):
-            sc.add_box(f"{_ROOT}/cap_{'l' if x < 0 else 'r'}", color=(110, 120, 135),
+            self._box(f"{_ROOT}/cap_{'l' if x < 0 else 'r'}", color=(110, 120, 135),
                        dimensions=(0.02, depth + 0.02, height + 0.02), position=(x, 0, 0))
-        # Each chamber is a frame at its cap, scaled in x to the chamber's length: one
-        # message per frame moves the box and its label (children) with the piston.
+        # Each chamber is a unit-length box mesh anchored at its cap and scaled in x to
+        # the chamber's length: one message moves its piston end. Its label sits in
+        # the part of the chamber that the stroke never uncovers.
         self.chambers = []
-        self.chamber_boxes = []
         self.chamber_labels = []
         for i, (z, h, d) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m, lay.directions)):
             cap = lay.left_cap_x_m if d > 0 else lay.right_cap_x_m
-            frame = sc.add_frame(f"{_ROOT}/chamber_{i + 1}", show_axes=False,
-                                 position=(cap, 0.0, float(z)))
-            self.chambers.append(frame)
-            self.chamber_boxes.append(sc.add_box(
-                f"{_ROOT}/chamber_{i + 1}/volume", color=(128, 128, 128),
-                dimensions=(1.0, depth * 0.96, h * 0.94), position=(0.5 * d, 0.0, 0.0)))
+            vertices, faces = _unit_box(d, depth * 0.96, h * 0.94)
+            self.chambers.append(self._mesh_simple(
+                f"{_ROOT}/chamber_{i + 1}", vertices, faces, color=(128, 128, 128),
+                flat_shading=True, position=(cap, 0.0, float(z)),
+                scale=(lay.half_length_m, 1.0, 1.0)))
+            always_inside = cap + d * (lay.half_length_m - lay.stroke_limit_m) / 2
             self.chamber_labels.append(sc.add_label(
-                f"{_ROOT}/chamber_{i + 1}/label", f"p{i + 1}",
-                position=(0.5 * d, -depth / 2 - 0.01, 0.0), anchor="center-center",
-                font_screen_scale=0.7))
+                f"{_ROOT}/chamber_{i + 1}_label", f"p{i + 1}",
+                position=(always_inside, -depth / 2 - 0.01, float(z)),
+                anchor="center-left" if d > 0 else "center-right", font_screen_scale=0.7))
         self.moving = sc.add_frame(f"{_ROOT}/moving", show_axes=False)
-        sc.add_box(f"{_ROOT}/moving/piston", color=(60, 70, 85),
+        self._box(f"{_ROOT}/moving/piston", color=(60, 70, 85),
                    dimensions=(lay.piston_thickness_m, depth, height))
         rod_wxyz = (np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0)  # cylinder axis -> x
-        sc.add_cylinder(f"{_ROOT}/moving/rod", radius=lay.rod_radius_m,
+        self._cylinder(f"{_ROOT}/moving/rod", radius=lay.rod_radius_m,
                         height=lay.rod_length_m, color=(150, 155, 165), wxyz=rod_wxyz,
                         position=(lay.rod_centre_x(0.0), 0, 0))
         m = lay.mass_size_m
-        sc.add_box(f"{_ROOT}/moving/mass", color=(90, 110, 160), dimensions=(m, m, m),
+        self._box(f"{_ROOT}/moving/mass", color=(90, 110, 160), dimensions=(m, m, m),
                    position=(lay.mass_centre_x(0.0), 0, 0))
         self.mass_label = sc.add_label(f"{_ROOT}/moving/mass_label", "x",
                                        position=(lay.mass_centre_x(0.0), 0, m / 2 + 0.04),
                                        anchor="bottom-center")
-        self.ghost = sc.add_box(f"{_ROOT}/ghost", color=_GHOST_RGB, dimensions=(m, m, m),
+        self.ghost = self._box(f"{_ROOT}/ghost", color=_GHOST_RGB, dimensions=(m, m, m),
                                 wireframe=True, position=(lay.mass_centre_x(0.0), 0, 0))
         self.ghost_label = sc.add_label(f"{_ROOT}/ghost/label", "reference",
                                         position=(0, 0, -m / 2 - 0.04), anchor="top-center",
                                         font_screen_scale=0.7)
-        sc.add_box(f"{_ROOT}/wall", color=(100, 100, 100), dimensions=(0.03, m * 1.4, m * 1.4),
+        self._box(f"{_ROOT}/wall", color=(100, 100, 100), dimensions=(0.03, m * 1.4, m * 1.4),
                    position=(lay.wall_x_m + 0.015, 0, 0))
         self.spring = sc.add_line_segments(f"{_ROOT}/spring", lay.spring_segments(0.0),
                                            colors=(200, 160, 40), thickness=3.0,
@@ -121,7 +139,7 @@ class DdcScene:
         x0, x1 = lay.left_cap_x_m - 0.1, lay.right_cap_x_m + 0.1
         line_rgb = pressure_rgb(self.system.line_pressures_pa, self.p_min_pa, self.p_max_pa)
         for j, y in enumerate(lay.line_y_m):
-            sc.add_cylinder(
+            self._cylinder(
                 f"{_ROOT}/line_{j + 1}", radius=0.012, height=x1 - x0,
                 color=tuple(int(c) for c in line_rgb[j]),
                 wxyz=(np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0),
@@ -142,7 +160,7 @@ class DdcScene:
                                  (valves[i, j][0], valves[i, j][1], lay.manifold_z_m)))
         sc.add_line_segments(f"{_ROOT}/hoses", np.asarray(segments, dtype=float),
                              colors=_LINE_RGB, thickness=2.0, thickness_units="screen")
-        self.valves = [[sc.add_box(f"{_ROOT}/valve_{i + 1}_{j + 1}", color=(90, 90, 90),
+        self.valves = [[self._box(f"{_ROOT}/valve_{i + 1}_{j + 1}", color=(90, 90, 90),
                                    dimensions=(0.05, 0.05, 0.05), position=valves[i, j])
                         for j in range(m)] for i in range(n)]
 
@@ -154,9 +172,8 @@ class DdcScene:
         pressures = np.linspace(self.p_min_pa, self.p_max_pa, _SCALE_STEPS)
         colors = pressure_rgb(pressures, self.p_min_pa, self.p_max_pa)
         for k, rgb in enumerate(colors):
-            sc.add_box(f"{_ROOT}/scale/step_{k}", color=tuple(int(c) for c in rgb),
-                       dimensions=(0.04, 0.04, step), position=(x, 0, z0 + (k + 0.5) * step),
-                       cast_shadow=False)
+            self._box(f"{_ROOT}/scale/step_{k}", color=tuple(int(c) for c in rgb),
+                       dimensions=(0.04, 0.04, step), position=(x, 0, z0 + (k + 0.5) * step))
         for p in self.system.line_pressures_pa:
             frac = (p - self.p_min_pa) / (self.p_max_pa - self.p_min_pa)
             sc.add_label(f"{_ROOT}/scale/tick_{p / _BAR:g}", f"{p / _BAR:g} bar",
@@ -167,6 +184,15 @@ class DdcScene:
                      font_screen_scale=0.7)
 
     # -- per frame ------------------------------------------------------------------
+
+    def _box(self, *args, **kwargs):
+        return self.scene.add_box(*args, **_NO_SHADOW, **kwargs)
+
+    def _cylinder(self, *args, **kwargs):
+        return self.scene.add_cylinder(*args, **_NO_SHADOW, **kwargs)
+
+    def _mesh_simple(self, *args, **kwargs):
+        return self.scene.add_mesh_simple(*args, **_NO_SHADOW, **kwargs)
 
     def _set(self, handle, attr: str, value) -> None:
         """Assign ``handle.attr = value`` only when it differs from what was last sent
@@ -185,7 +211,7 @@ class DdcScene:
         colors = pressure_rgb(frame.pressures_pa, self.p_min_pa, self.p_max_pa)
         for i, chamber in enumerate(self.chambers):
             self._set(chamber, "scale", (round(float(lengths[i]), 5), 1.0, 1.0))
-            self._set(self.chamber_boxes[i], "color", tuple(int(c) for c in colors[i]))
+            self._set(chamber, "color", tuple(int(c) for c in colors[i]))
             self._set(self.chamber_labels[i], "text",
                       f"p{i + 1} {frame.pressures_pa[i] / _BAR:5.1f} bar")
         vcol = valve_rgb(frame.valve_openings)
