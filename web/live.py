@@ -391,10 +391,17 @@ class LiveSimulation:
         level_box = np.array([ctrl.level_index], dtype=np.int64)
         rec, rec_levels, rec_pos, stride = self._no_record()
         t0 = time.perf_counter()
-        pos = _pid_block(plant.kernel, k0, k0 + samples, plant.s, plant.u, plant.shifting,
-                         plant.current, plant.ledger, ctrl.memory, level_box, x_ref,
-                         ctrl.gains, ctrl.w4, ctrl.fsa_every, per_control, stride, rec,
-                         rec_levels, rec_pos, *plant.kernel_params(), plant.levels.forces_n)
+        args = (plant.kernel, k0, k0 + samples, plant.s, plant.u, plant.shifting,
+                plant.current, plant.ledger, ctrl.memory, level_box, x_ref, ctrl.gains,
+                ctrl.w4, ctrl.fsa_every, per_control, stride, rec, rec_levels, rec_pos,
+                *plant.kernel_params(), plant.levels.forces_n)
+        try:
+            pos = _pid_block(*args)
+        except ReferenceError:
+            # numba fails to save its cache index for a kernel that takes a kernel as an
+            # argument ("underlying object has vanished") after compiling it, before it
+            # runs; the compiled code stays in memory, so the call is simply repeated.
+            pos = _pid_block(*args)
         self._record_solve_time((time.perf_counter() - t0) / samples)
         ctrl.steps += samples
         ctrl.level_index = int(level_box[0])
