@@ -11,7 +11,8 @@ run here, so they do not share the server's interpreter. Measured:
   controller step, then draws); every client does this repeatedly while all run;
 * browser latency (chromium, optional): in the page, from the slider's keydown to the
   next animation frame after the readout shows the new W4 (one extra tab beside the
-  protocol clients);
+  protocol clients); then again with the WebGL canvas hidden, which shows how much of
+  it is software rendering (this machine has no GPU: chromium draws with SwiftShader);
 * server memory: resident set growth per session (psutil), and server CPU load.
 
 Writes ``benchmarks/results/dashboard.json`` and prints a table. Targets: >= 30
@@ -159,11 +160,12 @@ async ([target]) => {
 
 
 def browser_latency(port: int, changes: int, screenshot: Path | None,
-                    viewport: tuple[int, int]) -> list[float]:
-    """Slider keydown to painted readout, measured inside a chromium tab."""
+                    viewport: tuple[int, int]) -> dict[bool, list[float]]:
+    """Slider keydown to painted readout, measured inside a chromium tab, with the 3D
+    canvas drawn (False) and hidden (True)."""
     from playwright.sync_api import sync_playwright
 
-    out = []
+    out = {False: [], True: []}
     with sync_playwright() as p:
         browser = launch_chromium(p)
         page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
@@ -172,12 +174,17 @@ def browser_latency(port: int, changes: int, screenshot: Path | None,
         page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
         time.sleep(2.0)
         position = -1.0
-        for _ in range(changes):
-            position = round(position + 0.1, 1)
-            ms = page.evaluate(BROWSER_JS, [f"W4 {w4_text(position)} N/J"])
-            if ms >= 0:
-                out.append(ms / 1e3)
-            time.sleep(0.3)
+        for hidden in (False, True):
+            if hidden:  # diagnostic: the same with the WebGL canvas not drawn
+                page.evaluate("document.querySelectorAll('canvas').forEach("
+                              "c => c.style.visibility = 'hidden')")
+                time.sleep(1.0)
+            for _ in range(changes):
+                position = round(position + 0.1, 1)
+                ms = page.evaluate(BROWSER_JS, [f"W4 {w4_text(position)} N/J"])
+                if ms >= 0:
+                    out[hidden].append(ms / 1e3)
+                time.sleep(0.3)
         browser.close()
     if screenshot is not None:
         take_screenshot(port, screenshot)
@@ -249,7 +256,7 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
             t.join()
         latencies = np.array([x for lst in lat_lists for x in lst])
         rss_n = server.memory_info().rss
-        browser_lat = []
+        browser_lat = {False: [], True: []}
         if browser and shutil.which("chromium"):
             browser_lat = browser_latency(port, changes, screenshot, viewport)
         result = {
@@ -260,8 +267,9 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
                                "median": float(np.median(speeds))},
             "behind_fraction_max": float(np.max(behind)),
             "latency_ws_s": _stats(latencies),
-            "latency_browser_s": _stats(np.array(browser_lat)),
-            "browser_viewport": list(viewport) if browser_lat else None,
+            "latency_browser_s": _stats(np.array(browser_lat[False])),
+            "latency_browser_canvas_hidden_s": _stats(np.array(browser_lat[True])),
+            "browser_viewport": list(viewport) if browser_lat[False] else None,
             "server_cpu_cores": cpu_load,
             "server_rss_mb": {"idle": rss0 / 2**20, "loaded": rss_n / 2**20,
                               "per_session": (rss_n - rss0) / 2**20 / n_sessions},
@@ -277,17 +285,19 @@ def _stats(values: np.ndarray) -> dict:
     if values.size == 0:
         return {"n": 0}
     return {"n": int(values.size), "median": float(np.median(values)),
-            "p95": float(np.percentile(values, 95)), "max": float(values.max())}
+            "p95": float(np.percentile(values, 95)), "max": float(values.max()),
+            "all": [round(float(v), 4) for v in values]}
 
 
 def print_table(results: list[dict]) -> None:
     head = (f"{'sessions':>8} {'speed':>5} {'upd/s min':>9} {'med':>5} {'sim x':>6} "
             f"{'behind':>6} {'ws lat med':>10} {'p95':>6} {'max':>6} {'browser med':>11} "
-            f"{'p95':>6} {'MB/sess':>7} {'cpu':>5}")
+            f"{'p95':>6} {'no-3D med':>9} {'MB/sess':>7} {'cpu':>5}")
     print(head)
     print("-" * len(head))
     for r in results:
         ws, br = r["latency_ws_s"], r["latency_browser_s"]
+        hid = r["latency_browser_canvas_hidden_s"]
 
         def ms(d, k):
             return f"{d[k] * 1e3:.0f}ms" if d.get("n") else "-"
@@ -296,6 +306,7 @@ def print_table(results: list[dict]) -> None:
               f"{r['updates_per_s']['median']:>5.1f} {r['achieved_speed']['min']:>6.2f} "
               f"{r['behind_fraction_max']:>6.0%} {ms(ws, 'median'):>10} {ms(ws, 'p95'):>6} "
               f"{ms(ws, 'max'):>6} {ms(br, 'median'):>11} {ms(br, 'p95'):>6} "
+              f"{ms(hid, 'median'):>9} "
               f"{r['server_rss_mb']['per_session']:>7.1f} {r['server_cpu_cores']:>5.2f}")
 
 

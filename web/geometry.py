@@ -158,7 +158,8 @@ class CylinderLayout:
             lane_z_m=lane_z, directions=directions, port_x_m=port_x, line_y_m=line_y,
             manifold_z_m=float(manifold_z), rod_length_m=rod_length,
             rod_radius_m=0.12 * depth, mass_size_m=mass,
-            wall_x_m=right_cap + rod_length + mass + max(1.2 * l0, 1.5 * system.stroke_limit_m))
+            wall_x_m=right_cap + rod_length + mass + max(1.2 * l0,
+                                                          1.5 * system.stroke_limit_m))
 
     @property
     def n_chambers(self) -> int:

@@ -242,9 +242,9 @@ class LiveSimulation:
             controller = self.factory(config)
         except ImportError as exc:
             running = self.controller_kind
-            self.controller_message = (f"controller {config.controller.kind.upper()} is not available "
-                            f"in this build ({exc})"
-                            + (f"; still running {running.upper()}" if running else ""))
+            still = f"; still running {running.upper()}" if running else ""
+            self.controller_message = (f"controller {config.controller.kind.upper()} is not "
+                                       f"available in this build ({exc}){still}")
             return False
         controller.reset(self.plant)
         self.controller = controller

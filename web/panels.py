@@ -6,7 +6,6 @@ from typing import Callable
 
 import numpy as np
 import viser
-import viser.uplot as uplot
 
 from .controls import CONTROLLER_LABELS, W1_SLIDER, W4_SLIDER, ControlValues, snap_horizon_s
 from .live import LiveFrame

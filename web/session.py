@@ -2,15 +2,17 @@
 paces them.
 
 The thread runs at ``frame_rate_hz`` (30 by default): each tick it advances the
-simulation to wall time x speed (spending at most half a frame on it), then sends one
-batched update (``client.atomic()``) of the scene and readouts; the charts are redrawn
-every ``plot_every`` ticks. A tick that comes late is made up for (up to three
-frames), so that the rate holds at 30/s on a loaded machine. When the simulation cannot keep up, the debt is capped at
-``max_lag_s`` of wall time (so it never runs away) and the panel says it is behind.
+simulation by one frame of wall time x speed (spending at most half a frame on it),
+then sends one batched update (``client.atomic()``) of the scene and readouts; the
+charts are redrawn every ``plot_every`` ticks. A tick that comes late is made up for
+(up to three frames), so that the rate holds at 30/s on a loaded machine. When the
+simulation cannot keep up, the debt is capped at ``max_lag_s`` of wall time (so it
+never runs away) and the panel says it is behind.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections import deque
@@ -25,12 +27,12 @@ from ddc_core.config import SimulationConfig
 from .controls import CONTROLLER_LABELS, ControlValues, config_from_controls
 from .live import ControllerFactory, LiveSimulation
 from .panels import ControlPanel, LivePanel, RunsPanel
-from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
 from .runs import RunsClient, RunsPoller
 from .scene import DdcScene
 
 __all__ = ["DashboardSession", "SessionOptions"]
 
+log = logging.getLogger(__name__)
 _LABELS = {kind: label for label, kind in CONTROLLER_LABELS.items()}
 # A late frame is made up for by sending the next ones at once, up to this many.
 _CATCH_UP_FRAMES = 3
@@ -83,9 +85,8 @@ class DashboardSession:
         self.options = options
         self.runs_client = runs_client
         self.runs_poller = runs_poller
-        base = SimulationConfig(trajectory=TRAJECTORY_PRESETS[DEFAULT_TRAJECTORY])
-        self.values = ControlValues()
-        self.simulation = LiveSimulation(config_from_controls(self.values, base),
+        base = SimulationConfig()
+        self.simulation = LiveSimulation(config_from_controls(ControlValues(), base),
                                          controller_factory)
         self.playing = True
         self.speed = 1.0
@@ -122,7 +123,6 @@ class DashboardSession:
             self.controls.message.content = f"**not applied:** {exc}"
             return
         self.controls.message.content = ""
-        self.values = values
         with self._requests_lock:
             version = self.simulation.request(config)
             self._requested_at[version] = time.perf_counter()
@@ -197,7 +197,10 @@ class DashboardSession:
                 self.behind = False
             if self._stop.is_set():
                 return
-            self._send_frame()
+            try:
+                self._send_frame()
+            except Exception:  # keep the session alive; the next frame tries again
+                log.exception("session %s: frame not sent", self.client.client_id)
             next_tick += period
             pause = next_tick - time.perf_counter()
             dropped_s = 0.0
