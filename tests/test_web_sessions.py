@@ -186,3 +186,52 @@ def test_settings_reach_the_screen_and_latency_is_recorded(dashboard):
         assert np.isfinite(session.achieved_speed)
     finally:
         probe.close()
+
+
+class StandInMpc:
+    """A stand-in for the MPC of another branch: the controller interface, ``update``
+    for its live weights, and the level nearest the spring force K x_ref."""
+
+    def __init__(self, config):
+        self.config = config
+        self.sample_time_s = config.sample_time_s
+        self.w1 = getattr(config, "w1", None)
+
+    def reset(self, plant):
+        self.plant = plant
+
+    def update(self, **params):
+        for key, value in params.items():
+            setattr(self, key, value)
+
+    def step(self, t_s, state, reference):
+        force = self.plant.system.stiffness_n_per_m * float(reference.sample(t_s)[0][0])
+        return int(np.argmin(np.abs(self.plant.levels.forces_n - force))) + 1
+
+    def stats(self):
+        return {}
+
+
+def test_mpc_controls_reach_the_session_controller(dashboard):
+    def factory(config):
+        if config.controller.kind == "pid":
+            return build_controller(config)
+        return StandInMpc(config.controller)
+
+    d = dashboard(controller_factory=factory)
+    probe = connect(d)
+    try:
+        wait_until(lambda: d.sessions, what="session")
+        sim = next(iter(d.sessions.values())).simulation
+        probe.set_value("Controller", "MPC1")
+        wait_until(lambda: isinstance(sim.controller, StandInMpc), what="MPC1 built")
+        mpc = sim.controller
+        probe.set_value("W1 (log10)", -3.0)
+        wait_until(lambda: mpc.w1 == pytest.approx(1e-3), what="W1 live")
+        assert sim.controller is mpc                       # updated, not rebuilt
+        probe.set_value("T_s (s)", 0.05)
+        wait_until(lambda: sim.controller.sample_time_s == 0.05, what="T_s rebuild")
+        assert sim.controller is not mpc and sim.config.controller.w1 == pytest.approx(1e-3)
+        assert "T_s 0.05 s" in probe.wait_for_markdown("T_s 0.05 s")
+    finally:
+        probe.close()
