@@ -211,7 +211,7 @@ def take_screenshot(port: int, path: Path) -> None:
 
 def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
                  browser: bool, screenshot: Path | None,
-                 viewport: tuple[int, int] = (1400, 900)) -> dict:
+                 viewport: tuple[int, int] = (1400, 900), plant: str = "ideal") -> dict:
     proc, port = start_server()
     server = psutil.Process(proc.pid)
     probes, watchers = [], []
@@ -224,9 +224,11 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
             probe.wait_for_gui("Submit run", timeout_s=60)
             probes.append(probe)
             watchers.append(w)
-        if speed != "1x":
-            for probe in probes:
+        for probe in probes:
+            if speed != "1x":
                 probe.set_value("Speed", speed)
+            if plant != "ideal":
+                probe.set_value("Plant", plant)
         time.sleep(3.0)                                   # settle
         cpu0, wall0 = server.cpu_times(), time.perf_counter()
         marks = [len(w.updates) for w in watchers]
@@ -260,7 +262,7 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
         if browser and shutil.which("chromium"):
             browser_lat = browser_latency(port, changes, screenshot, viewport)
         result = {
-            "sessions": n_sessions, "speed": speed, "window_s": seconds,
+            "sessions": n_sessions, "speed": speed, "plant": plant, "window_s": seconds,
             "updates_per_s": {"min": float(np.min(rates)), "median": float(np.median(rates)),
                               "max": float(np.max(rates))},
             "achieved_speed": {"min": float(np.min(speeds)),
@@ -319,16 +321,17 @@ def main(argv=None) -> int:
     parser.add_argument("--no-browser", action="store_true", help="skip the chromium part")
     parser.add_argument("--screenshot", type=Path, help="save a 1400x900 screenshot here")
     parser.add_argument("--viewport", default="1400x900", help="browser size WxH")
+    parser.add_argument("--plant", choices=["ideal", "hydraulic"], default="ideal")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     results = []
     for speed in args.speeds.split(","):
         for n in (int(s) for s in args.sessions.split(",")):
             shot = args.screenshot if (n == 1 and speed == "1x") else None
-            print(f"scenario: {n} session(s) at {speed} ...", flush=True)
+            print(f"scenario: {n} session(s) at {speed}, {args.plant} plant ...", flush=True)
             viewport = tuple(int(v) for v in args.viewport.split("x"))
             results.append(run_scenario(n, speed, args.seconds, args.changes,
-                                        not args.no_browser, shot, viewport))
+                                        not args.no_browser, shot, viewport, args.plant))
     print_table(results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({

@@ -179,8 +179,8 @@ class LivePanel:
             f"**e_max** {m.e_max_mm:.2f} mm  \n"
             f"**P_used** {m.p_used_kw:.2f} kW &nbsp; **E** {m.e_used_kj:.1f} kJ &nbsp; "
             f"**N_shift** {m.n_shift}  \n"
-            f"**solve** {m.solve_time_last_s * 1e3:.2f} ms (mean "
-            f"{m.solve_time_mean_s * 1e3:.2f}, max {m.solve_time_max_s * 1e3:.1f})  \n"
+            f"**solve/step** {_duration(m.solve_time_last_s)} (mean "
+            f"{_duration(m.solve_time_mean_s)}, max {_duration(m.solve_time_max_s)})  \n"
             f"**in effect:** {c.kind.upper()} {tuning}, {frame.config.plant.kind} plant")
         if frame.status != "running":
             state = f"**stopped:** {frame.message}"
@@ -201,6 +201,11 @@ class LivePanel:
         n = len([k for k in history if k.startswith("p") and k.endswith("_pa")])
         self.pressures.data = (t,) + tuple(history[f"p{i + 1}_pa"] / _BAR for i in range(n))
         self.power.data = (t, history["power_w"] * 1e-3, history["energy_j"] * 1e-3)
+
+
+def _duration(seconds: float) -> str:
+    """A short time in the unit that shows it: us below 1 ms, else ms."""
+    return f"{seconds * 1e6:.1f} us" if seconds < 1e-3 else f"{seconds * 1e3:.1f} ms"
 
 
 class RunsPanel:
