@@ -47,10 +47,12 @@ def fake_factory(config):
 @pytest.mark.parametrize("fused", [True, False])
 def test_live_pid_run_matches_the_batch_loop_step_for_step(fused):
     config = SimulationConfig(duration_s=2.0)
-    batch = simulate(config, fused=fused)
     live = LiveSimulation(config, fused=fused)
     live.advance(1.0)
     live.advance(2.0)
+    # The batch run second: on main, the fused kernel's first compile in a process may
+    # fail to save numba's cache index, which the live loop (run first) gets over.
+    batch = simulate(config, fused=fused)
     assert live.t_s == pytest.approx(2.0)
     assert live.plant.state.x_m == batch.timeseries["x_m"][-1]
     assert live.metrics().n_shift == batch.metrics.n_shift
@@ -176,3 +178,24 @@ def test_window_holds_the_last_seconds_in_time_order():
     m = live.metrics()
     assert m.p_used_kw == pytest.approx(m.e_used_kj / live.t_s)
     assert m.solve_time_mean_s > 0 and m.solve_time_max_s >= m.solve_time_last_s
+
+
+def test_reset_with_an_unavailable_controller_restarts_the_running_one_cleanly():
+    def no_mpc(config):
+        if config.controller.kind != "pid":
+            raise ImportError("no MPC here")
+        return build_controller(config)
+
+    fresh = LiveSimulation(SimulationConfig())
+    fresh.advance(1.0)
+    live = LiveSimulation(SimulationConfig(), no_mpc)
+    live.advance(2.0)
+    live.request(live.config.model_copy(update={"plant": PlantConfig(kind="ideal",
+                                                                      step_s=5e-4)}))
+    live.advance(2.5)                            # controller rebuilt at t = 2
+    live.request(live.config.model_copy(update={"controller": Mpc1Config(),
+                                                "plant": PlantConfig(kind="ideal")}))
+    live.request_reset()
+    live.advance(1.0)                            # reset: MPC refused, PID restarts at 0
+    assert live.config.controller.kind == "pid" and "not available" in live.controller_message
+    assert live.plant.state.x_m == fresh.plant.state.x_m

@@ -184,7 +184,7 @@ class LiveSimulation:
             return self._pending_reset
 
     def request_reset(self) -> None:
-        """Restart from t = 0 at the next :meth:`advance` (or now, if not advancing)."""
+        """Restart from t = 0 at the start of the next :meth:`advance`."""
         with self._lock:
             self._pending_reset = True
 
@@ -206,6 +206,7 @@ class LiveSimulation:
                 raise ImportError(self.controller_message)
             self.config = self.config.model_copy(update={"controller": old.controller})
             self.controller.reset(self.plant)
+            self._controller_t0_s = self.t_s
         self.applied_version = version
         self.status = "running"
         self._energy_offset_j = 0.0
