@@ -39,7 +39,7 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from web.controls import W4_SLIDER  # noqa: E402
+from web.controls import W1_SLIDER, W4_SLIDER  # noqa: E402
 from web.probe import ProbeClient, launch_chromium  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "dashboard.json"
@@ -52,19 +52,19 @@ sys.stdin.readline()
 d.stop()
 """
 _T_RE = re.compile(r"\*\*t\*\*\s+([0-9.]+) s")
-_W4_RE = re.compile(r"W4 (\S+) N/J")
+_TUNING_RE = re.compile(r"\*\*in effect:\*\* (.*), \w+ plant")
 
 
 class Watcher:
-    """Follows one client's readout: frame count, simulation clock, W4 in effect."""
+    """Follows one client's readout: frame count, simulation clock, tuning in effect."""
 
     def __init__(self):
         self.lock = threading.Lock()
         self.updates: list[tuple[float, float]] = []   # (received, simulated t)
         self.behind = 0
         self.statuses = 0
-        self.w4_text = None
-        self.w4_seen_at = None
+        self.tuning_text = None
+        self.tuning_seen_at = None
 
     def __call__(self, message, received):
         kind = message.get("type")
@@ -79,10 +79,10 @@ class Watcher:
                 t = _T_RE.search(text)
                 if t:
                     self.updates.append((received, float(t.group(1))))
-                w4 = _W4_RE.search(text)
-                if w4 and w4.group(1) != self.w4_text:
-                    self.w4_text = w4.group(1)
-                    self.w4_seen_at = received
+                tuning = _TUNING_RE.search(text)
+                if tuning and tuning.group(1) != self.tuning_text:
+                    self.tuning_text = tuning.group(1)
+                    self.tuning_seen_at = received
             elif text.startswith("real time") or "BEHIND" in text or text == "paused":
                 self.statuses += 1
                 self.behind += "BEHIND" in text
@@ -110,25 +110,36 @@ def stop_server(proc):
         proc.wait()
 
 
-def w4_text(position: float) -> str:
-    return f"{W4_SLIDER.value(position):.3g}"
+# The live knob each controller's latency is measured with: slider label, positions,
+# and the readout text that shows a position in effect.
+KNOBS = {
+    "PID+FSA": ("W4 (log10)", [round(0.1 * k, 1) for k in range(40)],
+                lambda pos: f"W4 {W4_SLIDER.value(pos):.3g} N/J"),
+    "MPC1": ("W1 (log10)", [round(-6.0 + 0.1 * k, 1) for k in range(50)],
+             lambda pos: f"W1 {W1_SLIDER.value(pos):.3g} 1/J"),
+    "MPC2": ("delta (mm)", [0.5 * k for k in range(1, 40)],
+             lambda pos: f"delta {pos * 1e-3 * 1e3:g} mm"),
+}
 
 
-def measure_latency(probe: ProbeClient, watcher: Watcher, changes: int, rng) -> list[float]:
-    """Move W4 ``changes`` times; each time, wait for the readout to show it."""
+def measure_latency(probe: ProbeClient, watcher: "Watcher", knob: str, changes: int,
+                    rng) -> list[float]:
+    """Move the controller's knob ``changes`` times; each time, wait for the readout to
+    show the new value in effect."""
+    label, positions, text = KNOBS[knob]
     out = []
-    positions = np.round(np.linspace(0.0, 3.9, 40), 1)
     for k in range(changes):
-        pos = float(positions[(k * 7 + rng.integers(0, 40)) % 40])
-        want = w4_text(pos)
-        if want == watcher.w4_text:
+        pos = positions[int(k * 7 + rng.integers(0, len(positions))) % len(positions)]
+        want = text(pos)
+        if watcher.tuning_text is not None and want in watcher.tuning_text:
             continue
-        sent = probe.set_value("W4 (log10)", pos)
+        sent = probe.set_value(label, pos)
         end = time.perf_counter() + 5.0
         while time.perf_counter() < end:
             with watcher.lock:
-                if watcher.w4_text == want and watcher.w4_seen_at >= sent:
-                    out.append(watcher.w4_seen_at - sent)
+                if watcher.tuning_text and want in watcher.tuning_text \
+                        and watcher.tuning_seen_at >= sent:
+                    out.append(watcher.tuning_seen_at - sent)
                     break
             time.sleep(0.002)
         time.sleep(rng.uniform(0.2, 0.5))
@@ -181,7 +192,7 @@ def browser_latency(port: int, changes: int, screenshot: Path | None,
                 time.sleep(1.0)
             for _ in range(changes):
                 position = round(position + 0.1, 1)
-                ms = page.evaluate(BROWSER_JS, [f"W4 {w4_text(position)} N/J"])
+                ms = page.evaluate(BROWSER_JS, [KNOBS["PID+FSA"][2](position)])
                 if ms >= 0:
                     out[hidden].append(ms / 1e3)
                 time.sleep(0.3)
@@ -211,7 +222,8 @@ def take_screenshot(port: int, path: Path) -> None:
 
 def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
                  browser: bool, screenshot: Path | None,
-                 viewport: tuple[int, int] = (1400, 900), plant: str = "ideal") -> dict:
+                 viewport: tuple[int, int] = (1400, 900), plant: str = "ideal",
+                 controller: str = "PID+FSA") -> dict:
     proc, port = start_server()
     server = psutil.Process(proc.pid)
     probes, watchers = [], []
@@ -225,6 +237,8 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
             probes.append(probe)
             watchers.append(w)
         for probe in probes:
+            if controller != "PID+FSA":
+                probe.set_value("Controller", controller)
             if speed != "1x":
                 probe.set_value("Speed", speed)
             if plant != "ideal":
@@ -248,7 +262,7 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
         lat_lists = [None] * n_sessions
 
         def worker(i):
-            lat_lists[i] = measure_latency(probes[i], watchers[i], changes,
+            lat_lists[i] = measure_latency(probes[i], watchers[i], controller, changes,
                                            np.random.default_rng(i))
 
         threads = [threading.Thread(target=worker, args=(i,)) for i in range(n_sessions)]
@@ -259,10 +273,11 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
         latencies = np.array([x for lst in lat_lists for x in lst])
         rss_n = server.memory_info().rss
         browser_lat = {False: [], True: []}
-        if browser and shutil.which("chromium"):
+        if browser and controller == "PID+FSA" and shutil.which("chromium"):
             browser_lat = browser_latency(port, changes, screenshot, viewport)
         result = {
-            "sessions": n_sessions, "speed": speed, "plant": plant, "window_s": seconds,
+            "sessions": n_sessions, "speed": speed, "plant": plant, "controller": controller,
+            "window_s": seconds,
             "updates_per_s": {"min": float(np.min(rates)), "median": float(np.median(rates)),
                               "max": float(np.max(rates))},
             "achieved_speed": {"min": float(np.min(speeds)),
@@ -322,16 +337,20 @@ def main(argv=None) -> int:
     parser.add_argument("--screenshot", type=Path, help="save a 1400x900 screenshot here")
     parser.add_argument("--viewport", default="1400x900", help="browser size WxH")
     parser.add_argument("--plant", choices=["ideal", "hydraulic"], default="ideal")
+    parser.add_argument("--controller", choices=list(KNOBS), default="PID+FSA",
+                        help="the browser part runs with PID+FSA only")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     results = []
     for speed in args.speeds.split(","):
         for n in (int(s) for s in args.sessions.split(",")):
             shot = args.screenshot if (n == 1 and speed == "1x") else None
-            print(f"scenario: {n} session(s) at {speed}, {args.plant} plant ...", flush=True)
+            print(f"scenario: {n} session(s) at {speed}, {args.controller}, {args.plant} "
+                  "plant ...", flush=True)
             viewport = tuple(int(v) for v in args.viewport.split("x"))
             results.append(run_scenario(n, speed, args.seconds, args.changes,
-                                        not args.no_browser, shot, viewport, args.plant))
+                                        not args.no_browser, shot, viewport, args.plant,
+                                        args.controller))
     print_table(results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({

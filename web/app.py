@@ -10,7 +10,7 @@ import threading
 
 import viser
 
-from ddc_core.config import PlantConfig, SimulationConfig
+from ddc_core.config import Mpc1Config, Mpc2Config, PlantConfig, SimulationConfig
 from ddc_core.simulation import build_controller
 
 from .defaults import DEFAULT_MAX_SESSIONS
@@ -22,9 +22,15 @@ __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
 
 
 def warm_up() -> None:
-    """Load the numba kernels of both plants now, not in the first session's frame."""
+    """Load the numba kernels of both plants and of the MPC solver (where this build has
+    it) now, rather than in the first session that uses them."""
     for kind in ("ideal", "hydraulic"):
         LiveSimulation(SimulationConfig(plant=PlantConfig(kind=kind))).advance(0.06)
+    for controller in (Mpc1Config(), Mpc2Config()):
+        try:
+            LiveSimulation(SimulationConfig(controller=controller)).advance(0.2)
+        except ImportError:  # the MPC is not in this build; sessions will say so
+            return
 
 
 class Dashboard:
