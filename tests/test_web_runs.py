@@ -22,7 +22,7 @@ def make_fake_api():
 
     @app.post("/v1/runs", status_code=202)
     def create(config: SimulationConfig):
-        run = {"id": uuid.uuid4().hex, "status": "completed", "progress": 1.0,
+        run = {"id": f"run_{uuid.uuid4().hex}", "status": "succeeded", "progress": 1.0,
                "config": config.model_dump(mode="json"),
                "metrics": {"e_rms_mm": 1.25, "e_max_mm": 3.5, "p_used_kw": 7.75,
                            "n_shift": 42}}
@@ -59,7 +59,7 @@ def test_client_submits_a_config_and_lists_runs(fake_api):
     client = RunsClient(url)
     config = SimulationConfig(controller={"kind": "pid", "w4": 12.0})
     answer = client.submit(config)
-    assert answer["status"] == "queued" and len(answer["id"]) == 32
+    assert answer["status"] == "queued" and answer["id"].startswith("run_")
     runs = client.recent(limit=10)
     assert [r["id"] for r in runs] == [answer["id"]]
     assert SimulationConfig.model_validate(app.state.runs[0]["config"]) == config
@@ -82,12 +82,12 @@ def test_poller_reports_an_unreachable_api():
 
 def test_markdown_table_shows_status_progress_and_metrics():
     text = format_runs_markdown([
-        {"id": "abcdef123456", "status": "completed", "progress": 1.0,
+        {"id": "run_abcdef123456", "status": "succeeded", "progress": 1.0,
          "metrics": {"e_rms_mm": 1.234, "e_max_mm": 2.5, "p_used_kw": 6.0, "n_shift": 9}},
-        {"id": "0123456789", "status": "running", "progress": 0.4, "metrics": None}])
+        {"id": "run_0123456789ab", "status": "running", "progress": 0.4, "metrics": None}])
     rows = text.splitlines()
-    assert rows[2] == "| abcdef12 | completed | 100 | 1.23 | 2.50 | 6.00 | 9 |"
-    assert rows[3] == "| 01234567 | running | 40 | - | - | - | - |"
+    assert rows[2] == "| run_abcdef12 | succeeded | 100 | 1.23 | 2.50 | 6.00 | 9 |"
+    assert rows[3] == "| run_01234567 | running | 40 | - | - | - | - |"
     assert format_runs_markdown([]) == "_no runs yet_"
 
 
@@ -104,7 +104,7 @@ def test_submit_button_posts_the_session_settings_and_the_panel_lists_the_run(fa
         submitted = SimulationConfig.model_validate(app.state.runs[0]["config"])
         assert submitted.controller.kind == "pid"
         assert submitted.controller.w4 == pytest.approx(100.0)
-        table = probe.wait_for_markdown("| completed |")
+        table = probe.wait_for_markdown("| succeeded |")
         assert "7.75" in table and "| 42 |" in table
     finally:
         probe.close()

@@ -117,7 +117,7 @@ def format_runs_markdown(runs: list[dict]) -> str:
         progress = run.get("progress")
         pct = f"{100 * progress:.0f}" if isinstance(progress, (int, float)) else "-"
         lines.append(
-            f"| {str(run.get('id', '?'))[:8]} | {run.get('status', '?')} | {pct} | "
+            f"| {str(run.get('id', '?'))[:12]} | {run.get('status', '?')} | {pct} | "
             f"{_metric(run, 'e_rms_mm', '.2f')} | {_metric(run, 'e_max_mm', '.2f')} | "
             f"{_metric(run, 'p_used_kw', '.2f')} | {_metric(run, 'n_shift', 'd')} |")
     return "\n".join(lines)
