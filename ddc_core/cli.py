@@ -155,19 +155,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_and_write(args.out, quick=args.quick)
 
 
-def _cmd_not_built(name: str):
-    def run(args: argparse.Namespace) -> int:
-        print(f"ddc {name}: not built yet", file=sys.stderr)
-        return 2
-    return run
-
-
 def _add_serve_args(p: argparse.ArgumentParser) -> None:
     """Register ``serve``: its flags and runner live in ``server.cli`` (no web imports here)."""
     from server.cli import add_serve_args, run_serve
 
     add_serve_args(p)
     p.set_defaults(func=run_serve)
+
+
+def _add_dashboard_args(p: argparse.ArgumentParser) -> None:
+    """Register ``dashboard``: its flags and runner live in ``web.cli`` (no web imports here)."""
+    from web.cli import add_dashboard_args, run_dashboard
+
+    add_dashboard_args(p)
+    p.set_defaults(func=run_dashboard)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -190,9 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("serve", help="serve the job API (and the dashboard, if built)")
     _add_serve_args(p)
-    for name in ("dashboard",):
-        sub.add_parser(name, help=f"{name} (not built yet)").set_defaults(
-            func=_cmd_not_built(name))
+    p = sub.add_parser("dashboard", help="serve the live 3D dashboard alone")
+    _add_dashboard_args(p)
     return parser
 
 
