@@ -26,7 +26,7 @@ from .plants import _BETA, _L0, _VD, Plant, advance_hydraulic, advance_ideal
 from .results import SimulationResult
 from .trajectory import Trajectory
 
-__all__ = ["simulate", "build_controller", "RECORD_PERIOD_S"]
+__all__ = ["simulate", "build_controller", "run_pid_block", "RECORD_PERIOD_S"]
 
 RECORD_PERIOD_S = 1e-3
 ProgressCallback = Callable[[float], None]
@@ -95,8 +95,12 @@ def _pid_block_hydraulic(k0, k1, s, u, shifting, current, ledger, memory, level_
 _PID_BLOCKS = {advance_ideal: _pid_block_ideal, advance_hydraulic: _pid_block_hydraulic}
 
 
-def _pid_block(advance, k0, k1, *args):
-    """The fused PID+FSA kernel for the plant kernel ``advance``; same arguments after it."""
+def run_pid_block(advance, k0, k1, *args):
+    """Run PID samples ``k0..k1-1`` with FSA and plant in one fused kernel.
+
+    ``advance`` is the plant's kernel (``Plant.kernel``); the arguments after ``k1`` are
+    those of :func:`_pid_block_ideal`. Used by ``simulate`` and the live dashboard.
+    """
     return _PID_BLOCKS[advance](k0, k1, *args)
 
 
@@ -257,11 +261,11 @@ def _run_pid_fused(run: _Run, reporter: _Progress, should_stop) -> None:
         if should_stop is not None and should_stop():
             run.status = "cancelled"
             return
-        pos = _pid_block(plant.kernel, k0, k1, plant.s, plant.u, plant.shifting,
-                         plant.current, plant.ledger, ctrl.memory, level_box, x_ref,
-                         ctrl.gains, ctrl.w4, ctrl.fsa_every, plant_steps, run.stride,
-                         run.rec, run.rec_levels, run.rec_pos, *plant.kernel_params(),
-                         plant.levels.forces_n)
+        pos = run_pid_block(plant.kernel, k0, k1, plant.s, plant.u, plant.shifting,
+                            plant.current, plant.ledger, ctrl.memory, level_box, x_ref,
+                            ctrl.gains, ctrl.w4, ctrl.fsa_every, plant_steps, run.stride,
+                            run.rec, run.rec_levels, run.rec_pos, *plant.kernel_params(),
+                            plant.levels.forces_n)
         if pos < 0:
             run.rec_pos = -1 - pos
             run.done_steps = int(plant.current[2])

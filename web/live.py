@@ -26,7 +26,7 @@ from ddc_core.config import SimulationConfig
 from ddc_core.controllers.base import Controller
 from ddc_core.plants import LEDGER_LINES, Plant
 from ddc_core.controllers.pid import PidFsa
-from ddc_core.simulation import _pid_block, build_controller
+from ddc_core.simulation import build_controller, run_pid_block
 from ddc_core.trajectory import Trajectory
 
 __all__ = ["LiveSimulation", "LiveFrame", "LiveMetrics", "LoopingReference",
@@ -396,13 +396,7 @@ class LiveSimulation:
                 plant.current, plant.ledger, ctrl.memory, level_box, x_ref, ctrl.gains,
                 ctrl.w4, ctrl.fsa_every, per_control, stride, rec, rec_levels, rec_pos,
                 *plant.kernel_params(), plant.levels.forces_n)
-        try:
-            pos = _pid_block(*args)
-        except ReferenceError:
-            # numba fails to save its cache index for a kernel that takes a kernel as an
-            # argument ("underlying object has vanished") after compiling it, before it
-            # runs; the compiled code stays in memory, so the call is simply repeated.
-            pos = _pid_block(*args)
+        pos = run_pid_block(*args)
         self._record_solve_time((time.perf_counter() - t0) / samples)
         ctrl.steps += samples
         ctrl.level_index = int(level_box[0])
