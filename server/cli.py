@@ -42,6 +42,7 @@ def run_serve(args: argparse.Namespace) -> int:
                                      dashboard_port=args.dashboard_port)
         logging.basicConfig(level=args.log_level.upper(),
                             format="%(levelname)s %(name)s: %(message)s")
+        logging.getLogger("httpx").setLevel(logging.WARNING)  # the dashboard's API polling
         app = create_app(settings)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
