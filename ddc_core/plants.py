@@ -253,6 +253,19 @@ def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
 
 
 @numba.njit(cache=True, inline="always")
+def _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos, areas, dirs,
+               n_lines, limit):
+    """Count a step and record a row when due; the next free row, negative past the stroke."""
+    current[2] += 1
+    if current[2] % stride == 0 and rec_pos < rec.shape[0]:
+        _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines)
+        rec_pos += 1
+    if abs(s[0]) > limit:
+        return -1 - rec_pos
+    return rec_pos
+
+
+@numba.njit(cache=True, inline="always")
 def _count_shift(current, level, level_lines):
     """Book a level change: one shift, and two valve actions per chamber changing line."""
     for i in range(level_lines.shape[1]):
@@ -276,12 +289,10 @@ def advance_ideal(s, u, shifting, current, ledger, level, n_steps, stride, rec,
         force += dirs[i] * areas[i] * level_p[level, i]
     for _ in range(n_steps):
         _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
-        current[2] += 1
-        if current[2] % stride == 0 and rec_pos < rec.shape[0]:
-            _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, line_p.shape[0])
-            rec_pos += 1
-        if abs(s[0]) > sc[_LIMIT]:
-            return -1 - rec_pos
+        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
+                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        if rec_pos < 0:
+            return rec_pos
     return rec_pos
 
 
@@ -310,12 +321,10 @@ def advance_hydraulic(s, u, shifting, current, ledger, level, n_steps, stride, r
     work = np.empty((9, n))
     for _ in range(n_steps):
         _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, work)
-        current[2] += 1
-        if current[2] % stride == 0 and rec_pos < rec.shape[0]:
-            _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, line_p.shape[0])
-            rec_pos += 1
-        if abs(s[0]) > sc[_LIMIT]:
-            return -1 - rec_pos
+        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
+                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        if rec_pos < 0:
+            return rec_pos
     return rec_pos
 
 
