@@ -19,7 +19,7 @@ from pydantic import ValidationError
 from .config import SimulationConfig
 
 __all__ = ["MAX_SWEEP_POINTS", "apply_overrides", "expand_grid", "pareto_front", "run_point",
-           "run_many", "sweep", "SweepPoint", "local_executor"]
+           "run_many", "sweep", "SweepPoint", "local_executor", "pool_context"]
 
 MAX_SWEEP_POINTS = 2000
 
@@ -101,10 +101,21 @@ class SweepPoint:
     summary: dict
 
 
-def local_executor(workers: int | None = None) -> ProcessPoolExecutor:
-    """A process pool with the forkserver start method (safe beside threads)."""
+def local_executor(workers: int | None = None, initializer: Callable | None = None,
+                   initargs: tuple = ()) -> ProcessPoolExecutor:
+    """A process pool with the forkserver start method (safe beside threads).
+
+    ``initializer(*initargs)`` runs once in each worker; ``initargs`` may hold queues
+    made by :func:`pool_context`, since they reach the workers as they start.
+    """
+    return ProcessPoolExecutor(max_workers=workers, mp_context=pool_context(),
+                               initializer=initializer, initargs=initargs)
+
+
+def pool_context():
+    """The multiprocessing context of :func:`local_executor`: forkserver, else spawn."""
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method))
+    return multiprocessing.get_context(method)
 
 
 def run_many(configs: Sequence[SimulationConfig], executor: Executor | None = None,

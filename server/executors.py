@@ -10,21 +10,29 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import threading
 from abc import ABC, abstractmethod
 from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
-from pathlib import Path
 
-from ddc_core.sweeps import local_executor
+from ddc_core.sweeps import local_executor, pool_context
 
 from .store import Store
-from .worker import (PROGRESS_TOPIC, cancel_event_name, run_in_dask_worker,
-                     run_in_local_worker)
+from .worker import (PROGRESS_TOPIC, cancel_event_name, init_local_worker,
+                     run_in_dask_worker, run_in_local_worker)
 
 __all__ = ["JobExecutor", "LocalPoolExecutor", "DaskExecutor", "make_executor"]
 
 log = logging.getLogger("ddc.server")
+
+
+def record_worker_message(store: Store, message: dict) -> None:
+    """Write a worker's message (which worker started, or progress) to the store."""
+    if "started_on" in message:
+        store.mark_worker(message["run_id"], message["attempt"], message["started_on"])
+    else:
+        store.set_progress(message["run_id"], message["attempt"], message["progress"])
 
 
 class JobExecutor(ABC):
@@ -55,26 +63,44 @@ class JobExecutor(ABC):
 class LocalPoolExecutor(JobExecutor):
     """A forkserver (or spawn) process pool of ``workers`` on this machine.
 
-    Workers write progress to the SQLite file and read the cancel flag from it.
-    A killed worker breaks the pool; :meth:`recover` starts a fresh one. One run per
-    worker is in flight, so 'running' means a worker has it.
+    Workers send progress over a queue that a thread here writes to the store, so this
+    process is the store's only writer; they read the cancel flag from the file. A killed
+    worker breaks the pool (and may break its queue); :meth:`recover` starts a fresh pool
+    with a fresh queue. One run per worker is in flight, so 'running' means a worker has it.
     """
 
     lost_errors = (BrokenProcessPool,)
 
-    def __init__(self, db_path: Path, workers: int, niceness: int = 0):
-        self.db_path = str(db_path)
+    def __init__(self, store: Store, workers: int, niceness: int = 0):
+        self.store = store
         self.workers = workers
         self.niceness = niceness
         self._lock = threading.Lock()
-        self._pool = local_executor(workers)
+        self._closed = False
+        self._start_pool()
+
+    def _start_pool(self) -> None:
+        self._messages = pool_context().Queue()
+        self._pool = local_executor(self.workers, init_local_worker,
+                                    (self._messages, os.getpid(), self.niceness))
+        threading.Thread(target=self._drain, args=(self._messages,), name="ddc-progress",
+                         daemon=True).start()
+
+    def _drain(self, messages) -> None:
+        while not self._closed and messages is self._messages:
+            try:
+                message = messages.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            except (EOFError, OSError):  # the pool that fed it is gone
+                return
+            record_worker_message(self.store, message)
 
     def capacity(self) -> int:
         return self.workers
 
     def submit(self, run: dict) -> Future:
-        args = (self.db_path, run["id"], run["attempt"], run["config_json"], os.getpid(),
-                self.niceness)
+        args = (str(self.store.path), run["id"], run["attempt"], run["config_json"])
         try:
             return self._pool.submit(run_in_local_worker, *args)
         except BrokenProcessPool:
@@ -89,9 +115,10 @@ class LocalPoolExecutor(JobExecutor):
             if getattr(self._pool, "_broken", False):
                 log.warning("a worker process died; starting a fresh pool")
                 self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = local_executor(self.workers)
+                self._start_pool()
 
     def shutdown(self) -> None:
+        self._closed = True
         processes = list((getattr(self._pool, "_processes", None) or {}).values())
         self._pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:
@@ -119,10 +146,7 @@ class DaskExecutor(JobExecutor):
 
     def _on_event(self, event) -> None:
         _, message = event  # Dask adds a "worker" key to every message
-        if "started_on" in message:
-            self.store.mark_worker(message["run_id"], message["attempt"], message["started_on"])
-        else:
-            self.store.set_progress(message["run_id"], message["attempt"], message["progress"])
+        record_worker_message(self.store, message)
 
     def capacity(self) -> int:
         workers = self.client.scheduler_info(n_workers=-1).get("workers", {})
@@ -156,5 +180,5 @@ class DaskExecutor(JobExecutor):
 def make_executor(spec: str, store: Store, workers: int, niceness: int = 0) -> JobExecutor:
     """``local`` gives a :class:`LocalPoolExecutor`; ``dask://HOST:PORT`` a Dask one."""
     if spec == "local":
-        return LocalPoolExecutor(store.path, workers, niceness)
+        return LocalPoolExecutor(store, workers, niceness)
     return DaskExecutor("tcp://" + spec.removeprefix("dask://"), store)

@@ -1,9 +1,10 @@
 """The SQLite store (WAL): runs, sweeps and results; the single source of truth.
 
-Every process (the API and the local pool's workers) opens its own connection with a
-busy timeout, so workers write progress straight into the same file. Inside a process
-writes take a lock first: SQLite's busy handler backs off in steps of up to 100 ms, so
-threads that queued on the file itself would wait far longer than the writes take. A run row moves
+The API process is the only writer: local workers send progress over a queue and Dask
+workers as events, and the API writes them (workers only read the cancel flag). Inside
+the process writes take a lock first: SQLite's busy handler backs off in steps of up to
+100 ms, so threads that queued on the file itself would wait far longer than the writes
+take. A run row moves
 queued -> running -> succeeded | failed | cancelled; ``attempt`` counts dispatches, and
 worker writes carry it, so a stale worker can never overwrite a newer attempt.
 """

@@ -22,7 +22,7 @@ PROGRESS_TOPIC = "ddc-progress"
 PROGRESS_PERIOD_S = 0.2
 CANCEL_POLL_PERIOD_S = 0.1
 
-_worker_prepared = False
+_messages = None  # the local pool's queue to the server, set by init_local_worker
 
 
 def cancel_event_name(run_id: str) -> str:
@@ -66,10 +66,6 @@ def _progress_writer(send: Callable[[float], None]) -> Callable[[float], None]:
 
 def _prepare_local_worker(server_pid: int, niceness: int) -> None:
     """Once per process: yield the CPU to the API, and end when the server is gone."""
-    global _worker_prepared
-    if _worker_prepared:
-        return
-    _worker_prepared = True
     import psutil
 
     # Simulations are batch work on the API's machine: run them below the API's
@@ -89,18 +85,30 @@ def _prepare_local_worker(server_pid: int, niceness: int) -> None:
     threading.Thread(target=watch, name="ddc-server-watchdog", daemon=True).start()
 
 
-def run_in_local_worker(db_path: str, run_id: str, attempt: int, config_json: str,
-                        server_pid: int, niceness: int) -> dict:
-    """Local-pool entry point: progress and the cancel flag go through the SQLite file."""
+def init_local_worker(messages, server_pid: int, niceness: int) -> None:
+    """Local-pool initializer: keep the server's message queue; see ``_prepare_local_worker``."""
+    global _messages
+    _messages = messages
+    _prepare_local_worker(server_pid, niceness)
+
+
+def run_in_local_worker(db_path: str, run_id: str, attempt: int, config_json: str) -> dict:
+    """Local-pool entry point.
+
+    Progress goes to the server over the pool's queue (the server is the only writer of
+    the SQLite file, so its requests never wait on a worker's lock); the cancel flag is
+    read from the file (WAL readers take no lock).
+    """
     from .store import Store
 
-    _prepare_local_worker(server_pid, niceness)
     store = Store(db_path, create=False)
-    store.mark_worker(run_id, attempt, f"{socket.gethostname()}:{os.getpid()}")
+    _messages.put({"run_id": run_id, "attempt": attempt,
+                   "started_on": f"{socket.gethostname()}:{os.getpid()}"})
+
+    def send(fraction: float) -> None:
+        _messages.put({"run_id": run_id, "attempt": attempt, "progress": fraction})
     try:
-        return execute(config_json,
-                       _progress_writer(lambda f: store.set_progress(run_id, attempt, f)),
-                       lambda: store.cancel_requested(run_id))
+        return execute(config_json, _progress_writer(send), lambda: store.cancel_requested(run_id))
     finally:
         store.close()
 
