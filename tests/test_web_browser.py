@@ -14,16 +14,7 @@ if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
 from web.app import Dashboard  # noqa: E402
-from web.probe import launch_chromium  # noqa: E402
-
-
-def wait_until(predicate, timeout_s=30.0, what="condition"):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise TimeoutError(f"{what} not reached within {timeout_s} s")
+from web.probe import launch_chromium, wait_until  # noqa: E402
 
 
 def open_tab(context, dashboard, expected_sessions):

@@ -6,19 +6,11 @@ import time
 import numpy as np
 import pytest
 
+from ddc_core.controllers import Mpc
 from ddc_core.simulation import build_controller
 from web.app import Dashboard
 from web.geometry import pressure_rgb, valve_rgb
-from web.probe import ProbeClient
-
-
-def wait_until(predicate, timeout_s=10.0, what="condition"):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise TimeoutError(f"{what} not reached within {timeout_s} s")
+from web.probe import ProbeClient, wait_until
 
 
 class SceneRecorder:
@@ -188,46 +180,17 @@ def test_settings_reach_the_screen_and_latency_is_recorded(dashboard):
         probe.close()
 
 
-class StandInMpc:
-    """A stand-in for the MPC of another branch: the controller interface, ``update``
-    for its live weights, and the level nearest the spring force K x_ref."""
-
-    def __init__(self, config):
-        self.config = config
-        self.sample_time_s = config.sample_time_s
-        self.w1 = getattr(config, "w1", None)
-
-    def reset(self, plant):
-        self.plant = plant
-
-    def update(self, **params):
-        for key, value in params.items():
-            setattr(self, key, value)
-
-    def step(self, t_s, state, reference):
-        force = self.plant.system.stiffness_n_per_m * float(reference.sample(t_s)[0][0])
-        return int(np.argmin(np.abs(self.plant.levels.forces_n - force))) + 1
-
-    def stats(self):
-        return {}
-
-
 def test_mpc_controls_reach_the_session_controller(dashboard):
-    def factory(config):
-        if config.controller.kind == "pid":
-            return build_controller(config)
-        return StandInMpc(config.controller)
-
-    d = dashboard(controller_factory=factory)
+    d = dashboard()
     probe = connect(d)
     try:
         wait_until(lambda: d.sessions, what="session")
         sim = next(iter(d.sessions.values())).simulation
         probe.set_value("Controller", "MPC1")
-        wait_until(lambda: isinstance(sim.controller, StandInMpc), what="MPC1 built")
+        wait_until(lambda: isinstance(sim.controller, Mpc), what="MPC1 built")
         mpc = sim.controller
         probe.set_value("W1 (log10)", -3.0)
-        wait_until(lambda: mpc.w1 == pytest.approx(1e-3), what="W1 live")
+        wait_until(lambda: mpc.config.w1 == pytest.approx(1e-3), what="W1 live")
         assert sim.controller is mpc                       # updated, not rebuilt
         probe.set_value("T_s (s)", 0.05)
         wait_until(lambda: sim.controller.sample_time_s == 0.05, what="T_s rebuild")

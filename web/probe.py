@@ -17,7 +17,17 @@ import viser
 import zstandard
 from websockets.sync.client import connect
 
-__all__ = ["ProbeClient", "CHROMIUM_ARGS", "launch_chromium"]
+__all__ = ["ProbeClient", "CHROMIUM_ARGS", "launch_chromium", "wait_until"]
+
+
+def wait_until(predicate, timeout_s: float = 30.0, what: str = "condition") -> None:
+    """Poll ``predicate`` until it is true; TimeoutError naming ``what`` after ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.02)
+    raise TimeoutError(f"{what} not reached within {timeout_s} s")
 
 
 class ProbeClient:
