@@ -1,7 +1,8 @@
 """Load test of the job API on loopback: 50 concurrent clients submit 1000 default runs.
 
 Starts ``python -m server`` (2 local workers) on a fresh data dir, warms both workers,
-then each client submits its share back to back with a unique Idempotency-Key. Reports
+then each client submits its share back to back with a unique Idempotency-Key, on a raw
+keep-alive connection, the clients spread over ``--client-processes`` processes. Reports
 submit latency p50/p99, submit and completion throughput, whether every run finished
 exactly once, peak RSS of the server and of its worker processes, the data dir's size
 and the stored size of one default 38 s run. Writes ``benchmarks/results/load.json``
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import multiprocessing
 import sqlite3
 import sys
 import tempfile
@@ -77,42 +79,112 @@ class RssSampler:
         self._thread.join()
 
 
-async def submit_all(url: str, runs: int, clients: int,
-                     rate_per_s: float) -> tuple[list[str], list[float], float]:
-    """Every client posts its share; returns ids, latencies (s) and the wall time.
+class RawConnection:
+    """A minimal HTTP/1.1 keep-alive connection for the timed requests.
 
-    Each client opens its connection first (not timed). With ``rate_per_s`` 0 the clients
-    post back to back (closed loop); otherwise submission ``k`` (over all clients) is
-    sent at ``k / rate_per_s`` after the start.
+    The load generator shares the machine's two cores with the server and its workers;
+    httpx spends about a millisecond of CPU per request, as much as the server itself, so
+    the timed posts go through this instead (the server's answers carry Content-Length).
     """
+
+    def __init__(self, url: str):
+        parsed = httpx.URL(url)
+        self.host, self.port = parsed.host, parsed.port
+
+    async def open(self) -> None:
+        self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+
+    async def request(self, method: str, path: str, body: bytes = b"",
+                      headers: dict | None = None) -> tuple[int, bytes]:
+        lines = [f"{method} {path} HTTP/1.1", f"Host: {self.host}:{self.port}",
+                 f"Content-Length: {len(body)}", "Content-Type: application/json"]
+        lines += [f"{k}: {v}" for k, v in (headers or {}).items()]
+        self.writer.write(("\r\n".join(lines) + "\r\n\r\n").encode() + body)
+        status = int((await self.reader.readline()).split()[1])
+        length = 0
+        while (line := await self.reader.readline()) not in (b"\r\n", b""):
+            name, _, value = line.partition(b":")
+            if name.strip().lower() == b"content-length":
+                length = int(value)
+        return status, await self.reader.readexactly(length)
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+async def _clients(url: str, numbers: list[int], shares: list[int], clients: int,
+                   rate_per_s: float, barrier, start_at) -> tuple[list[str], list[float], float]:
+    """This process's clients: connect, wait for the common start, post their shares."""
     latencies: list[float] = []
     ids: list[str] = []
-    share = [runs // clients + (1 if c < runs % clients else 0) for c in range(clients)]
-    ready = asyncio.Barrier(clients + 1)
-    start = asyncio.Event()
-    t_start = [0.0]
 
-    async def client(number: int) -> None:
-        async with httpx.AsyncClient(base_url=url, timeout=60) as http:
-            (await http.get("/v1/health")).raise_for_status()
-            await ready.wait()
-            await start.wait()
-            for i in range(share[number]):
-                if rate_per_s > 0:
-                    due = t_start[0] + (i * clients + number) / rate_per_s
-                    await asyncio.sleep(max(0.0, due - time.perf_counter()))
-                t0 = time.perf_counter()
-                response = await http.post("/v1/runs", json={},
-                                           headers={"Idempotency-Key": f"load-{number}-{i}"})
-                latencies.append(time.perf_counter() - t0)
-                response.raise_for_status()
-                ids.append(response.json()["id"])
-    tasks = [asyncio.create_task(client(c)) for c in range(clients)]
-    await ready.wait()
-    t_start[0] = time.perf_counter()
-    start.set()
-    await asyncio.gather(*tasks)
-    return ids, latencies, time.perf_counter() - t_start[0]
+    async def client(number: int, share: int, conn: RawConnection) -> None:
+        t_start = start_at.value
+        for i in range(share):
+            if rate_per_s > 0:
+                due = t_start + (i * clients + number) / rate_per_s
+                await asyncio.sleep(max(0.0, due - time.perf_counter()))
+            t0 = time.perf_counter()
+            status, body = await conn.request("POST", "/v1/runs", b"{}",
+                                              {"Idempotency-Key": f"load-{number}-{i}"})
+            latencies.append(time.perf_counter() - t0)
+            if status != 202:
+                raise RuntimeError(f"submit answered {status}: {body[:200]!r}")
+            ids.append(json.loads(body)["id"])
+
+    conns = [RawConnection(url) for _ in numbers]
+    try:
+        for conn in conns:  # open each connection before the clock starts
+            await conn.open()
+            status, _ = await conn.request("GET", "/v1/health")
+            assert status == 200
+        await asyncio.to_thread(barrier.wait)   # every process connected
+        await asyncio.to_thread(barrier.wait)   # the start time is set
+        await asyncio.gather(*(client(n, s, c) for n, s, c in zip(numbers, shares, conns)))
+    finally:
+        for conn in conns:
+            conn.close()
+    return ids, latencies, time.perf_counter()
+
+
+def _client_process(url, numbers, shares, clients, rate_per_s, barrier, start_at, results):
+    results.put(asyncio.run(_clients(url, numbers, shares, clients, rate_per_s, barrier,
+                                     start_at)))
+
+
+def submit_all(url: str, runs: int, clients: int, rate_per_s: float,
+               processes: int) -> tuple[list[str], list[float], float]:
+    """Every client posts its share; returns ids, latencies (s) and the wall time.
+
+    The clients are spread over ``processes`` load-generator processes, so that the
+    generator's own CPU time (httpx, JSON) does not queue the requests it times. Each
+    client opens its connection first (not timed). With ``rate_per_s`` 0 the clients post
+    back to back (closed loop); otherwise submission ``k`` (over all clients) is sent at
+    ``k / rate_per_s`` after the start.
+    """
+    share = [runs // clients + (1 if c < runs % clients else 0) for c in range(clients)]
+    groups = [list(range(clients))[p::processes] for p in range(processes)]
+    ctx = multiprocessing.get_context("spawn")
+    barrier, start_at, results = ctx.Barrier(processes + 1), ctx.Value("d", 0.0), ctx.Queue()
+    procs = [ctx.Process(target=_client_process, daemon=True,
+                         args=(url, g, [share[c] for c in g], clients, rate_per_s, barrier,
+                               start_at, results)) for g in groups if g]
+    for proc in procs:
+        proc.start()
+    barrier.wait()
+    start_at.value = time.perf_counter()
+    barrier.wait()
+    ids: list[str] = []
+    latencies: list[float] = []
+    end = start_at.value
+    for _ in procs:
+        got_ids, got_latencies, got_end = results.get(timeout=600)
+        ids += got_ids
+        latencies += got_latencies
+        end = max(end, got_end)
+    for proc in procs:
+        proc.join(timeout=10)
+    return ids, latencies, end - start_at.value
 
 
 def all_runs(http: httpx.Client) -> list[dict]:
@@ -160,6 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout-s", type=float, default=600.0)
     parser.add_argument("--rate-per-s", type=float, default=0.0,
                         help="paced submissions per second over all clients; 0: closed loop")
+    parser.add_argument("--client-processes", type=int, default=2,
+                        help="load-generator processes the clients are spread over")
     parser.add_argument("--out", default="load.json", help="file name under benchmarks/results")
     parser.add_argument("--worker-niceness", type=int, default=10,
                         help="DDC_WORKER_NICENESS of the server (default 10, the server's)")
@@ -179,8 +253,8 @@ def main(argv: list[str] | None = None) -> int:
                     wait_run(http, run_id, timeout_s=120)
                 size_before = folder_size_bytes(data)
                 one_run = one_run_bytes(server.data_dir / "ddc.sqlite3", warm[0])
-                ids, latencies, submit_s = asyncio.run(
-                    submit_all(server.url, args.runs, args.clients, args.rate_per_s))
+                ids, latencies, submit_s = submit_all(server.url, args.runs, args.clients,
+                                                      args.rate_per_s, args.client_processes)
                 finish_s = wait_all_finished(http, args.runs, args.timeout_s)
                 stored = [r for r in all_runs(http) if r["id"] not in warm]
             wal_size = folder_size_bytes(data)

@@ -193,6 +193,9 @@ DEFAULT_SEGMENTS = [
     (2, -0.03), (4, -0.03), (3, 0.0), (3, 0.0)]
 
 
+_DEFAULT_CHAIN = tuple(TrajectorySegment(duration_s=d, target_m=x) for d, x in DEFAULT_SEGMENTS)
+
+
 class TrajectoryConfig(_Model):
     """The position reference: moves and holds, or (t, x) samples."""
 
@@ -221,7 +224,7 @@ class TrajectoryConfig(_Model):
         """The segments, with the GUIDE default chain filled in."""
         if self.segments is not None:
             return self.segments
-        return [TrajectorySegment(duration_s=d, target_m=x) for d, x in DEFAULT_SEGMENTS]
+        return list(_DEFAULT_CHAIN)
 
 
 class SimulationConfig(_Model):

@@ -17,8 +17,8 @@ def timestamp(epoch_s: float | None) -> datetime | None:
     return None if epoch_s is None else datetime.fromtimestamp(epoch_s, tz=timezone.utc)
 
 
-def run_public(row: dict) -> RunPublic:
-    """The :class:`RunPublic` of a store row."""
+def run_public(row: dict, config: SimulationConfig | None = None) -> RunPublic:
+    """The :class:`RunPublic` of a store row; ``config`` saves re-reading a known config."""
     base = f"/v1/runs/{row['id']}"
     return RunPublic(
         id=row["id"], status=row["status"], progress=min(max(row["progress"], 0.0), 1.0),
@@ -27,7 +27,7 @@ def run_public(row: dict) -> RunPublic:
         stroke_exceeded=bool(row["stroke_exceeded"]),
         cancel_requested=bool(row["cancel_requested"]), attempt=row["attempt"],
         worker=row["worker"], sweep_id=row["sweep_id"], sweep_index=row["sweep_index"],
-        config=SimulationConfig.model_validate_json(row["config_json"]),
+        config=config or SimulationConfig.model_validate_json(row["config_json"]),
         metrics=(Metrics.model_validate(json.loads(row["metrics_json"]))
                  if row["metrics_json"] else None),
         links=RunLinks(self=base, events=f"{base}/events", timeseries=f"{base}/timeseries",

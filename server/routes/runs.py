@@ -58,7 +58,7 @@ async def submit_run(config: SimulationRequest, store: StoreDep, settings: Setti
         return _replay(row, config_json, response)
     dispatcher.wake()
     response.headers["Location"] = f"/v1/runs/{row['id']}"
-    return run_public(row)
+    return run_public(row, config)
 
 
 def _replay(row: dict, config_json: str, response: Response) -> RunPublic:
