@@ -65,5 +65,10 @@ def _start_dashboard(settings: Settings):
     except ImportError as exc:
         log.info("dashboard not started (web is not importable: %s); serving the API alone", exc)
         return None
+    from .auth import load_keys
+
     api_url = f"http://{settings.host}:{settings.port}"
-    return start_dashboard(settings.host, settings.dashboard_port, api_url)
+    keys = load_keys(settings.api_keys)
+    # With keys, the dashboard's runs panel submits and lists as the file's first key.
+    api_key = next(iter(keys)) if keys else None
+    return start_dashboard(settings.host, settings.dashboard_port, api_url, api_key=api_key)

@@ -50,12 +50,15 @@ class Dashboard:
         Pacing of every session.
     runs_period_s : float
         How often the recent-runs list is fetched.
+    api_key : str or None
+        The key the runs panel submits and lists with, when the API has keys.
     """
 
     def __init__(self, host: str, port: int, api_url: str | None = None,
                  max_sessions: int = DEFAULT_MAX_SESSIONS,
                  controller_factory: ControllerFactory = build_controller,
-                 options: SessionOptions = SessionOptions(), runs_period_s: float = 3.0):
+                 options: SessionOptions = SessionOptions(), runs_period_s: float = 3.0,
+                 api_key: str | None = None):
         if not 1 <= max_sessions <= 1000:
             raise ValueError(f"max_sessions: must be 1..1000, got {max_sessions}")
         if not 0 <= port <= 65535:
@@ -68,7 +71,7 @@ class Dashboard:
         self.rejected: set[int] = set()
         self._gone: set[int] = set()
         self._lock = threading.Lock()
-        self.runs_client = RunsClient(api_url) if api_url else None
+        self.runs_client = RunsClient(api_url, api_key=api_key) if api_url else None
         self.runs_poller = (RunsPoller(self.runs_client, runs_period_s)
                             if self.runs_client else None)
         warm_up()
@@ -136,7 +139,8 @@ class Dashboard:
 
 
 def start_dashboard(host: str, port: int, api_url: str | None = None,
-                    max_sessions: int = DEFAULT_MAX_SESSIONS) -> Dashboard:
+                    max_sessions: int = DEFAULT_MAX_SESSIONS,
+                    api_key: str | None = None) -> Dashboard:
     """Start the dashboard in the background and return its handle (``.stop()``).
 
     Parameters
@@ -147,5 +151,8 @@ def start_dashboard(host: str, port: int, api_url: str | None = None,
         The job API's base URL (``http://127.0.0.1:8000``), or None.
     max_sessions : int
         Cap on live sessions.
+    api_key : str or None
+        The job API key the runs panel uses (``ddc serve`` passes the first of
+        ``DDC_API_KEYS``).
     """
-    return Dashboard(host, port, api_url, max_sessions=max_sessions)
+    return Dashboard(host, port, api_url, max_sessions=max_sessions, api_key=api_key)

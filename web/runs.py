@@ -30,16 +30,19 @@ class RunsClient:
         Base URL, e.g. ``http://127.0.0.1:8000``.
     timeout_s : float
         Per-request timeout.
+    api_key : str or None
+        Sent as ``Authorization: Bearer`` when the API has keys.
     """
 
-    def __init__(self, api_url: str, timeout_s: float = 3.0):
+    def __init__(self, api_url: str, timeout_s: float = 3.0, api_key: str | None = None):
         self.api_url = api_url.rstrip("/")
         self.timeout_s = timeout_s
+        self.headers = {"Authorization": f"Bearer {api_key}"} if api_key else {}
 
     def submit(self, config: SimulationConfig) -> dict:
         """POST ``config`` as a new run; returns the API's answer (id, status...)."""
         response = httpx.post(f"{self.api_url}/v1/runs", json=config.model_dump(mode="json"),
-                              timeout=self.timeout_s)
+                              headers=self.headers, timeout=self.timeout_s)
         if response.status_code not in (200, 201, 202):
             raise RuntimeError(f"POST /v1/runs answered {response.status_code}: "
                                f"{response.text[:300]}")
@@ -48,7 +51,7 @@ class RunsClient:
     def recent(self, limit: int = 10) -> list[dict]:
         """The ``limit`` most recent runs, newest first as the API orders them."""
         response = httpx.get(f"{self.api_url}/v1/runs", params={"limit": limit},
-                             timeout=self.timeout_s)
+                             headers=self.headers, timeout=self.timeout_s)
         response.raise_for_status()
         return list(response.json().get("data", []))
 
