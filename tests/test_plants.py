@@ -102,9 +102,11 @@ class HydraulicReference:
         return np.array(xs), y
 
 
-def test_hydraulic_plant_matches_radau_on_replayed_valve_commands():
-    # The first 8 s of the default trajectory (hold, then the 0.1 m move); ~5 s in all.
-    config = SimulationConfig(plant=PlantConfig(kind="hydraulic"), duration_s=8.0,
+@pytest.mark.parametrize("duration_s", [
+    8.0,  # the hold and the 0.1 m move: a few seconds
+    pytest.param(None, marks=pytest.mark.slow, id="whole-trajectory")])
+def test_hydraulic_plant_matches_radau_on_replayed_valve_commands(duration_s):
+    config = SimulationConfig(plant=PlantConfig(kind="hydraulic"), duration_s=duration_s,
                               output_rate_hz=1000.0)
     result = simulate(config)
     ts = result.timeseries
