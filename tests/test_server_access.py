@@ -7,8 +7,10 @@ import pytest
 
 from server.process import ServerProcess, wait_run
 
-LONG = {"duration_s": 9.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
-        "trajectory": {"segments": [{"duration_s": 9.0, "target_m": 0.0}]}}
+# Far longer than the test (about 50 ms of wall time per simulated second): it only ends
+# by being cancelled.
+LONG = {"duration_s": 600.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
+        "trajectory": {"segments": [{"duration_s": 600.0, "target_m": 0.0}]}}
 
 
 @pytest.fixture(scope="module")
