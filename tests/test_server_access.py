@@ -7,10 +7,10 @@ import pytest
 
 from server.process import ServerProcess, wait_run
 
-# Far longer than the test (about 50 ms of wall time per simulated second): it only ends
-# by being cancelled.
-LONG = {"duration_s": 600.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
-        "trajectory": {"segments": [{"duration_s": 600.0, "target_m": 0.0}]}}
+# Within the 10 s duration limit below, but at a 2 us step (about 0.2 s of wall time per
+# simulated second) it outlasts the test's cancel by far.
+LONG = {"duration_s": 10.0, "plant": {"kind": "hydraulic", "step_s": 2e-6},
+        "trajectory": {"segments": [{"duration_s": 10.0, "target_m": 0.0}]}}
 
 
 @pytest.fixture(scope="module")
