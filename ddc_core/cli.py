@@ -63,23 +63,23 @@ def config_from_args(args: argparse.Namespace):
     from .config import SimulationConfig
     from .trajectory import read_trajectory_csv
 
+    # Flag -> controller field, per controller; the value is scaled into SI where needed.
     pick = {
         "pid": {"w4": "w4", "kc": "kc", "kp": "kp", "ki": "ki", "kd": "kd", "tau_d": "tau_d_s",
                 "pid_ts": "sample_time_s", "fsa_period": "fsa_period_s"},
         "mpc1": {"w1": "w1", "w2": "w2", "th": "horizon_s", "ts": "sample_time_s",
                  "solver": "solver"},
-        "mpc2": {"th": "horizon_s", "ts": "sample_time_s", "solver": "solver"},
-    }[args.controller]
+        "mpc2": {"delta_mm": "delta_m", "th": "horizon_s", "ts": "sample_time_s",
+                 "solver": "solver"},
+    }
+    scale = {"delta_mm": 1e-3}
+    chosen = pick[args.controller]
     controller = {"kind": args.controller}
-    for flag, field in pick.items():
+    for flag, field in chosen.items():
         if getattr(args, flag) is not None:
-            controller[field] = getattr(args, flag)
-    if args.controller == "mpc2" and args.delta_mm is not None:
-        controller["delta_m"] = args.delta_mm * 1e-3
-    foreign = [f for f in ("w4", "kc", "kp", "ki", "kd", "tau_d", "pid_ts", "fsa_period", "w1",
-                           "w2", "delta_mm", "th", "ts", "solver")
-               if getattr(args, f) is not None and f not in pick
-               and not (f == "delta_mm" and args.controller == "mpc2")]
+            controller[field] = getattr(args, flag) * scale.get(flag, 1)
+    every_flag = {flag for fields in pick.values() for flag in fields}
+    foreign = sorted(f for f in every_flag - set(chosen) if getattr(args, f) is not None)
     if foreign:
         names = ", ".join("--" + f.replace("_", "-") for f in foreign)
         raise InputError(f"{names}: not a parameter of --controller {args.controller}")

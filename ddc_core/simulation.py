@@ -136,8 +136,8 @@ class _Run:
         self.plant = Plant(config.system, config.plant.kind, self.h)
         levels = self.plant.levels
         self.initial_level = config.initial_level or levels.nearest_zero_level()
-        x0, _ = self.reference.sample(0.0)
-        self.plant.reset(self.initial_level, float(x0[0]))
+        self.x0_m = float(self.reference.sample(0.0)[0][0])
+        self.plant.reset(self.initial_level, self.x0_m)
         self.controller = controller
         controller.reset(self.plant)
         self.n_plant = int(round(self.duration_s / self.h))
@@ -286,13 +286,13 @@ def _finish(run: _Run, wall_s: float) -> SimulationResult:
     rows = run.rec_pos
     dt_rec = run.stride * run.h
     t_rec = (np.arange(rows) + 1) * dt_rec
-    x_ref, _ = run.reference.sample(t_rec) if rows else (np.zeros(0), None)
+    x_ref, _ = run.reference.sample(t_rec)
     rec = run.rec[:rows]
     metrics = compute_metrics(
         plant, x_ref - rec[:, 0], run.done_steps * run.h, run.controller_steps,
         run.step_times, wall_s, run.controller.stats())
     every = max(1, int(round(1.0 / run.config.output_rate_hz / dt_rec)))
-    initial = np.concatenate([[plant_initial_x(run), 0.0, plant.levels.force(run.initial_level)],
+    initial = np.concatenate([[run.x0_m, 0.0, plant.levels.force(run.initial_level)],
                               plant.level_p[run.initial_level - 1], np.zeros(m)])
     table = np.vstack([initial, rec[every - 1::every]])
     levels = np.concatenate([[run.initial_level], run.rec_levels[:rows][every - 1::every]])
@@ -315,7 +315,3 @@ def _finish(run: _Run, wall_s: float) -> SimulationResult:
     }[run.status]
     return SimulationResult(run.config, run.status, message, metrics, series)
 
-
-def plant_initial_x(run: _Run) -> float:
-    """Position at t = 0 (the trajectory's start)."""
-    return float(run.reference.sample(0.0)[0][0])
