@@ -259,6 +259,9 @@ class SimulationConfig(_Model):
             raise ValueError(
                 f"output_rate_hz: 1/output_rate_hz must be a whole multiple of the plant "
                 f"step ({step} s), got {self.output_rate_hz}")
+        if self.duration_s is not None and self.duration_s < step:
+            raise ValueError(
+                f"duration_s: must be at least one plant step ({step} s), got {self.duration_s}")
         self._check_trajectory()
         if self.initial_level is not None and self.initial_level > self.system.level_count:
             raise ValueError(

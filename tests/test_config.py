@@ -41,6 +41,7 @@ def failure(model, **fields) -> str:
     (TrajectoryConfig, {"segments": [], "samples": [(0, 0), (1, 0)]}, "samples"),
     (SimulationConfig, {"duration_s": 601.0}, "duration_s"),
     (SimulationConfig, {"duration_s": float("inf")}, "duration_s"),
+    (SimulationConfig, {"duration_s": 0.0005}, "duration_s"),
     (SimulationConfig, {"initial_level": 28}, "initial_level"),
     (SimulationConfig, {"initial_level": 0}, "initial_level"),
     (SimulationConfig, {"output_rate_hz": 3000.0}, "output_rate_hz"),
