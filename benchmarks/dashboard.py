@@ -1,7 +1,7 @@
 """Benchmark of the live dashboard: update rate, slider-to-screen latency, memory.
 
 For each scenario (number of sessions x speed) a fresh dashboard server runs in its own
-process; headless protocol clients (:class:`web.probe.ProbeClient`, one per session)
+process; headless protocol clients (:class:`tests.support.dashboard_probe.ProbeClient`, one per session)
 run here, so they do not share the server's interpreter. Measured:
 
 * update rate: readout updates each client receives per second (one per frame sent),
@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from web.controls import W1_SLIDER, W4_SLIDER  # noqa: E402
-from web.probe import ProbeClient, launch_chromium  # noqa: E402
+from tests.support.dashboard_probe import ProbeClient, launch_chromium  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "dashboard.json"
 SERVER_CODE = """

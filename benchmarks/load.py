@@ -32,7 +32,7 @@ import psutil
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from server.process import ServerProcess, wait_run  # noqa: E402
+from tests.support.server_process import ServerProcess, wait_run  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
 TARGETS = {"lost": 0, "duplicated": 0, "submit_p99_ms": 50.0, "rss_server_and_workers_mb": 800.0,

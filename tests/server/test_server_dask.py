@@ -5,7 +5,7 @@ from __future__ import annotations
 import httpx
 import pytest
 
-from server.process import ServerProcess, wait_run
+from tests.support.server_process import ServerProcess, wait_run
 
 distributed = pytest.importorskip("distributed")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import httpx
 import pytest
 
-from server.process import ServerProcess, wait_run
+from tests.support.server_process import ServerProcess, wait_run
 
 # Within the 10 s duration limit below, but at a 2 us step (about 0.2 s of wall time per
 # simulated second) it outlasts the test's cancel by far.

@@ -9,7 +9,7 @@ import time
 import httpx
 import psutil
 
-from server.process import ServerProcess, wait_run
+from tests.support.server_process import ServerProcess, wait_run
 
 # About 1.5 s of wall time each (hydraulic plant at a 10 us step).
 RUN = {"duration_s": 30.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},

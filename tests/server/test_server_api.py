@@ -11,7 +11,7 @@ import httpx
 import pytest
 
 from ddc_core import SimulationConfig
-from server.process import ServerProcess, wait_run
+from tests.support.server_process import ServerProcess, wait_run
 
 SHORT = {"duration_s": 2.0}
 # Hydraulic plant at a 10 us step: about 50 ms of wall time per simulated second.

@@ -11,7 +11,7 @@ import schemathesis
 from hypothesis import HealthCheck, settings
 from schemathesis.checks import negative_data_rejection, positive_data_acceptance
 
-from server.process import ServerProcess
+from tests.support.server_process import ServerProcess
 
 # Short runs only: generated configs are queued for real, so cap what each may simulate.
 ENV = {"DDC_MAX_DURATION_S": "1", "DDC_MAX_SWEEP_POINTS": "20"}

@@ -14,7 +14,7 @@ if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
 from web.app import Dashboard  # noqa: E402
-from web.probe import launch_chromium, wait_until  # noqa: E402
+from tests.support.dashboard_probe import launch_chromium, wait_until  # noqa: E402
 
 
 def open_tab(context, dashboard, expected_sessions):

@@ -10,7 +10,7 @@ from ddc_core.controllers import Mpc
 from ddc_core.simulation import build_controller
 from web.app import Dashboard
 from web.geometry import pressure_rgb, valve_rgb
-from web.probe import ProbeClient, wait_until
+from tests.support.dashboard_probe import ProbeClient, wait_until
 
 
 class SceneRecorder:

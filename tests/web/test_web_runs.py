@@ -11,7 +11,7 @@ from fastapi import FastAPI
 
 from ddc_core.config import SimulationConfig
 from web.app import Dashboard
-from web.probe import ProbeClient
+from tests.support.dashboard_probe import ProbeClient
 from web.runs import RunsClient, RunsPoller, format_runs_markdown
 
 

@@ -8,7 +8,7 @@ import time
 
 from ddc_core.cli import build_parser, main
 from web.cli import run_dashboard
-from web.probe import ProbeClient
+from tests.support.dashboard_probe import ProbeClient
 
 
 def test_importing_the_cli_loads_neither_web_nor_viser():

@@ -8,7 +8,7 @@ import time
 
 import httpx
 
-from server.process import free_port
+from tests.support.server_process import free_port
 
 
 def run_cli(*args: str, timeout_s: float = 60) -> subprocess.CompletedProcess:
