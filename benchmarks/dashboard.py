@@ -39,8 +39,8 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from web.controls import W1_SLIDER, W4_SLIDER  # noqa: E402
 from tests.support.dashboard_probe import ProbeClient, launch_chromium  # noqa: E402
+from web.controls import W1_SLIDER, W4_SLIDER  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "dashboard.json"
 SERVER_CODE = """
@@ -122,7 +122,7 @@ KNOBS = {
 }
 
 
-def measure_latency(probe: ProbeClient, watcher: "Watcher", knob: str, changes: int,
+def measure_latency(probe: ProbeClient, watcher: Watcher, knob: str, changes: int,
                     rng) -> list[float]:
     """Move the controller's knob ``changes`` times; each time, wait for the readout to
     show the new value in effect."""
@@ -250,7 +250,7 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
         time.sleep(seconds)
         cpu1, wall1 = server.cpu_times(), time.perf_counter()
         rates, speeds, behind = [], [], []
-        for w, m, (b0, s0) in zip(watchers, marks, behind0):
+        for w, m, (b0, s0) in zip(watchers, marks, behind0, strict=False):
             with w.lock:
                 window = w.updates[m:]
                 b, s = w.behind - b0, w.statuses - s0

@@ -70,7 +70,7 @@ class RssSampler:
             self.worker_count = max(self.worker_count, len(children))
             time.sleep(0.2)
 
-    def __enter__(self) -> "RssSampler":
+    def __enter__(self) -> RssSampler:
         self._thread.start()
         return self
 
@@ -140,7 +140,7 @@ async def _clients(url: str, numbers: list[int], shares: list[int], clients: int
             assert status == 200
         await asyncio.to_thread(barrier.wait)   # every process connected
         await asyncio.to_thread(barrier.wait)   # the start time is set
-        await asyncio.gather(*(client(n, s, c) for n, s, c in zip(numbers, shares, conns)))
+        await asyncio.gather(*(client(n, s, c) for n, s, c in zip(numbers, shares, conns, strict=False)))
     finally:
         for conn in conns:
             conn.close()

@@ -5,8 +5,16 @@ MPC1 and MPC2 with exact and DE solvers, the simulation loop, metrics, sweeps an
 paper's reproduction.
 """
 
-from .config import (Mpc1Config, Mpc2Config, PidFsaConfig, PlantConfig, SimulationConfig,
-                     SystemConfig, TrajectoryConfig, TrajectorySegment)
+from .config import (
+                     Mpc1Config,
+                     Mpc2Config,
+                     PidFsaConfig,
+                     PlantConfig,
+                     SimulationConfig,
+                     SystemConfig,
+                     TrajectoryConfig,
+                     TrajectorySegment,
+)
 from .controllers import Controller, Mpc, PidFsa
 from .levels import ForceLevels
 from .metrics import Metrics

@@ -8,7 +8,7 @@ doubted. Defaults are those of ``GUIDE.md`` section 1 (the paper's Tab. 1 and Ta
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -70,13 +70,13 @@ class SystemConfig(_Model):
         0.0, ge=0, le=0.1, description="Valve opening/closing ramp; 0 is instantaneous.")
 
     @model_validator(mode="after")
-    def _check_shapes(self) -> "SystemConfig":
+    def _check_shapes(self) -> SystemConfig:
         if len(self.chamber_directions) != len(self.chamber_areas_m2):
             raise ValueError(
                 f"chamber_directions: needs one entry per chamber "
                 f"({len(self.chamber_areas_m2)}), got {len(self.chamber_directions)}")
         pressures = self.line_pressures_pa
-        if any(b <= a for a, b in zip(pressures, pressures[1:])):
+        if any(b <= a for a, b in zip(pressures, pressures[1:], strict=False)):
             raise ValueError(f"line_pressures_pa: must be strictly ascending, got {pressures}")
         if self.stroke_limit_m >= self.half_length_m:
             raise ValueError(
@@ -123,7 +123,7 @@ class PidFsaConfig(_Model):
     fsa_period_s: float = Field(0.05, gt=0, le=1.0, description="FSA level update period.")
 
     @model_validator(mode="after")
-    def _check_periods(self) -> "PidFsaConfig":
+    def _check_periods(self) -> PidFsaConfig:
         if not _is_multiple(self.fsa_period_s, self.sample_time_s):
             raise ValueError(
                 f"fsa_period_s: must be a whole multiple of sample_time_s "
@@ -178,7 +178,7 @@ class Mpc2Config(_MpcBase):
 
 
 ControllerConfig = Annotated[
-    Union[PidFsaConfig, Mpc1Config, Mpc2Config], Field(discriminator="kind")]
+    PidFsaConfig | Mpc1Config | Mpc2Config, Field(discriminator="kind")]
 
 
 class TrajectorySegment(_Model):
@@ -207,14 +207,14 @@ class TrajectoryConfig(_Model):
     max_velocity_m_s: float = Field(0.5, gt=0, le=10.0, description="Sanity bound on speed.")
 
     @model_validator(mode="after")
-    def _check_source(self) -> "TrajectoryConfig":
+    def _check_source(self) -> TrajectoryConfig:
         if self.segments is not None and self.samples is not None:
             raise ValueError("samples: give segments or samples, not both")
         if self.samples is not None:
             times = [t for t, _ in self.samples]
             if len(times) < 2 or times[0] != 0.0:
                 raise ValueError("samples: need at least 2 samples starting at t = 0")
-            if any(not (b > a) for a, b in zip(times, times[1:])):
+            if any(not (b > a) for a, b in zip(times, times[1:], strict=False)):
                 raise ValueError("samples: times must be strictly ascending")
             if any(not math.isfinite(x) for _, x in self.samples):
                 raise ValueError("samples: positions must be finite")
@@ -248,7 +248,7 @@ class SimulationConfig(_Model):
         return value
 
     @model_validator(mode="after")
-    def _check_run(self) -> "SimulationConfig":
+    def _check_run(self) -> SimulationConfig:
         step = self.plant.resolved_step_s
         ctrl = self.controller
         if not _is_multiple(ctrl.sample_time_s, step):
@@ -274,7 +274,7 @@ class SimulationConfig(_Model):
         if traj.samples is not None:
             points = traj.samples
             length = points[-1][0]
-            speeds = [abs(x1 - x0) / (t1 - t0) for (t0, x0), (t1, x1) in zip(points, points[1:])]
+            speeds = [abs(x1 - x0) / (t1 - t0) for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
             positions = [x for _, x in points]
         else:
             segments = traj.resolved_segments()
@@ -282,7 +282,7 @@ class SimulationConfig(_Model):
             positions = [traj.start_m] + [s.target_m for s in segments]
             # A quintic rest-to-rest move peaks at 15/8 of its mean speed.
             speeds = [1.875 * abs(s.target_m - x0) / s.duration_s
-                      for s, x0 in zip(segments, positions)]
+                      for s, x0 in zip(segments, positions, strict=False)]
         if length > MAX_DURATION_S:
             raise ValueError(
                 f"trajectory: lasts {length:g} s, more than the allowed {MAX_DURATION_S:g} s")

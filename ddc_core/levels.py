@@ -46,7 +46,7 @@ class ForceLevels:
     forces_n: np.ndarray
 
     @classmethod
-    def from_system(cls, system: SystemConfig) -> "ForceLevels":
+    def from_system(cls, system: SystemConfig) -> ForceLevels:
         """Enumerate and sort all line combinations of ``system``."""
         n_chambers = len(system.chamber_areas_m2)
         n_lines = len(system.line_pressures_pa)

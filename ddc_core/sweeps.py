@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import itertools
 import multiprocessing
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -65,7 +66,7 @@ def expand_grid(base: SimulationConfig, grid: dict[str, Sequence[Any]],
     keys = list(grid)
     points = []
     for combo in itertools.product(*(grid[k] for k in keys)):
-        overrides = dict(zip(keys, combo))
+        overrides = dict(zip(keys, combo, strict=False))
         try:
             points.append((overrides, apply_overrides(base, overrides)))
         except ValidationError as exc:
@@ -146,4 +147,4 @@ def sweep(base: SimulationConfig, grid: dict[str, Sequence[Any]],
     """Run every point of ``grid`` over ``base``; see :func:`run_many`."""
     points = expand_grid(base, grid)
     summaries = run_many([cfg for _, cfg in points], executor, progress)
-    return [SweepPoint(o, c, s) for (o, c), s in zip(points, summaries)]
+    return [SweepPoint(o, c, s) for (o, c), s in zip(points, summaries, strict=False)]

@@ -19,8 +19,13 @@ from concurrent.futures.process import BrokenProcessPool
 from ddc_core.sweeps import local_executor, pool_context
 
 from .store import Store
-from .worker import (PROGRESS_TOPIC, cancel_event_name, init_local_worker,
-                     run_in_dask_worker, run_in_local_worker)
+from .worker import (
+    PROGRESS_TOPIC,
+    cancel_event_name,
+    init_local_worker,
+    run_in_dask_worker,
+    run_in_local_worker,
+)
 
 __all__ = ["JobExecutor", "LocalPoolExecutor", "DaskExecutor", "make_executor"]
 

@@ -95,7 +95,7 @@ class SweepCreate(BaseModel):
         None, description="Explicit list of {path: value} overrides, one per point.")
 
     @model_validator(mode="after")
-    def _one_source(self) -> "SweepCreate":
+    def _one_source(self) -> SweepCreate:
         if (self.grid is None) == (self.points is None):
             raise ValueError("grid: give exactly one of grid or points")
         if self.points is not None and not self.points:

@@ -68,7 +68,7 @@ class Settings:
         return Path(self.data_dir) / "ddc.sqlite3"
 
     @classmethod
-    def from_env(cls, environ: dict[str, str] | None = None, **overrides) -> "Settings":
+    def from_env(cls, environ: dict[str, str] | None = None, **overrides) -> Settings:
         """Defaults, then ``DDC_<FIELD>`` variables, then ``overrides`` that are not None."""
         environ = os.environ if environ is None else environ
         values = {}

@@ -16,9 +16,10 @@ import sqlite3
 import threading
 import time
 import uuid
+from collections.abc import Iterable
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 __all__ = ["Store", "ACTIVE_STATUSES", "FINAL_STATUSES", "RUN_STATUSES"]
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from ddc_core import Metrics, SimulationConfig
 
@@ -14,7 +14,7 @@ __all__ = ["run_public", "timestamp"]
 
 def timestamp(epoch_s: float | None) -> datetime | None:
     """UTC datetime of a stored epoch time."""
-    return None if epoch_s is None else datetime.fromtimestamp(epoch_s, tz=timezone.utc)
+    return None if epoch_s is None else datetime.fromtimestamp(epoch_s, tz=UTC)
 
 
 def run_public(row: dict, config: SimulationConfig | None = None) -> RunPublic:

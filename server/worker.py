@@ -11,7 +11,7 @@ import os
 import socket
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from ddc_core import SimulationConfig, simulate
 

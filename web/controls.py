@@ -10,8 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ddc_core.config import (MAX_HORIZON_STEPS, Mpc1Config, Mpc2Config, PidFsaConfig,
-                             PlantConfig, SimulationConfig)
+from ddc_core.config import (
+    MAX_HORIZON_STEPS,
+    Mpc1Config,
+    Mpc2Config,
+    PidFsaConfig,
+    PlantConfig,
+    SimulationConfig,
+)
 
 from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
 

@@ -129,7 +129,7 @@ class CylinderLayout:
     wall_x_m: float
 
     @classmethod
-    def from_system(cls, system: SystemConfig) -> "CylinderLayout":
+    def from_system(cls, system: SystemConfig) -> CylinderLayout:
         """Lay out the schematic of ``system``'s chambers and lines."""
         areas = np.asarray(system.chamber_areas_m2, dtype=float)
         directions = np.asarray(system.chamber_directions, dtype=float)

@@ -17,15 +17,15 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from ddc_core.config import SimulationConfig
 from ddc_core.controllers.base import Controller
-from ddc_core.plants import LEDGER_LINES, Plant
 from ddc_core.controllers.pid import PidFsa
+from ddc_core.plants import LEDGER_LINES, Plant
 from ddc_core.simulation import build_controller, run_pid_block
 from ddc_core.trajectory import Trajectory
 

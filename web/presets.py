@@ -24,7 +24,7 @@ def _sine(amplitude_m: float, frequency_hz: float, cycles: int) -> TrajectoryCon
     envelope = ramp**3 * (10 - 15 * ramp + 6 * ramp**2)
     x = amplitude_m * envelope * np.sin(2 * np.pi * frequency_hz * t)
     x[-1] = 0.0
-    return TrajectoryConfig(samples=[(float(a), float(b)) for a, b in zip(t, x)])
+    return TrajectoryConfig(samples=[(float(a), float(b)) for a, b in zip(t, x, strict=False)])
 
 
 DEFAULT_TRAJECTORY = "GUIDE default (38 s)"

@@ -59,7 +59,7 @@ class _RecordingMpc(Mpc):
         time without the interference of other processes."""
         best = np.full(len(self.problems), np.inf)
         for _ in range(repeats):
-            for i, (problem, warm) in enumerate(zip(self.problems, self.warm_starts)):
+            for i, (problem, warm) in enumerate(zip(self.problems, self.warm_starts, strict=False)):
                 t0 = time.perf_counter()
                 problem.solve_exact(warm, self.config.node_budget)
                 best[i] = min(best[i], time.perf_counter() - t0)
@@ -206,7 +206,7 @@ def _check_targets(rows: list[dict], hydraulic: dict) -> list[dict]:
         limits = TARGETS.get(row["horizon_steps"])
         if limits is None:
             continue
-        for stat, limit in zip(("median_s", "max_s"), limits):
+        for stat, limit in zip(("median_s", "max_s"), limits, strict=False):
             for timing in ("solve", "retimed"):
                 key = f"{timing}_{stat}"
                 if limit is not None:

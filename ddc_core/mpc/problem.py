@@ -100,7 +100,7 @@ class MpcProblem:
 
     @classmethod
     def from_reference(cls, model: MpcModel, t_s: float, x_m: float, v_m_s: float,
-                       previous_level: int, reference) -> "MpcProblem":
+                       previous_level: int, reference) -> MpcProblem:
         """Build with the preview ``reference.sample(t_s + n T_s)``, n = 1..N."""
         times = t_s + model.sample_time_s * np.arange(1, model.horizon_steps + 1)
         x_ref, v_ref = reference.sample(times)

@@ -33,7 +33,7 @@ def _panel(ax, study: Study, rows: list[dict]) -> None:
 def plot_study_pair(studies: list[Study], rows: dict[str, list[dict]], path: Path) -> Path:
     """One PNG with a panel per study (e.g. Fig. 6a and 6b side by side)."""
     fig, axes = plt.subplots(1, len(studies), figsize=(5.5 * len(studies), 4), squeeze=False)
-    for ax, study in zip(axes[0], studies):
+    for ax, study in zip(axes[0], studies, strict=False):
         _panel(ax, study, rows[study.key])
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -44,7 +44,7 @@ def plot_study_pair(studies: list[Study], rows: dict[str, list[dict]], path: Pat
 def plot_pareto(series: dict[str, list[dict]], path: Path) -> Path:
     """Energy against error of every run per controller, with each Pareto front drawn."""
     fig, ax = plt.subplots(figsize=(7, 5))
-    for (label, rows), color in zip(series.items(), ["tab:blue", "tab:green", "tab:red"]):
+    for (label, rows), color in zip(series.items(), ["tab:blue", "tab:green", "tab:red"], strict=False):
         points = [(r["p_used_kw"], r["e_mse_mm2"]) for r in rows]
         ax.scatter([p[1] for p in points], [p[0] for p in points], color=color, alpha=0.5,
                    label=label)

@@ -81,7 +81,7 @@ def _de(comparisons: list[dict]) -> list[str]:
     return lines
 
 
-def write_report(rep: "Reproduction", studies: list["Study"], target: float) -> None:
+def write_report(rep: Reproduction, studies: list[Study], target: float) -> None:
     """Write ``rep.out_dir / "report.md"`` from the measured data."""
     mode = "quick (small grids, 8 s trajectory)" if rep.quick else "full"
     lines = [

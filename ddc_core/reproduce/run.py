@@ -5,10 +5,10 @@ from __future__ import annotations
 import csv
 import json
 import time
+from collections.abc import Callable
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
 
 from ..sweeps import local_executor, run_many, run_point
 from ..tuning import tune_for_error
@@ -117,7 +117,7 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
                                  for i, v in enumerate(study.values)]
         k += len(study.values)
     table3_rows = []
-    for ref, summary in zip(TABLE3, summaries[k:]):
+    for ref, summary in zip(TABLE3, summaries[k:], strict=False):
         kind, w1, w4, delta_mm, p_kw, mse, e_max, shifts, starred = ref
         table3_rows.append(_row(summary, controller=kind, w1=w1, w4=w4, delta_mm=delta_mm,
                                 starred=starred, paper_p_used_kw=p_kw, paper_e_mse_mm2=mse,

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..config import (SimulationConfig, TrajectoryConfig, TrajectorySegment,
-                      MAX_HORIZON_STEPS)
+from ..config import MAX_HORIZON_STEPS, SimulationConfig, TrajectoryConfig, TrajectorySegment
 from .paper_data import TABLE3
 
 __all__ = ["Study", "studies", "table3_configs", "quick_trajectory", "base_config",

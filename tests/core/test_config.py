@@ -4,8 +4,14 @@ import pytest
 from pydantic import ValidationError
 
 from ddc_core.cli import format_validation_error
-from ddc_core.config import (Mpc1Config, PidFsaConfig, PlantConfig, SimulationConfig,
-                             SystemConfig, TrajectoryConfig)
+from ddc_core.config import (
+    Mpc1Config,
+    PidFsaConfig,
+    PlantConfig,
+    SimulationConfig,
+    SystemConfig,
+    TrajectoryConfig,
+)
 
 BAR = 1e5
 

@@ -26,7 +26,7 @@ def test_every_level_force_is_its_pressures_times_signed_areas():
     levels = ForceLevels.from_system(SystemConfig())
     area = np.array([235e-4, 122e-4, 87e-4])
     line_bar = np.array([20.0, 100.0, 180.0])
-    for lines, force in zip(levels.lines, levels.forces_n):
+    for lines, force in zip(levels.lines, levels.forces_n, strict=False):
         p = line_bar[lines] * BAR
         assert force == pytest.approx(area[0] * p[0] - area[1] * p[1] - area[2] * p[2], abs=1e-6)
     # All 27 combinations appear exactly once.

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from ddc_core.cli import config_from_args, build_parser, main
+from ddc_core.cli import build_parser, config_from_args, main
 
 
 def parse(*argv):

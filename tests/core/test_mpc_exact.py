@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ddc_core.config import Mpc1Config, Mpc2Config, SystemConfig
-from ddc_core.mpc import MpcModel, MpcProblem, VIOLATION_TIE_M
+from ddc_core.mpc import VIOLATION_TIE_M, MpcModel, MpcProblem
 
 SYSTEM = SystemConfig()
 # 4 chambers on 2 lines: 16 levels.

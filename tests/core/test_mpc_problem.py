@@ -3,12 +3,11 @@
 import numpy as np
 import pytest
 
-from ddc_core.config import Mpc1Config, Mpc2Config, SystemConfig
+from ddc_core.config import Mpc1Config, Mpc2Config, SystemConfig, TrajectoryConfig
 from ddc_core.levels import ForceLevels
 from ddc_core.mpc import MpcModel, MpcProblem
 from ddc_core.plants import zoh_matrices
 from ddc_core.trajectory import Trajectory
-from ddc_core.config import TrajectoryConfig
 
 SYSTEM = SystemConfig()
 

@@ -92,7 +92,7 @@ class HydraulicReference:
         bounds = [0, *switches, len(times_s) - 1]
         atol = np.r_[1e-10, 1e-10, np.full(self.n, 1.0), np.full(2 * self.m, 1e-3)]
         y, xs = np.asarray(y0, dtype=float), [y0[0]]
-        for a, b in zip(bounds[:-1], bounds[1:]):
+        for a, b in zip(bounds[:-1], bounds[1:], strict=False):
             sol = solve_ivp(self.rhs, (times_s[a], times_s[b]), y, method="Radau", rtol=1e-9,
                             atol=atol, args=(level_lines[levels[a + 1] - 1],),
                             t_eval=times_s[a + 1:b + 1])

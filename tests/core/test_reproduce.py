@@ -14,7 +14,7 @@ from ddc_core.reproduce import judge_claims
 
 
 def _rows(values, mse, power):
-    return [{"value": v, "e_mse_mm2": e, "p_used_kw": p} for v, e, p in zip(values, mse, power)]
+    return [{"value": v, "e_mse_mm2": e, "p_used_kw": p} for v, e, p in zip(values, mse, power, strict=False)]
 
 
 def _tuned(mpc_power, mpc_shifts):

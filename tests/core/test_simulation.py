@@ -136,7 +136,7 @@ def test_progress_is_monotone_and_reaches_one():
     assert len(seen) >= 2
     assert seen[-1] == 1.0
     assert all(0.0 <= f <= 1.0 for f in seen)
-    assert all(b >= a for a, b in zip(seen, seen[1:]))
+    assert all(b >= a for a, b in zip(seen, seen[1:], strict=False))
     fused_seen = []
     simulate(SimulationConfig(duration_s=20.0), progress=fused_seen.append)
     assert fused_seen[-1] == 1.0 and fused_seen == sorted(fused_seen)

@@ -11,8 +11,8 @@ import time
 
 import httpx
 
-from tests.support.server_process import ServerProcess, free_port
 from tests.support.dashboard_probe import ProbeClient, wait_until
+from tests.support.server_process import ServerProcess, free_port
 
 
 def _listening(port: int) -> bool:

@@ -55,7 +55,7 @@ class ServerProcess:
         """The server's process id."""
         return self.process.pid
 
-    def start(self, timeout_s: float = 60.0) -> "ServerProcess":
+    def start(self, timeout_s: float = 60.0) -> ServerProcess:
         """Start and wait until ``/v1/health`` answers."""
         root = Path(__file__).resolve().parent.parent
         env = {**os.environ, "PYTHONPATH": str(root), **self.env}
@@ -96,7 +96,7 @@ class ServerProcess:
             except subprocess.TimeoutExpired:
                 self.kill()
 
-    def __enter__(self) -> "ServerProcess":
+    def __enter__(self) -> ServerProcess:
         return self.start()
 
     def __exit__(self, *exc) -> None:

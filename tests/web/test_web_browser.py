@@ -13,8 +13,8 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
-from web.app import Dashboard  # noqa: E402
 from tests.support.dashboard_probe import launch_chromium, wait_until  # noqa: E402
+from web.app import Dashboard  # noqa: E402
 
 
 def open_tab(context, dashboard, expected_sessions):

@@ -7,8 +7,8 @@ import threading
 import time
 
 from ddc_core.cli import build_parser, main
-from web.cli import run_dashboard
 from tests.support.dashboard_probe import ProbeClient
+from web.cli import run_dashboard
 
 
 def test_importing_the_cli_loads_neither_web_nor_viser():

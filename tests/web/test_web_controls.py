@@ -4,8 +4,14 @@ import pytest
 from pydantic import ValidationError
 
 from ddc_core.config import PlantConfig, SimulationConfig
-from web.controls import (W1_SLIDER, W4_SLIDER, ControlValues, LogSlider,
-                          config_from_controls, snap_horizon_s)
+from web.controls import (
+    W1_SLIDER,
+    W4_SLIDER,
+    ControlValues,
+    LogSlider,
+    config_from_controls,
+    snap_horizon_s,
+)
 from web.presets import TRAJECTORY_PRESETS
 
 

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 
 from ddc_core.config import SystemConfig
-from web.geometry import (PRESSURE_COLOR_STOPS, VALVE_CLOSED_RGB, VALVE_OPEN_RGB,
-                          CylinderLayout, pressure_rgb, valve_open, valve_rgb)
+from web.geometry import (
+    PRESSURE_COLOR_STOPS,
+    VALVE_CLOSED_RGB,
+    VALVE_OPEN_RGB,
+    CylinderLayout,
+    pressure_rgb,
+    valve_open,
+    valve_rgb,
+)
 
 BAR = 1e5
 
@@ -57,7 +64,7 @@ def test_chamber_lengths_are_l0_plus_direction_times_x(x_m):
     np.testing.assert_allclose(lengths, expected, atol=1e-12)
     # Chambers touch the piston face on one side and their cap on the other.
     half = lay.piston_thickness_m / 2
-    for c, length, d in zip(centres, lengths, system.chamber_directions):
+    for c, length, d in zip(centres, lengths, system.chamber_directions, strict=False):
         if d > 0:
             assert c - length / 2 == pytest.approx(lay.left_cap_x_m)
             assert c + length / 2 == pytest.approx(x_m - half)

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from ddc_core.config import (Mpc1Config, PidFsaConfig, PlantConfig, SimulationConfig,
-                             SystemConfig)
+from ddc_core.config import Mpc1Config, PidFsaConfig, PlantConfig, SimulationConfig, SystemConfig
 from ddc_core.simulation import build_controller, simulate
 from ddc_core.trajectory import Trajectory
 from web.live import LiveSimulation, LoopingReference

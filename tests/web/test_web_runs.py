@@ -10,8 +10,8 @@ import uvicorn
 from fastapi import FastAPI
 
 from ddc_core.config import SimulationConfig
-from web.app import Dashboard
 from tests.support.dashboard_probe import ProbeClient
+from web.app import Dashboard
 from web.runs import RunsClient, RunsPoller, format_runs_markdown
 
 

@@ -8,9 +8,9 @@ import pytest
 
 from ddc_core.controllers import Mpc
 from ddc_core.simulation import build_controller
+from tests.support.dashboard_probe import ProbeClient, wait_until
 from web.app import Dashboard
 from web.geometry import pressure_rgb, valve_rgb
-from tests.support.dashboard_probe import ProbeClient, wait_until
 
 
 class SceneRecorder:
