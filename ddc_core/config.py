@@ -27,7 +27,7 @@ __all__ = [
 ]
 
 MAX_DURATION_S = 600.0
-MAX_HORIZON_STEPS = 30
+MAX_HORIZON_STEPS = 50
 _BAR = 1e5
 
 
@@ -137,6 +137,10 @@ class _MpcBase(_Model):
     solver: Literal["exact", "de"] = Field("exact", description="Integer solver.")
     node_budget: int | None = Field(
         None, ge=1, le=10**9, description="Exact solver: stop after this many nodes.")
+    time_budget_s: float | None = Field(
+        None, gt=0, le=60.0,
+        description="Anytime mode: wall time per controller step in s (None: exact); the "
+                    "solver returns its best sequence and a proven lower bound by then.")
     de_maxiter: int = Field(60, ge=1, le=10000, description="DE generations.")
     de_popsize: int = Field(15, ge=2, le=1000, description="DE population factor.")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="DE random seed.")

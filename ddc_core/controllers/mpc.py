@@ -5,6 +5,11 @@ position and velocity, the applied level and the reference preview, solves it (e
 by branch and bound, or by differential evolution as the paper did) and applies the
 first level. The prediction uses the load model alone, whatever the plant; the one-step
 prediction error against the next measurement is reported in :meth:`Mpc.stats`.
+
+With ``time_budget_s`` set, every step (problem build, solve, bookkeeping) ends within
+that wall time: the solver gets the time left minus a reserve (``BUDGET_RESERVE``) and
+returns its best sequence with a proven lower bound. :meth:`Mpc.cancel` (callable from
+any thread) stops a solve in progress within microseconds and every later one at once.
 """
 
 from __future__ import annotations
@@ -18,7 +23,10 @@ from ..mpc import MpcModel, MpcProblem, SolveResult
 from ..plants import Plant, PlantState
 from ..trajectory import Trajectory
 
-__all__ = ["Mpc"]
+__all__ = ["Mpc", "BUDGET_RESERVE"]
+
+# Share of the time budget kept back for what follows the solve (at most 1 ms).
+BUDGET_RESERVE = 0.05
 
 
 class Mpc:
@@ -34,6 +42,7 @@ class Mpc:
         self.config = config
         self.sample_time_s = config.sample_time_s
         self.model: MpcModel | None = None
+        self._stop = np.zeros(1, dtype=np.int64)  # read by the solver kernel, nogil
 
     def reset(self, plant: Plant) -> None:
         """Build the prediction model for ``plant``'s system and clear the counters."""
@@ -48,6 +57,8 @@ class Mpc:
         self._infeasible = 0
         self._unproven = 0
         self._worst_gap = 0.0
+        self._step_times: list[float] = []
+        self._stop[0] = 0
         if self.config.solver == "exact":  # load the compiled kernel before the first step
             n = self.model.horizon_steps
             MpcProblem(self.model, 0.0, 0.0, 1, np.zeros(n), np.zeros(n)).solve_exact(
@@ -71,15 +82,31 @@ class Mpc:
         if self.model is not None:
             self.model.set_weights(**params)
 
+    def cancel(self) -> None:
+        """Stop the solve in progress and make every later step return at once.
+
+        Safe to call from any thread (it sets a flag that the solver reads every few
+        thousand nodes at most; DE reads it once per generation). The steps then apply
+        the best sequence found so far (the shifted previous plan at worst), so the run
+        ends as soon as its own ``should_stop`` is polled. :meth:`reset` clears it.
+        """
+        self._stop[0] = 1
+
+    @property
+    def cancelled(self) -> bool:
+        """True after :meth:`cancel`, until the next :meth:`reset`."""
+        return bool(self._stop[0])
+
     def step(self, t_s: float, state: PlantState, reference: Trajectory) -> int:
         """Solve this step's problem and return the first level of the optimum."""
+        start = time.perf_counter()
         model = self.model
         if self._predicted is not None:
             self._prediction_errors.append(state.x_m - self._predicted[0])
         problem = MpcProblem.from_reference(model, t_s, state.x_m, state.v_m_s, state.level,
                                             reference)
         t0 = time.perf_counter()
-        result = self._solve(problem)
+        result = self._solve(problem, start)
         self._solve_times.append(time.perf_counter() - t0)
         self.last_problem = problem
         self._record(result)
@@ -87,16 +114,24 @@ class Mpc:
         self._plan = result.levels
         f = model.forces_n[first - 1]
         self._predicted = model.a @ problem.state + model.b * f
+        self._step_times.append(time.perf_counter() - start)
         return first
 
-    def _solve(self, problem: MpcProblem) -> SolveResult:
+    def _solve(self, problem: MpcProblem, step_start_s: float) -> SolveResult:
         c = self.config
+        time_left = None
+        if c.time_budget_s is not None:
+            reserve = min(BUDGET_RESERVE * c.time_budget_s, 1e-3)
+            time_left = max(step_start_s + c.time_budget_s - reserve - time.perf_counter(),
+                            0.0)
         if c.solver == "de":
-            return problem.solve_de(c.de_maxiter, c.de_popsize, c.seed + len(self._nodes))
+            return problem.solve_de(c.de_maxiter, c.de_popsize, c.seed + len(self._nodes),
+                                    time_budget_s=time_left, stop_flag=self._stop)
         warm = None
         if self._plan is not None:
             warm = np.concatenate([self._plan[1:], self._plan[-1:]])
-        return problem.solve_exact(warm, c.node_budget)
+        return problem.solve_exact(warm, c.node_budget, time_budget_s=time_left,
+                                   stop_flag=self._stop)
 
     def _record(self, result: SolveResult) -> None:
         self.last_result = result
@@ -121,12 +156,19 @@ class Mpc:
 
         ``infeasible_steps``: MPC2 steps where no sequence met the band (with DE: where
         DE's sequence did not).
-        ``unproven_steps``/``worst_gap``: exact steps a node budget stopped early.
+        ``unproven_steps``/``worst_gap``: exact steps a node or time budget (or a
+        cancel) stopped early, and the largest relative gap (cost - lower bound) / cost
+        among them; ``proven_optimal_share`` = 1 - unproven / steps (exact solver).
+        ``time_budget_s``, ``step_time_max_s`` (whole step, wall) and
+        ``budget_overruns``: steps longer than the budget (0 without one).
         ``prediction_error_*``: next measured position minus the model's one-step
         prediction (the load model against the plant actually run).
         """
         times, nodes = self.solve_times_s, self.nodes_per_step
         errors = np.abs(np.asarray(self._prediction_errors))
+        step_times = np.asarray(self._step_times)
+        budget = self.config.time_budget_s
+        exact = self.config.solver == "exact" and times.size
         return {
             "kind": self.config.kind,
             "solver": self.config.solver,
@@ -139,6 +181,11 @@ class Mpc:
             "infeasible_steps": int(self._infeasible),
             "unproven_steps": int(self._unproven),
             "worst_gap": float(self._worst_gap),
+            "proven_optimal_share": 1.0 - self._unproven / times.size if exact else None,
+            "time_budget_s": budget,
+            "step_time_max_s": float(step_times.max()) if step_times.size else None,
+            "budget_overruns": int((step_times > budget).sum()) if budget else 0,
+            "cancelled": self.cancelled,
             "prediction_error_rms_m": float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
             "prediction_error_max_m": float(errors.max()) if errors.size else 0.0,
         }

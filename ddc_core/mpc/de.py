@@ -9,6 +9,8 @@ any violation outweighs every energy difference, so DE ranks like the exact solv
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from scipy.optimize import differential_evolution
 
@@ -19,8 +21,9 @@ __all__ = ["solve_de", "DE_VIOLATION_PENALTY"]
 DE_VIOLATION_PENALTY = 1e12  # per metre of violation
 
 
-def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15,
-             seed: int = 0) -> SolveResult:
+def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15, seed: int = 0,
+             time_budget_s: float | None = None,
+             stop_flag: np.ndarray | None = None) -> SolveResult:
     """Minimise one step's cost by differential evolution.
 
     Parameters
@@ -30,12 +33,18 @@ def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15,
         scipy's generations and population factor (population ``popsize * N``).
     seed : int
         Random seed; the same seed gives the same result.
+    time_budget_s : float, optional
+        Stop after the generation that passes this wall time from the call.
+    stop_flag : ndarray of int64, shape (1,), optional
+        Stop after the generation in which ``stop_flag[0]`` became non-zero.
 
     Returns
     -------
     SolveResult
-        Never flagged optimal; ``nodes`` counts objective evaluations.
+        Never flagged optimal; ``nodes`` counts objective evaluations; ``stop_reason``
+        says whether the budget or the flag cut the generations short.
     """
+    deadline = np.inf if time_budget_s is None else time.perf_counter() + time_budget_s
     model = problem.model
     n, k = model.horizon_steps, model.level_count
     evaluations = [0]
@@ -46,11 +55,20 @@ def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15,
         cost, violation = problem.evaluate(levels)
         return cost + DE_VIOLATION_PENALTY * violation
 
+    stopped: list[str | None] = [None]
+
+    def should_stop(intermediate_result) -> bool:
+        if stop_flag is not None and stop_flag[0]:
+            stopped[0] = "cancelled"
+        elif time.perf_counter() >= deadline:
+            stopped[0] = "time_budget"
+        return stopped[0] is not None
+
     found = differential_evolution(
         merit, bounds=[(1, k)] * n, integrality=np.ones(n, dtype=bool), maxiter=maxiter,
         popsize=popsize, seed=seed, polish=False, vectorized=True, updating="deferred",
-        tol=0.0)
+        tol=0.0, callback=should_stop)
     levels = np.clip(np.rint(found.x), 1, k).astype(np.int64)
     cost, violation = problem.evaluate(levels)
     return SolveResult(levels, float(cost[0]), float(violation[0]), False, float("nan"),
-                       evaluations[0], bool(violation[0] > 0), "de")
+                       evaluations[0], bool(violation[0] > 0), "de", stopped[0])

@@ -27,7 +27,9 @@ best-bound first; the incumbent starts from the warm start (the shifted previous
 solution). A node is pruned when its bound is not below the incumbent; since bounds
 never exceed the true subtree minimum (floating-point margins are subtracted, see
 ``_BOUND_MARGIN``), the search proves optimality when it finishes. Under a node budget
-it stops early and reports the least bound of the unexplored nodes.
+it stops early and reports the least bound of the unexplored nodes; so it does at a
+wall-clock deadline or when a caller sets the shared stop flag (checked every
+``CHECK_PERIOD_NODES`` nodes; the kernels release the GIL, so another thread can set it).
 """
 
 from __future__ import annotations
@@ -35,21 +37,28 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .clock import monotonic_s
+
 __all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "solve_kernel",
-           "VIOLATION_TIE_M"]
+           "VIOLATION_TIE_M", "STOP_REASONS", "CHECK_PERIOD_NODES"]
 
 MODE_TRACKING = 0
 MODE_ENERGY = 1
 MODE_VIOLATION = 2
 # Sequences whose largest violation is within this of the least are tied (MPC2 phase 2).
 VIOLATION_TIE_M = 1e-9
+# Why a search ended, by the kernel's code: proven, node budget, deadline, stop flag.
+STOP_REASONS = (None, "node_budget", "time_budget", "cancelled")
+_DONE, _NODES, _TIME, _CANCELLED = 0, 1, 2, 3
+# The deadline and the stop flag are checked every this many nodes (a power of two).
+CHECK_PERIOD_NODES = 32
 # Relative margin taken off the quadratic bound: it dwarfs its rounding error.
 _BOUND_MARGIN = 1e-9
 # Positions within this of a band edge are never used to prune (rounding of predictions).
 _POSITION_SLACK_M = 1e-9
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _stage(mode, x, v, f, kp, k, x_ref, v_ref, shift, prm, g, a, b):
     """Predicted state after one step with force ``f`` and the new partial cost."""
     x1 = a[0, 0] * x + a[0, 1] * v + b[0] * f
@@ -68,7 +77,7 @@ def _stage(mode, x, v, f, kp, k, x_ref, v_ref, shift, prm, g, a, b):
     return x1, v1, cost
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _prepare_tracking(xr, vr, track_wp, track_w):
     """Per depth d: ``b_d = (W P)' r_d``, ``c_d = r_d' W r_d`` and their absolute sums."""
     n = xr.shape[0]
@@ -91,7 +100,7 @@ def _prepare_tracking(xr, vr, track_wp, track_w):
     return coef
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _tracking_to_go(d, n, x, v, pwp, coef, wt):
     """Least tracking cost of samples d+1..N from state (x, v) at depth d, minus margin."""
     r = n - d
@@ -103,7 +112,7 @@ def _tracking_to_go(d, n, x, v, pwp, coef, wt):
     return max(wt * (val - _BOUND_MARGIN * mag), 0.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _hold_or_shift(d, n, x, v, f, shift_cost, limit, xr, vr, prm, powers, steps, pwp,
                    coef):
     """MPC1 cost-to-go bound from depth d for W1 > 0.
@@ -132,7 +141,7 @@ def _hold_or_shift(d, n, x, v, f, shift_cost, limit, xr, vr, prm, powers, steps,
     return min(least, held * keep)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _band_to_go(mode, d, n, x, v, f, xr, prm, powers, reach, steps):
     """MPC2 cost-to-go bound from depth d (state x, v, holding force f).
 
@@ -165,7 +174,7 @@ def _band_to_go(mode, d, n, x, v, f, xr, prm, powers, reach, steps):
     return ct * throttle * (1.0 - 1e-12), must_shift
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm, a, b,
             powers, reach, steps, pwp, coef, use_bound, cand, bnd, cx, cv, cg):
     """Bound every child of the node at depth d; keep those below ``inc``, sorted."""
@@ -220,7 +229,7 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
     return count
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _path_value(mode, s0, prev, seq, xr, vr, forces, shift, prm, a, b):
     """Cost of one sequence (0-based levels) by the same stage arithmetic as the search."""
     x, v, g, kp = s0[0], s0[1], 0.0, prev
@@ -231,10 +240,14 @@ def _path_value(mode, s0, prev, seq, xr, vr, forces, shift, prm, a, b):
     return g
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach,
-                      steps, pwp, coef, warm, budget, use_bound):
-    """Depth-first branch and bound; returns (best, value, nodes, lower bound, complete)."""
+                      steps, pwp, coef, warm, budget, deadline, stop, use_bound):
+    """Depth-first branch and bound; returns (best, value, nodes, lower bound, reason).
+
+    ``reason`` is ``_DONE`` (proven) or why it stopped early: ``budget`` nodes visited,
+    ``monotonic_s() >= deadline``, or ``stop[0] != 0``.
+    """
     n, levels = xr.shape[0], forces.shape[0]
     min_shift = np.empty(levels)
     for k in range(levels):
@@ -258,7 +271,7 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     d = 0
     expand = True
     nodes = 0
-    complete = True
+    reason = _DONE
     while d >= 0:
         if expand:  # the only call site, which keeps compile time down
             ncand[d] = _expand(mode, d, n, node_x, node_v, node_level, node_cost, inc, xr, vr,
@@ -272,8 +285,15 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
                 pos[d] += 1
             continue
         if nodes >= budget:
-            complete = False
+            reason = _NODES
             break
+        if nodes & (CHECK_PERIOD_NODES - 1) == 0:
+            if stop[0] != 0:
+                reason = _CANCELLED
+                break
+            if monotonic_s() >= deadline:
+                reason = _TIME
+                break
         nodes += 1
         k = cand[d, pos[d]]
         seq[d] = k
@@ -287,16 +307,16 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
         d += 1
         expand = True
     lower = inc
-    if not complete:
+    if reason != _DONE:
         for level in range(d + 1):
             if pos[level] < ncand[level]:
                 lower = min(lower, bnd[level, pos[level]])
-    return best, inc, nodes, lower, complete
+    return best, inc, nodes, lower, reason
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach, steps,
-                 pwp, track_wp, track_w, warm, budget, use_bound):
+                 pwp, track_wp, track_w, warm, budget, deadline, stop, use_bound):
     """Solve one MPC step exactly.
 
     Parameters
@@ -308,12 +328,19 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
         W2, delta).
     warm : ndarray of int
         0-based warm-start sequence, the first incumbent.
+    budget : int
+        Node budget.
+    deadline : float
+        Stop at this ``time.perf_counter()`` time (``inf``: never).
+    stop : ndarray of int64, shape (1,)
+        Stop as soon as it is non-zero (another thread may set it).
 
     Returns
     -------
-    best, value, nodes, lower, complete, infeasible, least_violation
+    best, value, nodes, lower, reason, infeasible, least_violation
         ``value`` is the objective (J1, or J2 within the band widened by the least
-        violation when ``infeasible``); ``lower`` a proven lower bound on it.
+        violation when ``infeasible``); ``lower`` a proven lower bound on it; ``reason``
+        indexes ``STOP_REASONS`` (0: proven optimal).
 
     Notes
     -----
@@ -326,9 +353,10 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
     phase, params, start = mode, prm, warm
     nodes, infeasible, least = 0, False, 0.0
     while True:
-        best, value, used, lower, complete = _branch_and_bound(
+        best, value, used, lower, reason = _branch_and_bound(
             phase, s0, prev, xr, vr, forces, shift, params, a, b, powers, reach, steps, pwp,
-            coef, start, budget - nodes, use_bound)
+            coef, start, budget - nodes, deadline, stop, use_bound)
+        complete = reason == _DONE
         nodes += used
         if phase == MODE_ENERGY and value == np.inf and complete and not infeasible:
             infeasible = True  # no sequence meets the band: least violation first
@@ -344,4 +372,4 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
             value = _path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
                                 a, b)
             lower = 0.0
-        return best, value, nodes, lower, complete, infeasible, least
+        return best, value, nodes, lower, reason, infeasible, least

@@ -15,11 +15,12 @@ Cost of a sequence ``k_1..k_N`` from state ``s_0``, previous level ``k_0``, posi
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .exact import MODE_ENERGY, MODE_TRACKING, VIOLATION_TIE_M, solve_kernel
+from .exact import MODE_ENERGY, MODE_TRACKING, STOP_REASONS, VIOLATION_TIE_M, solve_kernel
 from .model import MpcModel
 
 __all__ = ["MpcProblem", "SolveResult", "VIOLATION_TIE_M"]
@@ -39,7 +40,8 @@ class SolveResult:
     violation_m : float
         Its largest band violation (MPC2; 0 for MPC1).
     optimal : bool
-        True when proven optimal (gap 0); False when a budget stopped the search early.
+        True when proven optimal (gap 0); False when a budget or a stop request ended
+        the search early.
     lower_bound : float
         A proven lower bound on the optimal cost (equal to ``cost`` when optimal; for
         DE, nan).
@@ -49,6 +51,9 @@ class SolveResult:
         MPC2: the sequence violates the band (for the exact solver and brute force:
         no sequence meets it).
     solver : str
+    stop_reason : str or None
+        Why the search ended early: ``"node_budget"``, ``"time_budget"`` or
+        ``"cancelled"``; None when it ran to the end (proven, or DE's generations).
     """
 
     levels: np.ndarray
@@ -59,6 +64,7 @@ class SolveResult:
     nodes: int
     infeasible: bool
     solver: str
+    stop_reason: str | None = None
 
     @property
     def gap(self) -> float:
@@ -185,7 +191,8 @@ class MpcProblem:
                            best_viol > 0, "brute_force")
 
     def solve_exact(self, warm_start=None, node_budget: int | None = None,
-                    cost_to_go_bound: bool = True) -> SolveResult:
+                    cost_to_go_bound: bool = True, time_budget_s: float | None = None,
+                    stop_flag: np.ndarray | None = None) -> SolveResult:
         """Global optimum by branch and bound (:mod:`ddc_core.mpc.exact`).
 
         Parameters
@@ -197,7 +204,16 @@ class MpcProblem:
             carries the proven ``lower_bound``.
         cost_to_go_bound : bool
             Use the cost-to-go bounds (off: partial costs only; for checks).
+        time_budget_s : float, optional
+            Wall time from this call after which the search stops (anytime mode: the
+            best sequence so far and a proven lower bound; ``optimal=False`` unless it
+            finished in time). The kernel looks at the clock every
+            ``CHECK_PERIOD_NODES`` nodes, so it overruns by a few microseconds.
+        stop_flag : ndarray of int64, shape (1,), optional
+            The search stops soon after another thread sets ``stop_flag[0]`` non-zero
+            (within ``CHECK_PERIOD_NODES`` nodes: microseconds).
         """
+        t0 = time.perf_counter()
         m = self.model
         n = m.horizon_steps
         if warm_start is None:
@@ -208,21 +224,29 @@ class MpcProblem:
                 raise ValueError(f"warm_start: needs {n} levels in 1..{m.level_count}")
         mode = MODE_TRACKING if m.kind == "mpc1" else MODE_ENERGY
         budget = np.int64(node_budget if node_budget is not None else 2**62)
-        best, value, nodes, lower, complete, infeasible, least = solve_kernel(
+        deadline = np.inf if time_budget_s is None else t0 + float(time_budget_s)
+        if stop_flag is None:
+            stop_flag = np.zeros(1, dtype=np.int64)
+        best, value, nodes, lower, reason, infeasible, least = solve_kernel(
             mode, self.state, self.previous_level - 1, self.x_ref_m, self.v_ref_m_s,
             m.forces_n, self.shift_table_j, self.parameters(), m.a, m.b, m.powers, m.reach,
-            m.step_response, m.track_pwp, m.track_wp, m.track_w, warm, budget,
-            cost_to_go_bound)
-        if not np.isfinite(value):  # a budget stopped MPC2 before any sequence met the band
+            m.step_response, m.track_pwp, m.track_wp, m.track_w, warm, budget, deadline,
+            stop_flag, cost_to_go_bound)
+        stopped = STOP_REASONS[reason]
+        if not np.isfinite(value):  # stopped MPC2 before any sequence met the band
             cost, violation = self.evaluate(best + 1)
             return SolveResult(best + 1, float(cost[0]), float(violation[0]), False, 0.0,
-                               int(nodes), bool(violation[0] > 0), "exact")
-        return SolveResult(best + 1, float(value), float(least), bool(complete),
-                           float(value if complete else lower), int(nodes),
-                           bool(infeasible), "exact")
+                               int(nodes), bool(violation[0] > 0), "exact", stopped)
+        complete = stopped is None
+        return SolveResult(best + 1, float(value), float(least), complete,
+                           float(value if complete else min(lower, value)), int(nodes),
+                           bool(infeasible), "exact", stopped)
 
-    def solve_de(self, maxiter: int = 60, popsize: int = 15, seed: int = 0) -> SolveResult:
+    def solve_de(self, maxiter: int = 60, popsize: int = 15, seed: int = 0,
+                 time_budget_s: float | None = None,
+                 stop_flag: np.ndarray | None = None) -> SolveResult:
         """Differential evolution with integrality, as the paper (see :mod:`.de`)."""
         from .de import solve_de
 
-        return solve_de(self, maxiter=maxiter, popsize=popsize, seed=seed)
+        return solve_de(self, maxiter=maxiter, popsize=popsize, seed=seed,
+                        time_budget_s=time_budget_s, stop_flag=stop_flag)

@@ -1,0 +1,48 @@
+"""A monotonic wall clock readable inside numba kernels (``time.perf_counter``'s clock).
+
+numba's nopython mode has no ``time`` module, so :func:`monotonic_s` calls libc's
+``clock_gettime(CLOCK_MONOTONIC)`` directly (the clock behind ``time.perf_counter`` and
+``time.monotonic`` on Linux). The symbol is resolved by name, so kernels that use it
+stay cacheable. It costs about 20-30 ns a call (vDSO); the solver calls it every few
+thousand nodes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+
+import llvmlite.binding as llvm
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+__all__ = ["monotonic_s", "CLOCK_MONOTONIC"]
+
+CLOCK_MONOTONIC = 1  # Linux's clock id
+
+_libc = ctypes.CDLL(ctypes.util.find_library("c") or None)
+llvm.add_symbol("clock_gettime", ctypes.cast(_libc.clock_gettime, ctypes.c_void_p).value)
+
+
+@intrinsic
+def monotonic_s(typingctx):
+    """``clock_gettime(CLOCK_MONOTONIC)`` in seconds, as float64 (callable in nopython code
+    only; compare with ``time.perf_counter()``)."""
+
+    def codegen(context, builder, signature, args):
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        timespec = ir.LiteralStructType([i64, i64])
+        fnty = ir.FunctionType(i32, [i32, timespec.as_pointer()])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "clock_gettime")
+        ts = cgutils.alloca_once(builder, timespec)
+        builder.call(fn, [ir.Constant(i32, CLOCK_MONOTONIC), ts])
+        sec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 0))
+        nsec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 1))
+        f64 = ir.DoubleType()
+        return builder.fadd(builder.sitofp(sec, f64),
+                            builder.fmul(builder.sitofp(nsec, f64), ir.Constant(f64, 1e-9)))
+
+    return types.float64(), codegen
+
