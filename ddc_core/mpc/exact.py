@@ -142,6 +142,31 @@ def _hold_or_shift(d, n, x, v, f, shift_cost, limit, xr, vr, prm, powers, steps,
 
 
 @numba.njit(cache=True, nogil=True)
+def _reach_to_go(d, n, x, v, xr, vr, prm, powers, reach):
+    """MPC1 cost-to-go bound from depth d with forces in the box [F_min, F_max].
+
+    Each remaining sample separately: the least tracking cost over the interval of
+    positions and velocities reachable there, plus the throttling at the least
+    reachable speed. It is weaker than the quadratic bound where forces do not
+    saturate and far stronger where they do (a reference the drive cannot follow).
+    """
+    ct, wt, w2 = prm[1], prm[2], prm[3]
+    total = 0.0
+    for j in range(1, n - d + 1):
+        xf = powers[j, 0, 0] * x + powers[j, 0, 1] * v
+        vf = powers[j, 1, 0] * x + powers[j, 1, 1] * v
+        ex = max(xr[d + j - 1] - (xf + reach[j, 1]), (xf + reach[j, 0]) - xr[d + j - 1],
+                 0.0)
+        vlo, vhi = vf + reach[j, 2], vf + reach[j, 3]
+        ev = max(vr[d + j - 1] - vhi, vlo - vr[d + j - 1], 0.0)
+        slow = vlo if vlo > 0.0 else (-vhi if vhi < 0.0 else 0.0)
+        ex = max(ex - _POSITION_SLACK_M, 0.0)
+        ev = max(ev - _POSITION_SLACK_M, 0.0)
+        total += wt * (w2 * ex * ex + ev * ev) + ct * slow * slow * slow
+    return total * (1.0 - 1e-12)
+
+
+@numba.njit(cache=True, nogil=True)
 def _band_to_go(mode, d, n, x, v, f, xr, prm, powers, reach, steps):
     """MPC2 cost-to-go bound from depth d (state x, v, holding force f).
 
@@ -188,13 +213,15 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
         bound = cost
         if use_bound and not last:
             if mode == MODE_TRACKING:
-                quadratic = _tracking_to_go(d + 1, n, x1, v1, pwp, coef, prm[2])
-                if prm[0] > 0.0 and cost + quadratic < inc:  # (the quadratic is below it)
-                    bound += _hold_or_shift(d + 1, n, x1, v1, f, prm[0] * min_shift[k],
-                                            inc - cost, xr, vr, prm, powers, steps, pwp,
-                                            coef)
-                else:
-                    bound += quadratic
+                to_go = _tracking_to_go(d + 1, n, x1, v1, pwp, coef, prm[2])
+                if cost + to_go < inc:
+                    to_go = max(to_go, _reach_to_go(d + 1, n, x1, v1, xr, vr, prm, powers,
+                                                    reach))
+                if prm[0] > 0.0 and cost + to_go < inc:
+                    to_go = max(to_go, _hold_or_shift(d + 1, n, x1, v1, f,
+                                                      prm[0] * min_shift[k], inc - cost, xr,
+                                                      vr, prm, powers, steps, pwp, coef))
+                bound += to_go
             else:
                 extra, must_shift = _band_to_go(mode, d + 1, n, x1, v1, f, xr, prm, powers,
                                                 reach, steps)
