@@ -1,6 +1,8 @@
 """Benchmark of the exact MPC solver; the same as ``ddc bench`` (see docs/mpc.md).
 
-Usage: ``python3 benchmarks/solver.py [--quick] [--out benchmarks/results]``.
+Usage: ``python3 benchmarks/solver.py [--cold] [--quick] [--out PATH]`` (default
+``bench-out/solver[_cold][_quick].json``; refresh the committed numbers on purpose with
+``--out benchmarks/results/solver_cold.json``).
 """
 
 import sys

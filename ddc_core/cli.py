@@ -152,7 +152,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .mpc.bench import run_and_write
 
-    return run_and_write(args.out, quick=args.quick)
+    return run_and_write(args.out, quick=args.quick, cold=args.cold)
 
 
 def _add_serve_args(p: argparse.ArgumentParser) -> None:
@@ -185,9 +185,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration")
     p.add_argument("--quick", action="store_true",
-                   help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes)")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results"),
-                   help="folder for solver.json and solver.md (default benchmarks/results)")
+                   help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes); "
+                        "with --cold: 50 problems per case, 10 s runs")
+    p.add_argument("--cold", action="store_true",
+                   help="real-time benchmark: seeded cold problems at N = 10 and 20, the "
+                        "N = 50 closed loop at T_s = 0.02 s with and without a 20 ms budget, "
+                        "the N = 5 median, SCIP side by side if installed")
+    p.add_argument("--out", type=Path, default=None,
+                   help="JSON file, Markdown written beside it (default "
+                        "bench-out/solver[_cold][_quick].json)")
     p.set_defaults(func=_cmd_bench)
     p = sub.add_parser("serve", help="serve the job API (and the dashboard, if built)")
     _add_serve_args(p)

@@ -13,6 +13,7 @@ on the hydraulic plant gives the real-time factor. Used by ``ddc bench`` and
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -25,7 +26,8 @@ from ..simulation import simulate
 from .exact import VIOLATION_TIE_M
 from .problem import MpcProblem
 
-__all__ = ["CASES", "TARGETS", "run_benchmark", "format_table", "run_and_write"]
+__all__ = ["CASES", "TARGETS", "run_benchmark", "format_table", "run_and_write",
+           "default_out"]
 
 CASES = {
     "MPC1 W1=0": {"kind": "mpc1", "w1": 0.0},
@@ -191,8 +193,7 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
     if progress:
         progress("hydraulic MPC2 run")
     report = {
-        "quick": quick, "machine": platform.processor() or platform.machine(),
-        "python": platform.python_version(), "sample_time_s": 0.1,
+        "quick": quick, "sample_time_s": 0.1,
         "de_options": de_options, "rows": rows,
         "hydraulic_mpc2": _hydraulic_run(duration),
     }
@@ -266,18 +267,38 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def run_and_write(out_dir: Path, quick: bool = False) -> int:
-    """``ddc bench``: run, print the table, write JSON and Markdown under ``out_dir``.
+def default_out(quick: bool = False, cold: bool = False) -> Path:
+    """``bench-out/solver[_cold][_quick].json`` (git-ignored)."""
+    return Path("bench-out") / f"solver{'_cold' if cold else ''}{'_quick' if quick else ''}.json"
 
-    Returns 0 when every target is met, else 1.
+
+def run_and_write(out: Path | None = None, quick: bool = False, cold: bool = False) -> int:
+    """``ddc bench``: run, print the table, write JSON at ``out`` and Markdown beside it.
+
+    ``cold`` runs the real-time benchmark (:mod:`ddc_core.mpc.bench_realtime`) instead.
+    The load average before and after goes into the JSON. Returns 0 when every target
+    is met, else 1.
     """
-    report = run_benchmark(quick=quick, progress=lambda msg: print(msg, flush=True))
-    table = format_table(report)
+    from .bench_realtime import format_realtime_table, run_realtime_benchmark
+
+    def say(message: str) -> None:
+        print(message, flush=True)
+
+    load_before = os.getloadavg()
+    if cold:
+        report = run_realtime_benchmark(quick=quick, progress=say)
+        table = format_realtime_table(report)
+    else:
+        report = run_benchmark(quick=quick, progress=say)
+        table = format_table(report)
+    report["load_average"] = {"before": load_before, "after": os.getloadavg()}
+    report |= {"machine": platform.processor() or platform.machine(),
+               "python": platform.python_version()}
     print(table)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stem = "solver_quick" if quick else "solver"
-    (out_dir / f"{stem}.json").write_text(json.dumps(report, indent=2))
-    (out_dir / f"{stem}.md").write_text(table + "\n")
-    print(f"wrote {out_dir / (stem + '.json')} and {stem}.md")
+    print(f"load average (1, 5, 15 min) before {load_before}, after {os.getloadavg()}")
+    out = Path(out) if out is not None else default_out(quick, cold)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2))
+    out.with_suffix(".md").write_text(table + "\n")
+    print(f"wrote {out} and {out.with_suffix('.md').name}")
     return 0 if all(c["met"] for c in report["targets"]) else 1

@@ -36,7 +36,7 @@ def test_bad_mpc_flag_names_the_field(capsys):
 
 
 def test_bench_quick_writes_json_and_table(tmp_path, capsys):
-    main(["bench", "--quick", "--out", str(tmp_path)])
+    main(["bench", "--quick", "--out", str(tmp_path / "solver_quick.json")])
     report = json.loads((tmp_path / "solver_quick.json").read_text())
     assert {(r["horizon_steps"], r["case"]) for r in report["rows"]} == {
         (n, c) for n in (5, 10) for c in ("MPC1 W1=0", "MPC1 W1=1e-5", "MPC2 delta=1mm",
