@@ -101,6 +101,7 @@ class Mpc:
         """Solve this step's problem and return the first level of the optimum."""
         start = time.perf_counter()
         model = self.model
+        assert model is not None, "reset() first"
         if self._predicted is not None:
             self._prediction_errors.append(state.x_m - self._predicted[0])
         problem = MpcProblem.from_reference(model, t_s, state.x_m, state.v_m_s, state.level,

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import SimulationConfig
+from ..config import PidFsaConfig, SimulationConfig
 from ..controllers.mpc import Mpc
 from ..simulation import simulate
 from .exact import VIOLATION_TIE_M
@@ -52,6 +52,7 @@ class _RecordingMpc(Mpc):
     def step(self, t_s, state, reference) -> int:
         plan = self._plan
         level = super().step(t_s, state, reference)
+        assert self.last_problem is not None
         self.problems.append(self.last_problem)
         self.warm_starts.append(None if plan is None else np.concatenate([plan[1:], plan[-1:]]))
         return level
@@ -72,6 +73,7 @@ def _closed_loop(controller: dict, n: int, duration_s: float | None):
     config = SimulationConfig.model_validate({
         "controller": controller | {"horizon_s": round(0.1 * n, 10), "sample_time_s": 0.1},
         "plant": {"kind": "ideal"}, "duration_s": duration_s})
+    assert not isinstance(config.controller, PidFsaConfig)
     mpc = _RecordingMpc(config.controller)
     result = simulate(config, controller=mpc)
     return result, mpc
@@ -192,12 +194,9 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
             rows.append(row)
     if progress:
         progress("hydraulic MPC2 run")
-    report = {
-        "quick": quick, "sample_time_s": 0.1,
-        "de_options": de_options, "rows": rows,
-        "hydraulic_mpc2": _hydraulic_run(duration),
-    }
-    report["targets"] = _check_targets(rows, report["hydraulic_mpc2"])
+    hydraulic = _hydraulic_run(duration)
+    report = {"quick": quick, "sample_time_s": 0.1, "de_options": de_options, "rows": rows,
+              "hydraulic_mpc2": hydraulic, "targets": _check_targets(rows, hydraulic)}
     return report
 
 

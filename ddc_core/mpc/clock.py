@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+from collections.abc import Callable
+from typing import cast
 
 import llvmlite.binding as llvm
 from llvmlite import ir
@@ -27,7 +29,7 @@ llvm.add_symbol("clock_gettime", ctypes.cast(_libc.clock_gettime, ctypes.c_void_
 
 
 @intrinsic
-def monotonic_s(typingctx):
+def _monotonic_s(typingctx):
     """``clock_gettime(CLOCK_MONOTONIC)`` in seconds, as float64 (callable in nopython code
     only; compare with ``time.perf_counter()``)."""
 
@@ -46,3 +48,6 @@ def monotonic_s(typingctx):
 
     return types.float64(), codegen
 
+
+# The intrinsic itself (numba needs the object); typed as what nopython code calls.
+monotonic_s = cast(Callable[[], float], _monotonic_s)

@@ -187,6 +187,7 @@ class MpcProblem:
             if viol[i] < best_viol - VIOLATION_TIE_M or (
                     viol[i] <= best_viol + VIOLATION_TIE_M and cost[i] < best_cost):
                 best_viol, best_cost, best = float(viol[i]), float(cost[i]), block[i]
+        assert best is not None
         return SolveResult(best, best_cost, best_viol, True, best_cost, total,
                            best_viol > 0, "brute_force")
 

@@ -12,6 +12,8 @@ epigraph variable (SCIP wants a linear objective).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..levels import chamber_volumes
@@ -62,18 +64,18 @@ def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
     scip.hideOutput()
     scip.setParam("limits/time", float(time_limit_s))
     scip.setParam("limits/gap", float(relative_gap))
-    free = {"lb": None, "ub": None}
     # (coefficient, variable) pairs of the objective; states in mm and mm/s.
-    terms: list[tuple[float, object]] = []
-    picks: list[list] = []
-    previous = [float(p) for p in mpa[problem.previous_level - 1]]
-    position, velocity = 1e3 * float(problem.state[0]), 1e3 * float(problem.state[1])
+    terms: list[tuple[float, Any]] = []
+    picks: list[list[Any]] = []
+    previous: list[Any] = [float(p) for p in mpa[problem.previous_level - 1]]
+    position: Any = 1e3 * float(problem.state[0])
+    velocity: Any = 1e3 * float(problem.state[1])
     for step in range(n):
         pick = [scip.addVar(vtype="B") for _ in range(levels)]
         picks.append(pick)
         scip.addCons(quicksum(pick) == 1)
         force = quicksum(float(m.forces_n[k]) * pick[k] for k in range(levels))
-        x_next, v_next = scip.addVar(**free), scip.addVar(**free)
+        x_next, v_next = scip.addVar(lb=None, ub=None), scip.addVar(lb=None, ub=None)
         scip.addCons(x_next == m.a[0, 0] * position + m.a[0, 1] * velocity
                      + 1e3 * m.b[0] * force)
         scip.addCons(v_next == m.a[1, 0] * position + m.a[1, 1] * velocity
@@ -81,7 +83,7 @@ def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
         position, velocity = x_next, v_next
         now = []
         for i, weight in enumerate(weights):
-            pressure = scip.addVar(**free)
+            pressure = scip.addVar(lb=None, ub=None)
             scip.addCons(pressure == quicksum(float(mpa[k, i]) * pick[k]
                                               for k in range(levels)))
             square = scip.addVar(lb=0.0)
@@ -94,16 +96,16 @@ def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
         scip.addCons(speed >= -velocity)
         scip.addCons(cube >= speed * speed * speed)
         terms.append((ct * 1e-9, cube))
-        error = 1e3 * problem.x_ref_m[step] - position
+        miss = 1e3 * problem.x_ref_m[step] - position
         if m.kind == "mpc1":
             e_square, ev_square = scip.addVar(lb=0.0), scip.addVar(lb=0.0)
             ev = 1e3 * problem.v_ref_m_s[step] - velocity
-            scip.addCons(e_square >= error * error)
+            scip.addCons(e_square >= miss * miss)
             scip.addCons(ev_square >= ev * ev)
             terms += [(wt * w2 * 1e-6, e_square), (wt * 1e-6, ev_square)]
         else:
-            scip.addCons(error <= 1e3 * band)
-            scip.addCons(error >= -1e3 * band)
+            scip.addCons(miss <= 1e3 * band)
+            scip.addCons(miss >= -1e3 * band)
     scale = 1.0 / max(c for c, _ in terms if c > 0)
     scip.setObjective(quicksum(scale * c * var for c, var in terms if c > 0), "minimize")
     scip.optimize()
@@ -115,6 +117,7 @@ def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
                            status == "infeasible", "scip", None if status == "infeasible"
                            else "time_budget")
     best = scip.getBestSol()
+    assert best is not None
     chosen = np.array([1 + int(np.argmax([best[var] for var in row])) for row in picks])
     cost, violation = problem.evaluate(chosen)
     return SolveResult(chosen, float(cost[0]), float(violation[0]), status == "optimal",
