@@ -21,10 +21,13 @@ def model_for(config, n):
 
 
 @pytest.mark.parametrize("config", [Mpc1Config(w1=1e-5), Mpc1Config(), Mpc2Config(delta_m=3e-3)])
-def test_stopped_lower_bound_never_exceeds_the_brute_force_optimum(config):
+def test_cold_optimum_and_stopped_lower_bound_against_brute_force(config):
     stopped_early = 0
     for seed, problem in enumerate(cold_problems(model_for(config, 4), 12, seed=11)):
         brute = problem.brute_force()
+        exact = problem.solve_exact()
+        assert exact.optimal and exact.infeasible == brute.infeasible
+        assert exact.cost == pytest.approx(brute.cost, rel=1e-9)
         anytime = problem.solve_exact(node_budget=1 + seed % 4)
         if brute.infeasible:
             continue
