@@ -8,7 +8,7 @@ doubted. Defaults are those of ``GUIDE.md`` section 1 (the paper's Tab. 1 and Ta
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -113,6 +113,8 @@ class PidFsaConfig(_Model):
     """PID (eq. 19, Tab. 2) with the force shifting algorithm (eq. 21)."""
 
     kind: Literal["pid"] = "pid"
+    #: Fields a running controller takes through ``update`` (any other change rebuilds it).
+    live_fields: ClassVar[frozenset[str]] = frozenset({"w4"})
     kc: float = Field(40e6, gt=0, le=1e12, description="Overall gain Kc in N/m.")
     kp: float = Field(1.0, ge=0, le=1e3, description="Proportional factor Kp.")
     ki: float = Field(1.0, ge=0, le=1e3, description="Integral factor Ki in 1/s.")
@@ -164,6 +166,7 @@ class Mpc1Config(_MpcBase):
     """MPC1, eq. 5 and 7: weighted energy plus tracking."""
 
     kind: Literal["mpc1"] = "mpc1"
+    live_fields: ClassVar[frozenset[str]] = frozenset({"w1", "w2"})
     w1: float = Field(0.0, ge=0, le=1.0, description="Weight on energy loss (1/J scale).")
     w2: float = Field(
         1e2, ge=0, le=1e12,
@@ -174,6 +177,7 @@ class Mpc2Config(_MpcBase):
     """MPC2, eq. 6 and 8: energy subject to abs(e) < delta."""
 
     kind: Literal["mpc2"] = "mpc2"
+    live_fields: ClassVar[frozenset[str]] = frozenset({"delta_m"})
     delta_m: float = Field(3e-3, gt=0, le=0.5, description="Tracking bound delta.")
 
 
@@ -274,7 +278,8 @@ class SimulationConfig(_Model):
         if traj.samples is not None:
             points = traj.samples
             length = points[-1][0]
-            speeds = [abs(x1 - x0) / (t1 - t0) for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
+            speeds = [abs(x1 - x0) / (t1 - t0)
+                      for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
             positions = [x for _, x in points]
         else:
             segments = traj.resolved_segments()

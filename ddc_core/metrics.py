@@ -14,7 +14,7 @@ from .plants import (
     Plant,
 )
 
-__all__ = ["Metrics", "EnergyBreakdown", "compute_metrics"]
+__all__ = ["Metrics", "EnergyBreakdown", "ErrorStats", "compute_metrics"]
 
 
 class EnergyBreakdown(BaseModel):
@@ -66,10 +66,32 @@ class Metrics(BaseModel):
     controller: dict = Field(default_factory=dict, description="Controller-specific counters.")
 
 
-def compute_metrics(plant: Plant, error_m: np.ndarray, simulated_s: float,
+class ErrorStats:
+    """Running sums of the tracking error samples (eq. 24), fed block by block."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.sum_sq_mm2 = 0.0
+        self.max_abs_mm = 0.0
+
+    def add(self, error_m: np.ndarray) -> None:
+        """Take more error samples (m)."""
+        if error_m.size:
+            err_mm = np.asarray(error_m) * 1e3
+            self.count += err_mm.size
+            self.sum_sq_mm2 += float(np.sum(err_mm**2))
+            self.max_abs_mm = max(self.max_abs_mm, float(np.max(np.abs(err_mm))))
+
+    @property
+    def mse_mm2(self) -> float:
+        """Mean squared error so far, 0 before any sample."""
+        return self.sum_sq_mm2 / self.count if self.count else 0.0
+
+
+def compute_metrics(plant: Plant, errors: ErrorStats, simulated_s: float,
                     controller_steps: int, step_times_s, wall_time_s: float,
                     controller_stats: dict) -> Metrics:
-    """Build :class:`Metrics` from the error samples, the plant ledger and the timings."""
+    """Build :class:`Metrics` from the error sums, the plant ledger and the timings."""
     m = plant.n_lines
     led = plant.ledger
     drawn = led[LEDGER_LINES:LEDGER_LINES + m]
@@ -89,16 +111,14 @@ def compute_metrics(plant: Plant, error_m: np.ndarray, simulated_s: float,
         motion_loss_kj=led[LEDGER_MOTION_LOSS] * kj, fluid_energy_change_kj=fluid * kj,
         residual_kj=residual * kj,
         residual_fraction_of_drawn=float(abs(residual) / max(drawn.sum(), 1e-12)))
-    err_mm = np.asarray(error_m) * 1e3
-    mse = float(np.mean(err_mm**2)) if err_mm.size else 0.0
+    mse = errors.mse_mm2
     times = np.asarray(step_times_s, dtype=float)
     has_times = times.size > 0
     return Metrics(
         simulated_s=simulated_s, e_mse_mm2=mse, e_rms_mm=float(np.sqrt(mse)),
-        e_max_mm=float(np.max(np.abs(err_mm))) if err_mm.size else 0.0,
+        e_max_mm=errors.max_abs_mm,
         p_used_kw=net / max(simulated_s, 1e-12) * kj, e_used_kj=net * kj,
-        n_shift=int(plant.current[1]),
-        valve_switchings=int(plant.current[3]), energy=energy,
+        n_shift=plant.shifts, valve_switchings=plant.valve_actions, energy=energy,
         controller_steps=controller_steps,
         controller_time_median_s=float(np.median(times)) if has_times else None,
         controller_time_p99_s=float(np.percentile(times, 99)) if has_times else None,

@@ -392,6 +392,27 @@ class Plant:
             self.s, self.u, self.shifting, self.current, self.ledger,
             level - 1, n_steps, stride, rec, rec_levels, rec_pos, *self.kernel_params())
 
+    @property
+    def steps(self) -> int:
+        """Integration steps taken since :meth:`reset`."""
+        return int(self.current[2])
+
+    @property
+    def shifts(self) -> int:
+        """Level changes so far."""
+        return int(self.current[1])
+
+    @property
+    def valve_actions(self) -> int:
+        """Valve open/close actions so far."""
+        return int(self.current[3])
+
+    def take_over_counters(self, old: Plant) -> None:
+        """Continue ``old``'s energy ledger, shift and valve counts (a plant swapped live)."""
+        self.ledger[:] = old.ledger
+        self.current[1] = old.current[1]
+        self.current[3] = old.current[3]
+
     def kernel_params(self) -> tuple:
         """The constant arrays the kernels take after the state arguments."""
         return (self.sc, self.ad, self.bd, self.areas, self.dirs, self.line_p,

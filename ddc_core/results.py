@@ -4,17 +4,75 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TextIO
 
 import numpy as np
 
 from .config import SimulationConfig
 from .metrics import Metrics
+from .status import RunStatus
 
-__all__ = ["SimulationResult", "Status"]
+__all__ = ["SimulationResult", "TimeSeries"]
 
-Status = Literal["completed", "stroke_exceeded", "cancelled"]
+
+class TimeSeries(Mapping[str, np.ndarray]):
+    """Equal-length named columns (units in the names), readable as a mapping.
+
+    ``series["x_m"]`` gives a column; the series writes itself as CSV
+    (:meth:`to_csv`, :meth:`iter_csv_rows`) and as compact NPZ bytes (:meth:`to_npz`,
+    read back by :meth:`from_npz`).
+    """
+
+    def __init__(self, columns: Mapping[str, np.ndarray]):
+        self._columns = {name: np.asarray(values) for name, values in columns.items()}
+        lengths = {len(v) for v in self._columns.values()}
+        if len(lengths) > 1:
+            raise ValueError(f"columns: must have equal lengths, got {sorted(lengths)}")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._columns[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._columns)
+
+    def __len__(self) -> int:
+        return len(self._columns)
+
+    def iter_csv_rows(self) -> Iterator[str]:
+        """The CSV text line by line (with newlines): the header, then one per sample."""
+        names = list(self._columns)
+        yield ",".join(names) + "\n"
+        if not names:
+            return
+        table = np.column_stack([self._columns[n] for n in names])
+        for start in range(0, len(table), 1000):
+            out = io.StringIO()
+            np.savetxt(out, table[start:start + 1000], delimiter=",", fmt="%.9g")
+            yield out.getvalue()
+
+    def to_csv(self, stream: TextIO) -> None:
+        """Write the CSV text (header row, then one row per sample) to ``stream``."""
+        for chunk in self.iter_csv_rows():
+            stream.write(chunk)
+
+    def to_npz(self) -> bytes:
+        """A compact, compressed form (float32) for storage.
+
+        Each series is stored as the four byte planes of its float32 values (shape
+        ``(4, n)``, uint8; the "shuffle" filter of HDF5 and Blosc): slowly varying signals
+        then share their high bytes, and deflate packs a 600 s run about 30 % smaller.
+        """
+        out = io.BytesIO()
+        np.savez_compressed(out, **{k: _byte_planes(v) for k, v in self._columns.items()})
+        return out.getvalue()
+
+    @classmethod
+    def from_npz(cls, blob: bytes) -> TimeSeries:
+        """Read back what :meth:`to_npz` wrote."""
+        with np.load(io.BytesIO(blob)) as data:
+            return cls({k: _from_byte_planes(data[k]) for k in data.files})
 
 
 @dataclass
@@ -27,19 +85,19 @@ class SimulationResult:
     """
 
     config: SimulationConfig
-    status: Status
+    status: RunStatus
     message: str
     metrics: Metrics
-    timeseries: dict[str, np.ndarray] = field(repr=False)
+    timeseries: TimeSeries = field(repr=False)
 
     @property
     def ok(self) -> bool:
         """True when the run covered its whole duration inside the stroke."""
-        return self.status == "completed"
+        return self.status == RunStatus.COMPLETED
 
     def summary(self) -> dict:
         """Status, message and metrics as plain JSON-ready data."""
-        return {"status": self.status, "message": self.message,
+        return {"status": str(self.status), "message": self.message,
                 "metrics": self.metrics.model_dump(mode="json")}
 
     def to_json(self, timeseries: bool = True) -> str:
@@ -51,29 +109,18 @@ class SimulationResult:
 
     def timeseries_csv(self) -> str:
         """The time series as CSV text with a header row."""
-        names = list(self.timeseries)
-        table = np.column_stack([self.timeseries[n] for n in names])
         out = io.StringIO()
-        np.savetxt(out, table, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
+        self.timeseries.to_csv(out)
         return out.getvalue()
 
     def to_npz_bytes(self) -> bytes:
-        """A compact, compressed form of the time series (float32) for storage.
-
-        Each series is stored as the four byte planes of its float32 values (shape
-        ``(4, n)``, uint8; the "shuffle" filter of HDF5 and Blosc): slowly varying signals
-        then share their high bytes, and deflate packs a 600 s run about 30 % smaller.
-        Read it back with :meth:`timeseries_from_npz_bytes`.
-        """
-        out = io.BytesIO()
-        np.savez_compressed(out, **{k: _byte_planes(v) for k, v in self.timeseries.items()})
-        return out.getvalue()
+        """The time series as :meth:`TimeSeries.to_npz` bytes."""
+        return self.timeseries.to_npz()
 
     @staticmethod
-    def timeseries_from_npz_bytes(blob: bytes) -> dict[str, np.ndarray]:
+    def timeseries_from_npz_bytes(blob: bytes) -> TimeSeries:
         """Read back what :meth:`to_npz_bytes` wrote."""
-        with np.load(io.BytesIO(blob)) as data:
-            return {k: _from_byte_planes(data[k]) for k in data.files}
+        return TimeSeries.from_npz(blob)
 
 
 def _byte_planes(values: np.ndarray) -> np.ndarray:

@@ -20,17 +20,16 @@ from .session import DashboardSession, SessionOptions
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
 
+_DEFAULT_OPTIONS = SessionOptions()
+
 
 def warm_up() -> None:
-    """Load the numba kernels of both plants and of the MPC solver (where this build has
-    it) now, rather than in the first session that uses them."""
+    """Load the numba kernels of both plants and of the MPC solver now, rather than in
+    the first session that uses them."""
     for kind in ("ideal", "hydraulic"):
         LiveSimulation(SimulationConfig(plant=PlantConfig(kind=kind))).advance(0.06)
     for controller in (Mpc1Config(), Mpc2Config()):
-        try:
-            LiveSimulation(SimulationConfig(controller=controller)).advance(0.2)
-        except ImportError:  # the MPC is not in this build; sessions will say so
-            return
+        LiveSimulation(SimulationConfig(controller=controller)).advance(0.2)
 
 
 class Dashboard:
@@ -57,7 +56,7 @@ class Dashboard:
     def __init__(self, host: str, port: int, api_url: str | None = None,
                  max_sessions: int = DEFAULT_MAX_SESSIONS,
                  controller_factory: ControllerFactory = build_controller,
-                 options: SessionOptions = SessionOptions(), runs_period_s: float = 3.0,
+                 options: SessionOptions = _DEFAULT_OPTIONS, runs_period_s: float = 3.0,
                  api_key: str | None = None):
         if not 1 <= max_sessions <= 1000:
             raise ValueError(f"max_sessions: must be 1..1000, got {max_sessions}")

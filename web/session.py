@@ -24,7 +24,7 @@ from pydantic import ValidationError
 from ddc_core.cli import format_validation_error
 from ddc_core.config import SimulationConfig
 
-from .controls import CONTROLLER_LABELS, ControlValues, config_from_controls
+from .controls import ControlValues, config_from_controls
 from .live import ControllerFactory, LiveSimulation
 from .panels import ControlPanel, LivePanel, RunsPanel
 from .runs import RunsClient, RunsPoller
@@ -33,7 +33,6 @@ from .scene import DdcScene
 __all__ = ["DashboardSession", "SessionOptions"]
 
 log = logging.getLogger(__name__)
-_LABELS = {kind: label for label, kind in CONTROLLER_LABELS.items()}
 # A late frame is made up for by sending the next ones at once, up to this many.
 _CATCH_UP_FRAMES = 3
 
@@ -183,10 +182,7 @@ class DashboardSession:
                 lag_cap = t_before + self.options.max_lag_s * self.speed
                 capped = target > lag_cap
                 target = min(target, lag_cap)
-                try:
-                    sim.advance(target, wall_budget_s=0.5 * period)
-                except Exception as exc:  # a controller error pauses, shown in the panel
-                    sim.status, sim.message = "error", f"controller error: {exc!r}"
+                sim.advance(target, wall_budget_s=0.5 * period)  # errors: status "error"
                 self._measure_speed(time.perf_counter(), sim.t_s)
                 self.behind = capped or (len(self._recent) > 10
                                          and self.achieved_speed < 0.9 * self.speed)
@@ -229,9 +225,6 @@ class DashboardSession:
             if self.runs_poller is not None:
                 self.runs.show_runs(self.runs_poller.runs, self.runs_poller.error,
                                     self.runs_poller.version)
-            if sim.controller_message and frame.settings_version == sim.settings_version:
-                self.controls.show_controller(_LABELS[frame.config.controller.kind])
-                self.controls.message.content = f"**{sim.controller_message}**"
         sent = time.perf_counter()
         self.frames_sent += 1
         self.frame_times.append(sent)

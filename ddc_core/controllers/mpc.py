@@ -15,8 +15,8 @@ import numpy as np
 
 from ..config import Mpc1Config, Mpc2Config
 from ..mpc import MpcModel, MpcProblem, SolveResult
-from ..plants import Plant, PlantState
-from ..trajectory import Trajectory
+from ..plants import PlantState
+from .base import ControlSetup, Reference
 
 __all__ = ["Mpc"]
 
@@ -35,9 +35,9 @@ class Mpc:
         self.sample_time_s = config.sample_time_s
         self.model: MpcModel | None = None
 
-    def reset(self, plant: Plant) -> None:
-        """Build the prediction model for ``plant``'s system and clear the counters."""
-        self.model = MpcModel(plant.system, self.config)
+    def reset(self, setup: ControlSetup) -> None:
+        """Build the prediction model for ``setup``'s system and clear the counters."""
+        self.model = MpcModel(setup.system, self.config)
         self._plan: np.ndarray | None = None
         self._predicted: np.ndarray | None = None
         self.last_problem: MpcProblem | None = None
@@ -61,7 +61,7 @@ class Mpc:
         ValueError
             For an unknown name or a value outside the config's allowed range.
         """
-        allowed = {"mpc1": ("w1", "w2"), "mpc2": ("delta_m",)}[self.config.kind]
+        allowed = sorted(self.config.live_fields)
         unknown = sorted(set(params) - set(allowed))
         if unknown:
             raise ValueError(f"{', '.join(unknown)}: not live-tunable for {self.config.kind} "
@@ -71,7 +71,7 @@ class Mpc:
         if self.model is not None:
             self.model.set_weights(**params)
 
-    def step(self, t_s: float, state: PlantState, reference: Trajectory) -> int:
+    def step(self, t_s: float, state: PlantState, reference: Reference) -> int:
         """Solve this step's problem and return the first level of the optimum."""
         model = self.model
         if self._predicted is not None:

@@ -9,12 +9,14 @@ Every ``fsa_period_s`` the FSA picks ``argmin_k |F_ref - F_k| + W4 E_beta(k_prev
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
 
 from ..config import PidFsaConfig
-from ..plants import Plant, PlantState
-from ..trajectory import Trajectory
+from ..plants import PlantState
+from .base import ControlSetup, Reference
 
 __all__ = ["PidFsa", "pid_update", "fsa_select"]
 
@@ -68,34 +70,48 @@ class PidFsa:
         self.sample_time_s = config.sample_time_s
         self.fsa_every = int(round(config.fsa_period_s / config.sample_time_s))
 
-    def reset(self, plant: Plant) -> None:
-        """Clear the PID memory and take the level table of ``plant``."""
+    def reset(self, setup: ControlSetup) -> None:
+        """Clear the PID memory and take the level table of ``setup``."""
         c = self.config
-        self.plant = plant
+        system, levels = setup.system, setup.levels
+        self.system = system
+        self.forces = np.ascontiguousarray(levels.forces_n, dtype=float)
+        self.level_p = np.ascontiguousarray(levels.pressures_pa, dtype=float)
+        self.areas = np.asarray(system.chamber_areas_m2, dtype=float)
+        self.dirs = np.asarray(system.chamber_directions, dtype=float)
         self.gains = np.array([c.kc, c.kp, c.ki, c.kd, c.tau_d_s, c.sample_time_s])
         self.memory = np.zeros(3)
         self.steps = 0
-        self.level_index = plant.state.level - 1
+        self.level_index = setup.state.level - 1
         self.w4 = c.w4
         self.force_ref_n = 0.0
 
-    def update(self, **params) -> None:
-        """Change W4 live; it applies from the next FSA decision."""
-        if "w4" in params:
-            self.w4 = float(PidFsaConfig(w4=params["w4"]).w4)
+    def update(self, **fields: Any) -> None:
+        """Change W4 live; it applies from the next FSA decision.
 
-    def step(self, t_s: float, state: PlantState, reference: Trajectory) -> int:
+        Raises
+        ------
+        ValueError
+            For a field that is not live-tunable, or a value out of its range.
+        """
+        unknown = sorted(set(fields) - PidFsaConfig.live_fields)
+        if unknown:
+            raise ValueError(f"{', '.join(unknown)}: not live-tunable for pid "
+                             f"(allowed: {', '.join(sorted(PidFsaConfig.live_fields))})")
+        self.config = PidFsaConfig.model_validate({**self.config.model_dump(), **fields})
+        self.w4 = self.config.w4
+
+    def step(self, t_s: float, state: PlantState, reference: Reference) -> int:
         """Run one PID sample, and the FSA when its period is due."""
         x_ref, _ = reference.sample(t_s)
-        p = self.plant
-        forces = p.levels.forces_n
+        forces = self.forces
         self.force_ref_n = pid_update(
             self.memory, float(x_ref[0]) - state.x_m, self.gains, forces[0], forces[-1])
         if self.steps % self.fsa_every == 0:
-            s = p.system
+            s = self.system
             self.level_index = fsa_select(
-                self.force_ref_n, self.level_index, state.x_m, self.w4, forces, p.level_p,
-                p.areas, p.dirs, s.dead_volume_m3, s.half_length_m, s.bulk_modulus_pa)
+                self.force_ref_n, self.level_index, state.x_m, self.w4, forces, self.level_p,
+                self.areas, self.dirs, s.dead_volume_m3, s.half_length_m, s.bulk_modulus_pa)
         self.steps += 1
         return self.level_index + 1
 

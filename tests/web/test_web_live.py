@@ -43,21 +43,34 @@ def fake_factory(config):
     return FakeMpc(config.controller)
 
 
+# Record every 1 ms sample in both, so that every batch sample has its live twin.
+SAME_SAMPLE_CONFIGS = {
+    "pid-ideal": SimulationConfig(duration_s=3.0, output_rate_hz=1000.0),
+    "pid-hydraulic": SimulationConfig(plant=PlantConfig(kind="hydraulic"),
+                                      controller=PidFsaConfig(w4=20.0), duration_s=3.0,
+                                      output_rate_hz=1000.0),
+    "user-controller": SimulationConfig(controller=Mpc1Config(), duration_s=3.0,
+                                        output_rate_hz=1000.0),
+}
+
+
 @pytest.mark.parametrize("fused", [True, False])
-def test_live_pid_run_matches_the_batch_loop_step_for_step(fused):
-    config = SimulationConfig(duration_s=2.0)
-    live = LiveSimulation(config, fused=fused)
-    live.advance(1.0)
-    live.advance(2.0)
-    # The batch run second: on main, the fused kernel's first compile in a process may
-    # fail to save numba's cache index, which the live loop (run first) gets over.
-    batch = simulate(config, fused=fused)
-    assert live.t_s == pytest.approx(2.0)
-    assert live.plant.state.x_m == batch.timeseries["x_m"][-1]
-    assert live.metrics().n_shift == batch.metrics.n_shift
-    assert live.metrics().e_used_kj == pytest.approx(batch.metrics.e_used_kj, rel=1e-12)
-    # The 20 ms samples see the same error as the 1 ms record, to within a few percent.
-    assert live.metrics().e_rms_mm == pytest.approx(batch.metrics.e_rms_mm, rel=0.1)
+@pytest.mark.parametrize("name", SAME_SAMPLE_CONFIGS)
+def test_live_and_batch_runs_give_the_same_samples_and_metrics(name, fused):
+    config = SAME_SAMPLE_CONFIGS[name]
+    batch = simulate(config, controller=fake_factory(config), fused=fused)
+    live = LiveSimulation(config, fake_factory, sample_period_s=1e-3, fused=fused)
+    for until in (0.0137, 0.5, 1.2345, 2.2, 3.0):   # frames of uneven length
+        live.advance(until)
+    assert live.t_s == pytest.approx(3.0, abs=1e-12)
+    window, series = live.history(), batch.timeseries
+    assert len(window["t_s"]) == len(series["t_s"]) == 3001
+    for column in ("t_s", "x_m", "x_ref_m", "level", "p1_pa", "p2_pa", "p3_pa"):
+        np.testing.assert_array_equal(window[column], series[column], err_msg=column)
+    live_m, batch_m = live.metrics(), batch.metrics
+    for figure in ("e_rms_mm", "e_max_mm", "p_used_kw", "e_used_kj", "n_shift"):
+        assert getattr(live_m, figure) == getattr(batch_m, figure), figure
+    assert batch_m.n_shift > 0 and batch_m.e_rms_mm > 0
 
 
 def test_w4_change_applies_at_the_next_step_without_restarting():
@@ -86,23 +99,6 @@ def test_tunable_mpc_weight_updates_and_timing_change_rebuilds():
     assert live.controller is not first
     assert live.controller.sample_time_s == 0.05 and live.controller.w1 == 1e-3
     assert live.t_s > 0.69                        # no restart
-
-
-def test_unavailable_controller_keeps_the_running_one_and_says_why():
-    def no_mpc(config):
-        if config.controller.kind != "pid":
-            raise ImportError("No module named 'ddc_core.controllers.mpc'")
-        return build_controller(config)
-
-    live = LiveSimulation(SimulationConfig(), no_mpc)
-    live.advance(0.2)
-    pid = live.controller
-    live.request(live.config.model_copy(update={"controller": Mpc1Config()}))
-    live.advance(0.4)
-    assert live.controller is pid and live.config.controller.kind == "pid"
-    assert "MPC1 is not available" in live.controller_message
-    assert "still running PID" in live.controller_message
-    assert live.t_s == pytest.approx(0.4, abs=0.021)
 
 
 def test_plant_change_keeps_the_load_state_and_the_counters():
@@ -177,24 +173,3 @@ def test_window_holds_the_last_seconds_in_time_order():
     m = live.metrics()
     assert m.p_used_kw == pytest.approx(m.e_used_kj / live.t_s)
     assert m.solve_time_mean_s > 0 and m.solve_time_max_s >= m.solve_time_last_s
-
-
-def test_reset_with_an_unavailable_controller_restarts_the_running_one_cleanly():
-    def no_mpc(config):
-        if config.controller.kind != "pid":
-            raise ImportError("no MPC here")
-        return build_controller(config)
-
-    fresh = LiveSimulation(SimulationConfig())
-    fresh.advance(1.0)
-    live = LiveSimulation(SimulationConfig(), no_mpc)
-    live.advance(2.0)
-    live.request(live.config.model_copy(update={"plant": PlantConfig(kind="ideal",
-                                                                      step_s=5e-4)}))
-    live.advance(2.5)                            # controller rebuilt at t = 2
-    live.request(live.config.model_copy(update={"controller": Mpc1Config(),
-                                                "plant": PlantConfig(kind="ideal")}))
-    live.request_reset()
-    live.advance(1.0)                            # reset: MPC refused, PID restarts at 0
-    assert live.config.controller.kind == "pid" and "not available" in live.controller_message
-    assert live.plant.state.x_m == fresh.plant.state.x_m

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from ddc_core.controllers import Mpc
-from ddc_core.simulation import build_controller
 from tests.support.dashboard_probe import ProbeClient, wait_until
 from web.app import Dashboard
 from web.geometry import pressure_rgb, valve_rgb
@@ -139,28 +138,6 @@ def test_without_an_api_the_runs_panel_says_so(dashboard):
         assert "Job API not connected" in probe.wait_for_markdown("not connected")
         session = next(iter(d.sessions.values()))
         assert session.runs.submit.disabled
-    finally:
-        probe.close()
-
-
-def test_unavailable_mpc_shows_a_message_and_the_dropdown_goes_back(dashboard):
-    def no_mpc(config):
-        if config.controller.kind != "pid":
-            raise ImportError("No module named 'ddc_core.controllers.mpc'")
-        return build_controller(config)
-
-    d = dashboard(controller_factory=no_mpc)
-    probe = connect(d)
-    try:
-        wait_until(lambda: d.sessions, what="session")
-        session = next(iter(d.sessions.values()))
-        probe.set_value("Controller", "MPC2")
-        text = probe.wait_for_markdown("not available")
-        assert "MPC2 is not available in this build" in text
-        wait_until(lambda: session.controls.controller.value == "PID+FSA", what="revert")
-        t = session.simulation.t_s
-        wait_until(lambda: session.simulation.t_s > t + 0.2, what="still running")
-        assert session.simulation.config.controller.kind == "pid"
     finally:
         probe.close()
 

@@ -1,0 +1,135 @@
+"""Recorders of a closed loop: every sample (batch runs) or a sliding window (live).
+
+The engine hands a recorder its samples block by block, each as the rows the plant
+kernels write (``x, v, F, p_1..p_n, E_1..E_m``: position, velocity, force, chamber
+pressures and the cumulative net energy drawn from each line), with their times,
+reference positions and levels, and the wall time of each controller decision.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+__all__ = ["Recorder", "FullRecorder", "WindowRecorder", "RecordTable"]
+
+RecordTable = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+class Recorder(Protocol):
+    """Where a :class:`~ddc_core.engine.ClosedLoop` puts its samples."""
+
+    def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
+            levels: np.ndarray) -> None:
+        """Take a block of samples (the first block is the state at the start)."""
+        ...
+
+    def add_step_time(self, seconds: float) -> None:
+        """Take the wall time of one controller decision."""
+        ...
+
+    def step_times(self) -> np.ndarray:
+        """The decision times kept, oldest first."""
+        ...
+
+
+class FullRecorder:
+    """Keeps every sample and every decision time (a batch run)."""
+
+    def __init__(self) -> None:
+        self._blocks: list[RecordTable] = []
+        self._times: list[float] = []
+
+    def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
+            levels: np.ndarray) -> None:
+        """Take a block of samples."""
+        self._blocks.append((t_s, x_ref_m, rows.copy(), levels.copy()))
+
+    def add_step_time(self, seconds: float) -> None:
+        """Take the wall time of one controller decision."""
+        self._times.append(seconds)
+
+    def step_times(self) -> np.ndarray:
+        """Every decision time."""
+        return np.asarray(self._times, dtype=float)
+
+    def table(self) -> RecordTable:
+        """Times, reference positions, kernel rows and levels of every sample."""
+        t, x_ref, rows, levels = zip(*self._blocks, strict=True)
+        return (np.concatenate(t), np.concatenate(x_ref), np.concatenate(rows),
+                np.concatenate(levels))
+
+
+class WindowRecorder:
+    """Keeps the last ``rows`` samples and ``step_times`` decision times (live).
+
+    Parameters
+    ----------
+    rows : int
+        Samples kept.
+    n_chambers : int
+        Chambers of the system (the kernel rows hold their pressures).
+    step_times : int
+        Decision times kept for the mean; the maximum and the last are kept apart.
+    """
+
+    def __init__(self, rows: int, n_chambers: int, step_times: int = 64):
+        if rows < 1:
+            raise ValueError(f"rows: must be >= 1, got {rows}")
+        self.rows = rows
+        self.n_chambers = n_chambers
+        self.count = 0
+        self._data: np.ndarray | None = None
+        self._last: tuple[float, float] | None = None
+        self._times = np.zeros(step_times)
+        self.n_step_times = 0
+        self.max_step_time_s = 0.0
+        self.last_step_time_s = 0.0
+
+    def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
+            levels: np.ndarray) -> None:
+        """Take a block of samples; the oldest beyond the window are dropped."""
+        n = self.n_chambers
+        energy = rows[:, 3 + n:].sum(axis=1)
+        prev_t = np.concatenate([[t_s[0] if self._last is None else self._last[0]], t_s[:-1]])
+        prev_e = np.concatenate([[energy[0] if self._last is None else self._last[1]],
+                                 energy[:-1]])
+        dt = t_s - prev_t
+        power = np.divide(energy - prev_e, dt, out=np.zeros_like(dt), where=dt > 0)
+        block = np.column_stack([t_s, rows[:, 0], x_ref_m, levels, power, energy,
+                                 rows[:, 3:3 + n]])
+        if self._data is None:
+            self._data = np.zeros((self.rows, block.shape[1]))
+        block = block[-self.rows:]
+        index = (self.count + np.arange(len(block))) % self.rows
+        self._data[index] = block
+        self.count += len(block)
+        self._last = (float(t_s[-1]), float(energy[-1]))
+
+    def add_step_time(self, seconds: float) -> None:
+        """Take the wall time of one controller decision."""
+        self._times[self.n_step_times % len(self._times)] = seconds
+        self.n_step_times += 1
+        self.last_step_time_s = seconds
+        self.max_step_time_s = max(self.max_step_time_s, seconds)
+
+    def step_times(self) -> np.ndarray:
+        """The last decision times (order not kept)."""
+        return self._times[:min(self.n_step_times, len(self._times))].copy()
+
+    def history(self) -> dict[str, np.ndarray]:
+        """The window: ``t_s``, ``x_m``, ``x_ref_m``, ``level``, ``power_w``,
+        ``energy_j`` and ``p{i}_pa`` per chamber, oldest first."""
+        if self._data is None:
+            data = np.zeros((0, 6 + self.n_chambers))
+        elif self.count <= self.rows:
+            data = self._data[:self.count]
+        else:
+            start = self.count % self.rows
+            data = np.concatenate([self._data[start:], self._data[:start]])
+        names = ("t_s", "x_m", "x_ref_m", "level", "power_w", "energy_j")
+        out = {name: data[:, k] for k, name in enumerate(names)}
+        for i in range(self.n_chambers):
+            out[f"p{i + 1}_pa"] = data[:, 6 + i]
+        return out
