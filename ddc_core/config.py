@@ -24,11 +24,23 @@ __all__ = [
     "SimulationConfig",
     "MAX_DURATION_S",
     "MAX_HORIZON_STEPS",
+    "BAR_PA",
+    "CONTROLLER_LABELS",
+    "snap_horizon_s",
 ]
 
 MAX_DURATION_S = 600.0
 MAX_HORIZON_STEPS = 30
-_BAR = 1e5
+BAR_PA = 1e5
+_BAR = BAR_PA
+#: Display name of each controller kind.
+CONTROLLER_LABELS = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
+
+
+def snap_horizon_s(horizon_s: float, sample_time_s: float) -> float:
+    """The nearest horizon that is 1..MAX_HORIZON_STEPS whole controller steps."""
+    steps = min(max(round(horizon_s / sample_time_s), 1), MAX_HORIZON_STEPS)
+    return round(steps * sample_time_s, 6)
 
 
 class _Model(BaseModel):

@@ -140,8 +140,10 @@ class ClosedLoop:
         cols = 3 + self.plant.n_chambers + self.plant.n_lines
         self._rec = np.zeros((_SCRATCH_ROWS, cols))
         self._rec_levels = np.zeros(_SCRATCH_ROWS, dtype=np.int64)
-        self._rec_pos = 0
-        self._plant_rows = 0
+        self._rec_x_ref = np.zeros(_SCRATCH_ROWS)
+        self._rec_pos = 0       # the next row the kernels write
+        self._handed = 0        # rows already handed to the recorder
+        self._plant_rows = 0    # rows of this plant before the buffer's first
 
     def _steps_per(self, period_s: float) -> int:
         return max(1, int(round(period_s / self.plant.step_s)))
@@ -157,8 +159,10 @@ class ClosedLoop:
         counts carry on) and a new controller; a trajectory change takes ``reference``
         (by default the new :class:`Trajectory`); a system change restarts at t = 0.
         """
-        self._flush()
         old = self.config
+        if new == old:
+            return
+        self._hand_over()
         if new.system != old.system:
             self._start(new, reference, None)
             return
@@ -179,6 +183,7 @@ class ClosedLoop:
             self._install(self.controller_factory(new))
 
     def _swap_plant(self) -> None:
+        self._flush()
         old = self.plant
         state = old.state
         self.t_base_s = self.t_s
@@ -247,7 +252,7 @@ class ClosedLoop:
                 if progress is not None:
                     progress(self.t_s)
         finally:
-            self._flush()
+            self._hand_over()
         return self.t_s
 
     def _steps_until(self, t_s: float) -> int:
@@ -327,18 +332,29 @@ class ClosedLoop:
         else:
             self._max_steps *= 2
 
-    def _flush(self) -> None:
-        """Hand the buffered rows, with their times and reference, to the recorder."""
-        rows = self._rec_pos
-        if rows == 0:
+    def _hand_over(self) -> None:
+        """Hand the rows written since the last call, with times and reference, to the
+        recorder."""
+        r0, r1 = self._handed, self._rec_pos
+        if r1 == r0:
             return
-        t = self.t_base_s + (self._plant_rows + np.arange(rows) + 1) * self._dt_rec
+        t = self.t_base_s + (self._plant_rows + np.arange(r0, r1) + 1) * self._dt_rec
         x_ref = self.reference.sample(t)[0]
-        table = self._rec[:rows]
-        self.errors.add(x_ref - table[:, 0])
-        self.recorder.add(t, x_ref, table, self._rec_levels[:rows])
-        self._plant_rows += rows
-        self._rec_pos = 0
+        self._rec_x_ref[r0:r1] = x_ref
+        self.recorder.add(t, x_ref, self._rec[r0:r1], self._rec_levels[r0:r1])
+        self._handed = r1
+
+    def _buffer_errors(self) -> np.ndarray:
+        rows = self._rec_pos
+        return self._rec_x_ref[:rows] - self._rec[:rows, 0]
+
+    def _flush(self) -> None:
+        """Book the buffer's errors and empty it. The buffer fills at fixed rows, so a run
+        sums its errors in the same blocks however its ``advance`` calls fall."""
+        self._hand_over()
+        self.errors.add(self._buffer_errors())
+        self._plant_rows += self._rec_pos
+        self._rec_pos = self._handed = 0
 
     # -- reading --------------------------------------------------------------------
 
@@ -364,8 +380,9 @@ class ClosedLoop:
 
     def metrics(self, wall_time_s: float = 0.0) -> Metrics:
         """The metrics of the run so far (``wall_time_s``: what it cost, for the rate)."""
-        self._flush()
-        return compute_metrics(self.plant, self.errors, self.t_s, self.controller_steps,
+        self._hand_over()
+        errors = self.errors.plus(self._buffer_errors())
+        return compute_metrics(self.plant, errors, self.t_s, self.controller_steps,
                                self.recorder.step_times(), wall_time_s,
                                self.controller.stats())
 

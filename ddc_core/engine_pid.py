@@ -9,11 +9,12 @@ paths give the same run). Only the engine calls this module.
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numba
 import numpy as np
 
-from . import plants
+from . import levels, plants
 from .controllers import pid
 from .controllers.base import Controller
 from .controllers.pid import PidFsa, fsa_select, pid_update
@@ -67,7 +68,8 @@ def _pid_block_hydraulic(k0, k1, s, u, shifting, current, ledger, memory, level_
     return rec_pos
 
 
-_PID_BLOCKS = {advance_ideal: _pid_block_ideal, advance_hydraulic: _pid_block_hydraulic}
+_PID_BLOCKS: dict[Any, Any] = {advance_ideal: _pid_block_ideal,
+                              advance_hydraulic: _pid_block_hydraulic}
 
 
 def is_fusable(controller: Controller) -> bool:
@@ -124,4 +126,7 @@ def _drop_stale_kernel_cache(kernels, callee_modules) -> None:
             pass
 
 
-_drop_stale_kernel_cache(_PID_BLOCKS.values(), [plants, pid])
+_drop_stale_kernel_cache(_PID_BLOCKS.values(), [levels, plants, pid])
+# The plant and FSA kernels inline levels.chamber_volume.
+_drop_stale_kernel_cache([advance_ideal, advance_hydraulic, plants._hydraulic_step,
+                          fsa_select], [levels])

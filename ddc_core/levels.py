@@ -9,21 +9,30 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .config import SystemConfig
 
-__all__ = ["ForceLevels", "chamber_volumes"]
+__all__ = ["ForceLevels", "chamber_volume", "chamber_volumes"]
+
+
+@numba.njit(cache=True, inline="always")
+def chamber_volume(dead_volume_m3, half_length_m, area_m2, direction, x_m):
+    """Volume of a chamber at piston position ``x_m``: ``V = Vd + A (L0 + d x)``.
+
+    A chamber pushing +x (d = +1) grows as x grows. Takes scalars or arrays; the plant
+    and FSA kernels call it too, so the formula lives here only.
+    """
+    return dead_volume_m3 + area_m2 * (half_length_m + direction * x_m)
 
 
 def chamber_volumes(system: SystemConfig, x_m: float) -> np.ndarray:
-    """Chamber volumes at piston position ``x_m``.
-
-    A chamber pushing +x grows as x grows: ``V = Vd + A (L0 + d x)`` with d = +1 or -1.
-    """
-    areas = np.asarray(system.chamber_areas_m2)
+    """Volumes of all chambers of ``system`` at piston position ``x_m``."""
+    areas = np.asarray(system.chamber_areas_m2, dtype=float)
     directions = np.asarray(system.chamber_directions, dtype=float)
-    return system.dead_volume_m3 + areas * (system.half_length_m + directions * x_m)
+    return chamber_volume(system.dead_volume_m3, system.half_length_m, areas, directions,
+                          float(x_m))
 
 
 @dataclass(frozen=True)
@@ -50,7 +59,8 @@ class ForceLevels:
         """Enumerate and sort all line combinations of ``system``."""
         n_chambers = len(system.chamber_areas_m2)
         n_lines = len(system.line_pressures_pa)
-        combos = np.array(list(itertools.product(range(n_lines), repeat=n_chambers)), dtype=np.int64)
+        combos = np.array(list(itertools.product(range(n_lines), repeat=n_chambers)),
+                          dtype=np.int64)
         pressures = np.asarray(system.line_pressures_pa)[combos]
         signed_areas = np.asarray(system.chamber_areas_m2) * np.asarray(system.chamber_directions)
         forces = pressures @ signed_areas

@@ -14,7 +14,10 @@ from .plants import (
     Plant,
 )
 
-__all__ = ["Metrics", "EnergyBreakdown", "ErrorStats", "compute_metrics"]
+__all__ = ["Metrics", "EnergyBreakdown", "ErrorStats", "compute_metrics", "HEADLINE_METRICS"]
+
+#: The figures a run is first judged by (tables, sweep rows, summaries).
+HEADLINE_METRICS = ("e_mse_mm2", "e_rms_mm", "e_max_mm", "p_used_kw", "e_used_kj", "n_shift")
 
 
 class EnergyBreakdown(BaseModel):
@@ -81,6 +84,14 @@ class ErrorStats:
             self.count += err_mm.size
             self.sum_sq_mm2 += float(np.sum(err_mm**2))
             self.max_abs_mm = max(self.max_abs_mm, float(np.max(np.abs(err_mm))))
+
+    def plus(self, error_m: np.ndarray) -> ErrorStats:
+        """A copy that has taken ``error_m`` too (this one stays as it is)."""
+        both = ErrorStats()
+        both.count, both.sum_sq_mm2, both.max_abs_mm = (
+            self.count, self.sum_sq_mm2, self.max_abs_mm)
+        both.add(error_m)
+        return both
 
     @property
     def mse_mm2(self) -> float:

@@ -27,7 +27,7 @@ import numba
 import numpy as np
 
 from .config import SystemConfig
-from .levels import ForceLevels
+from .levels import ForceLevels, chamber_volume
 
 __all__ = [
     "Plant",
@@ -124,7 +124,7 @@ def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
     for i in range(n):
         p0[i] = s[2 + i]
         force0 += dirs[i] * areas[i] * p0[i]
-        vol[i] = sc[_VD] + areas[i] * (sc[_L0] + dirs[i] * (x0 + 0.5 * h * v0))
+        vol[i] = chamber_volume(sc[_VD], sc[_L0], areas[i], dirs[i], x0 + 0.5 * h * v0)
     _chamber_flows(p0, u, line_p, sc, q0, g0)
     # Newton on (p1, v1) with x1 = x0 + h (v0 + v1) / 2, from a linearised Euler guess.
     accel0 = force0 - damp * v0 - stiff * x0
@@ -223,7 +223,7 @@ def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_l
         pb = level_p[new_level, i]
         if pa == pb:
             continue
-        vol = sc[_VD] + areas[i] * (sc[_L0] + dirs[i] * s[0])
+        vol = chamber_volume(sc[_VD], sc[_L0], areas[i], dirs[i], s[0])
         e = pb * vol * (pb - pa) / sc[_BETA]
         j = level_lines[new_level, i]
         if e > 0.0:
@@ -427,8 +427,8 @@ class Plant:
 
     def fluid_energy_j(self) -> float:
         """Stored compression energy sum V_i p_i^2 / (2 beta)."""
-        vol = self.system.dead_volume_m3 + self.areas * (
-            self.system.half_length_m + self.dirs * self.s[0])
+        vol = chamber_volume(self.system.dead_volume_m3, self.system.half_length_m,
+                             self.areas, self.dirs, float(self.s[0]))
         p = self.s[2:2 + self.n_chambers]
         return float(np.sum(vol * p**2) / (2 * self.system.bulk_modulus_pa))
 

@@ -65,7 +65,8 @@ class TimeSeries(Mapping[str, np.ndarray]):
         then share their high bytes, and deflate packs a 600 s run about 30 % smaller.
         """
         out = io.BytesIO()
-        np.savez_compressed(out, **{k: _byte_planes(v) for k, v in self._columns.items()})
+        planes = {k: _byte_planes(v) for k, v in self._columns.items()}
+        np.savez_compressed(out, **planes)  # type: ignore[arg-type]
         return out.getvalue()
 
     @classmethod

@@ -9,7 +9,13 @@ import numpy as np
 
 from .config import TrajectoryConfig
 
-__all__ = ["Trajectory", "read_trajectory_csv"]
+__all__ = ["Trajectory", "quintic_blend", "read_trajectory_csv"]
+
+
+def quintic_blend(tau):
+    """The rest-to-rest quintic 0 -> 1 over ``tau`` in [0, 1] (eq. 23): zero velocity and
+    acceleration at both ends."""
+    return tau**3 * (10 - 15 * tau + 6 * tau**2)
 
 
 class Trajectory:
@@ -52,7 +58,7 @@ class Trajectory:
         k = np.clip(np.searchsorted(self._t0, t, side="right") - 1, 0, len(self._t0) - 1)
         tau = np.clip((t - self._t0[k]) / self._dur[k], 0.0, 1.0)
         dx = self._x1[k] - self._x0[k]
-        x = self._x0[k] + dx * tau**3 * (10 - 15 * tau + 6 * tau**2)
+        x = self._x0[k] + dx * quintic_blend(tau)
         v = dx / self._dur[k] * 30 * tau**2 * (1 - tau) ** 2
         return x, v
 

@@ -10,13 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ddc_core.config import CONTROLLER_LABELS as CORE_LABELS
 from ddc_core.config import (
-    MAX_HORIZON_STEPS,
     Mpc1Config,
     Mpc2Config,
     PidFsaConfig,
     PlantConfig,
     SimulationConfig,
+    snap_horizon_s,
 )
 
 from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
@@ -24,7 +25,7 @@ from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
 __all__ = ["CONTROLLER_LABELS", "LogSlider", "W1_SLIDER", "W4_SLIDER", "ControlValues",
            "config_from_controls", "snap_horizon_s"]
 
-CONTROLLER_LABELS = {"MPC1": "mpc1", "MPC2": "mpc2", "PID+FSA": "pid"}
+CONTROLLER_LABELS = {label: kind for kind, label in CORE_LABELS.items()}  # label -> kind
 
 
 @dataclass(frozen=True)
@@ -74,12 +75,6 @@ class ControlValues:
     w4: float = 0.0
     plant: str = "ideal"
     trajectory: str = DEFAULT_TRAJECTORY
-
-
-def snap_horizon_s(horizon_s: float, sample_time_s: float) -> float:
-    """The nearest horizon that is 1..MAX_HORIZON_STEPS whole controller steps."""
-    steps = min(max(round(horizon_s / sample_time_s), 1), MAX_HORIZON_STEPS)
-    return round(steps * sample_time_s, 6)
 
 
 def config_from_controls(values: ControlValues, base: SimulationConfig) -> SimulationConfig:

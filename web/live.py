@@ -117,11 +117,11 @@ class LiveSimulation:
         self.sample_period_s = sample_period_s
         self.window_s = window_s
         self._lock = threading.Lock()
-        self._pending: SimulationConfig | None = config
+        self._pending: SimulationConfig | None = None
         self._pending_reset = False
         self.settings_version = 0
         self.applied_version = 0
-        self.reset()
+        self.engine: ClosedLoop = self._new_engine(config)
 
     # -- settings -------------------------------------------------------------------
 
@@ -163,15 +163,17 @@ class LiveSimulation:
             self._pending_reset = False
             new, self._pending = self._pending, None
             version = self.settings_version
-        config = new if new is not None else self.engine.config
+        self.engine = self._new_engine(new if new is not None else self.engine.config)
+        self.applied_version = version
+
+    def _new_engine(self, config: SimulationConfig) -> ClosedLoop:
         window = max(1, int(round(self.window_s / self.sample_period_s)))
         n_chambers = len(config.system.chamber_areas_m2)
-        self.engine = ClosedLoop(
+        return ClosedLoop(
             config, reference=LoopingReference(Trajectory(config.trajectory), 0.0),
             recorder_factory=lambda c: WindowRecorder(window, n_chambers),
             controller_factory=self.factory, fused=self.fused, endless=True,
             record_period_s=self.sample_period_s)
-        self.applied_version = version
 
     def _apply_pending(self) -> None:
         with self._lock:

@@ -7,6 +7,8 @@ from collections.abc import Callable
 import numpy as np
 import viser
 
+from ddc_core.config import BAR_PA as _BAR
+
 from .controls import CONTROLLER_LABELS, W1_SLIDER, W4_SLIDER, ControlValues, snap_horizon_s
 from .live import LiveFrame
 from .presets import TRAJECTORY_PRESETS
@@ -17,7 +19,6 @@ __all__ = ["ControlPanel", "LivePanel", "RunsPanel", "SPEEDS", "EXAGGERATIONS"]
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-_BAR = 1e5
 
 
 class ControlPanel:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ddc_core.config import TrajectoryConfig, TrajectorySegment
+from ddc_core.trajectory import quintic_blend
 
 __all__ = ["TRAJECTORY_PRESETS", "DEFAULT_TRAJECTORY"]
 
@@ -21,7 +22,7 @@ def _sine(amplitude_m: float, frequency_hz: float, cycles: int) -> TrajectoryCon
     period = 1.0 / frequency_hz
     t = np.linspace(0.0, cycles * period, int(cycles * period * 50) + 1)
     ramp = np.clip(np.minimum(t, t[-1] - t) / period, 0.0, 1.0)
-    envelope = ramp**3 * (10 - 15 * ramp + 6 * ramp**2)
+    envelope = quintic_blend(ramp)
     x = amplitude_m * envelope * np.sin(2 * np.pi * frequency_hz * t)
     x[-1] = 0.0
     return TrajectoryConfig(samples=[(float(a), float(b)) for a, b in zip(t, x, strict=False)])

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import viser
 
+from ddc_core.config import BAR_PA as _BAR
 from ddc_core.config import SystemConfig
 
 from .geometry import CylinderLayout, pressure_rgb, valve_rgb
@@ -17,7 +18,6 @@ from .live import LiveFrame
 
 __all__ = ["DdcScene"]
 
-_BAR = 1e5
 _ROOT = "/ddc"
 _LINE_RGB = (120, 120, 130)
 _BODY_RGB = (170, 190, 210)

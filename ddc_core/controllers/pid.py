@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 from ..config import PidFsaConfig
+from ..levels import chamber_volume
 from ..plants import PlantState
 from .base import ControlSetup, Reference
 
@@ -48,7 +49,7 @@ def fsa_select(force_ref, previous, x, w4, forces, level_p, areas, dirs, vd, l0,
         loss = 0.0
         for i in range(n):
             dp = level_p[k, i] - level_p[previous, i]
-            loss += 0.5 * dp * dp * (vd + areas[i] * (l0 + dirs[i] * x)) / beta
+            loss += 0.5 * dp * dp * chamber_volume(vd, l0, areas[i], dirs[i], x) / beta
         cost = abs(force_ref - forces[k]) + w4 * loss
         if cost < best_cost:
             best_cost = cost

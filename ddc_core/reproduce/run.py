@@ -10,6 +10,8 @@ from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..config import CONTROLLER_LABELS
+from ..metrics import HEADLINE_METRICS
 from ..sweeps import local_executor, run_many, run_point
 from ..tuning import tune_for_error
 from .claims import Claim, judge_claims
@@ -23,8 +25,8 @@ __all__ = ["reproduce", "Reproduction", "TARGET_E_MSE_MM2"]
 
 # The paper tunes its Fig. 9 controllers to "maximum 3 mm mean squared error".
 TARGET_E_MSE_MM2 = 3.0
-ROW_FIELDS = ["e_mse_mm2", "e_rms_mm", "e_max_mm", "p_used_kw", "e_used_kj", "n_shift",
-              "valve_switchings", "controller_time_median_s", "controller_time_max_s"]
+ROW_FIELDS = [*HEADLINE_METRICS, "valve_switchings", "controller_time_median_s",
+              "controller_time_max_s"]
 
 
 @dataclass
@@ -137,7 +139,7 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
     hydraulic = {"MPC1": study_rows["fig7a"], "MPC2": study_rows["fig7b"],
                  "PID+FSA": study_rows["fig8"]}
     for row in table3_rows + list(tuned.values()):
-        label = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}[row["controller"]]
+        label = CONTROLLER_LABELS[row["controller"]]
         hydraulic[label] = hydraulic[label] + [row]
     plot_pareto(hydraulic, out / "pareto.png")
     elapsed = time.perf_counter() - start

@@ -8,6 +8,7 @@ from typing import Any
 from fastapi import APIRouter, HTTPException
 from pydantic import ValidationError
 
+from ddc_core.metrics import HEADLINE_METRICS
 from ddc_core.sweeps import apply_overrides, expand_grid, pareto_front
 
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
@@ -20,7 +21,7 @@ __all__ = ["router"]
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"])
 
-_HEADLINE = ("e_mse_mm2", "e_rms_mm", "e_max_mm", "e_used_kj", "p_used_kw", "n_shift")
+_HEADLINE = HEADLINE_METRICS
 
 
 def _expand(body: SweepCreate, max_points: int) -> list[tuple[dict, Any]]:

@@ -45,11 +45,11 @@ def fake_factory(config):
 
 # Record every 1 ms sample in both, so that every batch sample has its live twin.
 SAME_SAMPLE_CONFIGS = {
-    "pid-ideal": SimulationConfig(duration_s=3.0, output_rate_hz=1000.0),
+    "pid-ideal": SimulationConfig(duration_s=5.0, output_rate_hz=1000.0),
     "pid-hydraulic": SimulationConfig(plant=PlantConfig(kind="hydraulic"),
-                                      controller=PidFsaConfig(w4=20.0), duration_s=3.0,
+                                      controller=PidFsaConfig(w4=20.0), duration_s=5.0,
                                       output_rate_hz=1000.0),
-    "user-controller": SimulationConfig(controller=Mpc1Config(), duration_s=3.0,
+    "user-controller": SimulationConfig(controller=Mpc1Config(), duration_s=5.0,
                                         output_rate_hz=1000.0),
 }
 
@@ -60,11 +60,11 @@ def test_live_and_batch_runs_give_the_same_samples_and_metrics(name, fused):
     config = SAME_SAMPLE_CONFIGS[name]
     batch = simulate(config, controller=fake_factory(config), fused=fused)
     live = LiveSimulation(config, fake_factory, sample_period_s=1e-3, fused=fused)
-    for until in (0.0137, 0.5, 1.2345, 2.2, 3.0):   # frames of uneven length
+    for until in (0.0137, 0.5, 1.2345, 2.2, 4.1, 5.0):   # frames of uneven length
         live.advance(until)
-    assert live.t_s == pytest.approx(3.0, abs=1e-12)
+    assert live.t_s == pytest.approx(5.0, abs=1e-12)
     window, series = live.history(), batch.timeseries
-    assert len(window["t_s"]) == len(series["t_s"]) == 3001
+    assert len(window["t_s"]) == len(series["t_s"]) == 5001  # more than one 4096-row buffer
     for column in ("t_s", "x_m", "x_ref_m", "level", "p1_pa", "p2_pa", "p3_pa"):
         np.testing.assert_array_equal(window[column], series[column], err_msg=column)
     live_m, batch_m = live.metrics(), batch.metrics
