@@ -5,6 +5,8 @@ MPC1 and MPC2 with exact and DE solvers, the simulation loop, metrics, sweeps an
 paper's reproduction.
 """
 
+from importlib import metadata as _metadata
+
 from .config import (
                      Mpc1Config,
                      Mpc2Config,
@@ -29,4 +31,8 @@ __all__ = [
     "SimulationResult", "SystemConfig", "Trajectory", "TrajectoryConfig",
     "TrajectorySegment", "build_controller", "simulate",
 ]
-__version__ = "0.1.0"
+
+try:  # the version is set once, in pyproject.toml
+    __version__ = _metadata.version("ddc")
+except _metadata.PackageNotFoundError:  # run from a source tree that is not installed
+    __version__ = "0+unknown"
