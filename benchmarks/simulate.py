@@ -78,12 +78,12 @@ def real_time_factor(kind: str, repeats: int) -> dict:
 
 
 def cli_times_s(args: list[str], cache_dir: str) -> tuple[float, float]:
-    """Wall and CPU (user + sys) time of ``python -m ddc_core.cli`` with ``args``."""
+    """Wall and CPU (user + sys) time of ``python -m ddc_cli`` with ``args``."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT),
            "PYTHONDONTWRITEBYTECODE": "1"}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "ddc_core.cli", *args], cwd=ROOT, env=env,
+    subprocess.run([sys.executable, "-m", "ddc_cli", *args], cwd=ROOT, env=env,
                    check=True, capture_output=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)

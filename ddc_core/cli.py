@@ -1,4 +1,7 @@
-"""The ``ddc`` command line: simulate, bench, reproduce, serve, dashboard."""
+"""The core's ``ddc`` subcommands: simulate, bench, reproduce.
+
+The ``ddc`` command itself (``ddc_cli``) composes these with ``serve`` and ``dashboard``.
+"""
 
 from __future__ import annotations
 
@@ -7,26 +10,9 @@ import json
 import sys
 from pathlib import Path
 
-from pydantic import ValidationError
+from .errors import InputError
 
-__all__ = ["main", "config_from_args", "format_validation_error"]
-
-
-class InputError(Exception):
-    """Bad input from the command line; reported on stderr with exit code 2."""
-
-
-def format_validation_error(error: ValidationError) -> str:
-    """One line per problem: ``field: message (got value)``."""
-    lines = []
-    for item in error.errors():
-        loc = ".".join(str(p) for p in item["loc"] if p not in ("pid", "mpc1", "mpc2"))
-        msg = item["msg"].removeprefix("Value error, ")
-        where = f"{loc}: " if loc and not msg.startswith(loc.split(".")[-1]) else ""
-        got = item.get("input")
-        shown = "" if isinstance(got, dict) else f" (got {got!r})"
-        lines.append(f"{where}{msg}{shown}")
-    return "\n".join(lines)
+__all__ = ["add_commands", "config_from_args"]
 
 
 def _add_simulate_args(p: argparse.ArgumentParser) -> None:
@@ -155,26 +141,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_and_write(args.out, quick=args.quick)
 
 
-def _add_serve_args(p: argparse.ArgumentParser) -> None:
-    """Register ``serve``: its flags and runner live in ``server.cli`` (no web imports here)."""
-    from server.cli import add_serve_args, run_serve
-
-    add_serve_args(p)
-    p.set_defaults(func=run_serve)
-
-
-def _add_dashboard_args(p: argparse.ArgumentParser) -> None:
-    """Register ``dashboard``: its flags and runner live in ``web.cli`` (no web imports here)."""
-    from web.cli import add_dashboard_args, run_dashboard
-
-    add_dashboard_args(p)
-    p.set_defaults(func=run_dashboard)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(prog="ddc", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+def add_commands(sub) -> None:
+    """Register the core's subcommands on ``sub`` (an argparse subparsers object)."""
     p = sub.add_parser("simulate", help="run one closed-loop simulation")
     _add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
@@ -189,26 +157,3 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("benchmarks/results"),
                    help="folder for solver.json and solver.md (default benchmarks/results)")
     p.set_defaults(func=_cmd_bench)
-    p = sub.add_parser("serve", help="serve the job API (and the dashboard, if built)")
-    _add_serve_args(p)
-    p = sub.add_parser("dashboard", help="serve the live 3D dashboard alone")
-    _add_dashboard_args(p)
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``ddc`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ValidationError as exc:
-        print(f"error: {format_validation_error(exc)}", file=sys.stderr)
-        return 2
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

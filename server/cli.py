@@ -1,11 +1,13 @@
-"""``ddc serve``: its arguments and runner (registered lazily from ``ddc_core.cli``)."""
+"""``ddc serve``'s API half: its arguments and runner (``ddc_cli`` adds the dashboard beside it)."""
 
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from .settings import Settings
 
@@ -30,8 +32,20 @@ def add_serve_args(p: argparse.ArgumentParser) -> None:
                    choices=["debug", "info", "warning", "error"])
 
 
-def run_serve(args: argparse.Namespace) -> int:
-    """Start the dashboard (when ``web`` is importable) and serve the API with uvicorn."""
+Sidecar = Callable[[Settings], Any]
+
+
+def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
+    """Serve the API with uvicorn until stopped.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``serve`` flags.
+    sidecar : callable, optional
+        Started with the resolved settings before the API serves; whatever it returns is
+        stopped (its ``stop()``) when the API stops. ``ddc serve`` starts the dashboard so.
+    """
     import uvicorn
 
     from .app import create_app
@@ -47,28 +61,12 @@ def run_serve(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    dashboard = _start_dashboard(settings)
+    started = sidecar(settings) if sidecar is not None else None
     try:
         uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level,
                     access_log=False)
     finally:
-        if dashboard is not None:
-            dashboard.stop()
+        if started is not None:
+            started.stop()
     return 0
 
-
-def _start_dashboard(settings: Settings):
-    if settings.dashboard_port == 0:
-        return None
-    try:
-        from web.app import start_dashboard
-    except ImportError as exc:
-        log.info("dashboard not started (web is not importable: %s); serving the API alone", exc)
-        return None
-    from .auth import load_keys
-
-    api_url = f"http://{settings.host}:{settings.port}"
-    keys = load_keys(settings.api_keys)
-    # With keys, the dashboard's runs panel submits and lists as the file's first key.
-    api_key = next(iter(keys)) if keys else None
-    return start_dashboard(settings.host, settings.dashboard_port, api_url, api_key=api_key)

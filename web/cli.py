@@ -23,7 +23,7 @@ def add_dashboard_args(parser: argparse.ArgumentParser) -> None:
 
 def run_dashboard(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     """Serve the dashboard until Ctrl-C (or until ``stop`` is set)."""
-    from ddc_core.cli import InputError
+    from ddc_core.errors import InputError
 
     from .app import start_dashboard
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import viser
 from pydantic import ValidationError
 
-from ddc_core.cli import format_validation_error
+from ddc_core.errors import format_validation_error
 from ddc_core.config import SimulationConfig
 
 from .controls import CONTROLLER_LABELS, ControlValues, config_from_controls

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ddc_core.cli import main
+from ddc_cli import main
 from ddc_core.config import PidFsaConfig, PlantConfig, SimulationConfig
 from ddc_core.simulation import simulate
 
@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_cli(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "ddc_core.cli", *args], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "-m", "ddc_cli", *args], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=timeout_s)
 
 

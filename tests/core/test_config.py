@@ -3,7 +3,6 @@
 import pytest
 from pydantic import ValidationError
 
-from ddc_core.cli import format_validation_error
 from ddc_core.config import (
     Mpc1Config,
     PidFsaConfig,
@@ -12,6 +11,7 @@ from ddc_core.config import (
     SystemConfig,
     TrajectoryConfig,
 )
+from ddc_core.errors import format_validation_error
 
 BAR = 1e5
 

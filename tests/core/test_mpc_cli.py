@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from ddc_core.cli import build_parser, config_from_args, main
+from ddc_cli import build_parser, main
+from ddc_core.cli import config_from_args
 
 
 def parse(*argv):

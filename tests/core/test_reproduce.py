@@ -42,7 +42,7 @@ def test_claims_follow_the_data_both_ways():
 @pytest.mark.slow
 def test_quick_reproduction_end_to_end(tmp_path):
     out = tmp_path / "repro"
-    proc = subprocess.run([sys.executable, "-m", "ddc_core.cli", "reproduce", "--quick",
+    proc = subprocess.run([sys.executable, "-m", "ddc_cli", "reproduce", "--quick",
                            "--out", str(out), "--workers", "2"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr

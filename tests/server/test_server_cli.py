@@ -1,4 +1,4 @@
-"""``ddc serve`` wiring: lazy registration, settings errors, a real start through ddc_core.cli."""
+"""``ddc serve`` wiring: lazy registration, settings errors, a real start through the ddc command."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ def run_cli(*args: str, timeout_s: float = 60) -> subprocess.CompletedProcess:
 
 
 def test_core_cli_imports_no_web_stack():
-    probe = ("import sys, ddc_core.cli as c; c.build_parser(); "
+    probe = ("import sys, ddc_cli as c; c.build_parser(); "
              "print(sorted(m for m in sys.modules if m.split('.')[0] in "
              "('fastapi', 'uvicorn', 'starlette', 'server.app')))")
     result = run_cli("-c", probe)
@@ -26,10 +26,10 @@ def test_core_cli_imports_no_web_stack():
 
 
 def test_bad_settings_exit_2_naming_the_field(tmp_path):
-    result = run_cli("-m", "ddc_core.cli", "serve", "--workers", "0", "--data-dir",
+    result = run_cli("-m", "ddc_cli", "serve", "--workers", "0", "--data-dir",
                      str(tmp_path))
     assert result.returncode == 2 and "workers: must be 1..256, got 0" in result.stderr
-    result = run_cli("-m", "ddc_core.cli", "serve", "--executor", "ray://x", "--data-dir",
+    result = run_cli("-m", "ddc_cli", "serve", "--executor", "ray://x", "--data-dir",
                      str(tmp_path))
     assert result.returncode == 2 and "executor" in result.stderr
 
@@ -37,7 +37,7 @@ def test_bad_settings_exit_2_naming_the_field(tmp_path):
 def test_ddc_serve_answers_and_stops(tmp_path):
     port = free_port()
     process = subprocess.Popen(
-        [sys.executable, "-m", "ddc_core.cli", "serve", "--port", str(port), "--data-dir",
+        [sys.executable, "-m", "ddc_cli", "serve", "--port", str(port), "--data-dir",
          str(tmp_path / "data"), "--workers", "1", "--dashboard-port", "0"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

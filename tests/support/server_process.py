@@ -57,9 +57,9 @@ class ServerProcess:
 
     def start(self, timeout_s: float = 60.0) -> ServerProcess:
         """Start and wait until ``/v1/health`` answers."""
-        root = Path(__file__).resolve().parent.parent
+        root = Path(__file__).resolve().parents[2]
         env = {**os.environ, "PYTHONPATH": str(root), **self.env}
-        command = [sys.executable, "-m", "server", "--host", "127.0.0.1",
+        command = [sys.executable, "-m", "ddc_cli", "serve", "--host", "127.0.0.1",
                    "--port", str(self.port), "--data-dir", str(self.data_dir),
                    "--dashboard-port", "0", "--log-level", "warning", *self.args]
         self.data_dir.parent.mkdir(parents=True, exist_ok=True)

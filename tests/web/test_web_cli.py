@@ -6,13 +6,13 @@ import sys
 import threading
 import time
 
-from ddc_core.cli import build_parser, main
+from ddc_cli import build_parser, main
 from tests.support.dashboard_probe import ProbeClient
 from web.cli import run_dashboard
 
 
 def test_importing_the_cli_loads_neither_web_nor_viser():
-    code = ("import sys, ddc_core.cli; ddc_core.cli.build_parser(); "
+    code = ("import sys, ddc_cli; ddc_cli.build_parser(); "
             "print('web.app' in sys.modules, 'viser' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
