@@ -1,4 +1,4 @@
-"""``ddc serve`` wiring: lazy registration, settings errors, a real start through the ddc command."""
+"""``ddc serve`` wiring: lazy registration, settings errors, a real start through `ddc`."""
 
 from __future__ import annotations
 
