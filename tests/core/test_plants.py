@@ -103,7 +103,7 @@ class HydraulicReference:
 
 
 @pytest.mark.parametrize("duration_s", [
-    8.0,  # the hold and the 0.1 m move: a few seconds
+    pytest.param(8.0, marks=pytest.mark.slow, id="8s"),  # the hold and the 0.1 m move
     pytest.param(None, marks=pytest.mark.slow, id="whole-trajectory")])
 def test_hydraulic_plant_matches_radau_on_replayed_valve_commands(duration_s):
     config = SimulationConfig(plant=PlantConfig(kind="hydraulic"), duration_s=duration_s,
@@ -126,6 +126,7 @@ def test_hydraulic_plant_matches_radau_on_replayed_valve_commands(duration_s):
     assert energy.net_kj == pytest.approx(net_ref, rel=0.005)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["hydraulic", "ideal"])
 def test_energy_balance_closes_on_the_default_run(kind):
     result = simulate(SimulationConfig(plant=PlantConfig(kind=kind)))

@@ -44,6 +44,7 @@ class ConstantLevel:
         return {"calls": self.calls}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
 def test_pid_fsa_tracks_the_default_trajectory(kind):
     result = simulate(SimulationConfig(plant=PlantConfig(kind=kind)))
@@ -62,6 +63,7 @@ def test_pid_fsa_tracks_the_default_trajectory(kind):
     assert m.n_shift > 100  # a discrete drive tracks by shifting
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
 def test_w4_75_draws_less_energy_than_w4_0(kind):
     def run(w4):
@@ -129,6 +131,7 @@ def test_fused_loop_runs_a_last_sample_cut_short_by_the_duration():
     assert_same_run(fused, generic)
 
 
+@pytest.mark.slow
 def test_progress_is_monotone_and_reaches_one():
     seen = []
     result = simulate(SimulationConfig(duration_s=20.0), progress=seen.append, fused=False)
