@@ -62,7 +62,8 @@ class FullRecorder:
 
 
 class WindowRecorder:
-    """Keeps the last ``rows`` samples and ``step_times`` decision times (live).
+    """Keeps the last ``rows`` samples, one per ``period_s``, and ``step_times`` decision
+    times (live).
 
     Parameters
     ----------
@@ -70,15 +71,20 @@ class WindowRecorder:
         Samples kept.
     n_chambers : int
         Chambers of the system (the kernel rows hold their pressures).
+    period_s : float
+        Keep a sample when at least this much time passed since the last one kept
+        (0: keep every sample).
     step_times : int
         Decision times kept for the mean; the maximum and the last are kept apart.
     """
 
-    def __init__(self, rows: int, n_chambers: int, step_times: int = 64):
+    def __init__(self, rows: int, n_chambers: int, period_s: float = 0.0,
+                 step_times: int = 64):
         if rows < 1:
             raise ValueError(f"rows: must be >= 1, got {rows}")
         self.rows = rows
         self.n_chambers = n_chambers
+        self.period_s = period_s
         self.count = 0
         self._data: np.ndarray | None = None
         self._last: tuple[float, float] | None = None
@@ -90,6 +96,10 @@ class WindowRecorder:
     def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
             levels: np.ndarray) -> None:
         """Take a block of samples; the oldest beyond the window are dropped."""
+        keep = self._due(t_s)
+        t_s, x_ref_m, rows, levels = t_s[keep], x_ref_m[keep], rows[keep], levels[keep]
+        if not len(t_s):
+            return
         n = self.n_chambers
         energy = rows[:, 3 + n:].sum(axis=1)
         prev_t = np.concatenate([[t_s[0] if self._last is None else self._last[0]], t_s[:-1]])
@@ -106,6 +116,18 @@ class WindowRecorder:
         self._data[index] = block
         self.count += len(block)
         self._last = (float(t_s[-1]), float(energy[-1]))
+
+    def _due(self, t_s: np.ndarray) -> np.ndarray:
+        """Indices of the samples at least ``period_s`` after the previous one kept."""
+        if self.period_s <= 0.0:
+            return np.arange(len(t_s))
+        keep = []
+        next_t = -np.inf if self._last is None else self._last[0] + self.period_s
+        for i, t in enumerate(t_s):
+            if t >= next_t - 1e-9:
+                keep.append(i)
+                next_t = t + self.period_s
+        return np.asarray(keep, dtype=np.int64)
 
     def add_step_time(self, seconds: float) -> None:
         """Take the wall time of one controller decision."""

@@ -101,7 +101,8 @@ class LiveSimulation:
     controller_factory : callable
         Builds a controller from a config; :func:`build_controller` by default.
     sample_period_s : float
-        Period of the plot samples (rounded to whole plant steps).
+        Period of the plot samples. The metrics take every 1 ms sample, as a batch
+        run's do.
     window_s : float
         Length of the sliding window kept for the plots.
     fused : bool
@@ -171,9 +172,9 @@ class LiveSimulation:
         n_chambers = len(config.system.chamber_areas_m2)
         return ClosedLoop(
             config, reference=LoopingReference(Trajectory(config.trajectory), 0.0),
-            recorder_factory=lambda c: WindowRecorder(window, n_chambers),
-            controller_factory=self.factory, fused=self.fused, endless=True,
-            record_period_s=self.sample_period_s)
+            recorder_factory=lambda c: WindowRecorder(window, n_chambers,
+                                                      period_s=self.sample_period_s),
+            controller_factory=self.factory, fused=self.fused, endless=True)
 
     def _apply_pending(self) -> None:
         with self._lock:

@@ -73,6 +73,18 @@ def test_live_and_batch_runs_give_the_same_samples_and_metrics(name, fused):
     assert batch_m.n_shift > 0 and batch_m.e_rms_mm > 0
 
 
+def test_live_metrics_take_every_1_ms_sample_while_the_plots_take_one_per_20_ms():
+    config = SAME_SAMPLE_CONFIGS["pid-hydraulic"]
+    batch = simulate(config)
+    live = LiveSimulation(config)                # 20 ms plot samples, the default
+    for until in (0.7, 2.9, 5.0):
+        live.advance(until)
+    assert np.allclose(np.diff(live.history()["t_s"]), 0.02)
+    m = live.metrics()
+    assert (m.e_rms_mm, m.e_max_mm, m.e_used_kj) == (
+        batch.metrics.e_rms_mm, batch.metrics.e_max_mm, batch.metrics.e_used_kj)
+
+
 def test_w4_change_applies_at_the_next_step_without_restarting():
     live = LiveSimulation(SimulationConfig())
     live.advance(0.5)
