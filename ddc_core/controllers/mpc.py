@@ -74,6 +74,8 @@ class Mpc:
     def step(self, t_s: float, state: PlantState, reference: Reference) -> int:
         """Solve this step's problem and return the first level of the optimum."""
         model = self.model
+        if model is None:
+            raise RuntimeError("Mpc.step: call reset() first")
         if self._predicted is not None:
             self._prediction_errors.append(state.x_m - self._predicted[0])
         problem = MpcProblem.from_reference(model, t_s, state.x_m, state.v_m_s, state.level,
