@@ -31,7 +31,9 @@ def format_validation_error(error: ValidationError) -> str:
 
 def _add_simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", choices=["pid", "mpc1", "mpc2"], default="pid")
-    p.add_argument("--plant", choices=["ideal", "hydraulic"], default="ideal")
+    p.add_argument("--plant", choices=["ideal", "hydraulic", "lag"], default="ideal")
+    p.add_argument("--tau-f", type=float,
+                   help="force lag tau_f of --plant lag in s (default 0.008)")
     p.add_argument("--plant-step", type=float, help="integration step in s")
     p.add_argument("--duration", type=float, help="simulated time in s (default: trajectory)")
     p.add_argument("--trajectory", type=Path, help="CSV of t_s,x_m samples")
@@ -86,6 +88,10 @@ def config_from_args(args: argparse.Namespace):
     data = {"controller": controller, "plant": {"kind": args.plant}}
     if args.plant_step is not None:
         data["plant"]["step_s"] = args.plant_step
+    if args.tau_f is not None:
+        if args.plant != "lag":
+            raise InputError(f"--tau-f: only for --plant lag (got --plant {args.plant})")
+        data["plant"]["tau_f_s"] = args.tau_f
     if args.duration is not None:
         data["duration_s"] = args.duration
     if args.output_rate is not None:

@@ -24,10 +24,14 @@ __all__ = [
     "SimulationConfig",
     "MAX_DURATION_S",
     "MAX_HORIZON_STEPS",
+    "DEFAULT_TAU_F_S",
 ]
 
 MAX_DURATION_S = 600.0
 MAX_HORIZON_STEPS = 30
+# Eq. 20's tau_f (the paper gives none): close to the 63 % time (8.2 ms) of a 160 bar
+# step of chamber 1 on the hydraulic plant with the default valve and volumes.
+DEFAULT_TAU_F_S = 0.008
 _BAR = 1e5
 
 
@@ -95,18 +99,22 @@ class SystemConfig(_Model):
 class PlantConfig(_Model):
     """Which plant model the controller drives, and its integration step."""
 
-    kind: Literal["ideal", "hydraulic"] = Field(
-        "ideal", description="ideal: the level's force acts at once; hydraulic: eq. 1-4.")
+    kind: Literal["ideal", "hydraulic", "lag"] = Field(
+        "ideal", description="ideal: the level's force acts at once; hydraulic: eq. 1-4; "
+        "lag: the level's force through the first-order lag of eq. 20.")
     step_s: float | None = Field(
         None, gt=0, le=0.01,
-        description="Integration step; default 1 ms (ideal) or 0.2 ms (hydraulic).")
+        description="Integration step; default 1 ms (ideal, lag) or 0.2 ms (hydraulic).")
+    tau_f_s: float = Field(
+        DEFAULT_TAU_F_S, gt=0, le=1.0,
+        description="Force lag time constant tau_f of eq. 20 (lag plant only).")
 
     @property
     def resolved_step_s(self) -> float:
         """The integration step in seconds, with the per-kind default filled in."""
         if self.step_s is not None:
             return self.step_s
-        return 1e-3 if self.kind == "ideal" else 2e-4
+        return 2e-4 if self.kind == "hydraulic" else 1e-3
 
 
 class PidFsaConfig(_Model):
@@ -274,7 +282,8 @@ class SimulationConfig(_Model):
         if traj.samples is not None:
             points = traj.samples
             length = points[-1][0]
-            speeds = [abs(x1 - x0) / (t1 - t0) for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
+            speeds = [abs(x1 - x0) / (t1 - t0)
+                      for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
             positions = [x for _, x in points]
         else:
             segments = traj.resolved_segments()

@@ -10,6 +10,10 @@ Integration
 * ``ideal``: the exact zero-order-hold solution of M a + B v + K x = F over each step,
   shift losses 0.5 dp^2 V / beta charged at each level change and throttling
   kt abs(v)^3 integrated by the trapezoid rule.
+* ``lag``: the ideal plant with each chamber pressure, and so the force, following its
+  level through the first-order lag of eq. 20 (exact exponential per step; the load sees
+  the step's mean force). The pressure drop between line and lagging chamber is booked
+  as motion loss, so the energy balance still closes.
 * ``hydraulic``: eq. 1-4 with the implicit trapezoidal rule (A-stable, second order,
   no numerical dissipation of stored fluid energy), solved per step by Newton on the
   arrow-shaped Jacobian: each chamber pressure couples only to the velocity, so the
@@ -26,13 +30,14 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .config import SystemConfig
+from .config import DEFAULT_TAU_F_S, SystemConfig
 from .levels import ForceLevels
 
 __all__ = [
     "Plant",
     "PlantState",
     "advance_ideal",
+    "advance_lag",
     "advance_hydraulic",
     "orifice_flow",
     "zoh_matrices",
@@ -51,6 +56,7 @@ LEDGER_LINES = 4  # then drawn per line, then returned per line
 
 # Scalar parameters, packed into one float64 array for the kernels.
 _M, _B, _K, _BETA, _VD, _L0, _KV, _PT, _TSW, _H, _LIMIT, _KT, _SETTLE = range(13)
+_TAUF = 13  # eq. 20's tau_f; 0 except on the lag plant
 SHIFT_SETTLE_PA = 1e5
 
 
@@ -279,6 +285,10 @@ def _count_shift(current, level, level_lines):
 def advance_ideal(s, u, shifting, current, ledger, level, n_steps, stride, rec,
                   rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines):
     """Apply 0-based ``level`` to the ideal plant; see :func:`advance_hydraulic`."""
+    if sc[_TAUF] > 0.0:  # the lag plant (and so the fused PID loop) runs through here
+        return advance_lag(s, u, shifting, current, ledger, level, n_steps, stride, rec,
+                           rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+                           level_lines)
     n = areas.shape[0]
     if level != current[0]:
         _ideal_shift(s, level, ledger, sc, areas, dirs, line_p, level_p, level_lines)
@@ -289,6 +299,42 @@ def advance_ideal(s, u, shifting, current, ledger, level, n_steps, stride, rec,
         force += dirs[i] * areas[i] * level_p[level, i]
     for _ in range(n_steps):
         _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
+        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
+                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
+
+
+@numba.njit(cache=True)
+def advance_lag(s, u, shifting, current, ledger, level, n_steps, stride, rec,
+                rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines):
+    """Apply 0-based ``level`` to the lag plant (eq. 20); see :func:`advance_hydraulic`.
+
+    A shift books the ideal plant's compression exchange at once (from the pressures
+    reached so far); the pressures then approach the level's by ``exp(-t / tau_f)``.
+    """
+    n = areas.shape[0]
+    if level != current[0]:
+        _ideal_shift(s.copy(), level, ledger, sc, areas, dirs, line_p, level_p, level_lines)
+        _count_shift(current, level, level_lines)
+    target = level_lines[level]
+    h = sc[_H]
+    decay = np.exp(-h / sc[_TAUF])
+    mean_share = sc[_TAUF] / h * (1.0 - decay)  # of the initial gap, averaged over a step
+    p_mean = np.empty(n)
+    for _ in range(n_steps):
+        force = 0.0
+        for i in range(n):
+            gap = s[2 + i] - level_p[level, i]
+            p_mean[i] = level_p[level, i] + gap * mean_share
+            force += dirs[i] * areas[i] * p_mean[i]
+            s[2 + i] = level_p[level, i] + gap * decay
+        x0 = s[0]
+        _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
+        for i in range(n):
+            drop = line_p[target[i]] - p_mean[i]
+            ledger[LEDGER_MOTION_LOSS] += dirs[i] * areas[i] * drop * (s[0] - x0)
         rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
                              areas, dirs, line_p.shape[0], sc[_LIMIT])
         if rec_pos < 0:
@@ -339,22 +385,25 @@ class PlantState:
 
 
 class Plant:
-    """The load plus cylinder, ideal or hydraulic, stepped by :func:`advance_hydraulic`.
+    """The load plus cylinder, ideal, lag or hydraulic, stepped by :func:`advance_hydraulic`.
 
     Parameters
     ----------
     system : SystemConfig
         The load and cylinder.
-    kind : {"ideal", "hydraulic"}
+    kind : {"ideal", "hydraulic", "lag"}
         Plant model.
     step_s : float
         Integration step h.
+    tau_f_s : float
+        Force lag tau_f of eq. 20 (lag plant only).
     """
 
-    def __init__(self, system: SystemConfig, kind: str, step_s: float):
+    def __init__(self, system: SystemConfig, kind: str, step_s: float,
+                 tau_f_s: float = DEFAULT_TAU_F_S):
         self.system = system
         self.kind = kind
-        self.kernel = advance_ideal if kind == "ideal" else advance_hydraulic
+        self.kernel = advance_hydraulic if kind == "hydraulic" else advance_ideal
         self.levels = ForceLevels.from_system(system)
         self.step_s = step_s
         self.areas = np.asarray(system.chamber_areas_m2, dtype=float)
@@ -362,13 +411,15 @@ class Plant:
         self.line_p = np.asarray(system.line_pressures_pa, dtype=float)
         self.level_p = np.ascontiguousarray(self.levels.pressures_pa, dtype=float)
         self.level_lines = np.ascontiguousarray(self.levels.lines, dtype=np.int64)
-        self.sc = np.zeros(13)
+        self.sc = np.zeros(14)
         self.sc[[_M, _B, _K, _BETA, _VD, _L0, _KV, _PT, _TSW, _H, _LIMIT, _KT, _SETTLE]] = [
             system.mass_kg, system.damping_ns_per_m, system.stiffness_n_per_m,
             system.bulk_modulus_pa, system.dead_volume_m3, system.half_length_m,
             system.valve_kv, system.laminar_transition_pa, system.valve_switch_time_s,
             step_s, system.stroke_limit_m, self.levels.throttle_coefficient(),
             SHIFT_SETTLE_PA]
+        if kind == "lag":  # runs through advance_ideal, which hands over to advance_lag
+            self.sc[_TAUF] = tau_f_s
         self.ad, self.bd = zoh_matrices(system, step_s)
         self.n_chambers = len(self.areas)
         self.n_lines = len(self.line_p)

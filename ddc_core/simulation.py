@@ -133,7 +133,7 @@ class _Run:
         self.reference = Trajectory(config.trajectory)
         self.duration_s = config.duration_s or self.reference.duration_s
         self.h = config.plant.resolved_step_s
-        self.plant = Plant(config.system, config.plant.kind, self.h)
+        self.plant = Plant(config.system, config.plant.kind, self.h, config.plant.tau_f_s)
         levels = self.plant.levels
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
