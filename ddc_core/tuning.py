@@ -1,66 +1,109 @@
-"""Tune one controller parameter for a target tracking error, by bisection."""
+"""Tune one controller parameter: the least-energy setting that meets a target error.
+
+Neither error nor energy is assumed monotone in the parameter (PID+FSA's energy is not
+in W4, see docs/model.md). A scan over a grid finds the region; a refinement then
+narrows in on the least-energy feasible point by midpoints towards its neighbours
+(which bisects the error's crossing of the target where that is the neighbour).
+"""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from .config import SimulationConfig
 from .sweeps import apply_overrides
 
-__all__ = ["TuningResult", "tune_for_error"]
+__all__ = ["TuningResult", "tune_for_error", "scan_grid"]
 
 Evaluate = Callable[[SimulationConfig], dict]
 
 
 @dataclass
 class TuningResult:
-    """The tuned value, its run summary and every (value, e_mse) tried."""
+    """The tuned value, its run summary and every (value, e_mse, P_used) tried.
+
+    ``met`` is False when no value tried met the target; ``value`` is then the one
+    with the smallest error.
+    """
 
     path: str
     value: float
     summary: dict
     target_e_mse_mm2: float
-    history: list[tuple[float, float]] = field(default_factory=list)
+    met: bool
+    history: list[tuple[float, float, float]] = field(default_factory=list)
 
 
-def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float, low: float,
-                   high: float, evaluate: Evaluate, iterations: int = 10,
-                   log_scale: bool = True, rel_tol: float = 0.02) -> TuningResult:
-    """Find the value of ``path`` whose run reaches ``target_e_mse_mm2``.
+def scan_grid(low: float, high: float, points: int, log_scale: bool) -> list[float]:
+    """``points`` values from ``low`` to ``high``: geometric when ``log_scale`` (a zero
+    ``low`` is kept as the first value, the rest geometric from ``high / 100``)."""
+    if points < 2:
+        raise ValueError(f"points: at least 2, got {points}")
+    if not log_scale:
+        return [low + (high - low) * i / (points - 1) for i in range(points)]
+    first = low if low > 0 else high / 100
+    count = points if low > 0 else points - 1
+    values = [first * (high / first) ** (i / (count - 1)) for i in range(count)]
+    return ([0.0] if low <= 0 else []) + values
 
-    Assumes e_mse grows with the parameter (W1, delta, W4 all trade error for energy).
-    Bisects ``[low, high]`` (geometrically when ``log_scale``) and returns the largest
-    value tried whose e_mse stays at or under the target (within ``rel_tol``), i.e. the most energy-saving
-    setting that still meets it (``low`` when even that misses it); stops early within
-    ``rel_tol`` of the target.
+
+def _between(a: float, b: float, log_scale: bool) -> float:
+    return math.sqrt(a * b) if log_scale and a > 0 and b > 0 else 0.5 * (a + b)
+
+
+def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
+                   grid: Sequence[float], evaluate: Evaluate, refinements: int = 4,
+                   log_scale: bool = True) -> TuningResult:
+    """The least-energy value of ``path`` whose run has e_mse at most the target.
 
     Parameters
     ----------
+    base : SimulationConfig
+        The run to tune.
+    path : str
+        Dotted field path, e.g. ``"controller.w4"``.
+    target_e_mse_mm2 : float
+        Largest allowed mean squared error.
+    grid : sequence of float
+        Scan values, ascending (see :func:`scan_grid`).
     evaluate : callable
-        Runs one config and returns its summary (``{"metrics": {...}}``), e.g.
-        ``lambda c: run_point(c.model_dump_json())`` or a pool-backed version.
+        Runs one config and returns its summary (``{"metrics": {...}}``).
+    refinements : int
+        Rounds after the scan; each runs the midpoints between the least-energy
+        feasible value so far and both its neighbours among the values run (where a
+        neighbour misses the target, that midpoint bisects the crossing).
+    log_scale : bool
+        Midpoints geometric (for parameters spanning decades).
     """
-    history: list[tuple[float, float]] = []
-    tried: dict[float, dict] = {}
+    summaries: dict[float, dict] = {}
 
-    def run(value: float) -> float:
-        tried[value] = evaluate(apply_overrides(base, {path: value}))
-        history.append((value, tried[value]["metrics"]["e_mse_mm2"]))
-        return history[-1][1]
+    def run_summary(value: float) -> None:
+        if value not in summaries:
+            summaries[value] = evaluate(apply_overrides(base, {path: value}))
 
-    lo, hi = low, high
-    if run(lo) <= target_e_mse_mm2:
-        for _ in range(iterations):
-            mid = math.sqrt(lo * hi) if log_scale and lo > 0 else 0.5 * (lo + hi)
-            mse = run(mid)
-            if abs(mse - target_e_mse_mm2) <= rel_tol * target_e_mse_mm2:
-                break
-            if mse <= target_e_mse_mm2:
-                lo = mid
-            else:
-                hi = mid
-    meeting = [value for value, mse in history if mse <= target_e_mse_mm2 * (1 + rel_tol)]
-    value = max(meeting) if meeting else low
-    return TuningResult(path, value, tried[value], target_e_mse_mm2, history)
+    def error(value: float) -> float:
+        return summaries[value]["metrics"]["e_mse_mm2"]
+
+    def power(value: float) -> float:
+        return summaries[value]["metrics"]["p_used_kw"]
+
+    for value in grid:
+        run_summary(value)
+    for _ in range(refinements):
+        values = sorted(summaries)
+        feasible = [v for v in values if error(v) <= target_e_mse_mm2]
+        if not feasible:
+            break
+        best = min(feasible, key=power)
+        i = values.index(best)
+        for j in (i - 1, i + 1):
+            if 0 <= j < len(values):
+                run_summary(_between(best, values[j], log_scale))
+    values = sorted(summaries)
+    feasible = [v for v in values if error(v) <= target_e_mse_mm2]
+    met = bool(feasible)
+    value = min(feasible, key=power) if met else min(values, key=error)
+    history = [(v, error(v), power(v)) for v in values]
+    return TuningResult(path, value, summaries[value], target_e_mse_mm2, met, history)

@@ -1,4 +1,17 @@
-"""The paper's six claims (GUIDE section 3), each judged from the measured data."""
+"""The paper's six claims, each judged from the measured data by a stated rule.
+
+Rules (printed in the report):
+
+* Only points where the controller still tracks count: e_max at most
+  :data:`TRACKING_E_MAX_MM` (the paper's worst Table 3 row reaches 9.3 mm); a point
+  beyond it has lost the reference and says nothing about a trade-off.
+* A trend is "rising" (or "falling") when the Spearman rank correlation over those
+  points is at least +0.5 (at most -0.5) and stays so with any one point dropped
+  (leave-one-out), so that no single point makes the verdict.
+* Claim 6: each controller at its least-energy setting meeting the target error, each
+  tuned run within :data:`TUNED_TOLERANCE` of the target, and the ratios at least
+  :data:`SEVERAL`.
+"""
 
 from __future__ import annotations
 
@@ -7,94 +20,170 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import spearmanr
 
-__all__ = ["Claim", "judge_claims", "trend"]
+__all__ = ["Claim", "judge_claims", "robust_trend", "tracking_rows", "TRACKING_E_MAX_MM",
+           "TREND_THRESHOLD", "TUNED_TOLERANCE", "SEVERAL"]
 
 SEVERAL = 3.0  # "several times": at least this ratio
+TRACKING_E_MAX_MM = 15.0
+TREND_THRESHOLD = 0.5
+TUNED_TOLERANCE = 0.10  # tuned e_mse within 10 % of the target
+PLATEAU_SHARE = 0.25  # claim 1: past 0.5 s at most this share of the gain up to 0.5 s
 
 
 @dataclass
 class Claim:
-    """One claim, whether our data reproduce it, and the numbers behind the verdict."""
+    """One claim, whether our data reproduce it, and the numbers behind the verdict.
+
+    ``indicative`` marks a verdict from a smoke test (``--quick``): short runs on small
+    grids that cannot support a claim either way.
+    """
 
     number: int
     text: str
     reproduced: bool
     evidence: str
+    indicative: bool = False
 
     def __post_init__(self):
         self.reproduced = bool(self.reproduced)  # numpy comparisons give numpy bools
 
 
-def trend(x, y) -> float:
-    """Spearman rank correlation of ``y`` against ``x`` (+1 rising, -1 falling)."""
+def _spearman(x: np.ndarray, y: np.ndarray) -> float:
     if len(x) < 3:
-        return float(np.sign(y[-1] - y[0]))
+        return float(np.sign((y[-1] - y[0]) * (x[-1] - x[0]))) if len(x) == 2 else 0.0
+    if np.ptp(y) == 0:
+        return 0.0
     return float(spearmanr(x, y).statistic)
 
 
-def _rows(study_rows: list[dict]):
-    x = np.array([r["value"] for r in study_rows], dtype=float)
-    mse = np.array([r["e_mse_mm2"] for r in study_rows], dtype=float)
-    power = np.array([r["p_used_kw"] for r in study_rows], dtype=float)
+def robust_trend(x, y) -> tuple[float, float, float]:
+    """Spearman of ``y`` against ``x`` over all points, and its least and largest value
+    with any one point left out (all three equal for fewer than three points)."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    full = _spearman(x, y)
+    if len(x) < 3:
+        return full, full, full
+    loo = [_spearman(np.delete(x, i), np.delete(y, i)) for i in range(len(x))]
+    return full, min(loo), max(loo)
+
+
+def _direction(x, y, sign: int) -> tuple[bool, str]:
+    """Whether ``y`` robustly rises (``sign`` +1) or falls (-1) with ``x``, and why."""
+    full, low, high = robust_trend(x, y)
+    worst = low if sign > 0 else high
+    ok = len(x) >= 3 and sign * full >= TREND_THRESHOLD and sign * worst >= TREND_THRESHOLD
+    return ok, f"rank trend {full:+.2f}, leave-one-out {low:+.2f}..{high:+.2f}"
+
+
+def tracking_rows(rows: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Split ``rows`` into those that still track (completed, e_max within the limit) and
+    the rest."""
+    def tracks(r: dict) -> bool:
+        return r.get("status", "completed") == "completed" and (
+            r.get("e_max_mm", 0.0) <= TRACKING_E_MAX_MM)
+    return [r for r in rows if tracks(r)], [r for r in rows if not tracks(r)]
+
+
+def _arrays(rows: list[dict]):
+    x = np.array([r["value"] for r in rows], dtype=float)
+    mse = np.array([r["e_mse_mm2"] for r in rows], dtype=float)
+    power = np.array([r["p_used_kw"] for r in rows], dtype=float)
     return x, mse, power
 
 
-def _tradeoff(number, text, rows, name) -> Claim:
-    x, mse, power = _rows(rows)
-    t_e, t_p = trend(x, mse), trend(x, power)
-    ok = t_e > 0.5 and t_p < -0.5
-    return Claim(number, text, ok,
-                 f"over {name} = {x.min():g}..{x.max():g}: e_mse {mse[0]:.3g} -> {mse[-1]:.3g} "
-                 f"mm^2 (rank trend {t_e:+.2f}), P_used {power[0]:.3g} -> {power[-1]:.3g} kW "
-                 f"(rank trend {t_p:+.2f})")
+def _dropped(lost: list[dict], name: str) -> str:
+    if not lost:
+        return ""
+    return "; not tracking, left out: " + ", ".join(
+        f"{name} = {r['value']:g} (e_max {r['e_max_mm']:.3g} mm, e_mse {r['e_mse_mm2']:.3g} "
+        f"mm^2, P_used {r['p_used_kw']:.3g} kW)" for r in lost)
 
 
-def judge_claims(study_rows: dict[str, list[dict]], tuned: dict[str, dict]) -> list[Claim]:
+def _tradeoff(number: int, text: str, rows: list[dict], name: str) -> Claim:
+    """Energy falls and error rises with the parameter, over the tracking points."""
+    kept, lost = tracking_rows(rows)
+    x, mse, power = _arrays(kept)
+    if len(kept) < 3:
+        return Claim(number, text, False, f"only {len(kept)} points still track"
+                     + _dropped(lost, name))
+    ok_e, why_e = _direction(x, mse, +1)
+    ok_p, why_p = _direction(x, power, -1)
+    return Claim(number, text, ok_e and ok_p,
+                 f"over {name} = {x.min():g}..{x.max():g} ({len(kept)} tracking points): "
+                 f"e_mse {', '.join(f'{v:.3g}' for v in mse)} mm^2 ({why_e}); P_used "
+                 f"{', '.join(f'{v:.3g}' for v in power)} kW ({why_p})" + _dropped(lost, name))
+
+
+def _claim1(rows: list[dict]) -> Claim:
+    text = "Fig. 6a: MSE falls as T_H grows and stops improving past about 0.5 s"
+    kept, lost = tracking_rows(rows)
+    x, mse, _ = _arrays(kept)
+    if len(kept) < 3 or x.min() >= 0.5 or x.max() < 0.5:
+        return Claim(1, text, False, f"{len(kept)} tracking points do not span 0.5 s"
+                     + _dropped(lost, "T_H"))
+    at_half = mse[np.argmin(np.abs(x - 0.5))]
+    gain_to_half = mse[0] - at_half
+    beyond = at_half - mse[x >= 0.5].min()
+    falls, why = _direction(x[x <= 0.5], mse[x <= 0.5], -1)
+    ok = falls and gain_to_half > 0 and beyond <= PLATEAU_SHARE * gain_to_half
+    share = beyond / gain_to_half * 100 if gain_to_half > 0 else float("nan")
+    return Claim(1, text, ok,
+                 f"e_mse {mse[0]:.3g} mm^2 at T_H = {x[0]:g} s, {at_half:.3g} at 0.5 s "
+                 f"(up to 0.5 s: {why}); the best beyond 0.5 s improves it by {beyond:.3g} "
+                 f"mm^2 more ({share:.0f} % of the gain up to 0.5 s; reproduced when at "
+                 f"most {PLATEAU_SHARE * 100:.0f} %)" + _dropped(lost, "T_H"))
+
+
+def _claim6(tuned: dict[str, dict], target: float) -> Claim:
+    pid = tuned["pid"]
+    ratios = {k: (pid["p_used_kw"] / max(tuned[k]["p_used_kw"], 1e-12),
+                  pid["n_shift"] / max(tuned[k]["n_shift"], 1)) for k in ("mpc1", "mpc2")}
+    off = {k: r["e_mse_mm2"] / target - 1 for k, r in tuned.items()}
+    missed = [k for k, d in off.items() if abs(d) > TUNED_TOLERANCE]
+    several = all(e >= SEVERAL and s >= SEVERAL for e, s in ratios.values())
+    evidence = "; ".join(f"{k.upper()}: {ratios[k][0]:.1f}x less energy, {ratios[k][1]:.1f}x "
+                         f"fewer shifts" for k in ratios)
+    evidence += " (tuned e_mse " + ", ".join(
+        f"{k.upper()} {r['e_mse_mm2']:.2f}" for k, r in tuned.items()) + f" mm^2 against "
+    evidence += (f"{target:g}; 'several' read as >= {SEVERAL:g}x, each run within "
+                 f"{TUNED_TOLERANCE * 100:.0f} % of the target; paper: about 10x and 6x)")
+    if missed:
+        evidence += "; not at the common error: " + ", ".join(
+            f"{k.upper()} {off[k] * 100:+.0f} %" for k in missed)
+    return Claim(
+        6, "Tab. 3: tuned to the same error, MPC1 and MPC2 use several times less energy than "
+        "PID+FSA, with several times fewer shifts", several and not missed, evidence)
+
+
+def judge_claims(study_rows: dict[str, list[dict]], tuned: dict[str, dict],
+                 target_e_mse_mm2: float, indicative: bool = False) -> list[Claim]:
     """Judge claims 1-6 from the study rows and the three tuned Table 3 rows.
 
     Parameters
     ----------
     study_rows : dict
         Study key (fig6a, fig6b, fig7a, fig7b, fig8) to rows with value, e_mse_mm2,
-        p_used_kw.
+        e_max_mm, p_used_kw (and status).
     tuned : dict
-        Controller kind (mpc1, mpc2, pid) to the metrics of its run tuned to the common
-        error target.
+        Controller kind (mpc1, mpc2, pid) to the metrics of its run tuned to the
+        target error.
+    target_e_mse_mm2 : float
+        The common error the tuned runs were tuned for.
+    indicative : bool
+        Mark every verdict as indicative only (smoke-test data).
     """
-    claims = []
-    x, mse, _ = _rows(study_rows["fig6a"])
-    at_half = mse[np.argmin(np.abs(x - 0.5))]
-    gain_to_half = mse[0] - at_half
-    beyond = at_half - mse[x >= 0.5].min()
-    ok = gain_to_half > 0 and beyond <= 0.25 * gain_to_half
-    claims.append(Claim(
-        1, "Fig. 6a: MSE falls as T_H grows and stops improving past about 0.5 s", ok,
-        f"e_mse {mse[0]:.3g} mm^2 at T_H = {x[0]:g} s, {at_half:.3g} at 0.5 s; the best "
-        f"beyond 0.5 s improves it by {beyond:.3g} mm^2 more "
-        f"({beyond / gain_to_half * 100 if gain_to_half > 0 else float('nan'):.0f} % of the "
-        f"gain up to 0.5 s; reproduced when at most 25 %)"))
-    x, mse, power = _rows(study_rows["fig6b"])
-    t_e, t_p = trend(x, mse), trend(x, power)
-    claims.append(Claim(
-        2, "Fig. 6b: MSE rises and energy falls as T_s grows", t_e > 0.5 and t_p < -0.5,
-        f"over T_s = {x.min():g}..{x.max():g} s: e_mse {mse[0]:.3g} -> {mse[-1]:.3g} mm^2 "
-        f"(rank trend {t_e:+.2f}), P_used {power[0]:.3g} -> {power[-1]:.3g} kW "
-        f"(rank trend {t_p:+.2f})"))
-    claims.append(_tradeoff(3, "Fig. 7a: raising W1 lowers energy and raises the error",
-                            study_rows["fig7a"], "W1"))
-    claims.append(_tradeoff(4, "Fig. 7b: raising delta lowers energy and raises the error",
-                            study_rows["fig7b"], "delta [mm]"))
-    claims.append(_tradeoff(5, "Fig. 8: raising W4 lowers PID+FSA energy and raises its error",
-                            study_rows["fig8"], "W4"))
-    pid = tuned["pid"]
-    ratios = {k: (pid["p_used_kw"] / max(tuned[k]["p_used_kw"], 1e-12),
-                  pid["n_shift"] / max(tuned[k]["n_shift"], 1)) for k in ("mpc1", "mpc2")}
-    ok = all(e >= SEVERAL and s >= SEVERAL for e, s in ratios.values())
-    claims.append(Claim(
-        6, "Tab. 3: tuned to the same error, MPC1 and MPC2 use several times less energy than "
-        "PID+FSA, with several times fewer shifts", ok,
-        "; ".join(f"{k.upper()}: {ratios[k][0]:.1f}x less energy, {ratios[k][1]:.1f}x fewer "
-                  f"shifts at e_mse {tuned[k]['e_mse_mm2']:.2f} mm^2" for k in ratios)
-        + f" (PID+FSA at e_mse {pid['e_mse_mm2']:.2f} mm^2; 'several' read as >= "
-          f"{SEVERAL:g}x; paper: about 10x and 6x)"))
+    claims = [
+        _claim1(study_rows["fig6a"]),
+        _tradeoff(2, "Fig. 6b: MSE rises and energy falls as T_s grows", study_rows["fig6b"],
+                  "T_s [s]"),
+        _tradeoff(3, "Fig. 7a: raising W1 lowers energy and raises the error",
+                  study_rows["fig7a"], "W1"),
+        _tradeoff(4, "Fig. 7b: raising delta lowers energy and raises the error",
+                  study_rows["fig7b"], "delta [mm]"),
+        _tradeoff(5, "Fig. 8: raising W4 lowers PID+FSA energy and raises its error",
+                  study_rows["fig8"], "W4"),
+        _claim6(tuned, target_e_mse_mm2),
+    ]
+    for claim in claims:
+        claim.indicative = indicative
     return claims
