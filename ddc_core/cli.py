@@ -149,9 +149,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     rep = reproduce(args.out, quick=args.quick, workers=args.workers,
                     progress=(lambda done, total: bar(done / total)) if bar else None)
     print(f"wrote {rep.out_dir / 'report.md'} in {rep.elapsed_s:.1f} s")
+    if rep.quick:
+        print("smoke test (--quick): the verdicts below are indicative only")
     for claim in rep.claims:
         print(f"claim {claim.number}: {'reproduced' if claim.reproduced else 'NOT reproduced'}"
-              f" - {claim.evidence}")
+              f"{' (indicative)' if claim.indicative else ''} - {claim.evidence}")
     return 0
 
 
@@ -189,6 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="small grids on an 8 s trajectory")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.set_defaults(func=_cmd_reproduce)
+    p = sub.add_parser("calibrate", help="fit config fields to measured metrics (CSV)")
+    from .calibrate import add_calibrate_args
+
+    add_calibrate_args(p)
     p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration")
     p.add_argument("--quick", action="store_true",
                    help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes)")

@@ -144,7 +144,7 @@ def _claim6(tuned: dict[str, dict], target: float) -> Claim:
     evidence = "; ".join(f"{k.upper()}: {ratios[k][0]:.1f}x less energy, {ratios[k][1]:.1f}x "
                          f"fewer shifts" for k in ratios)
     evidence += " (tuned e_mse " + ", ".join(
-        f"{k.upper()} {r['e_mse_mm2']:.2f}" for k, r in tuned.items()) + f" mm^2 against "
+        f"{k.upper()} {r['e_mse_mm2']:.2f}" for k, r in tuned.items()) + " mm^2 against "
     evidence += (f"{target:g}; 'several' read as >= {SEVERAL:g}x, each run within "
                  f"{TUNED_TOLERANCE * 100:.0f} % of the target; paper: about 10x and 6x)")
     if missed:

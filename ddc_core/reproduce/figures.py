@@ -44,7 +44,8 @@ def plot_study_pair(studies: list[Study], rows: dict[str, list[dict]], path: Pat
 def plot_pareto(series: dict[str, list[dict]], path: Path) -> Path:
     """Energy against error of every run per controller, with each Pareto front drawn."""
     fig, ax = plt.subplots(figsize=(7, 5))
-    for (label, rows), color in zip(series.items(), ["tab:blue", "tab:green", "tab:red"], strict=False):
+    colors = ["tab:blue", "tab:green", "tab:red"]
+    for (label, rows), color in zip(series.items(), colors, strict=False):
         points = [(r["p_used_kw"], r["e_mse_mm2"]) for r in rows]
         ax.scatter([p[1] for p in points], [p[0] for p in points], color=color, alpha=0.5,
                    label=label)

@@ -10,14 +10,24 @@ from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..calibrate import calibrate
+from ..config import DEFAULT_TAU_F_S, PidFsaConfig, SystemConfig
 from ..sweeps import local_executor, run_many, run_point
 from ..tuning import tune_for_error
 from .claims import Claim, judge_claims
-from .de_compare import compare_de_on_run
+from .control_figures import write_control_figures
+from .de_compare import DE_LADDER, de_ladder
 from .figures import plot_pareto, plot_study_pair
 from .paper_data import TABLE3
 from .report import write_report
-from .studies import TUNING, base_config, studies, table3_configs
+from .studies import (
+    CALIBRATED_FIELDS,
+    base_config,
+    studies,
+    table3_configs,
+    table3_targets,
+    tuning_plan,
+)
 
 __all__ = ["reproduce", "Reproduction", "TARGET_E_MSE_MM2"]
 
@@ -25,19 +35,25 @@ __all__ = ["reproduce", "Reproduction", "TARGET_E_MSE_MM2"]
 TARGET_E_MSE_MM2 = 3.0
 ROW_FIELDS = ["e_mse_mm2", "e_rms_mm", "e_max_mm", "p_used_kw", "e_used_kj", "n_shift",
               "valve_switchings", "controller_time_median_s", "controller_time_max_s"]
+ENERGY_FIELDS = ["drawn_kj", "net_kj", "valve_loss_kj", "residual_kj"]
+QUICK_LADDER = [(10, 5, 6), (60, 15, 6), (300, 40, 2)]
 
 
 @dataclass
 class Reproduction:
-    """What a reproduction produced: rows per study, Table 3, tuned rows, claims, timing."""
+    """What a reproduction produced: rows per study, Table 3 (default and calibrated),
+    tuned rows, DE ladder, Fig. 3-4 data, claims, timing."""
 
     out_dir: Path
     quick: bool
     elapsed_s: float
     study_rows: dict[str, list[dict]]
     table3_rows: list[dict]
+    calibrated_rows: list[dict]
+    calibration: dict
     tuned: dict[str, dict]
-    de_comparison: list[dict]
+    de_ladder: list[dict]
+    control: dict
     claims: list[Claim]
 
 
@@ -45,8 +61,19 @@ def _row(summary: dict, **extra) -> dict:
     metrics = summary["metrics"]
     row = {**extra, "status": summary["status"]}
     row.update({k: metrics[k] for k in ROW_FIELDS})
+    row.update({k: metrics["energy"][k] for k in ENERGY_FIELDS})
     row["infeasible_steps"] = metrics.get("controller", {}).get("infeasible_steps")
     return row
+
+
+def _table3_rows(summaries: list[dict]) -> list[dict]:
+    rows = []
+    for ref, summary in zip(TABLE3, summaries, strict=True):
+        kind, w1, w4, delta_mm, p_kw, mse, e_max, shifts, starred = ref
+        rows.append(_row(summary, controller=kind, w1=w1, w4=w4, delta_mm=delta_mm,
+                         starred=starred, paper_p_used_kw=p_kw, paper_e_mse_mm2=mse,
+                         paper_e_max_mm=e_max, paper_n_shift=shifts))
+    return rows
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -56,80 +83,127 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+class _Progress:
+    """Counts finished runs against an estimated total for ``progress(done, total)``."""
+
+    def __init__(self, total: int, progress: Callable[[int, int], None] | None):
+        self.done, self.total, self.progress = 0, total, progress
+
+    def tick(self, count: int = 1) -> None:
+        self.done += count
+        if self.progress is not None:
+            self.progress(min(self.done, self.total), self.total)
+
+
+def _tune(pool: Executor, quick: bool, ticks: _Progress) -> dict[str, dict]:
+    """Each controller's least-energy setting meeting the target, three at once."""
+    def evaluate(config):
+        summary = pool.submit(run_point, config.model_dump_json()).result()
+        ticks.tick()
+        return summary
+
+    refinements = 2 if quick else 4
+    with ThreadPoolExecutor(3) as threads:
+        jobs = {kind: threads.submit(tune_for_error,
+                                     base_config({"kind": kind}, "hydraulic", quick), path,
+                                     TARGET_E_MSE_MM2, grid, evaluate, refinements, log_scale)
+                for kind, path, grid, log_scale in tuning_plan(quick)}
+        tunings = {kind: job.result() for kind, job in jobs.items()}
+    return {kind: _row(t.summary, controller=kind, parameter=t.path, value=t.value,
+                       met=t.met, history=t.history) for kind, t in tunings.items()}
+
+
+def _calibrate(pool: Executor, quick: bool, ticks: _Progress) -> tuple[dict, list[dict]]:
+    """Fit the assumed system fields to Table 3; the fit and the calibrated rows."""
+    def evaluate_many(configs):
+        summaries = run_many(configs, pool)
+        ticks.tick(len(configs))
+        return summaries
+
+    base = base_config({"kind": "pid"}, "hydraulic", quick)
+    result = calibrate(base, CALIBRATED_FIELDS, table3_targets(), evaluate_many,
+                       max_evaluations=3 if quick else 24)
+    summaries = run_many(table3_configs(quick, result.values), pool)
+    return asdict(result), _table3_rows(summaries)
+
+
 def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = None,
               executor: Executor | None = None,
               progress: Callable[[int, int], None] | None = None) -> Reproduction:
-    """Run Fig. 6-8, Table 3 and its re-tuning, judge the claims, write ``out_dir``.
+    """Run Fig. 3-8, Table 3 (default and calibrated), its re-tuning and the DE ladder;
+    judge the claims; write ``out_dir``.
 
     Parameters
     ----------
     out_dir : path
         Gets ``report.md``, PNG figures and ``data/`` (CSV per study, ``results.json``).
     quick : bool
-        A small grid on an 8 s trajectory (for tests and a first look).
+        A smoke test: small grids on an 8 s trajectory; its verdicts are indicative only.
     workers : int, optional
         Size of the local process pool (default: one per core).
     executor : Executor, optional
         Any ``concurrent.futures``-style executor instead of the local pool.
     progress : callable, optional
-        ``progress(done, total)`` as runs finish.
+        ``progress(done, total)`` as runs finish (the total is an estimate).
     """
     start = time.perf_counter()
     out = Path(out_dir)
     (out / "data").mkdir(parents=True, exist_ok=True)
     all_studies = studies(quick)
     configs = [c for s in all_studies for c in s.configs] + table3_configs(quick)
-    iterations = 4 if quick else 9
-    total = len(configs) + len(TUNING) * (iterations + 1)
-    done = [0]
-
-    def tick(*_):
-        done[0] += 1
-        if progress is not None:
-            progress(min(done[0], total), total)
-
+    calibration_evals = 3 if quick else 24
+    ticks = _Progress(len(configs) + 3 * (10 if quick else 18)
+                      + 9 * (calibration_evals + 1), progress)
+    ladder = QUICK_LADDER if quick else DE_LADDER
     de_configs = [base_config({"kind": "mpc1", "w1": 1e-5}, "hydraulic", quick),
                   base_config({"kind": "mpc2", "delta_m": 3e-3}, "hydraulic", quick)]
     pool = executor or local_executor(workers)
     try:
-        de_jobs = [pool.submit(compare_de_on_run, c, 20 if quick else 10) for c in de_configs]
-        summaries = run_many(configs, pool, progress=tick)
-
-        def evaluate(config):
-            summary = pool.submit(run_point, config.model_dump_json()).result()
-            tick()
-            return summary
-
-        with ThreadPoolExecutor(len(TUNING)) as threads:
-            jobs = {kind: threads.submit(tune_for_error, base_config({"kind": kind}, "hydraulic",
-                                                                     quick),
-                                         path, TARGET_E_MSE_MM2, low, high, evaluate,
-                                         iterations, log_scale)
-                    for kind, path, low, high, log_scale in TUNING}
-            tunings = {kind: job.result() for kind, job in jobs.items()}
-        de_comparison = [job.result() for job in de_jobs]
+        de_jobs = [pool.submit(de_ladder, c, 10 if quick else 15, ladder) for c in de_configs]
+        summaries = run_many(configs, pool, progress=lambda *_: ticks.tick())
+        tuned = _tune(pool, quick, ticks)
+        calibration, calibrated_rows = _calibrate(pool, quick, ticks)
+        ladders = [job.result() for job in de_jobs]
     finally:
         if executor is None:
             pool.shutdown()
+    control = write_control_figures(out, SystemConfig(), PidFsaConfig(), DEFAULT_TAU_F_S)
     study_rows, k = {}, 0
     for study in all_studies:
         study_rows[study.key] = [_row(summaries[k + i], value=v)
                                  for i, v in enumerate(study.values)]
         k += len(study.values)
-    table3_rows = []
-    for ref, summary in zip(TABLE3, summaries[k:], strict=False):
-        kind, w1, w4, delta_mm, p_kw, mse, e_max, shifts, starred = ref
-        table3_rows.append(_row(summary, controller=kind, w1=w1, w4=w4, delta_mm=delta_mm,
-                                starred=starred, paper_p_used_kw=p_kw, paper_e_mse_mm2=mse,
-                                paper_e_max_mm=e_max, paper_n_shift=shifts))
-    tuned = {kind: _row(t.summary, controller=kind, parameter=t.path, value=t.value,
-                        history=t.history) for kind, t in tunings.items()}
-    claims = judge_claims(study_rows, tuned)
+    table3_rows = _table3_rows(summaries[k:])
+    claims = judge_claims(study_rows, tuned, TARGET_E_MSE_MM2, indicative=quick)
+    _write_outputs(out, all_studies, study_rows, table3_rows, calibrated_rows, tuned, ladders)
+    elapsed = time.perf_counter() - start
+    result = Reproduction(out, quick, elapsed, study_rows, table3_rows, calibrated_rows,
+                          calibration, tuned, ladders, control, claims)
+    (out / "data" / "results.json").write_text(json.dumps({
+        "quick": quick, "elapsed_s": elapsed, "target_e_mse_mm2": TARGET_E_MSE_MM2,
+        "studies": study_rows, "table3": table3_rows, "table3_calibrated": calibrated_rows,
+        "calibration": calibration, "tuned": tuned, "de_ladder": ladders,
+        "control": control, "claims": [asdict(c) for c in claims],
+        "notes": {s.key: s.notes for s in all_studies}}, indent=1))
+    write_report(result, all_studies, TARGET_E_MSE_MM2)
+    return result
+
+
+def _write_outputs(out: Path, all_studies, study_rows, table3_rows, calibrated_rows, tuned,
+                   ladders) -> None:
+    """CSV of every table and the PNG figures of Fig. 6-8 and the Pareto fronts."""
+    data = out / "data"
     for key, rows in study_rows.items():
-        _write_csv(out / "data" / f"{key}.csv", rows)
-    _write_csv(out / "data" / "table3.csv", table3_rows)
-    _write_csv(out / "data" / "tuned.csv", [{k: v for k, v in row.items() if k != "history"}
-                                            for row in tuned.values()])
+        _write_csv(data / f"{key}.csv", rows)
+    _write_csv(data / "table3.csv", table3_rows)
+    _write_csv(data / "table3_calibrated.csv", calibrated_rows)
+    _write_csv(data / "tuned.csv", [{k: v for k, v in row.items() if k != "history"}
+                                    for row in tuned.values()])
+    _write_csv(data / "tuning_history.csv", [
+        {"controller": kind, "value": v, "e_mse_mm2": e, "p_used_kw": p}
+        for kind, row in tuned.items() for v, e, p in row["history"]])
+    _write_csv(data / "de_ladder.csv", [{"controller": lad["controller"], **rung}
+                                        for lad in ladders for rung in lad["rungs"]])
     by_key = {s.key: s for s in all_studies}
     plot_study_pair([by_key["fig6a"], by_key["fig6b"]], study_rows, out / "fig6.png")
     plot_study_pair([by_key["fig7a"], by_key["fig7b"]], study_rows, out / "fig7.png")
@@ -140,14 +214,3 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
         label = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}[row["controller"]]
         hydraulic[label] = hydraulic[label] + [row]
     plot_pareto(hydraulic, out / "pareto.png")
-    elapsed = time.perf_counter() - start
-    result = Reproduction(out, quick, elapsed, study_rows, table3_rows, tuned, de_comparison,
-                          claims)
-    (out / "data" / "results.json").write_text(json.dumps({
-        "quick": quick, "elapsed_s": elapsed, "target_e_mse_mm2": TARGET_E_MSE_MM2,
-        "studies": study_rows, "table3": table3_rows, "tuned": tuned,
-        "de_comparison": de_comparison,
-        "claims": [asdict(c) for c in claims],
-        "notes": {s.key: s.notes for s in all_studies}}, indent=1))
-    write_report(result, all_studies, TARGET_E_MSE_MM2)
-    return result

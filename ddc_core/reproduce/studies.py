@@ -8,12 +8,21 @@ stated, and the hydraulic plant keeps it comparable with Table 3).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
+from ..calibrate import CalibrationTarget, FitParameter
 from ..config import MAX_HORIZON_STEPS, SimulationConfig, TrajectoryConfig, TrajectorySegment
+from ..sweeps import apply_overrides
+from ..tuning import scan_grid
 from .paper_data import TABLE3
 
-__all__ = ["Study", "studies", "table3_configs", "quick_trajectory", "base_config",
-           "TUNING", "horizon_for"]
+__all__ = ["Study", "studies", "table3_configs", "table3_overrides", "table3_targets",
+           "quick_trajectory", "base_config", "tuning_plan", "horizon_for",
+           "CALIBRATED_FIELDS", "FIG6B_SMALLEST_TS_S"]
+
+# Fig. 6b starts at 0.04 s, not the paper's 0.02 s: T_H = 1 s at T_s = 0.02 s needs
+# N = 50 steps, beyond the exact solver's 30-step cap (MAX_HORIZON_STEPS) in time.
+FIG6B_SMALLEST_TS_S = 0.04
 
 
 @dataclass
@@ -58,7 +67,8 @@ def horizon_for(sample_time_s: float, horizon_s: float) -> tuple[float, bool]:
 def studies(quick: bool) -> list[Study]:
     """Fig. 6a, 6b, 7a, 7b and 8 as lists of configs."""
     th_values = [0.1, 0.3, 0.5, 1.0] if quick else [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
-    ts_values = [0.05, 0.1, 0.2] if quick else [0.04, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
+    ts_values = [0.05, 0.1, 0.2] if quick else [FIG6B_SMALLEST_TS_S, 0.05, 0.075, 0.1, 0.15,
+                                                 0.2, 0.25, 0.3]
     w1_values = [0.0, 1e-5, 1e-4] if quick else [0.0, 2e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4]
     delta_mm = [1.0, 3.0, 10.0] if quick else [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0]
     w4_values = [0.0, 75.0, 300.0] if quick else [0.0, 25.0, 50.0, 75.0, 100.0, 180.0, 300.0,
@@ -89,24 +99,47 @@ def studies(quick: bool) -> list[Study]:
     return [fig6a, fig6b, fig7a, fig7b, fig8]
 
 
-def table3_configs(quick: bool) -> list[SimulationConfig]:
-    """The paper's nine Table 3 rows (T_H = 0.5 s, T_s = 0.1 s, hydraulic plant)."""
-    configs = []
+def table3_overrides() -> list[dict[str, Any]]:
+    """The controller of each of the paper's nine Table 3 rows, as config overrides."""
+    rows: list[dict[str, Any]] = []
     for kind, w1, w4, delta_mm, *_ in TABLE3:
-        controller = {"kind": kind}
         if kind == "mpc1":
-            controller["w1"] = w1
+            rows.append({"controller.kind": kind, "controller.w1": w1})
         elif kind == "mpc2":
-            controller["delta_m"] = delta_mm * 1e-3
+            rows.append({"controller.kind": kind, "controller.delta_m": delta_mm * 1e-3})
         else:
-            controller["w4"] = w4
-        configs.append(base_config(controller, "hydraulic", quick))
-    return configs
+            rows.append({"controller.kind": kind, "controller.w4": w4})
+    return rows
 
 
-# Re-tuning of the starred rows: (controller kind, parameter path, low, high, log scale).
-TUNING = [
-    ("mpc1", "controller.w1", 1e-7, 1e-3, True),
-    ("mpc2", "controller.delta_m", 0.2e-3, 20e-3, True),
-    ("pid", "controller.w4", 0.0, 1000.0, False),
+def table3_configs(quick: bool, system: dict | None = None) -> list[SimulationConfig]:
+    """The paper's nine Table 3 rows (T_H = 0.5 s, T_s = 0.1 s, hydraulic plant), on the
+    default system or with ``system`` fields replaced (a calibrated one)."""
+    base = base_config({"kind": "pid"}, "hydraulic", quick)
+    return [apply_overrides(base, row | (system or {})) for row in table3_overrides()]
+
+
+def table3_targets() -> list[CalibrationTarget]:
+    """Table 3 as calibration targets: each row's P_used and N_shift."""
+    return [CalibrationTarget(row, {"p_used_kw": ref[4], "n_shift": float(ref[7])})
+            for row, ref in zip(table3_overrides(), TABLE3, strict=True)]
+
+
+# What the paper leaves open and the energy depends on, within plausible bounds: dead
+# volume 0.25-10 L per chamber, effective bulk modulus 0.4-1.6 GPa (oil with hoses and
+# some air), valve 40-600 L/min at 5 bar.
+CALIBRATED_FIELDS = [
+    FitParameter("system.dead_volume_m3", 0.25e-3, 10e-3),
+    FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
+    FitParameter("system.valve_kv", 40 / 60e3 / 5e5**0.5, 600 / 60e3 / 5e5**0.5),
 ]
+
+
+def tuning_plan(quick: bool) -> list[tuple[str, str, list[float], bool]]:
+    """Re-tuning of the starred rows: (kind, parameter path, scan grid, log scale)."""
+    points = 5 if quick else 9
+    return [
+        ("mpc1", "controller.w1", scan_grid(0.0, 1e-3, points + 1, True), True),
+        ("mpc2", "controller.delta_m", scan_grid(0.5e-3, 10e-3, points, True), True),
+        ("pid", "controller.w4", scan_grid(0.0, 400.0, points, False), False),
+    ]

@@ -52,8 +52,10 @@ def test_pid_fsa_tracks_the_default_trajectory(kind):
     assert m.simulated_s == pytest.approx(38.0)
     assert m.e_rms_mm < 3.0
     assert m.e_max_mm < 10.0
-    assert m.e_mse_mm2 == pytest.approx(m.e_rms_mm**2)
     ts = result.timeseries
+    # eq. 24 from the output time series (100 Hz) agrees with the metric (1 kHz record).
+    sampled = np.mean((ts["x_ref_m"] - ts["x_m"]) ** 2) * 1e6
+    assert sampled == pytest.approx(m.e_mse_mm2, rel=0.05)
     assert ts["t_s"][-1] == pytest.approx(38.0)
     assert np.max(ts["x_ref_m"]) == pytest.approx(0.10)
     assert np.min(ts["x_ref_m"]) == pytest.approx(-0.08)

@@ -1,0 +1,259 @@
+"""``ddc calibrate``: fit chosen config fields to measured metrics by log least squares.
+
+A target is one run (a base config with some fields overridden, e.g. the controller and
+its weight) and the metrics measured on it (e.g. ``p_used_kw`` and ``n_shift`` from a
+test rig, or the paper's Table 3). The fitted fields (e.g. ``system.dead_volume_m3``)
+are searched within bounds on a log scale; the residual of a metric is
+``log(ours / target)``, so every metric weighs by its relative error whatever its unit.
+The solver is ``scipy.optimize.least_squares`` (trust region, bounded) with
+forward-difference steps of :data:`DIFF_STEP` of each log range: the metrics of a
+discrete drive are piecewise constant in small parameter changes, so steps must be wide.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .config import SimulationConfig
+from .sweeps import apply_overrides
+
+__all__ = ["FitParameter", "CalibrationTarget", "CalibrationResult", "calibrate",
+           "read_targets_csv", "parse_fit", "add_calibrate_args", "run_calibrate",
+           "DIFF_STEP"]
+
+DIFF_STEP = 0.05  # finite-difference step, as a share of each parameter's log range
+_FLOOR = 1e-9  # metrics are floored here before the log (a zero count, say)
+EvaluateMany = Callable[[list[SimulationConfig]], list[dict]]
+
+
+@dataclass(frozen=True)
+class FitParameter:
+    """A config field to fit, within ``[low, high]`` (both > 0, searched in log)."""
+
+    path: str
+    low: float
+    high: float
+
+    def __post_init__(self):
+        if not (0 < self.low < self.high and math.isfinite(self.high)):
+            raise ValueError(f"{self.path}: bounds need 0 < low < high, got "
+                             f"{self.low:g}:{self.high:g}")
+
+    def value(self, u: float) -> float:
+        """The value at ``u`` in [0, 1] of the log range."""
+        return float(math.exp(math.log(self.low) + u * math.log(self.high / self.low)))
+
+    def position(self, value: float) -> float:
+        """``u`` of ``value``, clamped into [0, 1]."""
+        u = math.log(value / self.low) / math.log(self.high / self.low) if value > 0 else 0.0
+        return min(1.0, max(0.0, u))
+
+
+@dataclass
+class CalibrationTarget:
+    """One run (``overrides`` over the base config) and its measured ``metrics``."""
+
+    overrides: dict[str, Any]
+    metrics: dict[str, float]
+
+
+@dataclass
+class CalibrationResult:
+    """Fitted values, the cost (half the sum of squared log residuals) before and
+    after, and every target's metrics at the start and at the fit."""
+
+    values: dict[str, float]
+    start: dict[str, float]
+    cost_start: float
+    cost: float
+    evaluations: int
+    runs: int
+    message: str
+    rows: list[dict] = field(default_factory=list)
+
+
+def parse_fit(text: str) -> FitParameter:
+    """``PATH=LOW:HIGH`` (e.g. ``system.bulk_modulus_pa=0.4e9:1.6e9``)."""
+    path, sep, bounds = text.partition("=")
+    low, sep2, high = bounds.partition(":")
+    try:
+        numbers = float(low), float(high)
+    except ValueError:
+        numbers = ()
+    if not (sep and sep2 and path.strip() and numbers):
+        raise ValueError(f"--fit: expected PATH=LOW:HIGH, got {text!r}")
+    try:
+        return FitParameter(path.strip(), *numbers)
+    except ValueError as exc:
+        raise ValueError(f"--fit {exc}") from None
+
+
+def _cell(text: str) -> Any:
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_targets_csv(path: Path) -> list[CalibrationTarget]:
+    """Targets from a CSV: ``target.<metric>`` columns are measured metrics, every other
+    column a dotted config path overridden for that row; empty cells are left out."""
+    with open(path, newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        raise ValueError(f"--targets {path}: no rows")
+    targets = []
+    for number, row in enumerate(rows, start=2):
+        metrics = {k.removeprefix("target."): float(v) for k, v in row.items()
+                   if k.startswith("target.") and v not in ("", None)}
+        if not metrics:
+            raise ValueError(f"--targets {path}: line {number} has no target.<metric> value")
+        overrides = {k: _cell(v) for k, v in row.items()
+                     if not k.startswith("target.") and v not in ("", None)}
+        targets.append(CalibrationTarget(overrides, metrics))
+    return targets
+
+
+class _Budget(Exception):
+    """Raised inside the residual when the evaluation budget is spent."""
+
+
+def calibrate(base: SimulationConfig, parameters: Sequence[FitParameter],
+              targets: Sequence[CalibrationTarget], evaluate_many: EvaluateMany,
+              max_evaluations: int = 30,
+              progress: Callable[[int, float], None] | None = None) -> CalibrationResult:
+    """Fit ``parameters`` so that the targets' runs reproduce their metrics.
+
+    Parameters
+    ----------
+    base : SimulationConfig
+        The config every target overrides; also gives the starting values (clamped
+        into the bounds).
+    parameters : sequence of FitParameter
+    targets : sequence of CalibrationTarget
+    evaluate_many : callable
+        Runs a list of configs and returns their summaries in order (e.g. ``run_many``
+        on a pool); one call per evaluation, all targets at once.
+    max_evaluations : int
+        Budget of evaluations (each runs every target once), finite differences
+        included; the best point so far is returned when it is spent.
+    progress : callable, optional
+        ``progress(evaluations, best_cost)`` after each evaluation.
+    """
+    if not parameters:
+        raise ValueError("--fit: give at least one parameter")
+    start_data = base.model_dump(mode="json")
+    for p in parameters:  # also checks each path exists
+        apply_overrides(base, {p.path: p.value(0.5)})
+    start = {p.path: _lookup(start_data, p.path) for p in parameters}
+    u0 = np.array([p.position(float(start[p.path])) for p in parameters])
+    cache: dict[tuple, tuple[np.ndarray, list[dict]]] = {}
+    best: dict[str, Any] = {"cost": math.inf, "u": u0}
+
+    def run(u: np.ndarray) -> tuple[np.ndarray, list[dict]]:
+        key = tuple(np.round(u, 12))
+        if key in cache:
+            return cache[key]
+        if len(cache) >= max_evaluations:
+            raise _Budget
+        fitted = {p.path: p.value(float(x)) for p, x in zip(parameters, u, strict=True)}
+        configs = [apply_overrides(base, t.overrides | fitted) for t in targets]
+        summaries = evaluate_many(configs)
+        measured = [s["metrics"] for s in summaries]
+        residual = np.array([math.log(max(float(m[k]), _FLOOR) / max(v, _FLOOR))
+                             for t, m in zip(targets, measured, strict=True)
+                             for k, v in t.metrics.items()])
+        cache[key] = (residual, measured)
+        cost = 0.5 * float(residual @ residual)
+        if cost < best["cost"]:
+            best.update(cost=cost, u=u.copy())
+        if progress is not None:
+            progress(len(cache), best["cost"])
+        return cache[key]
+
+    cost_start = 0.5 * float(run(u0)[0] @ run(u0)[0])
+    message = "converged"
+    try:
+        found = least_squares(lambda u: run(u)[0], u0, bounds=(0.0, 1.0),
+                              diff_step=DIFF_STEP, x_scale=1.0, method="trf")
+        message = found.message
+    except _Budget:
+        message = f"stopped after the budget of {max_evaluations} evaluations"
+    u_best = best["u"]
+    values = {p.path: p.value(float(x)) for p, x in zip(parameters, u_best, strict=True)}
+    measured_start, measured_fit = run(u0)[1], run(u_best)[1]
+    rows = [{"overrides": t.overrides, "target": t.metrics,
+             "start": {k: measured_start[i][k] for k in t.metrics},
+             "fitted": {k: measured_fit[i][k] for k in t.metrics}}
+            for i, t in enumerate(targets)]
+    return CalibrationResult(values, start, cost_start, best["cost"], len(cache),
+                             len(cache) * len(targets), message, rows)
+
+
+def _lookup(data: dict, path: str) -> Any:
+    node: Any = data
+    for part in path.split("."):
+        node = node[part]
+    return node
+
+
+def add_calibrate_args(p: argparse.ArgumentParser) -> None:
+    """Register the flags of ``ddc calibrate``."""
+    p.add_argument("--targets", type=Path, required=True,
+                   help="CSV: config-path columns per run, target.<metric> columns measured")
+    p.add_argument("--fit", action="append", required=True, metavar="PATH=LOW:HIGH",
+                   help="a config field to fit within bounds (repeat for several)")
+    p.add_argument("--config", type=Path, help="JSON base config (default: the defaults)")
+    p.add_argument("--plant", choices=["ideal", "hydraulic", "lag"],
+                   help="plant of the base config")
+    p.add_argument("--max-evals", type=int, default=30,
+                   help="evaluations (each runs every target once), default 30")
+    p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
+    p.add_argument("--out", type=Path, help="write the result as JSON here")
+    p.set_defaults(func=run_calibrate)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """Run ``ddc calibrate``; print the fit and each target, ours against measured."""
+    from .sweeps import local_executor, run_many
+
+    try:
+        if not 1 <= args.max_evals <= 1000:
+            raise ValueError(f"--max-evals: must be 1..1000, got {args.max_evals}")
+        parameters = [parse_fit(text) for text in args.fit]
+        if not args.targets.is_file():
+            raise ValueError(f"--targets: no such file {args.targets}")
+        targets = read_targets_csv(args.targets)
+        data = json.loads(args.config.read_text()) if args.config else {}
+        if args.plant:
+            data["plant"] = data.get("plant", {}) | {"kind": args.plant}
+        base = SimulationConfig.model_validate(data)
+        with local_executor(args.workers) as pool:
+            result = calibrate(
+                base, parameters, targets, lambda configs: run_many(configs, pool),
+                args.max_evals,
+                progress=lambda n, c: print(f"evaluation {n}: cost {c:.4g}", file=sys.stderr))
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{result.message}; cost {result.cost_start:.4g} -> {result.cost:.4g} in "
+          f"{result.evaluations} evaluations ({result.runs} runs)")
+    for path, value in result.values.items():
+        print(f"{path}: {result.start[path]:.6g} -> {value:.6g}")
+    for row in result.rows:
+        cells = ", ".join(f"{k} {row['fitted'][k]:.4g} / {v:.4g}" for k, v in row["target"].items())
+        print(f"{row['overrides']}: {cells} (ours / target)")
+    if args.out:
+        args.out.write_text(json.dumps(asdict(result), indent=1))
+    return 0
