@@ -88,13 +88,13 @@ def parse_fit(text: str) -> FitParameter:
     path, sep, bounds = text.partition("=")
     low, sep2, high = bounds.partition(":")
     try:
-        numbers = float(low), float(high)
+        low_value, high_value = float(low), float(high)
     except ValueError:
-        numbers = ()
-    if not (sep and sep2 and path.strip() and numbers):
+        sep = ""
+    if not (sep and sep2 and path.strip()):
         raise ValueError(f"--fit: expected PATH=LOW:HIGH, got {text!r}")
     try:
-        return FitParameter(path.strip(), *numbers)
+        return FitParameter(path.strip(), low_value, high_value)
     except ValueError as exc:
         raise ValueError(f"--fit {exc}") from None
 

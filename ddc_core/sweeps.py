@@ -39,7 +39,7 @@ def apply_overrides(base: SimulationConfig, overrides: dict[str, Any]) -> Simula
         # A new controller kind starts from that kind's defaults.
         data["controller"] = {"kind": overrides["controller.kind"]}
     for path, value in overrides.items():
-        node = data
+        node: Any = data
         *parents, leaf = path.split(".")
         for part in parents:
             node = node.get(part) if isinstance(node, dict) else None

@@ -2,8 +2,8 @@
 
 Neither error nor energy is assumed monotone in the parameter (PID+FSA's energy is not
 in W4, see docs/model.md). A scan over a grid finds the region; a refinement then
-narrows in on the least-energy feasible point by midpoints towards its neighbours
-(which bisects the error's crossing of the target where that is the neighbour).
+narrows in on the least-energy feasible point by midpoints towards its neighbours and
+bisects the error's crossing of the target.
 """
 
 from __future__ import annotations
@@ -53,6 +53,17 @@ def _between(a: float, b: float, log_scale: bool) -> float:
     return math.sqrt(a * b) if log_scale and a > 0 and b > 0 else 0.5 * (a + b)
 
 
+def _closest_crossing(values: list[float], error: Callable[[float], float],
+                      target: float) -> tuple[float, float] | None:
+    """The neighbouring pair (one meeting the target, one not) whose feasible member
+    comes closest to the target: bisecting it puts runs at the common error."""
+    pairs = [(a, b) for a, b in zip(values, values[1:], strict=False)
+             if (error(a) <= target) != (error(b) <= target)]
+    if not pairs:
+        return None
+    return max(pairs, key=lambda ab: max(e for e in map(error, ab) if e <= target))
+
+
 def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
                    grid: Sequence[float], evaluate: Evaluate, refinements: int = 4,
                    log_scale: bool = True) -> TuningResult:
@@ -72,8 +83,9 @@ def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
         Runs one config and returns its summary (``{"metrics": {...}}``).
     refinements : int
         Rounds after the scan; each runs the midpoints between the least-energy
-        feasible value so far and both its neighbours among the values run (where a
-        neighbour misses the target, that midpoint bisects the crossing).
+        feasible value so far and both its neighbours among the values run, and bisects
+        the crossing of the target closest to it in error (so that some runs land at
+        the common error even where energy is not monotone).
     log_scale : bool
         Midpoints geometric (for parameters spanning decades).
     """
@@ -101,6 +113,9 @@ def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
         for j in (i - 1, i + 1):
             if 0 <= j < len(values):
                 run_summary(_between(best, values[j], log_scale))
+        crossing = _closest_crossing(values, error, target_e_mse_mm2)
+        if crossing is not None:
+            run_summary(_between(*crossing, log_scale))
     values = sorted(summaries)
     feasible = [v for v in values if error(v) <= target_e_mse_mm2]
     met = bool(feasible)

@@ -134,6 +134,12 @@ def _claim1(rows: list[dict]) -> Claim:
                  f"most {PLATEAU_SHARE * 100:.0f} %)" + _dropped(lost, "T_H"))
 
 
+def _least_in_band(history, target: float) -> float | None:
+    """Least P_used among (value, e_mse, P_used) runs with e_mse in 0.9..1.0 x target."""
+    powers = [p for _, e, p in history if (1 - TUNED_TOLERANCE) * target <= e <= target]
+    return min(powers) if powers else None
+
+
 def _claim6(tuned: dict[str, dict], target: float) -> Claim:
     pid = tuned["pid"]
     ratios = {k: (pid["p_used_kw"] / max(tuned[k]["p_used_kw"], 1e-12),
@@ -150,6 +156,13 @@ def _claim6(tuned: dict[str, dict], target: float) -> Claim:
     if missed:
         evidence += "; not at the common error: " + ", ".join(
             f"{k.upper()} {off[k] * 100:+.0f} %" for k in missed)
+        found = {k: _least_in_band(r.get("history", []), target) for k, r in tuned.items()}
+        band = {k: v for k, v in found.items() if v is not None}
+        if len(band) == len(found):
+            evidence += (" (at the common error, 0.9..1.0 x target, among the tuner's runs: "
+                         + ", ".join(f"{k.upper()} {band[k]:.3g} kW" for k in band)
+                         + f"; energy ratios {band['pid'] / band['mpc1']:.1f}x and "
+                         f"{band['pid'] / band['mpc2']:.1f}x)")
     return Claim(
         6, "Tab. 3: tuned to the same error, MPC1 and MPC2 use several times less energy than "
         "PID+FSA, with several times fewer shifts", several and not missed, evidence)

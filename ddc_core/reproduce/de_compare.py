@@ -43,6 +43,7 @@ class _CollectingMpc:
         level = self.inner.step(t_s, state, reference)
         if self.count % self.every == 0:
             r = self.inner.last_result
+            assert r is not None  # set by the step just taken
             self.problems.append((self.inner.last_problem, r.cost, r.violation_m,
                                   float(self.inner.solve_times_s[-1])))
         self.count += 1
@@ -99,7 +100,8 @@ def de_ladder(config: SimulationConfig, every: int,
               ladder: list[tuple[int, int, int]] = DE_LADDER) -> dict:
     """Collect ``config``'s problems and score every rung of ``ladder`` on them."""
     problems = collect_problems(config, every)
-    rungs = [score_rung(problems[:count], maxiter, popsize, config.controller.seed)
+    seed = getattr(config.controller, "seed", 0)
+    rungs = [score_rung(problems[:count], maxiter, popsize, seed)
              for maxiter, popsize, count in ladder]
     return {"controller": config.controller.kind,
             "horizon_steps": problems[0][0].horizon_steps if problems else 0,

@@ -105,7 +105,7 @@ def table3_overrides() -> list[dict[str, Any]]:
     for kind, w1, w4, delta_mm, *_ in TABLE3:
         if kind == "mpc1":
             rows.append({"controller.kind": kind, "controller.w1": w1})
-        elif kind == "mpc2":
+        elif kind == "mpc2" and delta_mm is not None:
             rows.append({"controller.kind": kind, "controller.delta_m": delta_mm * 1e-3})
         else:
             rows.append({"controller.kind": kind, "controller.w4": w4})

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -54,3 +56,16 @@ def test_lag_plant_runs_closed_loop_and_balances_energy():
 def test_tau_f_out_of_range_names_the_field():
     with pytest.raises(ValueError, match="tau_f_s"):
         SimulationConfig.model_validate({"plant": {"kind": "lag", "tau_f_s": -1.0}})
+
+
+def test_cli_runs_the_lag_plant_and_checks_its_flag(capsys):
+    from ddc_core.cli import build_parser, config_from_args, main
+
+    argv = ["simulate", "--plant", "lag", "--tau-f", "0.02", "--duration", "2", "--json",
+            "--no-progress"]
+    config = config_from_args(build_parser().parse_args(argv))
+    assert config.plant.kind == "lag" and config.plant.tau_f_s == 0.02
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "completed"
+    assert main(["simulate", "--plant", "ideal", "--tau-f", "0.02"]) == 2
+    assert "--tau-f: only for --plant lag" in capsys.readouterr().err

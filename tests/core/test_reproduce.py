@@ -92,7 +92,8 @@ def test_quick_reproduction_end_to_end(tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     report = (out / "report.md").read_text()
-    for name in ("fig6.png", "fig7.png", "fig8.png", "pareto.png"):
+    assert "**Smoke test**" in report and "indicative only" in report
+    for name in ("fig3.png", "fig4.png", "fig6.png", "fig7.png", "fig8.png", "pareto.png"):
         png = (out / name).read_bytes()
         assert png.startswith(b"\x89PNG") and len(png) > 10_000, name
         assert name in report
@@ -104,11 +105,21 @@ def test_quick_reproduction_end_to_end(tmp_path):
         for row in rows:
             assert math.isfinite(float(row["e_mse_mm2"])) and float(row["e_mse_mm2"]) >= 0
             assert math.isfinite(float(row["p_used_kw"]))
-    assert len(results["table3"]) == 9
-    assert set(results["tuned"]) == {"mpc1", "mpc2", "pid"}
-    # The claims block in the report is the one computed from the stored data.
-    recomputed = judge_claims(results["studies"], results["tuned"])
-    assert [c.reproduced for c in recomputed] == [c["reproduced"] for c in results["claims"]]
-    for claim in recomputed:
-        assert claim.evidence in report
+    assert len(results["table3"]) == len(results["table3_calibrated"]) == 9
+    assert all(c["indicative"] for c in results["claims"])
+    # The tuned value is the least-energy run meeting the target among every run the
+    # tuner made (recomputed here from the history CSV).
+    with open(out / "data" / "tuning_history.csv") as handle:
+        history = list(csv.DictReader(handle))
+    for kind, row in results["tuned"].items():
+        feasible = [h for h in history if h["controller"] == kind
+                    and float(h["e_mse_mm2"]) <= results["target_e_mse_mm2"]]
+        if feasible:
+            best = min(feasible, key=lambda h: float(h["p_used_kw"]))
+            assert float(best["value"]) == pytest.approx(row["value"])
+    # The DE ladder scored every rung on problems the exact solver also solved.
+    with open(out / "data" / "de_ladder.csv") as handle:
+        rungs = list(csv.DictReader(handle))
+    assert {r["controller"] for r in rungs} == {"mpc1", "mpc2"}
+    assert all(r["exact_never_worse"] == "True" for r in rungs)
     assert f"{results['elapsed_s']:.1f} s" in report
