@@ -17,7 +17,9 @@ __all__ = ["add_commands", "config_from_args"]
 
 def _add_simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", choices=["pid", "mpc1", "mpc2"], default="pid")
-    p.add_argument("--plant", choices=["ideal", "hydraulic"], default="ideal")
+    p.add_argument("--plant", choices=["ideal", "hydraulic", "lag"], default="ideal")
+    p.add_argument("--tau-f", type=float,
+                   help="force lag tau_f of --plant lag in s (default 0.008)")
     p.add_argument("--plant-step", type=float, help="integration step in s")
     p.add_argument("--duration", type=float, help="simulated time in s (default: trajectory)")
     p.add_argument("--trajectory", type=Path, help="CSV of t_s,x_m samples")
@@ -72,6 +74,10 @@ def config_from_args(args: argparse.Namespace):
     data = {"controller": controller, "plant": {"kind": args.plant}}
     if args.plant_step is not None:
         data["plant"]["step_s"] = args.plant_step
+    if args.tau_f is not None:
+        if args.plant != "lag":
+            raise InputError(f"--tau-f: only for --plant lag (got --plant {args.plant})")
+        data["plant"]["tau_f_s"] = args.tau_f
     if args.duration is not None:
         data["duration_s"] = args.duration
     if args.output_rate is not None:
@@ -129,9 +135,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     rep = reproduce(args.out, quick=args.quick, workers=args.workers,
                     progress=(lambda done, total: bar(done / total)) if bar else None)
     print(f"wrote {rep.out_dir / 'report.md'} in {rep.elapsed_s:.1f} s")
+    if rep.quick:
+        print("smoke test (--quick): the verdicts below are indicative only")
     for claim in rep.claims:
         print(f"claim {claim.number}: {'reproduced' if claim.reproduced else 'NOT reproduced'}"
-              f" - {claim.evidence}")
+              f"{' (indicative)' if claim.indicative else ''} - {claim.evidence}")
     return 0
 
 
@@ -151,6 +159,10 @@ def add_commands(sub) -> None:
     p.add_argument("--quick", action="store_true", help="small grids on an 8 s trajectory")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.set_defaults(func=_cmd_reproduce)
+    p = sub.add_parser("calibrate", help="fit config fields to measured metrics (CSV)")
+    from .calibrate import add_calibrate_args
+
+    add_calibrate_args(p)
     p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration")
     p.add_argument("--quick", action="store_true",
                    help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes)")

@@ -98,7 +98,8 @@ class ClosedLoop:
         self.config = config
         self.reference = reference if reference is not None else Trajectory(config.trajectory)
         self._set_end()
-        self.plant = Plant(config.system, config.plant.kind, config.plant.resolved_step_s)
+        self.plant = Plant(config.system, config.plant.kind, config.plant.resolved_step_s,
+                           config.plant.tau_f_s)
         levels = self.plant.levels
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
@@ -188,7 +189,7 @@ class ClosedLoop:
         state = old.state
         self.t_base_s = self.t_s
         plant = Plant(self.config.system, self.config.plant.kind,
-                      self.config.plant.resolved_step_s)
+                      self.config.plant.resolved_step_s, self.config.plant.tau_f_s)
         plant.reset(state.level, state.x_m, state.v_m_s)
         plant.take_over_counters(old)
         self.plant = plant
