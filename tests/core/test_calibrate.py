@@ -13,7 +13,7 @@ from ddc_core.calibrate import (
     parse_fit,
     read_targets_csv,
 )
-from ddc_core.cli import main
+from ddc_cli import main
 from ddc_core.config import SimulationConfig
 from ddc_core.sweeps import apply_overrides, run_point
 

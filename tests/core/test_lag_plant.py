@@ -59,7 +59,8 @@ def test_tau_f_out_of_range_names_the_field():
 
 
 def test_cli_runs_the_lag_plant_and_checks_its_flag(capsys):
-    from ddc_core.cli import build_parser, config_from_args, main
+    from ddc_cli import build_parser, main
+    from ddc_core.cli import config_from_args
 
     argv = ["simulate", "--plant", "lag", "--tau-f", "0.02", "--duration", "2", "--json",
             "--no-progress"]
