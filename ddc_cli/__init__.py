@@ -1,19 +1,34 @@
 """The ``ddc`` command: a thin composition of the core's, the server's and the dashboard's commands.
 
 ``ddc_core`` knows nothing of ``server`` or ``web``; this package is the one place that puts
-them together. Each subcommand's module is imported only when its parser is built, and the
-heavy libraries (numba, scipy, uvicorn, viser) only when a command runs.
+them together. Building the parser imports pydantic and the config models only; the heavy
+libraries (numba, scipy, uvicorn, viser) load when a command runs. ``serve`` and
+``dashboard`` first compile the solver kernels when numba's cache lacks them, saying so on
+stderr (``ddc warmup`` does it ahead).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 
 from ddc_core import cli as core_cli
 from ddc_core.errors import InputError, format_validation_error
 
 __all__ = ["build_parser", "main"]
+
+
+def _warm_then(command: Callable[[argparse.Namespace], int]):
+    """``command`` after compiling any kernel it may need that numba's cache lacks."""
+
+    def run(args: argparse.Namespace) -> int:
+        from ddc_core.warmup import TASKS, warm
+
+        warm(TASKS, sys.stderr)
+        return command(args)
+
+    return run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -22,17 +37,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     from . import serve
 
+    formatter = core_cli.HelpFormatter
     parser = argparse.ArgumentParser(
-        prog="ddc", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        prog="ddc", formatter_class=formatter,
         description="Energy-optimal control of Discrete Displacement Cylinder drives.")
     sub = parser.add_subparsers(dest="command", required=True)
-    core_cli.add_commands(sub)
-    p = sub.add_parser("serve", help="serve the job API and the live dashboard")
+    core_cli.add_commands(sub, formatter)
+    p = sub.add_parser("serve", help="serve the job API and the live dashboard",
+                       formatter_class=formatter)
     serve.add_serve_args(p)
-    p.set_defaults(func=serve.run_serve)
-    p = sub.add_parser("dashboard", help="serve the live 3D dashboard alone")
+    p.set_defaults(func=_warm_then(serve.run_serve))
+    p = sub.add_parser("dashboard", help="serve the live 3D dashboard alone",
+                       formatter_class=formatter)
     add_dashboard_args(p)
-    p.set_defaults(func=run_dashboard)
+    p.set_defaults(func=_warm_then(run_dashboard))
     return parser
 
 

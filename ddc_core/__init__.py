@@ -3,25 +3,15 @@
 The plant (ideal force and full hydraulic model), loss models, trajectories, PID+FSA,
 MPC1 and MPC2 with exact and DE solvers, the simulation loop, metrics, sweeps and the
 paper's reproduction.
+
+The names below load on first use (module ``__getattr__``), so that importing
+``ddc_core.config`` or ``ddc_core.errors`` does not import numba, scipy or matplotlib.
 """
 
-from .config import (
-                     Mpc1Config,
-                     Mpc2Config,
-                     PidFsaConfig,
-                     PlantConfig,
-                     SimulationConfig,
-                     SystemConfig,
-                     TrajectoryConfig,
-                     TrajectorySegment,
-)
-from .controllers import Controller, Mpc, PidFsa
-from .levels import ForceLevels
-from .metrics import Metrics
-from .plants import Plant, PlantState
-from .results import SimulationResult
-from .simulation import build_controller, simulate
-from .trajectory import Trajectory
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
 
 __all__ = [
     "Controller", "ForceLevels", "Metrics", "Mpc", "Mpc1Config", "Mpc2Config", "PidFsa",
@@ -30,3 +20,51 @@ __all__ = [
     "TrajectorySegment", "build_controller", "simulate",
 ]
 __version__ = "0.1.0"
+
+# Public name -> the submodule that defines it.
+_HOME = {
+    **dict.fromkeys(["Mpc1Config", "Mpc2Config", "PidFsaConfig", "PlantConfig",
+                     "SimulationConfig", "SystemConfig", "TrajectoryConfig",
+                     "TrajectorySegment"], ".config"),
+    **dict.fromkeys(["Controller", "Mpc", "PidFsa"], ".controllers"),
+    "ForceLevels": ".levels",
+    "Metrics": ".metrics",
+    "Plant": ".plants",
+    "PlantState": ".plants",
+    "SimulationResult": ".results",
+    "build_controller": ".simulation",
+    "simulate": ".simulation",
+    "Trajectory": ".trajectory",
+}
+
+if TYPE_CHECKING:
+    from .config import (
+        Mpc1Config,
+        Mpc2Config,
+        PidFsaConfig,
+        PlantConfig,
+        SimulationConfig,
+        SystemConfig,
+        TrajectoryConfig,
+        TrajectorySegment,
+    )
+    from .controllers import Controller, Mpc, PidFsa
+    from .levels import ForceLevels
+    from .metrics import Metrics
+    from .plants import Plant, PlantState
+    from .results import SimulationResult
+    from .simulation import build_controller, simulate
+    from .trajectory import Trajectory
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module 'ddc_core' has no attribute {name!r}")
+    value = getattr(import_module(home, __name__), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import numpy as np
@@ -57,18 +58,95 @@ class Trajectory:
         return x, v
 
 
-def read_trajectory_csv(path: str | Path, max_velocity_m_s: float = 0.5) -> TrajectoryConfig:
-    """Read a CSV of (t_s, x_m) rows, with or without a header, as a trajectory config."""
-    rows = []
-    with open(path, newline="") as handle:
-        for line_no, row in enumerate(csv.reader(handle), start=1):
-            if not row or row[0].strip().startswith("#"):
-                continue
-            try:
-                rows.append((float(row[0]), float(row[1])))
-            except (ValueError, IndexError):
-                if rows or line_no > 1:
-                    raise ValueError(
-                        f"trajectory: {path}:{line_no}: expected 't_s,x_m' numbers, got {row}")
+_MAX_SAMPLES = TrajectoryConfig.model_fields["samples"].metadata[0].max_length
+
+
+def read_trajectory_csv(path: str | Path, max_velocity_m_s: float = 0.5,
+                        stroke_limit_m: float | None = None) -> TrajectoryConfig:
+    """Read a CSV of ``t_s,x_m`` rows as a trajectory config.
+
+    Blank lines and lines starting with ``#`` are skipped anywhere. The first other line
+    is a header when none of its cells is a number (its names are not checked); every
+    other line is a sample of exactly two finite numbers, ``t_s`` starting at 0 and
+    strictly ascending. A third column is refused, not ignored.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    max_velocity_m_s : float
+        The largest speed between two samples.
+    stroke_limit_m : float, optional
+        When given, a position beyond it is refused here, naming its line.
+
+    Raises
+    ------
+    ValueError
+        One line, ``FILE:LINE: what is wrong`` (or ``FILE: ...`` for the file as a whole).
+    """
+    rows: list[tuple[float, float]] = []
+    header_seen = False
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            for line_no, row in enumerate(csv.reader(handle), start=1):
+                cells = [cell.strip() for cell in row]
+                if not any(cells) or cells[0].startswith("#"):
+                    continue
+                where = f"{path}:{line_no}"
+                if not rows and not header_seen and not any(map(_is_number, cells)):
+                    header_seen = True
+                    _check_width(where, cells, "header")
+                    continue
+                _check_width(where, cells, "row")
+                t, x = _number(where, "t_s", cells[0]), _number(where, "x_m", cells[1])
+                _check_sample(where, rows, t, x, max_velocity_m_s, stroke_limit_m)
+                rows.append((t, x))
+                if len(rows) > _MAX_SAMPLES:
+                    raise ValueError(f"{where}: more than {_MAX_SAMPLES} samples")
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"{path}: not a readable CSV text file ({exc})") from exc
+    if len(rows) < 2:
+        raise ValueError(f"{path}: needs at least 2 rows of t_s,x_m, found {len(rows)}")
     return TrajectoryConfig(samples=rows, max_velocity_m_s=max_velocity_m_s)
 
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_width(where: str, cells: list[str], what: str) -> None:
+    if len(cells) != 2:
+        raise ValueError(f"{where}: expected 2 columns (t_s,x_m), the {what} has "
+                         f"{len(cells)}: {','.join(cells)}")
+
+
+def _number(where: str, name: str, cell: str) -> float:
+    try:
+        value = float(cell)
+    except ValueError:
+        raise ValueError(f"{where}: {name} {cell!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: {name} {cell!r} is not finite")
+    return value
+
+
+def _check_sample(where: str, rows: list[tuple[float, float]], t: float, x: float,
+                  max_velocity_m_s: float, stroke_limit_m: float | None) -> None:
+    """Refuse sample ``(t, x)`` after ``rows``, naming what is wrong with it."""
+    if not rows and t != 0.0:
+        raise ValueError(f"{where}: the first t_s must be 0, got {t:g}")
+    if stroke_limit_m is not None and abs(x) > stroke_limit_m:
+        raise ValueError(f"{where}: x_m {x:g} leaves the stroke (abs(x_m) <= "
+                         f"{stroke_limit_m:g} m)")
+    if rows:
+        t0, x0 = rows[-1]
+        if not t > t0:
+            raise ValueError(f"{where}: t_s must increase, got {t:g} after {t0:g}")
+        speed = abs(x - x0) / (t - t0)
+        if speed > max_velocity_m_s:
+            raise ValueError(f"{where}: speed {speed:.3g} m/s from the row before exceeds "
+                             f"max_velocity_m_s ({max_velocity_m_s:g} m/s)")

@@ -98,11 +98,32 @@ def test_a_faster_trajectory_passes_when_its_bound_is_raised():
     assert Trajectory(config.trajectory).duration_s == pytest.approx(0.1)
 
 
-def test_bad_csv_rows_name_the_file_and_line(tmp_path):
+@pytest.mark.parametrize("text, line, says", [
+    ("t_s,x_m\n0,0\n1,oops\n", 3, "x_m 'oops' is not a number"),
+    ("0,oops\n1,0\n", 1, "x_m 'oops' is not a number"),  # not taken for a header
+    ("t_s,x_m\n0.5,0\n1,0\n", 2, "the first t_s must be 0, got 0.5"),
+    ("t_s,x_m\n0,0\n1,0,0\n", 3, "expected 2 columns (t_s,x_m), the row has 3: 1,0,0"),
+    ("t_s,x_m\n0,0\n1,0\n1,0\n", 4, "t_s must increase, got 1 after 1"),
+    ("t_s,x_m\n0,0\ninf,0\n", 3, "t_s 'inf' is not finite"),
+    ("t_s,x_m\nt,x\n", 2, "t_s 't' is not a number"),  # only one header
+])
+def test_bad_csv_rows_name_the_file_and_line(tmp_path, text, line, says):
     path = tmp_path / "bad.csv"
-    path.write_text("t_s,x_m\n0,0\n1,oops\n")
-    with pytest.raises(ValueError, match=r"bad.csv:3: expected 't_s,x_m' numbers"):
+    path.write_text(text)
+    with pytest.raises(ValueError) as info:
         read_trajectory_csv(path)
-    path.write_text("t_s,x_m\n0.5,0\n1,0\n")
-    with pytest.raises(ValidationError, match="starting at t = 0"):
+    assert str(info.value) == f"{path}:{line}: {says}"
+
+
+def test_csv_comments_and_blank_lines_anywhere_and_limits_by_line(tmp_path):
+    path = tmp_path / "ref.csv"
+    path.write_text("# exported by the lab\n\n  # indented comment\nt_s, x_m\n0, 0\n\n"
+                    "# hold\n1,0.01\n2,0.02\n")
+    assert read_trajectory_csv(path).samples == [(0.0, 0.0), (1.0, 0.01), (2.0, 0.02)]
+    with pytest.raises(ValueError, match=r"ref.csv:9: x_m 0.02 leaves the stroke"):
+        read_trajectory_csv(path, stroke_limit_m=0.015)
+    with pytest.raises(ValueError, match=r"ref.csv:8: speed 0.01 m/s from the row before"):
+        read_trajectory_csv(path, max_velocity_m_s=0.005)
+    path.write_text("# nothing but a header\nt_s,x_m\n")
+    with pytest.raises(ValueError, match="needs at least 2 rows of t_s,x_m, found 0"):
         read_trajectory_csv(path)

@@ -1,0 +1,145 @@
+"""Compiling the numba kernels ahead, and saying so when a first run has to.
+
+The plants, the fused PID+FSA loops and the exact MPC solver are ``numba.njit(cache=True)``
+kernels: a process that finds them in numba's on-disk cache loads them in well under a
+second; one that does not compiles them first (10-35 s, depending on the machine). Each
+:class:`WarmupTask` is a short run that compiles one group of kernels, and names the kernels
+that Python calls directly.
+
+A group is **cold** when one of its kernels has no valid entry in numba's cache index
+(the ``.nbi`` file is missing, was written by another numba version, or belongs to an older
+source file: numba's own test, read through its cache object). ``warm(tasks, stream)``
+runs the cold tasks, with one line of progress on ``stream``; ``ddc warmup`` runs them all.
+Where numba's cache internals differ from what this module expects, a group counts as
+warm and numba compiles silently, as it would without this module.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import cache
+from importlib import import_module
+from typing import Any, TextIO
+
+__all__ = ["NOTICE", "TASKS", "WarmupTask", "cache_folder", "tasks_for", "warm"]
+
+NOTICE = "compiling solver kernels, first run only..."
+
+
+@dataclass(frozen=True)
+class WarmupTask:
+    """A short run that compiles one group of kernels.
+
+    Attributes
+    ----------
+    name : str
+        What it compiles, as the progress line shows it.
+    config : dict
+        The :class:`~ddc_core.config.SimulationConfig` data of the run.
+    kernels : tuple of str
+        ``"module:function"`` of every kernel of the group that Python calls.
+    fused : bool
+        Whether PID+FSA may run its fused loop (both loops use the same kernels).
+    """
+
+    name: str
+    config: dict[str, Any]
+    kernels: tuple[str, ...]
+    fused: bool = True
+
+    def dispatchers(self) -> list[Any]:
+        """The numba dispatchers of :attr:`kernels` (imports their modules)."""
+        return [_dispatcher(ref) for ref in self.kernels]
+
+    def is_cold(self) -> bool:
+        """True when some kernel of the group would be compiled rather than loaded."""
+        return not all(_cached(kernel) for kernel in self.dispatchers())
+
+    def run(self) -> None:
+        """Run the task's short simulation, compiling or loading its kernels."""
+        from .config import SimulationConfig
+        from .simulation import simulate
+
+        simulate(SimulationConfig.model_validate(self.config), fused=self.fused)
+
+
+_PID = ("ddc_core.controllers.pid:pid_update", "ddc_core.controllers.pid:fsa_select")
+TASKS = (
+    WarmupTask("ideal plant + PID+FSA", {"plant": {"kind": "ideal"}, "duration_s": 0.1},
+               ("ddc_core.simulation:_pid_block_ideal", "ddc_core.plants:advance_ideal", *_PID)),
+    WarmupTask("hydraulic plant + PID+FSA", {"plant": {"kind": "hydraulic"}, "duration_s": 0.1},
+               ("ddc_core.simulation:_pid_block_hydraulic", "ddc_core.plants:advance_hydraulic",
+                *_PID)),
+    WarmupTask("MPC exact solver", {"controller": {"kind": "mpc1"}, "duration_s": 0.2},
+               ("ddc_core.mpc.exact:solve_kernel", "ddc_core.plants:advance_ideal")),
+)
+
+
+def tasks_for(plant_kind: str, controller_kind: str) -> tuple[WarmupTask, ...]:
+    """The tasks a run of ``plant_kind`` under ``controller_kind`` needs."""
+    plant = TASKS[0] if plant_kind == "ideal" else TASKS[1]
+    return (plant,) if controller_kind == "pid" else (plant, TASKS[2])
+
+
+@cache
+def _dispatcher(ref: str) -> Any:
+    module, _, name = ref.partition(":")
+    return getattr(import_module(module), name)
+
+
+def _cached(dispatcher: Any) -> bool:
+    try:
+        index = dispatcher._cache._cache_file
+    except AttributeError:  # not a caching numba dispatcher, or other internals
+        return True
+    try:
+        return bool(index._load_index())
+    except AttributeError:
+        return True
+    except Exception:  # an unreadable index: numba will compile
+        return False
+
+
+def cache_folder() -> str | None:
+    """Where numba keeps this package's compiled kernels (None when unknown)."""
+    kernel = TASKS[0].dispatchers()[0]
+    return getattr(getattr(kernel, "_cache", None), "_cache_path", None)
+
+
+def warm(tasks: tuple[WarmupTask, ...], stream: TextIO, only_cold: bool = True,
+         notice: str = NOTICE) -> float:
+    """Run ``tasks`` (only the cold ones by default) with one line of progress.
+
+    Parameters
+    ----------
+    tasks : tuple of WarmupTask
+        The groups to compile.
+    stream : file
+        Where the line goes (stderr for the commands): ``notice``, then each task's name
+        and seconds as it finishes, then the total.
+    only_cold : bool
+        Skip the tasks whose kernels are all cached; print nothing when none is cold.
+    notice : str
+        The line's opening words.
+
+    Returns
+    -------
+    float
+        Seconds spent.
+    """
+    todo = [task for task in tasks if not only_cold or task.is_cold()]
+    if not todo:
+        return 0.0
+    stream.write(notice)
+    stream.flush()
+    t0 = time.perf_counter()
+    for number, task in enumerate(todo, start=1):
+        t_task = time.perf_counter()
+        task.run()
+        stream.write(f" [{number}/{len(todo)}] {task.name} {time.perf_counter() - t_task:.1f} s")
+        stream.flush()
+    total = time.perf_counter() - t0
+    stream.write(f"; done in {total:.1f} s\n")
+    stream.flush()
+    return total
