@@ -19,18 +19,17 @@ WORKDIR /src
 # Every dependency ships a manylinux wheel for CPython 3.11 (llvmlite carries its own
 # LLVM), so the slim image needs no compiler.
 COPY . .
-RUN pip install . \
+RUN pip install . -c constraints.txt \
     && useradd --create-home --uid 10001 ddc \
     && mkdir -p "$NUMBA_CACHE_DIR" /data \
     && chown -R ddc:ddc /var/cache/ddc /data
 
 USER ddc
 WORKDIR /home/ddc
-# Warm the numba cache: the first `ddc simulate` would otherwise spend a few seconds
-# compiling the ideal and hydraulic kernels (fused PID loop and generic loop).
-RUN ddc simulate --plant ideal --duration 1 --json > /dev/null \
-    && ddc simulate --plant hydraulic --duration 1 --json > /dev/null \
-    && python -c "from ddc_core import *; c = SimulationConfig(duration_s=0.1); simulate(c, fused=False); simulate(c.model_copy(update={'plant': PlantConfig(kind='hydraulic')}), fused=False)"
+# Compile every numba kernel the server, the dashboard and `ddc simulate` use (both plants,
+# the fused PID+FSA loops, the exact MPC solver) into the image's cache, so that no
+# container compiles at start.
+RUN ddc warmup
 
 VOLUME ["/data"]
 EXPOSE 8000 8080

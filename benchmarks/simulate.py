@@ -9,7 +9,8 @@ Measures, on one core:
 * peak RSS of a 600 s hydraulic run in a subprocess, and the size of its stored result
   (``to_npz_bytes()`` plus the summary JSON).
 
-Usage: ``python benchmarks/simulate.py [--repeats 5]`` from the repository root.
+Usage: ``python benchmarks/simulate.py [--repeats 5] [--out bench-out/simulate.json]`` from
+the repository root; ``--out benchmarks/results/simulate.json`` refreshes the committed numbers.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-RESULTS = ROOT / "benchmarks" / "results" / "simulate.json"
+DEFAULT_OUT = ROOT / "bench-out" / "simulate.json"
 TARGETS = {
     "rtf_hydraulic": (">=", 200.0),
     "rtf_ideal": (">=", 2000.0),
@@ -111,6 +112,7 @@ def long_run() -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output")
     args = parser.parse_args()
     import numba
     import numpy
@@ -140,8 +142,8 @@ def main() -> None:
         "real_time_factor": rtf, "first_run": first, "long_run_600s": long,
         "targets": verdict,
     }
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(report, indent=2) + "\n")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"load average {load[0]:.2f} on {os.cpu_count()} CPUs; wall-clock figures below, "
           f"CPU-time figures (less sensitive to other load) after them")
     print(f"{'quantity':<44}{'measured':>12}{'target':>12}  met")
@@ -164,7 +166,7 @@ def main() -> None:
     for kind in ("ideal", "hydraulic"):
         print(f"{f'real-time factor {kind}, CPU time':<44}{rtf[kind]['cpu_median']:>11.1f}x")
     print(f"{'RSS before the 600 s run [MB]':<44}{long['rss_before_run_kb'] / 1024:>11.1f}")
-    print(f"wrote {RESULTS.relative_to(ROOT)}")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,83 @@
+"""Compiling ahead: ``ddc warmup``, the first-run notice and the cold-cache test.
+
+Each test runs ``ddc`` in a subprocess whose ``NUMBA_CACHE_DIR`` starts empty, so the
+kernels really compile (10-35 s on a shared machine).
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ddc_core.warmup import NOTICE, TASKS
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# Every way a run reaches the kernels: both plants under PID+FSA (fused and step by step),
+# MPC1 and MPC2 with the exact solver on both plants, the DE solver; then the cold test.
+EVERY_PATH = """
+from ddc_core.config import SimulationConfig
+from ddc_core.simulation import simulate
+from ddc_core.warmup import TASKS
+for plant in ("ideal", "hydraulic"):
+    for controller in ({"kind": "pid"}, {"kind": "mpc1", "w1": 1e-5}, {"kind": "mpc2"},
+                       {"kind": "mpc2", "solver": "de", "de_maxiter": 2}):
+        for fused in (True, False):
+            config = SimulationConfig.model_validate(
+                {"plant": {"kind": plant}, "controller": controller, "duration_s": 0.3})
+            assert simulate(config, fused=fused).status == "completed"
+print("cold:", [task.is_cold() for task in TASKS])
+"""
+
+
+def run(args: list[str], cache: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_CACHE_DIR": str(cache)}
+    return subprocess.run([sys.executable, *args], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=600)
+
+
+def cache_files(cache: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(cache)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in cache.rglob("*") if p.is_file()}
+
+
+@pytest.mark.slow
+def test_first_simulate_says_it_compiles_and_the_second_does_not(tmp_path):
+    cache = tmp_path / "numba"
+    first = run(["-m", "ddc_cli", "simulate", "--duration", "1", "--no-progress"], cache)
+    assert first.returncode == 0, first.stderr
+    line = first.stderr.splitlines()[0]
+    assert line.startswith(NOTICE) and " [1/1] ideal plant + PID+FSA " in line, first.stderr
+    assert " done in " in line and first.stdout.startswith("completed: simulated 1 s")
+    second = run(["-m", "ddc_cli", "simulate", "--duration", "1", "--no-progress"], cache)
+    assert second.returncode == 0 and "compiling" not in second.stderr, second.stderr
+    # A hydraulic MPC run then compiles the hydraulic plant and the solver, not the ideal one.
+    mpc = run(["-m", "ddc_cli", "simulate", "--plant", "hydraulic", "--controller", "mpc2",
+               "--duration", "0.5", "--no-progress"], cache)
+    assert mpc.returncode == 0, mpc.stderr
+    line = mpc.stderr.splitlines()[0]
+    assert "[1/2] hydraulic plant + PID+FSA" in line and "[2/2] MPC exact solver" in line
+
+
+@pytest.mark.slow
+def test_warmup_compiles_every_kernel_that_any_run_uses(tmp_path):
+    cache = tmp_path / "numba"
+    done = run(["-m", "ddc_cli", "warmup"], cache)
+    assert done.returncode == 0, done.stderr
+    for number, task in enumerate(TASKS, start=1):
+        assert f"[{number}/{len(TASKS)}] {task.name}" in done.stderr
+    assert done.stdout.startswith("kernels ready in ") and str(cache) in done.stdout
+    compiled = cache_files(cache)
+    assert any(name.endswith(".nbc") for name in compiled)
+    every = run(["-c", EVERY_PATH], cache)
+    assert every.returncode == 0, every.stderr
+    assert "cold: [False, False, False]" in every.stdout
+    assert cache_files(cache) == compiled  # nothing compiled, nothing rewritten
+    # A kernel whose cache index is gone counts as cold; the others stay warm.
+    [index] = cache.rglob("simulation._pid_block_hydraulic-*.nbi")
+    index.unlink()
+    again = run(["-c", "from ddc_core.warmup import TASKS\n"
+                 "print([task.is_cold() for task in TASKS])"], cache)
+    assert again.stdout.strip() == "[False, True, False]", again.stderr
