@@ -93,9 +93,9 @@ def cold_serve() -> dict:
         first_at: list[float] = []
 
         def drain() -> None:
-            while chunk := proc.stderr.readline():
-                first_at.append(first_at[0] if first_at else time.perf_counter() - t0)
-                lines.append(chunk.rstrip())
+            first = proc.stderr.read(1)  # the notice is flushed before its line ends
+            first_at.append(time.perf_counter() - t0)
+            lines.extend((first + proc.stderr.read()).splitlines())
 
         threading.Thread(target=drain, daemon=True).start()
         answered = None

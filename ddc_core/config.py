@@ -2,7 +2,8 @@
 
 These pydantic models are the single request schema of the library, the CLI and the
 job API. Every quantity is SI; the unit is part of the field name where it could be
-doubted. Defaults are those of ``GUIDE.md`` section 1 (the paper's Tab. 1 and Tab. 2).
+doubted. Defaults are the paper's Tab. 1 and Tab. 2 where it gives them, else the
+assumptions of docs/model.md (each with its reason).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def _is_multiple(value: float, step: float) -> bool:
 
 
 class SystemConfig(_Model):
-    """The load and the discrete displacement cylinder (GUIDE section 1)."""
+    """The load and the discrete displacement cylinder (docs/model.md, section 2)."""
 
     mass_kg: float = Field(660e3, gt=0, le=1e9, description="Load mass M.")
     damping_ns_per_m: float = Field(215e3, ge=0, le=1e10, description="Load damping B.")
@@ -201,7 +202,8 @@ class TrajectoryConfig(_Model):
 
     start_m: float = Field(0.0, ge=-100.0, le=100.0, description="Position at t = 0.")
     segments: list[TrajectorySegment] | None = Field(
-        None, max_length=10000, description="Moves and holds; default the 38 s GUIDE chain.")
+        None, max_length=10000,
+        description="Moves and holds; default the 38 s chain of docs/model.md.")
     samples: list[tuple[float, float]] | None = Field(
         None, max_length=200000, description="(t_s, x_m) samples, t ascending from 0.")
     max_velocity_m_s: float = Field(0.5, gt=0, le=10.0, description="Sanity bound on speed.")
@@ -221,7 +223,7 @@ class TrajectoryConfig(_Model):
         return self
 
     def resolved_segments(self) -> list[TrajectorySegment]:
-        """The segments, with the GUIDE default chain filled in."""
+        """The segments, with the default 38 s chain filled in."""
         if self.segments is not None:
             return self.segments
         return list(_DEFAULT_CHAIN)
@@ -274,7 +276,8 @@ class SimulationConfig(_Model):
         if traj.samples is not None:
             points = traj.samples
             length = points[-1][0]
-            speeds = [abs(x1 - x0) / (t1 - t0) for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
+            speeds = [abs(x1 - x0) / (t1 - t0)
+                      for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
             positions = [x for _, x in points]
         else:
             segments = traj.resolved_segments()
