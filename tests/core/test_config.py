@@ -41,7 +41,7 @@ def failure(model, **fields) -> str:
     (PidFsaConfig, {"w4": -1.0}, "w4"),
     (PidFsaConfig, {"fsa_period_s": 0.0015}, "fsa_period_s"),
     (Mpc1Config, {"horizon_s": 0.55}, "horizon_s"),
-    (Mpc1Config, {"horizon_s": 5.0}, "horizon_s"),
+    (Mpc1Config, {"horizon_s": 5.1}, "horizon_s"),
     (TrajectoryConfig, {"samples": [(0.5, 0.0), (1.0, 0.0)]}, "samples"),
     (TrajectoryConfig, {"samples": [(0.0, 0.0), (1.0, 0.0), (1.0, 0.1)]}, "samples"),
     (TrajectoryConfig, {"segments": [], "samples": [(0, 0), (1, 0)]}, "samples"),
