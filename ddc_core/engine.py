@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import cast
 
 import numpy as np
@@ -176,11 +177,12 @@ class ClosedLoop:
         if not plant_changed and new.controller == old.controller:
             return
         changed = _changed_fields(old.controller.model_dump(), new.controller.model_dump())
-        if (not plant_changed and old.controller.kind == new.controller.kind
-                and changed <= new.controller.live_fields):
-            self.controller.update(**{f: getattr(new.controller, f) for f in changed})
-        else:
-            self._install(self.controller_factory(new))
+        with self._controller_errors("retuning"):
+            if (not plant_changed and old.controller.kind == new.controller.kind
+                    and changed <= new.controller.live_fields):
+                self.controller.update(**{f: getattr(new.controller, f) for f in changed})
+            else:
+                self._install(self.controller_factory(new))
 
     def _swap_plant(self) -> None:
         self._flush()
@@ -268,18 +270,24 @@ class ClosedLoop:
         """One call of the controller's ``step``; its level applies until the next."""
         n_levels = self.plant.levels.count
         t0 = time.perf_counter()
-        try:
+        with self._controller_errors("step"):
             level = int(self.controller.step(self.t_s, self.plant.state, self.reference))
             if not 1 <= level <= n_levels:
                 raise ValueError(f"controller returned level {level}, allowed 1..{n_levels}")
-        except Exception as exc:
-            self.status = RunStatus.ERROR
-            self._error = f"controller error at t = {self.t_s:.3f} s: {exc!r}"
-            raise
         self.recorder.add_step_time(time.perf_counter() - t0)
         self.controller_steps += 1
         self._level = level
         self._steps_to_control = self._per_control
+
+    @contextmanager
+    def _controller_errors(self, what: str) -> Iterator[None]:
+        """Let an error of the controller end the run with status ``error``, and raise it."""
+        try:
+            yield
+        except Exception as exc:
+            self.status = RunStatus.ERROR
+            self._error = f"controller error ({what}) at t = {self.t_s:.3f} s: {exc!r}"
+            raise
 
     def _room_steps(self) -> int:
         """Plant steps whose recorded rows still fit the record buffer (flushed if full)."""

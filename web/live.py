@@ -208,8 +208,8 @@ class LiveSimulation:
             self.reset()
         if self.status is not RunStatus.RUNNING:
             return self.t_s
-        self._apply_pending()
         try:
+            self._apply_pending()
             self.engine.advance(until_t_s, wall_budget_s=wall_budget_s)
         except Exception:
             if self.engine.status is not RunStatus.ERROR:

@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Header, HTTPException, Query, Response
 from fastapi.responses import PlainTextResponse, StreamingResponse
 
-from ddc_core import Metrics, SimulationConfig, SimulationResult
+from ddc_core.results import TimeSeries
 
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
 from ..limits import check_duration, check_queue
@@ -114,12 +114,9 @@ def get_timeseries(run_id: str, store: StoreDep, owner: OwnerDep,
     blob = store.timeseries_npz(run_id)
     if blob is None:
         raise HTTPException(409, f"run {run_id!r} is {row['status']} and has no time series")
-    series = SimulationResult.timeseries_from_npz_bytes(blob)
+    series = TimeSeries.from_npz(blob)
     if format == "csv":
-        result = SimulationResult(
-            SimulationConfig.model_validate_json(row["config_json"]), "completed",
-            row["message"] or "", Metrics.model_validate_json(row["metrics_json"]), series)
-        return PlainTextResponse(result.timeseries_csv(), media_type="text/csv")
+        return PlainTextResponse("".join(series.iter_csv_rows()), media_type="text/csv")
     return TimeseriesPublic(run_id=run_id, columns=list(series),
                             data={k: v.tolist() for k, v in series.items()})
 

@@ -103,7 +103,7 @@ def test_a_controller_error_is_status_error_and_raised():
     with pytest.raises(RuntimeError, match="solver crashed"):
         loop.advance(1.0)
     assert loop.status == RunStatus.ERROR
-    assert "solver crashed" in loop.message and "t = 0.310 s" in loop.message
+    assert "solver crashed" in loop.message and "(step) at t = 0.310 s" in loop.message
     assert loop.advance(2.0) == pytest.approx(0.31)        # stays stopped
 
 

@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from ddc_core.config import Mpc1Config, PidFsaConfig, PlantConfig, SimulationConfig, SystemConfig
+from ddc_core.config import (
+    Mpc1Config,
+    Mpc2Config,
+    PidFsaConfig,
+    PlantConfig,
+    SimulationConfig,
+    SystemConfig,
+)
 from ddc_core.simulation import build_controller, simulate
 from ddc_core.trajectory import Trajectory
 from web.live import LiveSimulation, LoopingReference
@@ -185,3 +192,33 @@ def test_window_holds_the_last_seconds_in_time_order():
     m = live.metrics()
     assert m.p_used_kw == pytest.approx(m.e_used_kj / live.t_s)
     assert m.solve_time_mean_s > 0 and m.solve_time_max_s >= m.solve_time_last_s
+
+
+def test_a_controller_error_stops_the_session_with_status_error_and_reset_restarts():
+    class Crashing(FakeMpc):
+        def step(self, t_s, state, reference):
+            if t_s >= 0.5:
+                raise RuntimeError("solver crashed")
+            return super().step(t_s, state, reference)
+
+    live = LiveSimulation(SimulationConfig(controller=Mpc1Config()),
+                          lambda c: Crashing(c.controller))
+    assert live.advance(2.0) == pytest.approx(0.5)
+    assert live.status == "error" and live.frame().status == "error"
+    assert "solver crashed" in live.frame().message
+    live.request_reset()
+    live.advance(0.3)
+    assert live.status == "running" and live.t_s == pytest.approx(0.3)
+
+
+def test_a_controller_that_cannot_be_built_is_status_error_not_a_dead_thread():
+    def picky(config):
+        if config.controller.kind == "mpc2":
+            raise ValueError("no MPC2 today")
+        return fake_factory(config)
+
+    live = LiveSimulation(SimulationConfig(controller=Mpc1Config()), picky)
+    live.advance(0.3)
+    live.request(live.config.model_copy(update={"controller": Mpc2Config()}))
+    live.advance(0.6)
+    assert live.status == "error" and "no MPC2 today" in live.message
