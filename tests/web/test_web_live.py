@@ -191,7 +191,7 @@ def test_window_holds_the_last_seconds_in_time_order():
     np.testing.assert_allclose(np.diff(h["energy_j"]), h["power_w"][1:] * 0.02, rtol=1e-9)
     m = live.metrics()
     assert m.p_used_kw == pytest.approx(m.e_used_kj / live.t_s)
-    assert m.solve_time_mean_s > 0 and m.solve_time_max_s >= m.solve_time_last_s
+    assert m.solve_time_last_s > 0 and m.solve_time_mean_s > 0   # decisions were timed
 
 
 def test_a_controller_error_stops_the_session_with_status_error_and_reset_restarts():
