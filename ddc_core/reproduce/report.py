@@ -5,13 +5,15 @@ from __future__ import annotations
 import os
 from typing import TYPE_CHECKING
 
+from ..config import CONTROLLER_LABELS
+
 if TYPE_CHECKING:
     from .run import Reproduction
     from .studies import Study
 
 __all__ = ["write_report"]
 
-_NAMES = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
+_NAMES = CONTROLLER_LABELS
 
 
 def _setting(row: dict) -> str:

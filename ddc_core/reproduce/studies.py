@@ -9,7 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..config import MAX_HORIZON_STEPS, SimulationConfig, TrajectoryConfig, TrajectorySegment
+from ..config import (
+    MAX_HORIZON_STEPS,
+    SimulationConfig,
+    TrajectoryConfig,
+    TrajectorySegment,
+    snap_horizon_s,
+)
 from .paper_data import TABLE3
 
 __all__ = ["Study", "studies", "table3_configs", "quick_trajectory", "base_config",
@@ -50,9 +56,8 @@ def horizon_for(sample_time_s: float, horizon_s: float) -> tuple[float, bool]:
 
     Returns the horizon and whether the 30-step cap shortened it.
     """
-    steps = max(1, round(horizon_s / sample_time_s))
-    capped = steps > MAX_HORIZON_STEPS
-    return min(steps, MAX_HORIZON_STEPS) * sample_time_s, capped
+    capped = round(horizon_s / sample_time_s) > MAX_HORIZON_STEPS
+    return snap_horizon_s(horizon_s, sample_time_s), capped
 
 
 def studies(quick: bool) -> list[Study]:
