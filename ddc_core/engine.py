@@ -36,6 +36,8 @@ RECORD_PERIOD_S = 1e-3
 # Wall time one kernel call aims at, so that a stop or a wall budget lands soon.
 _CALL_WALL_S = 0.02
 _SCRATCH_ROWS = 4096
+_FIRST_CALL_STEPS = 1000     # until a call has been timed
+_MAX_CALL_STEPS = 1 << 24
 
 ControllerFactory = Callable[[SimulationConfig], Controller]
 RecorderFactory = Callable[[SimulationConfig], Recorder]
@@ -110,7 +112,6 @@ class ClosedLoop:
         self.controller_steps = 0
         self.errors = ErrorStats()
         self.recorder = self.recorder_factory(config)
-        self._max_steps = 1000
         self._new_record_buffer()
         p = self.plant
         first = np.concatenate([[self.x0_m, 0.0, levels.force(self.initial_level)],
@@ -142,6 +143,7 @@ class ClosedLoop:
         self._rec = np.zeros((_SCRATCH_ROWS, cols))
         self._rec_levels = np.zeros(_SCRATCH_ROWS, dtype=np.int64)
         self._rec_x_ref = np.zeros(_SCRATCH_ROWS)
+        self._max_steps = _FIRST_CALL_STEPS   # a new plant: its speed is still to measure
         self._rec_pos = 0       # the next row the kernels write
         self._handed = 0        # rows already handed to the recorder
         self._plant_rows = 0    # rows of this plant before the buffer's first
@@ -289,18 +291,19 @@ class ClosedLoop:
             self._error = f"controller error ({what}) at t = {self.t_s:.3f} s: {exc!r}"
             raise
 
-    def _room_steps(self) -> int:
-        """Plant steps whose recorded rows still fit the record buffer (flushed if full)."""
+    def _room_steps(self, need: int) -> int:
+        """Plant steps whose recorded rows still fit the record buffer; it is flushed
+        first when fewer than ``need`` would."""
         phase = self.plant.steps % self._stride
         room = (_SCRATCH_ROWS - self._rec_pos + 1) * self._stride - phase - 1
-        if room < self._stride:
+        if room < need:
             self._flush()
             room = (_SCRATCH_ROWS + 1) * self._stride - phase - 1
         return room
 
     def _hold(self, n_steps: int) -> None:
         """Apply the present level for up to ``n_steps`` plant steps (one kernel call)."""
-        n = max(1, min(n_steps, self._max_steps, self._room_steps()))
+        n = max(1, min(n_steps, self._max_steps, self._room_steps(self._stride)))
         t0 = time.perf_counter()
         pos = self.plant.advance(self._level, n, self._rec, self._rec_levels, self._rec_pos,
                                  self._stride)
@@ -310,7 +313,7 @@ class ClosedLoop:
     def _fused_samples(self, left: int, to_end: bool) -> None:
         """Whole PID+FSA samples in one kernel call; at the run's end a last one cut short."""
         per = self._per_control
-        limit = max(1, min(self._max_steps, self._room_steps()) // per)
+        limit = max(1, min(self._max_steps, self._room_steps(per)) // per)
         if left >= per:
             samples, steps = min(left // per, limit), per
         else:
@@ -337,8 +340,8 @@ class ClosedLoop:
         if wall_s > 1e-5:   # size the next call to about _CALL_WALL_S of wall time
             fit = int(steps / wall_s * _CALL_WALL_S)
             self._max_steps = max(1, min(fit, 4 * self._max_steps))
-        else:
-            self._max_steps *= 2
+        elif steps >= self._max_steps:
+            self._max_steps = min(2 * self._max_steps, _MAX_CALL_STEPS)
 
     def _hand_over(self) -> None:
         """Hand the rows written since the last call, with times and reference, to the

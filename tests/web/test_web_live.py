@@ -56,6 +56,9 @@ SAME_SAMPLE_CONFIGS = {
     "pid-hydraulic": SimulationConfig(plant=PlantConfig(kind="hydraulic"),
                                       controller=PidFsaConfig(w4=20.0), duration_s=5.0,
                                       output_rate_hz=1000.0),
+    # 5 samples per PID sample: a fused call must not run past the record buffer's end.
+    "pid-5ms": SimulationConfig(controller=PidFsaConfig(sample_time_s=0.005), duration_s=5.0,
+                                output_rate_hz=1000.0),
     "user-controller": SimulationConfig(controller=Mpc1Config(), duration_s=5.0,
                                         output_rate_hz=1000.0),
 }
