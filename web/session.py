@@ -92,7 +92,7 @@ class DashboardSession:
         self.achieved_speed = 0.0
         self.behind = False
         self.frames_sent = 0
-        self.frame_times = deque(maxlen=600)
+        self.frame_times: deque[float] = deque(maxlen=600)
         self.latencies_s: deque[float] = deque(maxlen=200)
         self._requested_at: dict[int, float] = {}
         self._requests_lock = threading.Lock()
