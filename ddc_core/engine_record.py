@@ -55,10 +55,25 @@ class FullRecorder:
         return np.asarray(self._times, dtype=float)
 
     def table(self) -> RecordTable:
-        """Times, reference positions, kernel rows and levels of every sample."""
-        t, x_ref, rows, levels = zip(*self._blocks, strict=True)
-        return (np.concatenate(t), np.concatenate(x_ref), np.concatenate(rows),
-                np.concatenate(levels))
+        """Times, reference positions, kernel rows and levels of every sample.
+
+        The blocks are joined into one table in place of them, each freed once copied,
+        so that a long run holds its samples about once, not twice.
+        """
+        n = sum(len(block[0]) for block in self._blocks)
+        t0, x0, rows0, levels0 = self._blocks[0]
+        table = (np.empty(n), np.empty(n), np.empty((n, rows0.shape[1])),
+                 np.empty(n, dtype=levels0.dtype))
+        pos = 0
+        self._blocks.reverse()
+        while self._blocks:
+            block = self._blocks.pop()
+            size = len(block[0])
+            for out, part in zip(table, block, strict=True):
+                out[pos:pos + size] = part
+            pos += size
+        self._blocks = [table]
+        return table
 
 
 class WindowRecorder:
