@@ -67,13 +67,13 @@ def _check_output_file(option: str, path: Path | None, suffixes: set[str]) -> No
     """Refuse an output path that could not be written after the run."""
     if path is None:
         return
+    if path.is_dir():
+        raise InputError(f"{option} {path}: is a folder; give a file name")
     if path.suffix.lower() not in suffixes:
         shown = f"'{path.suffix}'" if path.suffix else "none"
         allowed = ", ".join(sorted(suffixes))
         raise InputError(f"{option} {path}: unsupported extension ({shown}); use "
                          f"{'one of ' if len(suffixes) > 1 else ''}{allowed}")
-    if path.is_dir():
-        raise InputError(f"{option} {path}: is a folder; give a file name")
     folder = path.parent
     if not folder.is_dir():
         raise InputError(f"{option} {path}: folder {folder} does not exist")
@@ -158,12 +158,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    _check_output_folder(args.out)
+    _check_output_file("--out", args.out, {".json"})
     from .mpc.bench import run_and_write
     from .warmup import TASKS, warm
 
     warm(TASKS, sys.stderr)
-    return run_and_write(args.out, quick=args.quick)
+    return run_and_write(args.out, quick=args.quick, cold=args.cold)
 
 
 def _cmd_warmup(args: argparse.Namespace) -> int:
@@ -196,10 +196,15 @@ def add_commands(sub, formatter: type[argparse.HelpFormatter] = HelpFormatter) -
     p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration",
                        formatter_class=formatter)
     p.add_argument("--quick", action="store_true",
-                   help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes)")
-    p.add_argument("--out", type=Path, default=Path("bench-out"),
-                   help="folder for solver.json and solver.md; benchmarks/results refreshes "
-                        "the committed numbers")
+                   help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes); "
+                        "with --cold: 50 problems per case, 10 s runs")
+    p.add_argument("--cold", action="store_true",
+                   help="real-time benchmark: seeded cold problems at N = 10 and 20, the "
+                        "N = 50 closed loop at T_s = 0.02 s with and without a 20 ms budget, "
+                        "the N = 5 median, SCIP side by side if installed")
+    p.add_argument("--out", type=Path, default=None,
+                   help="JSON file, Markdown written beside it (default "
+                        "bench-out/solver[_cold][_quick].json)")
     p.set_defaults(func=_cmd_bench)
     from .warmup import TASKS
 
