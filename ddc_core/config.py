@@ -8,7 +8,7 @@ doubted. Defaults are those of ``GUIDE.md`` section 1 (the paper's Tab. 1 and Ta
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -121,6 +121,8 @@ class PidFsaConfig(_Model):
     """PID (eq. 19, Tab. 2) with the force shifting algorithm (eq. 21)."""
 
     kind: Literal["pid"] = "pid"
+    #: Fields a running controller takes through ``update`` (any other change rebuilds it).
+    live_fields: ClassVar[frozenset[str]] = frozenset({"w4"})
     kc: float = Field(40e6, gt=0, le=1e12, description="Overall gain Kc in N/m.")
     kp: float = Field(1.0, ge=0, le=1e3, description="Proportional factor Kp.")
     ki: float = Field(1.0, ge=0, le=1e3, description="Integral factor Ki in 1/s.")
@@ -172,6 +174,7 @@ class Mpc1Config(_MpcBase):
     """MPC1, eq. 5 and 7: weighted energy plus tracking."""
 
     kind: Literal["mpc1"] = "mpc1"
+    live_fields: ClassVar[frozenset[str]] = frozenset({"w1", "w2"})
     w1: float = Field(0.0, ge=0, le=1.0, description="Weight on energy loss (1/J scale).")
     w2: float = Field(
         1e2, ge=0, le=1e12,
@@ -182,6 +185,7 @@ class Mpc2Config(_MpcBase):
     """MPC2, eq. 6 and 8: energy subject to abs(e) < delta."""
 
     kind: Literal["mpc2"] = "mpc2"
+    live_fields: ClassVar[frozenset[str]] = frozenset({"delta_m"})
     delta_m: float = Field(3e-3, gt=0, le=0.5, description="Tracking bound delta.")
 
 

@@ -87,7 +87,7 @@ def test_quick_verdicts_are_marked_indicative():
 @pytest.mark.slow
 def test_quick_reproduction_end_to_end(tmp_path):
     out = tmp_path / "repro"
-    proc = subprocess.run([sys.executable, "-m", "ddc_core.cli", "reproduce", "--quick",
+    proc = subprocess.run([sys.executable, "-m", "ddc_cli", "reproduce", "--quick",
                            "--out", str(out), "--workers", "2"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
