@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 from pathlib import Path
 
 from .errors import InputError
@@ -71,7 +72,7 @@ def config_from_args(args: argparse.Namespace):
     if foreign:
         names = ", ".join("--" + f.replace("_", "-") for f in foreign)
         raise InputError(f"{names}: not a parameter of --controller {args.controller}")
-    data = {"controller": controller, "plant": {"kind": args.plant}}
+    data: dict[str, Any] = {"controller": controller, "plant": {"kind": args.plant}}
     if args.plant_step is not None:
         data["plant"]["step_s"] = args.plant_step
     if args.tau_f is not None:

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import spearmanr
 
-__all__ = ["Claim", "judge_claims", "robust_trend", "tracking_rows", "TRACKING_E_MAX_MM",
-           "TREND_THRESHOLD", "TUNED_TOLERANCE", "SEVERAL"]
+__all__ = ["Claim", "judge_claims", "robust_trend", "tracking_rows", "tradeoff",
+           "TRACKING_E_MAX_MM", "TREND_THRESHOLD", "TUNED_TOLERANCE", "SEVERAL"]
 
 SEVERAL = 3.0  # "several times": at least this ratio
 TRACKING_E_MAX_MM = 15.0
@@ -99,7 +99,7 @@ def _dropped(lost: list[dict], name: str) -> str:
         f"mm^2, P_used {r['p_used_kw']:.3g} kW)" for r in lost)
 
 
-def _tradeoff(number: int, text: str, rows: list[dict], name: str) -> Claim:
+def tradeoff(number: int, text: str, rows: list[dict], name: str) -> Claim:
     """Energy falls and error rises with the parameter, over the tracking points."""
     kept, lost = tracking_rows(rows)
     x, mse, power = _arrays(kept)
@@ -187,13 +187,13 @@ def judge_claims(study_rows: dict[str, list[dict]], tuned: dict[str, dict],
     """
     claims = [
         _claim1(study_rows["fig6a"]),
-        _tradeoff(2, "Fig. 6b: MSE rises and energy falls as T_s grows", study_rows["fig6b"],
+        tradeoff(2, "Fig. 6b: MSE rises and energy falls as T_s grows", study_rows["fig6b"],
                   "T_s [s]"),
-        _tradeoff(3, "Fig. 7a: raising W1 lowers energy and raises the error",
+        tradeoff(3, "Fig. 7a: raising W1 lowers energy and raises the error",
                   study_rows["fig7a"], "W1"),
-        _tradeoff(4, "Fig. 7b: raising delta lowers energy and raises the error",
+        tradeoff(4, "Fig. 7b: raising delta lowers energy and raises the error",
                   study_rows["fig7b"], "delta [mm]"),
-        _tradeoff(5, "Fig. 8: raising W4 lowers PID+FSA energy and raises its error",
+        tradeoff(5, "Fig. 8: raising W4 lowers PID+FSA energy and raises its error",
                   study_rows["fig8"], "W4"),
         _claim6(tuned, target_e_mse_mm2),
     ]

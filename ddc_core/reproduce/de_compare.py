@@ -35,9 +35,12 @@ class _CollectingMpc:
         self.every = every
         self.problems: list = []
 
-    def reset(self, plant) -> None:
-        self.inner.reset(plant)
+    def reset(self, setup) -> None:
+        self.inner.reset(setup)
         self.count = 0
+
+    def update(self, **fields) -> None:
+        self.inner.update(**fields)
 
     def step(self, t_s, state, reference) -> int:
         level = self.inner.step(t_s, state, reference)

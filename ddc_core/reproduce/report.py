@@ -8,7 +8,7 @@ import os
 import time
 from typing import TYPE_CHECKING
 
-from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE
+from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE, tradeoff
 from .paper_data import PAPER_SOLVE_TIME_S
 from .report_tables import (
     NAMES,
@@ -156,6 +156,10 @@ def write_report(rep: Reproduction, studies: list[Study], target: float) -> None
     lines += table3_lines(rep.table3_rows, rep.calibrated_rows)
     lines += ["", "### Calibration (`ddc calibrate` on Table 3)", ""]
     lines += calibration_lines(rep.calibration, bounds)
+    fig8 = tradeoff(5, "", rep.calibration["fig8"], "W4")
+    lines += ["", f"Fig. 8's W4 sweep on the calibrated model (`data/fig8_calibrated.csv`), "
+              f"judged by claim 5's rule: {'falls' if fig8.reproduced else 'does not fall'} "
+              f"robustly ({fig8.evidence})."]
     lines += ["", "## Tuned to the same error", "",
               f"Each controller's one parameter scanned and refined for the least P_used with "
               f"e_mse at most {target:g} mm^2 (the paper's 'maximum 3 mm mean squared "

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..calibrate import calibrate
 from ..config import DEFAULT_TAU_F_S, PidFsaConfig, SystemConfig
-from ..sweeps import local_executor, run_many, run_point
+from ..sweeps import apply_overrides, local_executor, run_many, run_point
 from ..tuning import tune_for_error
 from .claims import Claim, judge_claims
 from .control_figures import write_control_figures
@@ -123,8 +123,13 @@ def _calibrate(pool: Executor, quick: bool, ticks: _Progress) -> tuple[dict, lis
     base = base_config({"kind": "pid"}, "hydraulic", quick)
     result = calibrate(base, CALIBRATED_FIELDS, table3_targets(), evaluate_many,
                        max_evaluations=3 if quick else 24)
-    summaries = run_many(table3_configs(quick, result.values), pool)
-    return asdict(result), _table3_rows(summaries)
+    fig8 = next(s for s in studies(quick) if s.key == "fig8")
+    configs = table3_configs(quick, result.values) + [
+        apply_overrides(c, result.values) for c in fig8.configs]
+    summaries = run_many(configs, pool)
+    calibration = asdict(result) | {"fig8": [_row(summary, value=v) for v, summary in
+                                             zip(fig8.values, summaries[9:], strict=True)]}
+    return calibration, _table3_rows(summaries[:9])
 
 
 def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = None,
@@ -175,7 +180,8 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
         k += len(study.values)
     table3_rows = _table3_rows(summaries[k:])
     claims = judge_claims(study_rows, tuned, TARGET_E_MSE_MM2, indicative=quick)
-    _write_outputs(out, all_studies, study_rows, table3_rows, calibrated_rows, tuned, ladders)
+    _write_outputs(out, all_studies, study_rows, table3_rows, calibrated_rows,
+                   calibration["fig8"], tuned, ladders)
     elapsed = time.perf_counter() - start
     result = Reproduction(out, quick, elapsed, study_rows, table3_rows, calibrated_rows,
                           calibration, tuned, ladders, control, claims)
@@ -189,14 +195,15 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
     return result
 
 
-def _write_outputs(out: Path, all_studies, study_rows, table3_rows, calibrated_rows, tuned,
-                   ladders) -> None:
+def _write_outputs(out: Path, all_studies, study_rows, table3_rows, calibrated_rows,
+                   calibration_fig8, tuned, ladders) -> None:
     """CSV of every table and the PNG figures of Fig. 6-8 and the Pareto fronts."""
     data = out / "data"
     for key, rows in study_rows.items():
         _write_csv(data / f"{key}.csv", rows)
     _write_csv(data / "table3.csv", table3_rows)
     _write_csv(data / "table3_calibrated.csv", calibrated_rows)
+    _write_csv(data / "fig8_calibrated.csv", calibration_fig8)
     _write_csv(data / "tuned.csv", [{k: v for k, v in row.items() if k != "history"}
                                     for row in tuned.values()])
     _write_csv(data / "tuning_history.csv", [
