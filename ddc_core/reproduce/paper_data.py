@@ -1,9 +1,9 @@
 """The paper's published numbers, typed in as reference data.
 
 Source: "Energy Optimal Tracking Control with Discrete Fluid Power Systems using Model
-Predictive Control" (``shared/reference/ddc-mpc-paper.txt``), Table 3 (T_H = 0.5 s,
-T_s = 0.1 s). The column printed as ``e_rms`` is read as the mean squared error in mm^2
-(GUIDE section 2); ``E_used`` is printed in kW and is the mean used power P_used.
+Predictive Control", Table 3 (T_H = 0.5 s, T_s = 0.1 s). The column printed as ``e_rms``
+is read as the mean squared error in mm^2 (a 12.75 mm rms cannot come with a 9.3 mm
+maximum); ``E_used`` is printed in kW and is the mean used power P_used.
 """
 
 from __future__ import annotations
