@@ -11,7 +11,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..calibrate import calibrate
-from ..config import DEFAULT_TAU_F_S, PidFsaConfig, SystemConfig
+from ..config import CONTROLLER_LABELS, DEFAULT_TAU_F_S, PidFsaConfig, SystemConfig
+from ..metrics import HEADLINE_METRICS
 from ..sweeps import apply_overrides, local_executor, run_many, run_point
 from ..tuning import tune_for_error
 from .claims import Claim, judge_claims
@@ -33,8 +34,8 @@ __all__ = ["reproduce", "Reproduction", "TARGET_E_MSE_MM2"]
 
 # The paper tunes its Fig. 9 controllers to "maximum 3 mm mean squared error".
 TARGET_E_MSE_MM2 = 3.0
-ROW_FIELDS = ["e_mse_mm2", "e_rms_mm", "e_max_mm", "p_used_kw", "e_used_kj", "n_shift",
-              "valve_switchings", "controller_time_median_s", "controller_time_max_s"]
+ROW_FIELDS = [*HEADLINE_METRICS, "valve_switchings", "controller_time_median_s",
+              "controller_time_max_s"]
 ENERGY_FIELDS = ["drawn_kj", "net_kj", "valve_loss_kj", "residual_kj"]
 QUICK_LADDER = [(10, 5, 6), (60, 15, 6), (300, 40, 2)]
 
@@ -218,6 +219,6 @@ def _write_outputs(out: Path, all_studies, study_rows, table3_rows, calibrated_r
     hydraulic = {"MPC1": study_rows["fig7a"], "MPC2": study_rows["fig7b"],
                  "PID+FSA": study_rows["fig8"]}
     for row in table3_rows + list(tuned.values()):
-        label = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}[row["controller"]]
+        label = CONTROLLER_LABELS[row["controller"]]
         hydraulic[label] = hydraulic[label] + [row]
     plot_pareto(hydraulic, out / "pareto.png")
