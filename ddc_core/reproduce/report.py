@@ -122,8 +122,10 @@ def _differences(rep: Reproduction) -> list[str]:
         "with the same character stands in for it.",
         "- The paper's W2 is not given; ours is the MPC1 default (docs/mpc.md).",
         f"- Fig. 6b starts at T_s = {FIG6B_SMALLEST_TS_S:g} s, not the paper's 0.02 s: "
-        "T_H = 1 s at 0.02 s needs N = 50 steps, beyond the exact solver's 30-step cap in "
-        "the time this run allows.", ""]
+        "T_H = 1 s at 0.02 s needs N = 50 steps. The exact solver accepts N = 50, but one "
+        "such run of the 38 s trajectory did not finish within 5 minutes on this 2-core "
+        "machine (load average 10; the N = 25 run at 0.04 s took 75 s there), which the "
+        "reproduction's 10-minute budget cannot hold.", ""]
 
 
 def _control(control: dict) -> list[str]:

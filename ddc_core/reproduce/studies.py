@@ -11,17 +11,24 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..calibrate import CalibrationTarget, FitParameter
-from ..config import MAX_HORIZON_STEPS, SimulationConfig, TrajectoryConfig, TrajectorySegment
+from ..config import (
+    MAX_HORIZON_STEPS,
+    SimulationConfig,
+    TrajectoryConfig,
+    TrajectorySegment,
+    snap_horizon_s,
+)
 from ..sweeps import apply_overrides
 from ..tuning import scan_grid
 from .paper_data import TABLE3
 
 __all__ = ["Study", "studies", "table3_configs", "table3_overrides", "table3_targets",
-           "quick_trajectory", "base_config", "tuning_plan", "horizon_for",
+           "quick_trajectory", "base_config", "tuning_plan",
            "CALIBRATED_FIELDS", "FIG6B_SMALLEST_TS_S"]
 
 # Fig. 6b starts at 0.04 s, not the paper's 0.02 s: T_H = 1 s at T_s = 0.02 s needs
-# N = 50 steps, beyond the exact solver's 30-step cap (MAX_HORIZON_STEPS) in time.
+# N = 50 steps; the exact solver accepts it, but one such run of the 38 s trajectory did
+# not finish within 5 minutes (the N = 25 run at 0.04 s took 75 s, both at load 10).
 FIG6B_SMALLEST_TS_S = 0.04
 
 
@@ -54,16 +61,6 @@ def base_config(controller: dict, plant: str, quick: bool) -> SimulationConfig:
     return SimulationConfig.model_validate(data)
 
 
-def horizon_for(sample_time_s: float, horizon_s: float) -> tuple[float, bool]:
-    """The horizon closest to ``horizon_s`` that is a whole number (1..30) of steps.
-
-    Returns the horizon and whether the 30-step cap shortened it.
-    """
-    steps = max(1, round(horizon_s / sample_time_s))
-    capped = steps > MAX_HORIZON_STEPS
-    return min(steps, MAX_HORIZON_STEPS) * sample_time_s, capped
-
-
 def studies(quick: bool) -> list[Study]:
     """Fig. 6a, 6b, 7a, 7b and 8 as lists of configs."""
     th_values = [0.1, 0.3, 0.5, 1.0] if quick else [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
@@ -79,8 +76,8 @@ def studies(quick: bool) -> list[Study]:
                                           "ideal", quick) for th in th_values])
     ts_configs, notes = [], []
     for ts in ts_values:
-        th, capped = horizon_for(ts, 1.0)
-        if capped or abs(th - 1.0) > 1e-9:
+        th = snap_horizon_s(1.0, ts)
+        if abs(th - 1.0) > 1e-9:
             notes.append(f"T_s = {ts:g} s runs with T_H = {th:.3g} s "
                          f"(a whole number of steps, at most {MAX_HORIZON_STEPS})")
         ts_configs.append(base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts}, "ideal",
