@@ -20,6 +20,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import signal
 import socket
 import statistics
@@ -45,15 +46,18 @@ def _env(**extra: str) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(ROOT), **extra}
 
 
-def wall_times_s(args: list[str], repeats: int) -> list[float]:
-    """Wall time of ``repeats`` fresh ``python ARGS`` processes."""
-    times = []
+def times_s(args: list[str], repeats: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (user + sys) times of ``repeats`` fresh ``python ARGS`` processes."""
+    walls, cpus = [], []
     for _ in range(repeats):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, *args], cwd=ROOT, env=_env(), check=True,
                        stdout=subprocess.DEVNULL)
-        times.append(time.perf_counter() - t0)
-    return times
+        walls.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return walls, cpus
 
 
 def _start(args: list[str], cache_dir: str) -> tuple[subprocess.Popen, float]:
@@ -121,8 +125,9 @@ def main() -> None:
                              "committed numbers")
     args = parser.parse_args()
     load_before = os.getloadavg()
-    runs = {name: wall_times_s(argv, args.repeats) for name, argv in COMMANDS.items()}
-    measured = {name: statistics.median(times) for name, times in runs.items()}
+    runs = {name: times_s(argv, args.repeats) for name, argv in COMMANDS.items()}
+    measured = {name: statistics.median(walls) for name, (walls, _) in runs.items()}
+    cpu = {name: statistics.median(cpus) for name, (_, cpus) in runs.items()}
     notice_s, notice = first_notice_s(["simulate", "--no-progress"])
     measured["first_notice_simulate_s"] = notice_s
     serve = cold_serve() if args.serve else None
@@ -137,7 +142,9 @@ def main() -> None:
                     "load_average_1_5_15_before": load_before,
                     "load_average_1_5_15_after": os.getloadavg()},
         "measured_at_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "repeats": args.repeats, "wall_times_s": runs, "median_s": measured,
+        "repeats": args.repeats, "wall_times_s": {k: w for k, (w, _) in runs.items()},
+        "cpu_times_s": {k: c for k, (_, c) in runs.items()}, "median_s": measured,
+        "median_cpu_s": cpu,
         "first_notice": notice, "cold_serve": serve, "targets": verdict,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -145,16 +152,17 @@ def main() -> None:
     base = measured["python_pass_s"]
     print(f"load average {load_before[0]:.2f} on {os.cpu_count()} CPUs; "
           f"median of {args.repeats} runs")
-    print(f"{'quantity':<46}{'wall s':>8}{'- pass':>8}{'target':>9}  met")
-    print(f"{'python -c pass':<46}{base:>8.3f}")
+    print(f"{'quantity':<46}{'wall s':>8}{'- pass':>8}{'target':>9}  met  CPU s")
+    print(f"{'python -c pass':<46}{base:>8.3f}{'':>24}{cpu['python_pass_s']:.3f}")
     for key, label in (("import_config_s", 'python -c "import ddc_core.config"'),
                        ("ddc_help_s", "ddc --help"),
                        ("first_notice_simulate_s", "first ddc simulate, cold: first line"),
                        ("first_notice_serve_s", "first ddc serve, cold: first line")):
         if key in verdict:
             v = verdict[key]
+            cpu_s = f"{cpu[key]:.3f}" if key in cpu else ""
             print(f"{label:<46}{v['value']:>8.3f}{v['value'] - base:>8.3f}{v['target']:>9}  "
-                  f"{'yes' if v['met'] else 'NO'}")
+                  f"{'yes' if v['met'] else 'NO ':<5}{cpu_s}")
     if serve is not None:
         print(f"{'first ddc serve, cold: API answers':<46}{serve['api_answers_s']:>8.1f}")
     print(f"first line: {notice}")
