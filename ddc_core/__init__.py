@@ -11,6 +11,7 @@ The names below load on first use (module ``__getattr__``), so that importing
 from __future__ import annotations
 
 from importlib import import_module
+from importlib import metadata as _metadata
 from typing import TYPE_CHECKING, Any
 
 __all__ = [
@@ -19,7 +20,10 @@ __all__ = [
     "SimulationResult", "SystemConfig", "Trajectory", "TrajectoryConfig",
     "TrajectorySegment", "build_controller", "simulate",
 ]
-__version__ = "0.1.0"
+try:  # the version is set once, in pyproject.toml
+    __version__ = _metadata.version("ddc")
+except _metadata.PackageNotFoundError:  # run from a source tree that is not installed
+    __version__ = "0+unknown"
 
 # Public name -> the submodule that defines it.
 _HOME = {

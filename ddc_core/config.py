@@ -9,7 +9,7 @@ assumptions of docs/model.md (each with its reason).
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -25,11 +25,27 @@ __all__ = [
     "SimulationConfig",
     "MAX_DURATION_S",
     "MAX_HORIZON_STEPS",
+    "BAR_PA",
+    "CONTROLLER_LABELS",
+    "snap_horizon_s",
+    "DEFAULT_TAU_F_S",
 ]
 
 MAX_DURATION_S = 600.0
-MAX_HORIZON_STEPS = 30
-_BAR = 1e5
+MAX_HORIZON_STEPS = 50
+BAR_PA = 1e5
+_BAR = BAR_PA
+# Eq. 20's tau_f (the paper gives none): close to the 63 % time (8.2 ms) of a 160 bar
+# step of chamber 1 on the hydraulic plant with the default valve and volumes.
+DEFAULT_TAU_F_S = 0.008
+#: Display name of each controller kind.
+CONTROLLER_LABELS = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
+
+
+def snap_horizon_s(horizon_s: float, sample_time_s: float) -> float:
+    """The nearest horizon that is 1..MAX_HORIZON_STEPS whole controller steps."""
+    steps = min(max(round(horizon_s / sample_time_s), 1), MAX_HORIZON_STEPS)
+    return round(steps * sample_time_s, 6)
 
 
 class _Model(BaseModel):
@@ -96,24 +112,30 @@ class SystemConfig(_Model):
 class PlantConfig(_Model):
     """Which plant model the controller drives, and its integration step."""
 
-    kind: Literal["ideal", "hydraulic"] = Field(
-        "ideal", description="ideal: the level's force acts at once; hydraulic: eq. 1-4.")
+    kind: Literal["ideal", "hydraulic", "lag"] = Field(
+        "ideal", description="ideal: the level's force acts at once; hydraulic: eq. 1-4; "
+        "lag: the level's force through the first-order lag of eq. 20.")
     step_s: float | None = Field(
         None, gt=0, le=0.01,
-        description="Integration step; default 1 ms (ideal) or 0.2 ms (hydraulic).")
+        description="Integration step; default 1 ms (ideal, lag) or 0.2 ms (hydraulic).")
+    tau_f_s: float = Field(
+        DEFAULT_TAU_F_S, gt=0, le=1.0,
+        description="Force lag time constant tau_f of eq. 20 (lag plant only).")
 
     @property
     def resolved_step_s(self) -> float:
         """The integration step in seconds, with the per-kind default filled in."""
         if self.step_s is not None:
             return self.step_s
-        return 1e-3 if self.kind == "ideal" else 2e-4
+        return 2e-4 if self.kind == "hydraulic" else 1e-3
 
 
 class PidFsaConfig(_Model):
     """PID (eq. 19, Tab. 2) with the force shifting algorithm (eq. 21)."""
 
     kind: Literal["pid"] = "pid"
+    #: Fields a running controller takes through ``update`` (any other change rebuilds it).
+    live_fields: ClassVar[frozenset[str]] = frozenset({"w4"})
     kc: float = Field(40e6, gt=0, le=1e12, description="Overall gain Kc in N/m.")
     kp: float = Field(1.0, ge=0, le=1e3, description="Proportional factor Kp.")
     ki: float = Field(1.0, ge=0, le=1e3, description="Integral factor Ki in 1/s.")
@@ -138,6 +160,10 @@ class _MpcBase(_Model):
     solver: Literal["exact", "de"] = Field("exact", description="Integer solver.")
     node_budget: int | None = Field(
         None, ge=1, le=10**9, description="Exact solver: stop after this many nodes.")
+    time_budget_s: float | None = Field(
+        None, gt=0, le=60.0,
+        description="Anytime mode: wall time per controller step in s (None: exact); the "
+                    "solver returns its best sequence and a proven lower bound by then.")
     de_maxiter: int = Field(60, ge=1, le=10000, description="DE generations.")
     de_popsize: int = Field(15, ge=2, le=1000, description="DE population factor.")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="DE random seed.")
@@ -165,6 +191,7 @@ class Mpc1Config(_MpcBase):
     """MPC1, eq. 5 and 7: weighted energy plus tracking."""
 
     kind: Literal["mpc1"] = "mpc1"
+    live_fields: ClassVar[frozenset[str]] = frozenset({"w1", "w2"})
     w1: float = Field(0.0, ge=0, le=1.0, description="Weight on energy loss (1/J scale).")
     w2: float = Field(
         1e2, ge=0, le=1e12,
@@ -175,6 +202,7 @@ class Mpc2Config(_MpcBase):
     """MPC2, eq. 6 and 8: energy subject to abs(e) < delta."""
 
     kind: Literal["mpc2"] = "mpc2"
+    live_fields: ClassVar[frozenset[str]] = frozenset({"delta_m"})
     delta_m: float = Field(3e-3, gt=0, le=0.5, description="Tracking bound delta.")
 
 

@@ -54,6 +54,7 @@ _CONTROLLER_FLAGS = {"pid": _PID, "mpc1": _MPC1, "mpc2": _MPC2}
 _RUN_FLAGS = {
     "plant_step": _Flag("plant.step_s", "integration step (default 1 ms ideal, 0.2 ms "
                         "hydraulic)", "s"),
+    "tau_f": _Flag("plant.tau_f_s", "force lag tau_f of --plant lag", "s"),
     "duration": _Flag("duration_s", "simulated time (default the trajectory's)", "s"),
     "output_rate": _Flag("output_rate_hz", "time series rate", "Hz"),
 }
@@ -85,10 +86,10 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
                    help="JSON of a run config, or a --json output; the flags below override it")
     p.add_argument("--controller", choices=["pid", "mpc1", "mpc2"],
                    help="controller (default pid, or the --config's)")
-    p.add_argument("--plant", choices=["ideal", "hydraulic"],
+    p.add_argument("--plant", choices=["ideal", "hydraulic", "lag"],
                    help="plant model (default ideal, or the --config's)")
     for name, flag in _RUN_FLAGS.items():
-        model = models["plant" if name == "plant_step" else "run"]
+        model = models["plant" if flag.field.startswith("plant.") else "run"]
         p.add_argument(_option(name), type=float, help=_flag_help(flag, model))
     p.add_argument("--trajectory", type=Path,
                    help="CSV of t_s,x_m rows (optional header and # comments)")
@@ -199,10 +200,13 @@ def config_from_args(args: argparse.Namespace):
         value = getattr(args, name)
         if value is None:
             continue
-        model = models["plant" if name == "plant_step" else "run"]
+        model = models["plant" if flag.field.startswith("plant.") else "run"]
         _check_range(_option(name), value, flag, flag.model_field(model))
-        if name == "plant_step":
-            plant = {**plant, "step_s": value}
+        if name == "tau_f" and plant.get("kind", "ideal") != "lag":
+            raise InputError(f"--tau-f: only for --plant lag (got --plant "
+                             f"{plant.get('kind', 'ideal')})")
+        if flag.field.startswith("plant."):
+            plant = {**plant, flag.field.removeprefix("plant."): value}
         else:
             data[flag.field] = value
     data["plant"] = plant
