@@ -20,13 +20,13 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
-
-import numpy as np
-from scipy.optimize import least_squares
+from typing import TYPE_CHECKING, Any
 
 from .config import SimulationConfig
 from .sweeps import apply_overrides
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["FitParameter", "CalibrationTarget", "CalibrationResult", "calibrate",
            "read_targets_csv", "parse_fit", "add_calibrate_args", "run_calibrate",
@@ -157,6 +157,9 @@ def calibrate(base: SimulationConfig, parameters: Sequence[FitParameter],
     for p in parameters:  # also checks each path exists
         apply_overrides(base, {p.path: p.value(0.5)})
     start = {p.path: _lookup(start_data, p.path) for p in parameters}
+    import numpy as np  # here, so that the ddc parser stays free of numpy and scipy
+    from scipy.optimize import least_squares
+
     u0 = np.array([p.position(float(start[p.path])) for p in parameters])
     cache: dict[tuple, tuple[np.ndarray, list[dict]]] = {}
     best: dict[str, Any] = {"cost": math.inf, "u": u0}

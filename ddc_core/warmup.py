@@ -78,7 +78,8 @@ TASKS = (
 
 def tasks_for(plant_kind: str, controller_kind: str) -> tuple[WarmupTask, ...]:
     """The tasks a run of ``plant_kind`` under ``controller_kind`` needs."""
-    plant = TASKS[0] if plant_kind == "ideal" else TASKS[1]
+    # The lag plant runs through the ideal plant's kernel (advance_ideal hands over to it).
+    plant = TASKS[1] if plant_kind == "hydraulic" else TASKS[0]
     return (plant,) if controller_kind == "pid" else (plant, TASKS[2])
 
 

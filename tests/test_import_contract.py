@@ -100,7 +100,8 @@ def test_importing_the_config_loads_nothing_heavy():
     assert loaded & set(HEAVY) == set()
 
 
-@pytest.mark.parametrize("argv", [[], ["simulate"], ["reproduce"], ["bench"], ["warmup"],
+@pytest.mark.parametrize("argv", [[], ["simulate"], ["reproduce"], ["calibrate"], ["bench"],
+                                  ["warmup"],
                                   ["serve"], ["dashboard"]])
 def test_help_loads_nothing_heavy(argv):
     code = ("import contextlib, io, ddc_cli\n"

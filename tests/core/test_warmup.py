@@ -15,13 +15,13 @@ from ddc_core.warmup import NOTICE, TASKS
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# Every way a run reaches the kernels: both plants under PID+FSA (fused and step by step),
-# MPC1 and MPC2 with the exact solver on both plants, the DE solver; then the cold test.
+# Every way a run reaches the kernels: each plant under PID+FSA (fused and step by step),
+# MPC1 and MPC2 with the exact solver on each plant, the DE solver; then the cold test.
 EVERY_PATH = """
 from ddc_core.config import SimulationConfig
 from ddc_core.simulation import simulate
 from ddc_core.warmup import TASKS
-for plant in ("ideal", "hydraulic"):
+for plant in ("ideal", "hydraulic", "lag"):
     for controller in ({"kind": "pid"}, {"kind": "mpc1", "w1": 1e-5}, {"kind": "mpc2"},
                        {"kind": "mpc2", "solver": "de", "de_maxiter": 2}):
         for fused in (True, False):
@@ -76,7 +76,7 @@ def test_warmup_compiles_every_kernel_that_any_run_uses(tmp_path):
     assert "cold: [False, False, False]" in every.stdout
     assert cache_files(cache) == compiled  # nothing compiled, nothing rewritten
     # A kernel whose cache index is gone counts as cold; the others stay warm.
-    [index] = cache.rglob("simulation._pid_block_hydraulic-*.nbi")
+    [index] = cache.rglob("engine_pid._pid_block_hydraulic-*.nbi")
     index.unlink()
     again = run(["-c", "from ddc_core.warmup import TASKS\n"
                  "print([task.is_cold() for task in TASKS])"], cache)
