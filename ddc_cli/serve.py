@@ -25,12 +25,18 @@ def run_serve(args: argparse.Namespace) -> int:
 
 
 def _start_dashboard(settings):
-    """Start the dashboard for ``settings``; it talks to the API over HTTP like any client."""
+    """Start the dashboard for ``settings``; it talks to the API over HTTP like any client.
+
+    ``settings.port`` is the API's port as bound (so ``--port 0`` works); a busy
+    ``--dashboard-port`` is a ValueError naming the flag, never a silent move.
+    """
     if settings.dashboard_port == 0:
         return None
     from server.auth import load_keys
+    from server.cli import bind_port
     from web.app import start_dashboard
 
+    bind_port(settings.host, settings.dashboard_port, "--dashboard-port").close()
     api_url = f"http://{settings.host}:{settings.port}"
     keys = load_keys(settings.api_keys)
     # With keys, the dashboard's runs panel submits and lists as the file's first key.

@@ -1,48 +1,81 @@
-"""The FastAPI application: store, executor and dispatcher wired up in the lifespan."""
+"""The FastAPI application: store, executor, dispatcher and metrics wired together.
+
+:func:`create_app` opens the store (one line naming a corrupt file) and starts the
+executor (one line for an unreachable Dask scheduler) before anything serves; the
+lifespan starts and stops the dispatcher and checkpoints the WAL on a clean stop.
+"""
 
 from __future__ import annotations
 
+import ipaddress
 import logging
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
 
 import ddc_core
 
 from .allow import AllowAllMethods
 from .auth import load_keys
 from .dispatcher import Dispatcher
-from .executors import make_executor
+from .docs import add_offline_docs
+from .executors import JobExecutor, make_executor
 from .limits import BodySizeLimit
+from .metrics import ServerMetrics
 from .routes import runs_router, sweeps_router, system_router
 from .settings import Settings
 from .store import Store
+from .strict_json import json_safe
 
-__all__ = ["create_app"]
+__all__ = ["create_app", "is_loopback"]
 
 log = logging.getLogger("ddc.server")
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and loopback addresses."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def create_app(settings: Settings | None = None,
+               executor: JobExecutor | None = None) -> FastAPI:
     """The ASGI app for ``settings`` (default: from the environment).
 
-    On start it opens the SQLite store in ``settings.data_dir``, queues again every run
-    a crash left running, starts the executor and the dispatcher; on stop it ends them
-    (runs still in flight are queued again at the next start).
+    Parameters
+    ----------
+    settings : Settings, optional
+    executor : JobExecutor, optional
+        Default: the one ``settings.executor`` names (tests pass an in-process one).
+
+    Raises
+    ------
+    server.store.StoreError, ValueError
+        One line each: a corrupt database, an unreachable scheduler, a bad key file.
     """
     settings = settings or Settings.from_env()
     keys = load_keys(settings.api_keys)
+    if keys is None and not is_loopback(settings.host):
+        log.warning("serving on %s without API keys: anyone who can reach it can submit "
+                    "and read every run; set DDC_API_KEYS", settings.host)
+    store = Store(settings.db_path)
+    executor = executor or make_executor(settings, store)
+    metrics = ServerMetrics(store, executor)
+    dispatcher = Dispatcher(store, executor, settings.max_attempts,
+                            on_claim=metrics.dispatched, on_finish=metrics.finished)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        store = Store(settings.db_path)
         requeued = store.recover()
         if requeued:
             log.warning("queued again %d runs left running by the last stop", requeued)
-        executor = make_executor(settings.executor, store, settings.workers,
-                                 settings.worker_niceness)
-        dispatcher = Dispatcher(store, executor, settings.max_attempts)
-        app.state.store, app.state.dispatcher = store, dispatcher
         dispatcher.start()
         log.info("ddc API: data in %s, executor %s", settings.data_dir, settings.executor)
         try:
@@ -50,14 +83,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             dispatcher.stop()
             executor.shutdown()
+            store.checkpoint()
 
     app = FastAPI(title="ddc job API", version=ddc_core.__version__, lifespan=lifespan,
+                  docs_url=None, redoc_url=None,
                   description="Submit DDC simulations and sweeps, follow them, fetch results. "
                               "Request bodies are ddc_core's config models.")
-    app.state.settings = settings
-    app.state.keys = keys
+    app.state.settings, app.state.keys = settings, keys
+    app.state.store, app.state.executor = store, executor
+    app.state.dispatcher, app.state.metrics = dispatcher, metrics
+    app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)
     for router in (runs_router, sweeps_router, system_router):
         app.include_router(router)
+    add_offline_docs(app)
     return app
+
+
+async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
+    """FastAPI's 422 body, with non-finite inputs as text so that it is valid JSON."""
+    errors = exc.errors() if isinstance(exc, RequestValidationError) else []
+    return JSONResponse(status_code=422, content={"detail": json_safe(jsonable_encoder(errors))})

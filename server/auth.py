@@ -13,7 +13,7 @@ from pathlib import Path
 
 from fastapi import HTTPException, Request
 
-__all__ = ["load_keys", "owner_of", "ANONYMOUS"]
+__all__ = ["load_keys", "owner_of", "known_owner", "ANONYMOUS"]
 
 ANONYMOUS = "anonymous"
 
@@ -29,8 +29,8 @@ def load_keys(path: Path | None) -> dict[str, str] | None:
     return {k: "key_" + hashlib.sha256(k.encode()).hexdigest()[:16] for k in keys}
 
 
-async def owner_of(request: Request) -> str:
-    """The owner id of the request's ``Authorization: Bearer KEY`` (401 without one)."""
+def known_owner(request: Request) -> str | None:
+    """The owner id of the request's key; ``ANONYMOUS`` without a key file; else None."""
     keys: dict[str, str] | None = request.app.state.keys
     if keys is None:
         return ANONYMOUS
@@ -40,5 +40,13 @@ async def owner_of(request: Request) -> str:
         for key, owner in keys.items():
             if hmac.compare_digest(key.encode(), token.encode()):
                 return owner
+    return None
+
+
+async def owner_of(request: Request) -> str:
+    """The owner id of the request's ``Authorization: Bearer KEY`` (401 without one)."""
+    owner = known_owner(request)
+    if owner is not None:
+        return owner
     raise HTTPException(401, "missing or unknown API key: send 'Authorization: Bearer KEY'",
                         headers={"WWW-Authenticate": "Bearer"})

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import argparse
 import logging
+import socket
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
+from ddc_core.errors import format_validation_error
+
 from .settings import Settings
 
-__all__ = ["add_serve_args", "run_serve"]
+__all__ = ["add_serve_args", "run_serve", "bind_port"]
 
 log = logging.getLogger("ddc.server")
 
@@ -19,13 +24,15 @@ log = logging.getLogger("ddc.server")
 def add_serve_args(p: argparse.ArgumentParser) -> None:
     """The ``serve`` flags; each falls back to its ``DDC_*`` variable, then the default."""
     p.add_argument("--host", help="listen address (DDC_HOST, default 127.0.0.1)")
-    p.add_argument("--port", type=int, help="API port (DDC_PORT, default 8000)")
+    p.add_argument("--port", type=int,
+                   help="API port, 0 for any free one (DDC_PORT, default 8000)")
     p.add_argument("--data-dir", type=Path,
                    help="folder of the SQLite store (DDC_DATA_DIR, default ./ddc-data)")
     p.add_argument("--workers", type=int,
                    help="local simulation processes (DDC_WORKERS, default min(2, cores))")
     p.add_argument("--executor",
-                   help="'local' or 'dask://HOST:PORT' (DDC_EXECUTOR, default local)")
+                   help="'local', 'dask://HOST:PORT' or 'tls://HOST:PORT' "
+                        "(DDC_EXECUTOR, default local)")
     p.add_argument("--dashboard-port", type=int,
                    help="viser dashboard port, 0 disables it (DDC_DASHBOARD_PORT, default 8080)")
     p.add_argument("--log-level", default="info",
@@ -35,38 +42,65 @@ def add_serve_args(p: argparse.ArgumentParser) -> None:
 Sidecar = Callable[[Settings], Any]
 
 
+def bind_port(host: str, port: int, flag: str) -> socket.socket:
+    """A listening socket on ``host:port``; ValueError naming ``flag`` when it is taken."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise ValueError(f"{flag} {port}: cannot listen on {host}:{port} "
+                         f"({exc.strerror or exc})") from None
+    sock.listen(2048)
+    sock.set_inheritable(True)
+    return sock
+
+
 def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
-    """Serve the API with uvicorn until stopped.
+    """Serve the API with uvicorn until SIGINT or SIGTERM (both stop it cleanly).
 
     Parameters
     ----------
     args : argparse.Namespace
         The parsed ``serve`` flags.
     sidecar : callable, optional
-        Started with the resolved settings before the API serves; whatever it returns is
-        stopped (its ``stop()``) when the API stops. ``ddc serve`` starts the dashboard so.
+        Started with the resolved settings (its ``port`` the one actually bound) before
+        the API serves; whatever it returns is stopped (its ``stop()``) when the API
+        stops. ``ddc serve`` starts the dashboard so.
     """
     import uvicorn
 
     from .app import create_app
 
+    logging.basicConfig(level=args.log_level.upper(),
+                        format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # the dashboard's API polling
     try:
         settings = Settings.from_env(host=args.host, port=args.port, data_dir=args.data_dir,
                                      workers=args.workers, executor=args.executor,
                                      dashboard_port=args.dashboard_port)
-        logging.basicConfig(level=args.log_level.upper(),
-                            format="%(levelname)s %(name)s: %(message)s")
-        logging.getLogger("httpx").setLevel(logging.WARNING)  # the dashboard's API polling
+        sock = bind_port(settings.host, settings.port, "--port")
+        settings = settings.model_copy(update={"port": sock.getsockname()[1]})
         app = create_app(settings)
+    except ValidationError as exc:
+        print(f"error: {format_validation_error(exc)}", file=sys.stderr)
+        return 2
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    started = sidecar(settings) if sidecar is not None else None
+    started = None
     try:
-        uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level,
-                    access_log=False)
+        started = sidecar(settings) if sidecar is not None else None
+        config = uvicorn.Config(app, log_level=args.log_level, access_log=False)
+        uvicorn.Server(config).run(sockets=[sock])
+    except ValueError as exc:  # the sidecar's port
+        print(f"error: {exc}", file=sys.stderr)
+        app.state.executor.shutdown()
+        return 2
     finally:
         if started is not None:
             started.stop()
+        sock.close()
     return 0
-

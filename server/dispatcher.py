@@ -1,34 +1,57 @@
 """The dispatcher: moves queued runs from the store onto the executor, stores outcomes.
 
-One thread claims the oldest queued run whenever the executor has a free slot, so the
-queue itself lives in SQLite and survives any crash. Finished futures are turned into
-final run states here (see :func:`outcome_to_state`).
+One thread claims the next queued run (fairly between keys, see ``server.fair_queue``)
+whenever the executor has a free slot, so the queue itself lives in SQLite and survives
+any crash. Finished futures are turned into final run states here (:func:`finish_state`).
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import Future
+from dataclasses import dataclass
 
 from .executors import JobExecutor
-from .store import Store
+from .status import ApiStatus, from_core_status
+from .store import RunRow, Store
+from .worker import Job, RunOutcome
 
-__all__ = ["Dispatcher", "outcome_to_state"]
+__all__ = ["Dispatcher", "FinishState", "finish_state", "job_of"]
 
 log = logging.getLogger("ddc.server")
 
-_STATUS = {"completed": "succeeded", "stroke_exceeded": "failed", "cancelled": "cancelled"}
+
+@dataclass(frozen=True)
+class FinishState:
+    """What the store records for a finished attempt."""
+
+    status: ApiStatus
+    message: str
+    error: str | None
+    stroke_exceeded: bool
+    metrics_json: str | None
+    npz: bytes | None
 
 
-def outcome_to_state(outcome: dict) -> dict:
-    """Map simulate's status to the run's: completed -> succeeded, cancelled -> cancelled,
-    stroke_exceeded -> failed with the message as error (metrics and series kept)."""
-    status = _STATUS[outcome["status"]]
-    return {"status": status, "message": outcome["message"],
-            "error": outcome["message"] if status == "failed" else None,
-            "stroke_exceeded": outcome["status"] == "stroke_exceeded",
-            "metrics_json": outcome["metrics_json"], "npz": outcome["npz"]}
+def finish_state(outcome: RunOutcome) -> FinishState:
+    """The stored state of ``outcome``: a stroke_exceeded run is failed with its message
+    as error (metrics and series kept); see :func:`server.status.from_core_status`."""
+    status = from_core_status(outcome.core_status)
+    return FinishState(status, outcome.message,
+                       outcome.message if status is ApiStatus.FAILED else None,
+                       outcome.core_status == "stroke_exceeded", outcome.metrics_json,
+                       outcome.npz)
+
+
+def job_of(run: RunRow, base_json: Callable[[str], str]) -> Job:
+    """The worker's job for a claimed run; ``base_json(sweep_id)`` reads a sweep's base."""
+    if run.config_json is not None:
+        return Job(run.id, run.attempt, config_json=run.config_json)
+    return Job(run.id, run.attempt, base_json=base_json(run.sweep_id or ""),
+               overrides=run.overrides)
 
 
 class Dispatcher:
@@ -40,13 +63,23 @@ class Dispatcher:
     executor : JobExecutor
     max_attempts : int
         Dispatches of one run before a lost worker fails it instead of retrying.
+    on_claim : callable, optional
+        Called with each claimed run row (the metrics' queue wait).
+    on_finish : callable, optional
+        Called with (run row as claimed, final status, run seconds) after each stored
+        outcome (the metrics' run durations).
     """
 
-    def __init__(self, store: Store, executor: JobExecutor, max_attempts: int):
+    def __init__(self, store: Store, executor: JobExecutor, max_attempts: int,
+                 on_claim: Callable[[RunRow], None] | None = None,
+                 on_finish: Callable[[RunRow, ApiStatus, float], None] | None = None):
         self.store = store
         self.executor = executor
         self.max_attempts = max_attempts
+        self.on_claim = on_claim
+        self.on_finish = on_finish
         self._inflight: dict[str, int] = {}
+        self._bases: dict[str, str] = {}
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stopping = threading.Event()
@@ -66,6 +99,11 @@ class Dispatcher:
         """Look at the queue now (after a submit or a finished run)."""
         self._wake.set()
 
+    def inflight(self) -> int:
+        """Runs handed to the executor and not finished."""
+        with self._lock:
+            return len(self._inflight)
+
     def cancel(self, run_id: str) -> None:
         """Tell the executor to stop ``run_id`` if it is in flight here."""
         with self._lock:
@@ -82,6 +120,14 @@ class Dispatcher:
             except Exception:  # keep dispatching whatever one bad moment did
                 log.exception("dispatch failed")
 
+    def _base_json(self, sweep_id: str) -> str:
+        if sweep_id not in self._bases:
+            sweep = self.store.get_sweep(sweep_id)
+            if len(self._bases) > 64:
+                self._bases.clear()
+            self._bases[sweep_id] = sweep.base_json if sweep else "{}"
+        return self._bases[sweep_id]
+
     def _fill(self) -> None:
         while not self._stopping.is_set():
             with self._lock:
@@ -90,37 +136,50 @@ class Dispatcher:
             run = self.store.claim_next()
             if run is None:
                 return
+            if self.on_claim is not None:
+                self.on_claim(run)
             with self._lock:
-                self._inflight[run["id"]] = run["attempt"]
+                self._inflight[run.id] = run.attempt
             try:
-                future = self.executor.submit(run)
+                future = self.executor.submit(job_of(run, self._base_json))
             except Exception as exc:
-                self._finish_error(run["id"], run["attempt"], exc)
+                self._finish_error(run, exc)
                 continue
-            future.add_done_callback(
-                lambda f, run_id=run["id"], attempt=run["attempt"]: self._done(run_id, attempt, f))
+            future.add_done_callback(lambda f, run=run: self._done(run, f))
 
-    def _done(self, run_id: str, attempt: int, future: Future) -> None:
+    def _done(self, run: RunRow, future: Future) -> None:
         try:
-            outcome = future.result()
-            self.store.finish_run(run_id, attempt, **outcome_to_state(outcome))
+            state = finish_state(future.result())
+            self.store.finish_run(run.id, run.attempt, state.status, error=state.error,
+                                  message=state.message, stroke_exceeded=state.stroke_exceeded,
+                                  metrics_json=state.metrics_json, npz=state.npz)
+            self._finished(run, state.status)
         except self.executor.lost_errors as exc:
-            self.executor.recover()
-            if attempt < self.max_attempts:
-                log.warning("run %s lost its worker (attempt %d); queued again", run_id, attempt)
-                self.store.requeue_run(run_id, attempt)
+            if self._stopping.is_set():
+                pass  # still 'running': queued again at the next start
+            elif run.attempt < self.max_attempts:
+                log.warning("run %s lost its worker (attempt %d); queued again", run.id,
+                            run.attempt)
+                self.store.requeue_run(run.id, run.attempt)
             else:
-                self.store.finish_run(run_id, attempt, "failed", error=(
-                    f"worker process died on each of {attempt} attempts ({exc})"))
+                self.store.finish_run(run.id, run.attempt, ApiStatus.FAILED, error=(
+                    f"worker process died on each of {run.attempt} attempts ({exc})"))
+                self._finished(run, ApiStatus.FAILED)
         except BaseException as exc:
-            self._finish_error(run_id, attempt, exc)
+            self._finish_error(run, exc)
         finally:
             with self._lock:
-                self._inflight.pop(run_id, None)
+                self._inflight.pop(run.id, None)
             self._wake.set()
 
-    def _finish_error(self, run_id: str, attempt: int, exc: BaseException) -> None:
-        self.store.finish_run(run_id, attempt, "failed", error=f"{type(exc).__name__}: {exc}")
+    def _finished(self, run: RunRow, status: ApiStatus) -> None:
+        if self.on_finish is not None:
+            self.on_finish(run, status, time.time() - (run.started_at or time.time()))
+
+    def _finish_error(self, run: RunRow, exc: BaseException) -> None:
+        self.store.finish_run(run.id, run.attempt, ApiStatus.FAILED,
+                              error=f"{type(exc).__name__}: {exc}")
+        self._finished(run, ApiStatus.FAILED)
         with self._lock:
-            self._inflight.pop(run_id, None)
+            self._inflight.pop(run.id, None)
         self._wake.set()

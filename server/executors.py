@@ -1,173 +1,188 @@
-"""Where simulations run: a local process pool or a Dask cluster, behind one interface.
+"""Where simulations run: local worker processes or a Dask cluster, behind one interface.
 
-An executor takes a claimed run row and returns a ``concurrent.futures.Future`` of the
-worker's outcome dict (see :func:`server.worker.execute`). It never keeps job state: the
-SQLite store does. ``lost_errors`` are the exceptions meaning "the worker process died",
-which the dispatcher answers by retrying the run.
+An executor takes a :class:`server.worker.Job` and returns a
+``concurrent.futures.Future`` of its :class:`server.worker.RunOutcome`. It never keeps
+job state: the SQLite store does. ``lost_errors`` are the exceptions meaning "the run's
+worker (or the whole cluster) went away", which the dispatcher answers by queueing the
+run again.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import queue
 import threading
 from abc import ABC, abstractmethod
-from concurrent.futures import Future
-from concurrent.futures.process import BrokenProcessPool
-
-from ddc_core.sweeps import local_executor, pool_context
+from concurrent.futures import CancelledError, Future
+from typing import Any
 
 from .store import Store
-from .worker import (
-    PROGRESS_TOPIC,
-    cancel_event_name,
-    init_local_worker,
-    run_in_dask_worker,
-    run_in_local_worker,
-)
+from .worker import PROGRESS_TOPIC, Job, cancel_event_name, run_in_dask_worker
 
-__all__ = ["JobExecutor", "LocalPoolExecutor", "DaskExecutor", "make_executor"]
+__all__ = ["JobExecutor", "DaskExecutor", "DaskLost", "make_executor", "dask_address"]
 
 log = logging.getLogger("ddc.server")
 
-
-def record_worker_message(store: Store, message: dict) -> None:
-    """Write a worker's message (which worker started, or progress) to the store."""
-    if "started_on" in message:
-        store.mark_worker(message["run_id"], message["attempt"], message["started_on"])
-    else:
-        store.set_progress(message["run_id"], message["attempt"], message["progress"])
+MONITOR_PERIOD_S = 1.0
+NO_WORKERS_GRACE_S = 5.0
 
 
 class JobExecutor(ABC):
     """The interface the dispatcher drives."""
 
     lost_errors: tuple[type[BaseException], ...] = ()
+    deaths = 0
 
     @abstractmethod
     def capacity(self) -> int:
-        """How many runs to keep in flight."""
+        """How many runs to keep in flight (0: none can run now)."""
 
     @abstractmethod
-    def submit(self, run: dict) -> Future:
-        """Start ``run`` (a store row); the future resolves to the outcome dict."""
+    def submit(self, job: Job) -> Future:
+        """Start ``job``; the future resolves to its :class:`RunOutcome`."""
 
     @abstractmethod
     def cancel(self, run_id: str) -> None:
-        """Ask a running ``run_id`` to stop at its next controller step."""
+        """Ask a running ``run_id`` to stop."""
 
-    def recover(self) -> None:
-        """Replace whatever a lost worker broke (default: nothing to do)."""
+    def state(self) -> str:
+        """``ok``, ``no_workers`` or ``disconnected``."""
+        return "ok"
 
     @abstractmethod
     def shutdown(self) -> None:
         """Stop the workers; runs still in flight stay 'running' in the store."""
 
 
-class LocalPoolExecutor(JobExecutor):
-    """A forkserver (or spawn) process pool of ``workers`` on this machine.
+class DaskLost(RuntimeError):
+    """The Dask scheduler or every worker went away while the run was in flight."""
 
-    Workers send progress over a queue that a thread here writes to the store, so this
-    process is the store's only writer; they read the cancel flag from the file. A killed
-    worker breaks the pool (and may break its queue); :meth:`recover` starts a fresh pool
-    with a fresh queue. One run per worker is in flight, so 'running' means a worker has it.
-    """
 
-    lost_errors = (BrokenProcessPool,)
-
-    def __init__(self, store: Store, workers: int, niceness: int = 0):
-        self.store = store
-        self.workers = workers
-        self.niceness = niceness
-        self._lock = threading.Lock()
-        self._closed = False
-        self._start_pool()
-
-    def _start_pool(self) -> None:
-        self._messages = pool_context().Queue()
-        self._pool = local_executor(self.workers, init_local_worker,
-                                    (self._messages, os.getpid(), self.niceness))
-        threading.Thread(target=self._drain, args=(self._messages,), name="ddc-progress",
-                         daemon=True).start()
-
-    def _drain(self, messages) -> None:
-        while not self._closed and messages is self._messages:
-            try:
-                message = messages.get(timeout=0.5)
-            except queue.Empty:
-                continue
-            except (EOFError, OSError):  # the pool that fed it is gone
-                return
-            record_worker_message(self.store, message)
-
-    def capacity(self) -> int:
-        return self.workers
-
-    def submit(self, run: dict) -> Future:
-        args = (str(self.store.path), run["id"], run["attempt"], run["config_json"])
-        try:
-            return self._pool.submit(run_in_local_worker, *args)
-        except BrokenProcessPool:
-            self.recover()
-            return self._pool.submit(run_in_local_worker, *args)
-
-    def cancel(self, run_id: str) -> None:
-        """Nothing to send: the worker polls the store's cancel flag."""
-
-    def recover(self) -> None:
-        with self._lock:
-            if getattr(self._pool, "_broken", False):
-                log.warning("a worker process died; starting a fresh pool")
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._start_pool()
-
-    def shutdown(self) -> None:
-        self._closed = True
-        processes = list((getattr(self._pool, "_processes", None) or {}).values())
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
+def dask_address(spec: str) -> str:
+    """``dask://HOST:PORT`` -> ``tcp://HOST:PORT``; ``tcp://`` and ``tls://`` as given."""
+    return "tcp://" + spec.removeprefix("dask://") if spec.startswith("dask://") else spec
 
 
 class DaskExecutor(JobExecutor):
-    """Runs on a Dask distributed scheduler at ``address`` (``HOST:PORT``).
+    """Runs on a Dask distributed scheduler at ``address`` (``tcp://`` or ``tls://``).
 
     Progress arrives as worker events on :data:`server.worker.PROGRESS_TOPIC` and is
-    written to the store here; cancellation sets a named Dask ``Event``. Dask retries a
-    task whose worker died; once it gives up (``KilledWorker``) the run fails.
+    written to the store here; cancellation sets a named Dask ``Event``. A monitor
+    thread watches the connection: when the scheduler is lost, every run in flight is
+    given back (:class:`DaskLost`, queued again) and a new client is made as soon as the
+    scheduler answers; with no workers for ``NO_WORKERS_GRACE_S``, runs in flight are
+    given back too and nothing is dispatched until a worker joins. A ``tls://`` address
+    uses the ``distributed.comm.tls`` settings of the Dask configuration (``Security``).
     """
 
-    def __init__(self, address: str, store: Store):
-        from distributed import Client
+    lost_errors = (DaskLost,)
+
+    def __init__(self, address: str, store: Store, connect_timeout_s: float = 5.0):
         from distributed.scheduler import KilledWorker
 
-        self.lost_errors = ()
         self._killed_worker = KilledWorker
+        self.address = address
         self.store = store
-        self.client = Client(address, timeout="10s", set_as_default=False)
-        self.client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
+        self.connect_timeout_s = connect_timeout_s
+        self._lock = threading.Lock()
+        self._inflight: dict[str, Future] = {}
+        self._workers = 0
+        self._state = "disconnected"
+        self._no_workers_since: float | None = None
+        self._closed = threading.Event()
+        try:
+            self.client = self._connect()
+        except OSError as exc:
+            raise ValueError(f"executor: cannot reach the Dask scheduler at {address} "
+                             f"({type(exc).__name__}: {exc})") from None
+        self._refresh()
+        threading.Thread(target=self._monitor, name="ddc-dask-monitor", daemon=True).start()
+
+    def _connect(self) -> Any:
+        from distributed import Client
+        from distributed.security import Security
+
+        security = Security() if self.address.startswith("tls://") else None
+        client = Client(self.address, timeout=f"{self.connect_timeout_s}s",
+                        set_as_default=False, security=security)
+        client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
+        return client
 
     def _on_event(self, event) -> None:
         _, message = event  # Dask adds a "worker" key to every message
-        record_worker_message(self.store, message)
+        if "started_on" in message:
+            self.store.mark_worker(message["run_id"], message["attempt"], message["started_on"])
+        else:
+            self.store.set_progress(message["run_id"], message["attempt"], message["progress"])
+
+    def _refresh(self) -> None:
+        info = self.client.scheduler_info(n_workers=-1).get("workers", {})
+        self._workers = sum(w.get("nthreads", 1) for w in info.values())
+        self._state = "ok" if self._workers else "no_workers"
+
+    def _give_back(self, why: str) -> None:
+        with self._lock:
+            lost, self._inflight = self._inflight, {}
+        for key, future in lost.items():
+            if not future.done():
+                log.warning("run %s given back: %s", key, why)
+                future.set_exception(DaskLost(why))
+
+    def _monitor(self) -> None:
+        import time
+
+        while not self._closed.wait(MONITOR_PERIOD_S):
+            try:
+                if self.client.status != "running":
+                    raise OSError(f"client {self.client.status}")
+                self._refresh()
+            except Exception as exc:
+                self._state = "disconnected"
+                self._give_back(f"lost the Dask scheduler at {self.address} ({exc})")
+                self._reconnect()
+                continue
+            if self._workers == 0:
+                self._no_workers_since = self._no_workers_since or time.monotonic()
+                if time.monotonic() - self._no_workers_since > NO_WORKERS_GRACE_S:
+                    self._give_back("the Dask cluster has no workers")
+            else:
+                self._no_workers_since = None
+
+    def _reconnect(self) -> None:
+        try:
+            self.client.close(timeout=2)
+        except Exception:  # it is gone already
+            pass
+        try:
+            self.client = self._connect()
+            self._refresh()
+            log.warning("reconnected to the Dask scheduler at %s", self.address)
+        except Exception as exc:
+            log.warning("Dask scheduler at %s still unreachable (%s)", self.address, exc)
 
     def capacity(self) -> int:
-        workers = self.client.scheduler_info(n_workers=-1).get("workers", {})
-        return max(1, sum(w.get("nthreads", 1) for w in workers.values()))
+        return self._workers if self._state == "ok" else 0
 
-    def submit(self, run: dict) -> Future:
-        dask_future = self.client.submit(run_in_dask_worker, run["id"], run["attempt"],
-                                         run["config_json"], pure=False,
-                                         key=f"ddc-{run['id']}-{run['attempt']}")
+    def state(self) -> str:
+        return self._state
+
+    def submit(self, job: Job) -> Future:
+        key = f"ddc-{job.run_id}-{job.attempt}"
         future: Future = Future()
+        with self._lock:
+            self._inflight[key] = future
+        dask_future = self.client.submit(run_in_dask_worker, job, pure=False, key=key)
 
         def transfer(done) -> None:
+            with self._lock:
+                self._inflight.pop(key, None)
+            if future.done():
+                return
             try:
                 future.set_result(done.result())
             except self._killed_worker as exc:
                 future.set_exception(RuntimeError(f"Dask gave up on the run: {exc}"))
+            except (CancelledError, OSError) as exc:  # the scheduler forgot it
+                future.set_exception(DaskLost(f"{type(exc).__name__}: {exc}"))
             except BaseException as exc:  # the worker's own error, passed on as is
                 future.set_exception(exc)
         dask_future.add_done_callback(transfer)
@@ -179,11 +194,15 @@ class DaskExecutor(JobExecutor):
         Event(cancel_event_name(run_id), client=self.client).set()
 
     def shutdown(self) -> None:
+        self._closed.set()
         self.client.close()
 
 
-def make_executor(spec: str, store: Store, workers: int, niceness: int = 0) -> JobExecutor:
-    """``local`` gives a :class:`LocalPoolExecutor`; ``dask://HOST:PORT`` a Dask one."""
-    if spec == "local":
-        return LocalPoolExecutor(store, workers, niceness)
-    return DaskExecutor("tcp://" + spec.removeprefix("dask://"), store)
+def make_executor(settings, store: Store) -> JobExecutor:
+    """``local`` gives :class:`server.local_workers.LocalWorkers`; an address a Dask one."""
+    if settings.executor == "local":
+        from .local_workers import LocalWorkers
+
+        return LocalWorkers(store, settings.workers, settings.worker_niceness,
+                            settings.worker_memory_bytes, settings.cancel_grace_s)
+    return DaskExecutor(dask_address(settings.executor), store)

@@ -1,4 +1,4 @@
-"""Request limits: body size (413), simulated duration and sweep size (422), queued work (429).
+"""Request limits: body size (413), sweep size (422), queued work (429); see also ``cost``.
 
 422 answers use FastAPI's validation shape, ``{"detail": [{"loc", "msg", "input",
 "ctx": {"limit"}}]}``, so clients read every rejection the same way.
@@ -10,32 +10,17 @@ import json
 
 from fastapi import HTTPException
 
-from ddc_core import SimulationConfig, Trajectory
+from .strict_json import json_safe
 
-__all__ = ["BodySizeLimit", "limit_error", "effective_duration_s", "check_duration", "check_queue",
-           "RETRY_AFTER_S"]
+__all__ = ["BodySizeLimit", "limit_error", "check_queue", "RETRY_AFTER_S"]
 
 RETRY_AFTER_S = 5
 
 
 def limit_error(loc: list, message: str, value, limit) -> HTTPException:
     """A 422 naming the field, the value and the limit."""
-    return HTTPException(422, [{"type": "limit", "loc": ["body", *loc], "msg": message,
-                                "input": value, "ctx": {"limit": limit}}])
-
-
-def effective_duration_s(config: SimulationConfig) -> float:
-    """The simulated time of ``config``: ``duration_s`` or the trajectory's length."""
-    return config.duration_s or Trajectory(config.trajectory).duration_s
-
-
-def check_duration(config: SimulationConfig, max_duration_s: float, loc: list) -> None:
-    """422 when ``config`` simulates longer than the server allows."""
-    duration = effective_duration_s(config)
-    if duration > max_duration_s:
-        raise limit_error([*loc, "duration_s"],
-                          f"duration_s: simulated duration {duration:g} s is above this "
-                          f"server's limit of {max_duration_s:g} s", duration, max_duration_s)
+    return HTTPException(422, json_safe([{"type": "limit", "loc": ["body", *loc], "msg": message,
+                                          "input": value, "ctx": {"limit": limit}}]))
 
 
 def check_queue(active: int, new: int, limit: int) -> None:

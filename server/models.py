@@ -9,13 +9,15 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, WrapValidator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, WrapValidator, model_validator
 
 from ddc_core import Metrics, SimulationConfig
 
-__all__ = ["SimulationRequest", "RunStatus", "RunLinks", "RunPublic", "RunsPublic",
-           "SweepCreate", "SweepPoint", "SweepPublic", "ForceLevelPublic", "SystemPublic", "HealthPublic", "TimeseriesPublic"]
+from .status import ApiStatus
 
+__all__ = ["SimulationRequest", "RunLinks", "RunSummary", "RunPublic", "RunsPublic",
+           "SweepCreate", "SweepPoint", "SweepPublic", "ForceLevelPublic", "LimitsPublic",
+           "SystemPublic", "HealthPublic", "TimeseriesPublic"]
 
 
 def _arithmetic_as_value_error(data, handler):
@@ -30,9 +32,6 @@ def _arithmetic_as_value_error(data, handler):
 SimulationRequest = Annotated[SimulationConfig, WrapValidator(_arithmetic_as_value_error)]
 """The run request body: :class:`ddc_core.SimulationConfig`."""
 
-RunStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-
-
 class RunLinks(BaseModel):
     """Where to go next for a run."""
 
@@ -42,11 +41,11 @@ class RunLinks(BaseModel):
     cancel: str
 
 
-class RunPublic(BaseModel):
-    """One run as the API shows it."""
+class RunSummary(BaseModel):
+    """One run as lists show it: everything but its config."""
 
     id: str
-    status: RunStatus
+    status: ApiStatus
     progress: float = Field(ge=0, le=1, description="Finished fraction of the simulated time.")
     created_at: datetime
     started_at: datetime | None = Field(
@@ -60,21 +59,26 @@ class RunPublic(BaseModel):
     worker: str | None = Field(description="host:pid or Dask address of the latest attempt.")
     sweep_id: str | None
     sweep_index: int | None
-    config: SimulationConfig
     metrics: Metrics | None = Field(description="Present once the run has a result.")
     links: RunLinks
+
+
+class RunPublic(RunSummary):
+    """One run as ``GET /v1/runs/{id}`` shows it: with its validated config."""
+
+    config: SimulationConfig
 
 
 class RunsPublic(BaseModel):
     """A page of runs, newest first."""
 
-    data: list[RunPublic]
+    data: list[RunSummary] = Field(description="Summaries; the config is on GET /v1/runs/{id}.")
     count: int = Field(description="All runs matching the filters, over every page.")
     next_cursor: str | None = Field(description="Pass as ?cursor= for the next page.")
 
 
 class TimeseriesPublic(BaseModel):
-    """A run's time series, one list per column (units in the column names)."""
+    """A run's time series, one list per column (units in the column names); streamed."""
 
     run_id: str
     columns: list[str]
@@ -84,8 +88,11 @@ class TimeseriesPublic(BaseModel):
 class SweepCreate(BaseModel):
     """A sweep: a base config and either a grid (cartesian product) or explicit points.
 
-    Keys are dotted config paths such as ``controller.w4`` or ``plant.kind``.
+    Keys are dotted config paths such as ``controller.w4`` or ``plant.kind``. Unknown
+    top-level fields are refused (a misspelt ``base`` would silently run the default).
     """
+
+    model_config = ConfigDict(extra="forbid")
 
     base: SimulationRequest = Field(default_factory=SimulationConfig)
     grid: dict[str, list[Any]] | None = Field(
@@ -109,7 +116,7 @@ class SweepPoint(BaseModel):
     index: int
     run_id: str
     overrides: dict[str, Any]
-    status: RunStatus
+    status: ApiStatus
     error: str | None
     e_mse_mm2: float | None
     e_rms_mm: float | None
@@ -127,7 +134,7 @@ class SweepPublic(BaseModel):
     total: int
     finished: int
     progress: float = Field(ge=0, le=1)
-    counts: dict[RunStatus, int]
+    counts: dict[ApiStatus, int]
     points: list[SweepPoint]
     pareto_front: list[int] = Field(
         description="Indices of succeeded points no other beats in both e_used_kj and "
@@ -144,20 +151,37 @@ class ForceLevelPublic(BaseModel):
     steady_position_m: float
 
 
+class LimitsPublic(BaseModel):
+    """This server's limits on one request (counts are integers)."""
+
+    max_duration_s: float
+    max_sweep_points: int
+    max_queued_per_key: int
+    max_body_bytes: int
+    max_plant_steps: int
+    max_controller_steps: int
+    max_solver_work: int
+    max_trajectory_samples: int
+    max_run_memory_bytes: int
+
+
 class SystemPublic(BaseModel):
     """The default system's force levels, the default run config and the server limits."""
 
     levels: list[ForceLevelPublic]
     defaults: SimulationConfig
     controller_kinds: list[str]
-    limits: dict[str, float]
+    limits: LimitsPublic
 
 
 class HealthPublic(BaseModel):
-    """Liveness and the queue at a glance."""
+    """Liveness; with a valid key (or on a server without keys) the detail too."""
 
     status: Literal["ok"]
-    version: str
-    executor: str
-    queued: int
-    running: int
+    version: str | None = None
+    executor: str | None = None
+    executor_state: Literal["ok", "no_workers", "disconnected"] | None = Field(
+        None, description="ok; no_workers (nothing is dispatched); disconnected.")
+    workers: int | None = Field(None, description="Runs the executor can hold now.")
+    queued: int | None = Field(None, description="Queued runs, all keys.")
+    running: int | None = Field(None, description="Running runs, all keys.")

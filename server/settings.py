@@ -1,66 +1,72 @@
-"""Server settings: command-line flags over ``DDC_*`` environment variables over defaults."""
+"""Server settings (pydantic-settings): flags over ``DDC_*`` variables over defaults."""
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import Any
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from ddc_core.config import MAX_DURATION_S
 from ddc_core.sweeps import MAX_SWEEP_POINTS
 
-__all__ = ["Settings", "DEFAULT_DATA_DIR"]
+__all__ = ["Settings", "DEFAULT_DATA_DIR", "EXECUTOR_SCHEMES"]
 
 DEFAULT_DATA_DIR = Path("ddc-data")
+EXECUTOR_SCHEMES = ("dask://", "tcp://", "tls://")
 
 
-@dataclass(frozen=True)
-class Settings:
+def _default_workers() -> int:
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+class Settings(BaseSettings):
     """Everything the server can be told. Each field ``name`` reads ``DDC_NAME`` too.
 
-    Attributes
-    ----------
-    host, port : where the API listens.
-    data_dir : folder of the SQLite store (created if missing); default ``./ddc-data``.
-    workers : simulation processes of the local pool (at least 1).
-    executor : ``local`` or ``dask://HOST:PORT`` (a running Dask scheduler).
-    api_keys : file with one API key per line (DDC_API_KEYS); unset: no authentication.
-    max_queued_per_key : queued plus running runs one key may have before 429.
-    max_body_bytes : largest request body accepted (413 above).
-    max_duration_s : longest simulated duration of one run (422 above).
-    max_sweep_points : most points one sweep may have (422 above).
-    max_attempts : tries of a run whose worker process died before it is failed.
-    worker_niceness : added to the local workers' nice value (0..19), so that the API
-        stays quick while simulations use every core.
-    dashboard_port : port of the viser dashboard; 0 disables it.
+    The cost budget (``max_plant_steps`` .. ``max_run_memory_bytes``) is checked on every
+    submitted run and sweep point before it is stored; see ``server.cost``.
     """
 
-    host: str = "127.0.0.1"
-    port: int = 8000
-    data_dir: Path = DEFAULT_DATA_DIR
-    workers: int = field(default_factory=lambda: max(1, min(2, os.cpu_count() or 1)))
-    executor: str = "local"
-    api_keys: Path | None = None
-    max_queued_per_key: int = 5000
-    max_body_bytes: int = 4 * 1024 * 1024
-    max_duration_s: float = MAX_DURATION_S
-    max_sweep_points: int = MAX_SWEEP_POINTS
-    max_attempts: int = 2
-    worker_niceness: int = 10
-    dashboard_port: int = 8080
+    model_config = SettingsConfigDict(env_prefix="DDC_", frozen=True, extra="ignore",
+                                      env_ignore_empty=True)
 
-    def __post_init__(self) -> None:
-        checks = {"port": (0, 65535), "workers": (1, 256), "max_queued_per_key": (1, 10**7),
-                  "max_body_bytes": (1024, 1 << 30), "max_duration_s": (1e-3, MAX_DURATION_S),
-                  "max_sweep_points": (1, MAX_SWEEP_POINTS), "max_attempts": (1, 100),
-                  "worker_niceness": (0, 19), "dashboard_port": (0, 65535)}
-        for name, (low, high) in checks.items():
-            value = getattr(self, name)
-            if not low <= value <= high:
-                raise ValueError(f"{name}: must be {low}..{high}, got {value}")
-        if self.executor != "local" and not self.executor.startswith("dask://"):
-            raise ValueError(f"executor: must be 'local' or 'dask://HOST:PORT', "
-                             f"got {self.executor!r}")
+    host: str = Field("127.0.0.1", description="listen address")
+    port: int = Field(8000, ge=0, le=65535, description="API port (0: any free port)")
+    data_dir: Path = Field(DEFAULT_DATA_DIR, description="folder of the SQLite store")
+    workers: int = Field(default_factory=_default_workers, ge=1, le=256,
+                         description="local worker processes, one run each")
+    executor: str = Field("local", description="'local', 'dask://HOST:PORT' or 'tls://HOST:PORT'")
+    api_keys: Path | None = Field(None, description="file with one API key per line")
+    max_queued_per_key: int = Field(5000, ge=1, le=10**7)
+    max_body_bytes: int = Field(4 * 1024 * 1024, ge=1024, le=1 << 30)
+    max_duration_s: float = Field(MAX_DURATION_S, ge=1e-3, le=MAX_DURATION_S)
+    max_sweep_points: int = Field(MAX_SWEEP_POINTS, ge=1, le=MAX_SWEEP_POINTS)
+    max_attempts: int = Field(2, ge=1, le=100)
+    worker_niceness: int = Field(10, ge=0, le=19)
+    dashboard_port: int = Field(8080, ge=0, le=65535)
+    max_plant_steps: int = Field(100_000_000, ge=1, le=10**12,
+                                 description="plant integration steps of one run")
+    max_controller_steps: int = Field(10_000_000, ge=1, le=10**12,
+                                      description="controller samples of one run")
+    max_solver_work: int = Field(200_000_000, ge=1, le=10**15,
+                                 description="MPC horizon-step evaluations of one run")
+    max_trajectory_samples: int = Field(50_000, ge=2, le=200_000,
+                                        description="(t, x) samples of one trajectory")
+    max_run_memory_bytes: int = Field(1 << 30, ge=1 << 20, le=1 << 40,
+                                      description="estimated memory of one run's result")
+    worker_memory_bytes: int = Field(4 << 30, ge=0, le=1 << 44,
+                                     description="address-space limit of a local worker; 0: none")
+    cancel_grace_s: float = Field(1.0, gt=0, le=60,
+                                  description="after a cancel, kill a worker still running")
+
+    @field_validator("executor")
+    @classmethod
+    def _known_executor(cls, value: str) -> str:
+        if value != "local" and not value.startswith(EXECUTOR_SCHEMES):
+            raise ValueError("must be 'local', 'dask://HOST:PORT' or 'tls://HOST:PORT'")
+        return value
 
     @property
     def db_path(self) -> Path:
@@ -68,27 +74,14 @@ class Settings:
         return Path(self.data_dir) / "ddc.sqlite3"
 
     @classmethod
-    def from_env(cls, environ: dict[str, str] | None = None, **overrides) -> Settings:
-        """Defaults, then ``DDC_<FIELD>`` variables, then ``overrides`` that are not None."""
-        environ = os.environ if environ is None else environ
-        values = {}
-        for f in fields(cls):
-            raw = environ.get(f"DDC_{f.name.upper()}")
-            if raw is not None and raw != "":
-                values[f.name] = _parse(f.name, raw, f.type)
-        base = cls(**values)
-        return replace(base, **{k: v for k, v in overrides.items() if v is not None})
+    def from_env(cls, environ: dict[str, str] | None = None, **overrides: Any) -> Settings:
+        """Defaults, then ``DDC_<FIELD>`` variables, then ``overrides`` that are not None.
 
-
-def _parse(name: str, raw: str, kind) -> object:
-    kind = str(kind)
-    try:
-        if kind.startswith("int"):
-            return int(raw)
-        if kind.startswith("float"):
-            return float(raw)
-    except ValueError:
-        raise ValueError(f"DDC_{name.upper()}: not a number: {raw!r}") from None
-    if "Path" in kind:
-        return Path(raw)
-    return raw
+        ``environ`` replaces ``os.environ`` (tests).
+        """
+        given = {k: v for k, v in overrides.items() if v is not None}
+        if environ is None:
+            return cls(**given)
+        values = {name: environ[f"DDC_{name.upper()}"] for name in cls.model_fields
+                  if environ.get(f"DDC_{name.upper()}")}
+        return cls.model_validate({**values, **given})

@@ -1,31 +1,39 @@
 """The SQLite store (WAL): runs, sweeps and results; the single source of truth.
 
-The API process is the only writer: local workers send progress over a queue and Dask
-workers as events, and the API writes them (workers only read the cancel flag). Inside
-the process writes take a lock first: SQLite's busy handler backs off in steps of up to
-100 ms, so threads that queued on the file itself would wait far longer than the writes
-take. A run row moves
+The API process is the only writer: local workers report over pipes and Dask workers as
+events, and the API writes them. Inside the process writes take a lock first: SQLite's
+busy handler backs off in steps of up to 100 ms, so threads that queued on the file
+itself would wait far longer than the writes take. A run row moves
 queued -> running -> succeeded | failed | cancelled; ``attempt`` counts dispatches, and
-worker writes carry it, so a stale worker can never overwrite a newer attempt.
+worker writes carry it, so a stale worker can never overwrite a newer attempt. Statuses
+are always bound as parameters (:class:`server.status.ApiStatus`), never written in SQL.
+
+A sweep's base config is stored once, in its sweep row; its runs keep only their
+overrides (``config_json`` is NULL). The files are private to the service's user: the
+data folder is made 0700 and the database files 0600.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
 import time
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Store", "ACTIVE_STATUSES", "FINAL_STATUSES", "RUN_STATUSES"]
+from .fair_queue import FairQueue
+from .status import ApiStatus
 
-RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
-ACTIVE_STATUSES = ("queued", "running")
-FINAL_STATUSES = ("succeeded", "failed", "cancelled")
+__all__ = ["Store", "StoreError", "RunRow", "SweepRow"]
+
+Q, R = ApiStatus.QUEUED.value, ApiStatus.RUNNING.value
+S, F, C = ApiStatus.SUCCEEDED.value, ApiStatus.FAILED.value, ApiStatus.CANCELLED.value
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -34,7 +42,7 @@ CREATE TABLE IF NOT EXISTS runs (
     owner TEXT NOT NULL,
     status TEXT NOT NULL,
     progress REAL NOT NULL DEFAULT 0,
-    config_json TEXT NOT NULL,
+    config_json TEXT,
     created_at REAL NOT NULL,
     started_at REAL,
     finished_at REAL,
@@ -53,6 +61,7 @@ CREATE TABLE IF NOT EXISTS runs (
 CREATE UNIQUE INDEX IF NOT EXISTS runs_idempotency
     ON runs (owner, idempotency_key) WHERE idempotency_key IS NOT NULL;
 CREATE INDEX IF NOT EXISTS runs_status ON runs (status, seq);
+CREATE INDEX IF NOT EXISTS runs_status_owner ON runs (status, owner, seq);
 CREATE INDEX IF NOT EXISTS runs_owner ON runs (owner, seq);
 CREATE INDEX IF NOT EXISTS runs_sweep ON runs (sweep_id, sweep_index);
 CREATE TABLE IF NOT EXISTS timeseries (
@@ -70,9 +79,70 @@ CREATE TABLE IF NOT EXISTS sweeps (
 );
 """
 
-_RUN_COLUMNS = ("id, owner, status, progress, config_json, created_at, started_at, finished_at, "
-                "error, message, stroke_exceeded, metrics_json, sweep_id, sweep_index, "
-                "overrides_json, worker, attempt, cancel_requested, seq")
+
+class StoreError(OSError):
+    """The database file cannot be used (corrupt, not SQLite, unreadable)."""
+
+
+@dataclass(frozen=True)
+class RunRow:
+    """One row of ``runs``; ``config_json`` is None for sweep points and summaries."""
+
+    id: str
+    owner: str
+    status: str
+    progress: float
+    created_at: float
+    started_at: float | None
+    finished_at: float | None
+    error: str | None
+    message: str | None
+    stroke_exceeded: int
+    metrics_json: str | None
+    sweep_id: str | None
+    sweep_index: int | None
+    overrides_json: str | None
+    worker: str | None
+    attempt: int
+    cancel_requested: int
+    seq: int
+    config_json: str | None = None
+
+    @property
+    def overrides(self) -> dict[str, Any]:
+        """The sweep point's overrides ({} for a single run)."""
+        return json.loads(self.overrides_json) if self.overrides_json else {}
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """One row of ``sweeps``."""
+
+    id: str
+    owner: str
+    created_at: float
+    base_json: str
+    grid_json: str
+    total: int
+
+
+_SUMMARY = ", ".join(f.name for f in fields(RunRow) if f.name != "config_json")
+_FULL = _SUMMARY + ", config_json"
+_SWEEP = ", ".join(f.name for f in fields(SweepRow))
+
+
+def _run(row: sqlite3.Row | None) -> RunRow | None:
+    return None if row is None else RunRow(**dict(row))
+
+
+def _private_folder(folder: Path, database: Path) -> None:
+    """Create ``folder`` 0700; an existing one is made 0700 only when it is ours already
+    (it holds the database), never a shared folder such as /tmp."""
+    if not folder.exists():
+        folder.mkdir(parents=True, mode=0o700)
+        os.chmod(folder, 0o700)  # mkdir's mode is masked by the umask
+    elif database.exists() and folder.stat().st_mode & 0o077:
+        os.chmod(folder, 0o700)
 
 
 class Store:
@@ -81,19 +151,37 @@ class Store:
     Parameters
     ----------
     path : Path
-        The database file; its folder is created when missing.
-    create : bool
-        Create the schema (the API process does; workers only open it).
+        The database file; its folder is created (0700) when missing.
+
+    Raises
+    ------
+    StoreError
+        One line naming the file, when it is not a healthy SQLite database.
     """
 
-    def __init__(self, path: Path, create: bool = True):
+    def __init__(self, path: Path):
         self.path = Path(path)
         self._local = threading.local()
         self._write_lock = threading.Lock()
-        if create:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fair = FairQueue()
+        _private_folder(self.path.parent, self.path)
+        if not self.path.exists():
+            os.close(os.open(self.path, os.O_CREAT | os.O_WRONLY, 0o600))
+        try:
+            conn = self._conn()
+            check = conn.execute("PRAGMA quick_check").fetchone()[0]
+            if check != "ok":
+                raise sqlite3.DatabaseError(check)
             with self._write_lock:
-                self._conn().executescript(_SCHEMA)
+                conn.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as exc:
+            self.close()
+            raise StoreError(f"data_dir: {self.path} is not a usable SQLite database "
+                             f"({exc}); move it away or restore a backup") from None
+        for suffix in ("", "-wal", "-shm"):
+            sibling = Path(f"{self.path}{suffix}")
+            if sibling.exists():
+                os.chmod(sibling, 0o600)
 
     def _conn(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
@@ -112,7 +200,7 @@ class Store:
             return self._conn().execute(sql, tuple(args))
 
     @contextmanager
-    def _transaction(self):
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
         """One write transaction (BEGIN IMMEDIATE .. COMMIT, ROLLBACK on error)."""
         with self._write_lock:
             conn = self._conn()
@@ -131,10 +219,14 @@ class Store:
             conn.close()
             self._local.conn = None
 
+    def checkpoint(self) -> None:
+        """Move the WAL into the database file and empty it (on a clean stop)."""
+        self._write("PRAGMA wal_checkpoint(TRUNCATE)")
+
     # --- runs -------------------------------------------------------------------------
 
     def create_run(self, owner: str, config_json: str,
-                   idempotency_key: str | None = None) -> tuple[dict, bool]:
+                   idempotency_key: str | None = None) -> tuple[RunRow, bool]:
         """Insert a queued run; with a known ``idempotency_key``, return that run instead.
 
         Returns
@@ -145,37 +237,39 @@ class Store:
         try:
             self._write(
                 "INSERT INTO runs (id, owner, status, config_json, created_at, idempotency_key)"
-                " VALUES (?, ?, 'queued', ?, ?, ?)",
-                (run_id, owner, config_json, time.time(), idempotency_key))
+                " VALUES (?, ?, ?, ?, ?, ?)",
+                (run_id, owner, Q, config_json, time.time(), idempotency_key))
         except sqlite3.IntegrityError:
-            return self.find_idempotent(owner, idempotency_key), False
-        return self.get_run(run_id), True
+            found = self.find_idempotent(owner, idempotency_key or "")
+            assert found is not None
+            return found, False
+        found = self.get_run(run_id)
+        assert found is not None
+        return found, True
 
-    def find_idempotent(self, owner: str, idempotency_key: str) -> dict | None:
+    def find_idempotent(self, owner: str, idempotency_key: str) -> RunRow | None:
         """The run ``owner`` submitted with ``idempotency_key``, if any."""
-        row = self._conn().execute(
-            f"SELECT {_RUN_COLUMNS} FROM runs WHERE owner = ? AND idempotency_key = ?",
-            (owner, idempotency_key)).fetchone()
-        return dict(row) if row else None
+        return _run(self._conn().execute(
+            f"SELECT {_FULL} FROM runs WHERE owner = ? AND idempotency_key = ?",
+            (owner, idempotency_key)).fetchone())
 
-    def get_run(self, run_id: str, owner: str | None = None) -> dict | None:
-        """The run ``run_id`` (only if ``owner`` owns it, when given)."""
-        sql = f"SELECT {_RUN_COLUMNS} FROM runs WHERE id = ?"
+    def get_run(self, run_id: str, owner: str | None = None) -> RunRow | None:
+        """The run ``run_id`` with its config (only if ``owner`` owns it, when given)."""
+        sql = f"SELECT {_FULL} FROM runs WHERE id = ?"
         args: list[Any] = [run_id]
         if owner is not None:
             sql += " AND owner = ?"
             args.append(owner)
-        row = self._conn().execute(sql, args).fetchone()
-        return dict(row) if row else None
+        return _run(self._conn().execute(sql, args).fetchone())
 
     def list_runs(self, owner: str | None, status: str | None = None, limit: int = 50,
                   before_seq: int | None = None,
-                  sweep_id: str | None = None) -> tuple[list[dict], int]:
-        """Newest first: a page of at most ``limit`` runs older than ``before_seq``.
+                  sweep_id: str | None = None) -> tuple[list[RunRow], int]:
+        """Newest first: a page of at most ``limit`` run summaries older than ``before_seq``.
 
         Returns
         -------
-        (rows, count) : the page and the number of all runs matching the filters.
+        (rows, count) : the page (without configs) and the number of all matching runs.
         """
         where, args = [], []
         for column, value in (("owner", owner), ("status", status), ("sweep_id", sweep_id)):
@@ -189,70 +283,79 @@ class Store:
         page_args = args + ([before_seq] if before_seq is not None else [])
         page_clause = (" WHERE " + " AND ".join(page_where)) if page_where else ""
         rows = conn.execute(
-            f"SELECT {_RUN_COLUMNS} FROM runs{page_clause} ORDER BY seq DESC LIMIT ?",
+            f"SELECT {_SUMMARY} FROM runs{page_clause} ORDER BY seq DESC LIMIT ?",
             page_args + [limit]).fetchall()
-        return [dict(r) for r in rows], count
+        return [RunRow(**dict(r)) for r in rows], count
 
     def count_active(self, owner: str) -> int:
         """Queued plus running runs of ``owner``."""
         return self._conn().execute(
-            "SELECT COUNT(*) FROM runs WHERE owner = ? AND status IN ('queued', 'running')",
-            (owner,)).fetchone()[0]
+            "SELECT COUNT(*) FROM runs WHERE owner = ? AND status IN (?, ?)",
+            (owner, Q, R)).fetchone()[0]
 
-    def status_counts(self) -> tuple[int, int]:
-        """(queued, running) over all owners."""
-        rows = dict(self._conn().execute(
-            "SELECT status, COUNT(*) FROM runs WHERE status IN ('queued', 'running') "
-            "GROUP BY status").fetchall())
-        return rows.get("queued", 0), rows.get("running", 0)
+    def status_counts(self, owner: str | None = None) -> dict[str, int]:
+        """Runs per status (of ``owner``, when given)."""
+        sql, args = "SELECT status, COUNT(*) FROM runs", []
+        if owner is not None:
+            sql, args = sql + " WHERE owner = ?", [owner]
+        found = dict(self._conn().execute(sql + " GROUP BY status", args).fetchall())
+        return {s.value: found.get(s.value, 0) for s in ApiStatus}
 
-    def request_cancel(self, run_id: str) -> dict | None:
+    def queued_by_owner(self) -> dict[str, int]:
+        """Queued runs per owner."""
+        return dict(self._conn().execute(
+            "SELECT owner, COUNT(*) FROM runs WHERE status = ? GROUP BY owner",
+            (Q,)).fetchall())
+
+    def request_cancel(self, run_id: str) -> RunRow | None:
         """Cancel a queued run at once; flag a running one for its worker to stop."""
-        self._write("UPDATE runs SET status = 'cancelled', finished_at = ?, "
-                    "message = 'cancelled before it started' "
-                    "WHERE id = ? AND status = 'queued'", (time.time(), run_id))
-        self._write("UPDATE runs SET cancel_requested = 1 WHERE id = ? AND status = 'running'",
-                    (run_id,))
+        self._write("UPDATE runs SET status = ?, finished_at = ?, "
+                    "message = 'cancelled before it started' WHERE id = ? AND status = ?",
+                    (C, time.time(), run_id, Q))
+        self._write("UPDATE runs SET cancel_requested = 1 WHERE id = ? AND status = ?",
+                    (run_id, R))
         return self.get_run(run_id)
 
-    def claim_next(self) -> dict | None:
-        """Mark the oldest queued run running (attempt + 1) and return it, or None."""
+    def claim_next(self) -> RunRow | None:
+        """Mark the next queued run running (attempt + 1) and return it, or None.
+
+        The next run is chosen fairly between owners (:class:`server.fair_queue.FairQueue`).
+        """
         with self._transaction() as conn:
-            row = conn.execute("SELECT id FROM runs WHERE status = 'queued' "
-                               "ORDER BY seq LIMIT 1").fetchone()
-            if row is not None:
-                conn.execute("UPDATE runs SET status = 'running', attempt = attempt + 1, "
-                             "started_at = ?, progress = 0, worker = NULL WHERE id = ?",
-                             (time.time(), row["id"]))
-        return None if row is None else self.get_run(row["id"])
+            heads = conn.execute("SELECT owner, MIN(seq) FROM runs WHERE status = ? "
+                                 "GROUP BY owner", (Q,)).fetchall()
+            if not heads:
+                return None
+            running = dict(conn.execute("SELECT owner, COUNT(*) FROM runs WHERE status = ? "
+                                        "GROUP BY owner", (R,)).fetchall())
+            owner, seq = self._fair.pick({o: s for o, s in heads}, running)
+            conn.execute("UPDATE runs SET status = ?, attempt = attempt + 1, started_at = ?, "
+                         "progress = 0, worker = NULL WHERE seq = ?", (R, time.time(), seq))
+            row = conn.execute(f"SELECT {_FULL} FROM runs WHERE seq = ?", (seq,)).fetchone()
+        return _run(row)
 
     def set_progress(self, run_id: str, attempt: int, progress: float) -> None:
         """Record a running attempt's progress (ignored for any other attempt)."""
-        self._write("UPDATE runs SET progress = ? WHERE id = ? AND attempt = ? "
-                    "AND status = 'running'", (progress, run_id, attempt))
+        self._write("UPDATE runs SET progress = ? WHERE id = ? AND attempt = ? AND status = ?",
+                    (progress, run_id, attempt, R))
 
     def mark_worker(self, run_id: str, attempt: int, worker: str) -> None:
         """Record which worker (host:pid or Dask address) started ``attempt``, and when."""
         self._write("UPDATE runs SET worker = ?, started_at = ? WHERE id = ? AND attempt = ? "
-                    "AND status = 'running'", (worker, time.time(), run_id, attempt))
+                    "AND status = ?", (worker, time.time(), run_id, attempt, R))
 
-    def cancel_requested(self, run_id: str) -> bool:
-        """True once a DELETE asked this run to stop."""
-        row = self._conn().execute("SELECT cancel_requested FROM runs WHERE id = ?",
-                                   (run_id,)).fetchone()
-        return bool(row and row[0])
-
-    def finish_run(self, run_id: str, attempt: int, status: str, *, error: str | None = None,
-                   message: str | None = None, stroke_exceeded: bool = False,
-                   metrics_json: str | None = None, npz: bytes | None = None) -> bool:
+    def finish_run(self, run_id: str, attempt: int, status: ApiStatus, *,
+                   error: str | None = None, message: str | None = None,
+                   stroke_exceeded: bool = False, metrics_json: str | None = None,
+                   npz: bytes | None = None) -> bool:
         """Store the outcome of ``attempt``; False when that attempt is no longer current."""
         with self._transaction() as conn:
             cur = conn.execute(
                 "UPDATE runs SET status = ?, error = ?, message = ?, stroke_exceeded = ?, "
-                "metrics_json = ?, finished_at = ?, progress = CASE WHEN ? = 'succeeded' "
-                "THEN 1.0 ELSE progress END WHERE id = ? AND attempt = ? AND status = 'running'",
-                (status, error, message, int(stroke_exceeded), metrics_json, time.time(),
-                 status, run_id, attempt))
+                "metrics_json = ?, finished_at = ?, progress = CASE WHEN ? = ? "
+                "THEN 1.0 ELSE progress END WHERE id = ? AND attempt = ? AND status = ?",
+                (status.value, error, message, int(stroke_exceeded), metrics_json, time.time(),
+                 status.value, S, run_id, attempt, R))
             if cur.rowcount and npz is not None:
                 conn.execute("INSERT OR REPLACE INTO timeseries (run_id, npz) VALUES (?, ?)",
                              (run_id, npz))
@@ -260,8 +363,8 @@ class Store:
 
     def requeue_run(self, run_id: str, attempt: int) -> bool:
         """Put a running ``attempt`` back in the queue (its worker died)."""
-        cur = self._write("UPDATE runs SET status = 'queued', progress = 0 WHERE id = ? "
-                          "AND attempt = ? AND status = 'running'", (run_id, attempt))
+        cur = self._write("UPDATE runs SET status = ?, progress = 0 WHERE id = ? "
+                          "AND attempt = ? AND status = ?", (Q, run_id, attempt, R))
         return bool(cur.rowcount)
 
     def recover(self) -> int:
@@ -271,12 +374,11 @@ class Store:
         -------
         int : the number of runs put back in the queue.
         """
-        now = time.time()
-        self._write("UPDATE runs SET status = 'cancelled', finished_at = ?, "
+        self._write("UPDATE runs SET status = ?, finished_at = ?, "
                     "message = 'cancelled while the server was down' "
-                    "WHERE status = 'running' AND cancel_requested = 1", (now,))
-        return self._write("UPDATE runs SET status = 'queued', progress = 0 "
-                           "WHERE status = 'running'").rowcount
+                    "WHERE status = ? AND cancel_requested = 1", (C, time.time(), R))
+        return self._write("UPDATE runs SET status = ?, progress = 0 WHERE status = ?",
+                           (Q, R)).rowcount
 
     def timeseries_npz(self, run_id: str) -> bytes | None:
         """The stored npz bytes of a run's time series, if any."""
@@ -287,34 +389,34 @@ class Store:
     # --- sweeps -----------------------------------------------------------------------
 
     def create_sweep(self, owner: str, base_json: str, grid: dict | list,
-                     points: list[tuple[dict, str]]) -> str:
-        """Insert a sweep and one queued run per (overrides, config_json) point."""
+                     overrides: list[dict]) -> str:
+        """Insert a sweep (its base once) and one queued run per point's ``overrides``."""
         sweep_id = "swp_" + uuid.uuid4().hex
         now = time.time()
         with self._transaction() as conn:
             conn.execute("INSERT INTO sweeps (id, owner, created_at, base_json, grid_json, total)"
                          " VALUES (?, ?, ?, ?, ?, ?)",
-                         (sweep_id, owner, now, base_json, json.dumps(grid), len(points)))
+                         (sweep_id, owner, now, base_json, json.dumps(grid), len(overrides)))
             conn.executemany(
-                "INSERT INTO runs (id, owner, status, config_json, created_at, sweep_id, "
-                "sweep_index, overrides_json) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?)",
-                [("run_" + uuid.uuid4().hex, owner, cfg, now, sweep_id, i, json.dumps(ov))
-                 for i, (ov, cfg) in enumerate(points)])
+                "INSERT INTO runs (id, owner, status, created_at, sweep_id, sweep_index, "
+                "overrides_json) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                [("run_" + uuid.uuid4().hex, owner, Q, now, sweep_id, i, json.dumps(ov))
+                 for i, ov in enumerate(overrides)])
         return sweep_id
 
-    def get_sweep(self, sweep_id: str, owner: str | None = None) -> dict | None:
+    def get_sweep(self, sweep_id: str, owner: str | None = None) -> SweepRow | None:
         """The sweep row (only if ``owner`` owns it, when given)."""
-        sql = "SELECT id, owner, created_at, base_json, grid_json, total FROM sweeps WHERE id = ?"
+        sql = f"SELECT {_SWEEP} FROM sweeps WHERE id = ?"
         args: list[Any] = [sweep_id]
         if owner is not None:
             sql += " AND owner = ?"
             args.append(owner)
         row = self._conn().execute(sql, args).fetchone()
-        return dict(row) if row else None
+        return None if row is None else SweepRow(**dict(row))
 
-    def sweep_points(self, sweep_id: str) -> list[dict]:
-        """The runs of a sweep in grid order."""
+    def sweep_points(self, sweep_id: str) -> list[RunRow]:
+        """The run summaries of a sweep in grid order."""
         rows = self._conn().execute(
-            f"SELECT {_RUN_COLUMNS} FROM runs WHERE sweep_id = ? ORDER BY sweep_index",
+            f"SELECT {_SUMMARY} FROM runs WHERE sweep_id = ? ORDER BY sweep_index",
             (sweep_id,)).fetchall()
-        return [dict(r) for r in rows]
+        return [RunRow(**dict(r)) for r in rows]

@@ -1,8 +1,10 @@
-"""What runs inside a worker process: one simulation, with progress out and cancel in.
+"""What runs inside a worker: one simulation, with progress out and cancel in.
 
-``run_in_local_worker`` talks to the SQLite file directly (local pool, same machine);
-``run_in_dask_worker`` uses Dask's event log for progress and a Dask ``Event`` for
-cancellation (a cluster shares no file). Both return the same picklable outcome dict.
+:func:`execute` is shared by both executors. A local worker is a process of its own
+(:func:`local_worker_main`, one per slot of ``server.local_workers``): it reads jobs from
+a pipe, sends progress and the outcome back, and reads its cancel request from shared
+memory. A Dask worker (:func:`run_in_dask_worker`) uses Dask's event log for progress
+and a Dask ``Event`` for cancellation (a cluster shares no memory with the API).
 """
 
 from __future__ import annotations
@@ -12,32 +14,65 @@ import socket
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
 
-from ddc_core import SimulationConfig, simulate
-
-__all__ = ["run_in_local_worker", "run_in_dask_worker", "execute", "PROGRESS_TOPIC",
-           "cancel_event_name"]
+__all__ = ["Job", "RunOutcome", "execute", "local_worker_main", "run_in_dask_worker",
+           "PROGRESS_TOPIC", "cancel_event_name"]
 
 PROGRESS_TOPIC = "ddc-progress"
 PROGRESS_PERIOD_S = 0.2
-CANCEL_POLL_PERIOD_S = 0.1
-
-_messages = None  # the local pool's queue to the server, set by init_local_worker
+CANCEL_POLL_PERIOD_S = 0.02
 
 
-def cancel_event_name(run_id: str) -> str:
-    """Name of the Dask ``Event`` that asks ``run_id`` to stop."""
-    return f"ddc-cancel-{run_id}"
+@dataclass(frozen=True)
+class Job:
+    """One attempt of one run, as a worker needs it.
+
+    ``config_json`` is the whole config, or (sweep points) ``base_json`` with the point's
+    ``overrides``: a sweep's base travels and is stored once, not once per point.
+    """
+
+    run_id: str
+    attempt: int
+    config_json: str | None = None
+    base_json: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
 
 
-def execute(config_json: str, progress: Callable[[float], None],
-            should_stop: Callable[[], bool]) -> dict:
-    """Simulate ``config_json``; return status, message, metrics JSON and npz bytes."""
-    config = SimulationConfig.model_validate_json(config_json)
+@dataclass(frozen=True)
+class RunOutcome:
+    """How an attempt ended, from worker to dispatcher to store.
+
+    ``core_status`` is ``simulate()``'s (completed, stroke_exceeded, cancelled); metrics
+    and series are None when the run was stopped without a result.
+    """
+
+    core_status: str
+    message: str
+    metrics_json: str | None
+    npz: bytes | None
+
+
+def _config(job: Job):
+    from ddc_core import SimulationConfig
+    from ddc_core.sweeps import apply_overrides
+
+    if job.config_json is not None:
+        return SimulationConfig.model_validate_json(job.config_json)
+    base = SimulationConfig.model_validate_json(job.base_json or "{}")
+    return apply_overrides(base, job.overrides)
+
+
+def execute(job: Job, progress: Callable[[float], None],
+            should_stop: Callable[[], bool]) -> RunOutcome:
+    """Simulate ``job``'s config; its outcome with metrics JSON and npz bytes."""
+    from ddc_core import simulate
+
     stop = _throttled(should_stop, CANCEL_POLL_PERIOD_S)
-    result = simulate(config, progress=progress, should_stop=stop)
-    return {"status": result.status, "message": result.message,
-            "metrics_json": result.metrics.model_dump_json(), "npz": result.to_npz_bytes()}
+    result = simulate(_config(job), progress=_progress_writer(progress), should_stop=stop)
+    return RunOutcome(str(result.status), result.message, result.metrics.model_dump_json(),
+                      result.to_npz_bytes())
 
 
 def _throttled(check: Callable[[], bool], period_s: float) -> Callable[[], bool]:
@@ -64,14 +99,9 @@ def _progress_writer(send: Callable[[float], None]) -> Callable[[float], None]:
     return write
 
 
-def _prepare_local_worker(server_pid: int, niceness: int) -> None:
-    """Once per process: yield the CPU to the API, and end when the server is gone."""
+def _watch_server(server_pid: int) -> None:
+    """End this process when the server is gone (a SIGKILLed server leaves no orphans)."""
     import psutil
-
-    # Simulations are batch work on the API's machine: run them below the API's
-    # priority, so that submitting and polling stay quick while every core computes.
-    if niceness:
-        os.nice(niceness)
 
     def watch() -> None:
         while True:
@@ -85,44 +115,66 @@ def _prepare_local_worker(server_pid: int, niceness: int) -> None:
     threading.Thread(target=watch, name="ddc-server-watchdog", daemon=True).start()
 
 
-def init_local_worker(messages, server_pid: int, niceness: int) -> None:
-    """Local-pool initializer: keep the server's message queue; see ``_prepare_local_worker``."""
-    global _messages
-    _messages = messages
-    _prepare_local_worker(server_pid, niceness)
+def local_worker_main(conn, cancel_token, server_pid: int, niceness: int,
+                      memory_bytes: int) -> None:
+    """A local worker process: run jobs from ``conn`` one at a time until it closes.
 
-
-def run_in_local_worker(db_path: str, run_id: str, attempt: int, config_json: str) -> dict:
-    """Local-pool entry point.
-
-    Progress goes to the server over the pool's queue (the server is the only writer of
-    the SQLite file, so its requests never wait on a worker's lock); the cancel flag is
-    read from the file (WAL readers take no lock).
+    Parameters
+    ----------
+    conn : multiprocessing.connection.Connection
+        Receives :class:`Job`; sends ``("started", worker)``, ``("progress", fraction)``
+        and then ``("done", RunOutcome)`` or ``("error", text)`` for each job.
+    cancel_token : multiprocessing.sharedctypes value
+        The attempt token to stop (see ``server.local_workers``), read between steps.
+    server_pid : int
+        The API process; this one ends when it is gone.
+    niceness : int
+        Added to the nice value: simulations yield the CPU to the API.
+    memory_bytes : int
+        Address-space limit (``RLIMIT_AS``) of this process; 0 leaves it unlimited.
     """
-    from .store import Store
+    import resource
 
-    store = Store(db_path, create=False)
-    _messages.put({"run_id": run_id, "attempt": attempt,
-                   "started_on": f"{socket.gethostname()}:{os.getpid()}"})
+    import ddc_core.simulation  # noqa: F401  (load the kernels before the limit applies)
 
-    def send(fraction: float) -> None:
-        _messages.put({"run_id": run_id, "attempt": attempt, "progress": fraction})
-    try:
-        return execute(config_json, _progress_writer(send), lambda: store.cancel_requested(run_id))
-    finally:
-        store.close()
+    if niceness:
+        os.nice(niceness)
+    _watch_server(server_pid)
+    if memory_bytes:
+        resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    while True:
+        try:
+            job, token = conn.recv()
+        except (EOFError, OSError):
+            return
+        conn.send(("started", worker))
+        try:
+            outcome = execute(job, lambda f: conn.send(("progress", f)),
+                              lambda t=token: cancel_token.value == t)
+            conn.send(("done", outcome))
+        except MemoryError:
+            conn.send(("error", f"MemoryError: the run needed more than this worker's "
+                                f"memory limit of {memory_bytes / 2**20:.0f} MiB"))
+        except Exception as exc:
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
 
-def run_in_dask_worker(run_id: str, attempt: int, config_json: str) -> dict:
+def cancel_event_name(run_id: str) -> str:
+    """Name of the Dask ``Event`` that asks ``run_id`` to stop."""
+    return f"ddc-cancel-{run_id}"
+
+
+def run_in_dask_worker(job: Job) -> RunOutcome:
     """Dask entry point: progress as worker events, cancellation as a Dask ``Event``."""
     from distributed import Event, get_worker
 
     worker = get_worker()
-    worker.log_event(PROGRESS_TOPIC, {"run_id": run_id, "attempt": attempt,
+    worker.log_event(PROGRESS_TOPIC, {"run_id": job.run_id, "attempt": job.attempt,
                                       "started_on": worker.address})
-    cancel = Event(cancel_event_name(run_id))
+    cancel = Event(cancel_event_name(job.run_id))
 
     def send(fraction: float) -> None:
-        worker.log_event(PROGRESS_TOPIC, {"run_id": run_id, "attempt": attempt,
+        worker.log_event(PROGRESS_TOPIC, {"run_id": job.run_id, "attempt": job.attempt,
                                           "progress": fraction})
-    return execute(config_json, _progress_writer(send), cancel.is_set)
+    return execute(job, send, cancel.is_set)

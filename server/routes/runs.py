@@ -1,8 +1,8 @@
 """``/v1/runs``: submit, list, show, stream, time series and cancel single runs.
 
-Submit, show and cancel are ``async``: each is one or two short SQLite statements, and
-running them on the event loop saves the thread-pool hop that dominated their latency
-under load. Listing and time series, which can take milliseconds, stay in the pool.
+Submit and cancel are ``async``: each is one or two short SQLite statements, and running
+them on the event loop saves the thread-pool hop that dominated their latency under
+load. Showing one run (its config may be large), listing and time series stay in the pool.
 """
 
 from __future__ import annotations
@@ -12,26 +12,30 @@ import json
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Response
-from fastapi.responses import PlainTextResponse, StreamingResponse
+from fastapi.responses import StreamingResponse
 
-from ddc_core import Metrics, SimulationConfig, SimulationResult
+from ddc_core import SimulationConfig
 
+from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
-from ..limits import check_duration, check_queue
-from ..models import RunPublic, RunsPublic, RunStatus, SimulationRequest, TimeseriesPublic
-from ..store import FINAL_STATUSES
-from ..views import run_public
+from ..limits import check_queue
+from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
+from ..status import FINAL, ApiStatus
+from ..store import RunRow, Store
+from ..strict_json import StrictJsonRoute
+from ..timeseries import StoredSeries
+from ..views import run_config, run_public, run_summary
 
 __all__ = ["router", "SSE_POLL_S"]
 
-router = APIRouter(prefix="/v1/runs", tags=["runs"])
+router = APIRouter(prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute)
 
 SSE_POLL_S = 0.25
 SSE_HEARTBEAT_S = 15.0
 _NOT_FOUND = {404: {"description": "No such run for this key."}}
 
 
-def _owned_run(store, run_id: str, owner: str) -> dict:
+def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
     row = store.get_run(run_id, owner)
     if row is None:
         raise HTTPException(404, f"run {run_id!r} not found")
@@ -40,13 +44,15 @@ def _owned_run(store, run_id: str, owner: str) -> dict:
 
 @router.post("", status_code=202, response_model=RunPublic, responses={
     409: {"description": "Idempotency-Key reused with a different body."},
+    422: {"description": "Invalid, or over this server's cost budget (the field named)."},
     429: {"description": "This key has too much queued work; see Retry-After."}})
 async def submit_run(config: SimulationRequest, store: StoreDep, settings: SettingsDep,
                      dispatcher: DispatcherDep, owner: OwnerDep, response: Response,
-                     idempotency_key: Annotated[str | None, Header(max_length=200)] = None
+                     idempotency_key: Annotated[str | None,
+                                                Header(min_length=1, max_length=200)] = None
                      ) -> RunPublic:
     """Queue one simulation. The same ``Idempotency-Key`` returns the same run."""
-    check_duration(config, settings.max_duration_s, [])
+    check_cost(config, settings, [])
     config_json = config.model_dump_json()
     if idempotency_key is not None:
         existing = store.find_idempotent(owner, idempotency_key)
@@ -57,71 +63,71 @@ async def submit_run(config: SimulationRequest, store: StoreDep, settings: Setti
     if not created:
         return _replay(row, config_json, response)
     dispatcher.wake()
-    response.headers["Location"] = f"/v1/runs/{row['id']}"
+    response.headers["Location"] = f"/v1/runs/{row.id}"
     return run_public(row, config)
 
 
-def _replay(row: dict, config_json: str, response: Response) -> RunPublic:
-    if row["config_json"] != config_json:
+def _replay(row: RunRow, config_json: str, response: Response) -> RunPublic:
+    if row.config_json != config_json:
         raise HTTPException(409, "Idempotency-Key was already used with a different body")
-    response.headers["Location"] = f"/v1/runs/{row['id']}"
-    return run_public(row)
+    response.headers["Location"] = f"/v1/runs/{row.id}"
+    return run_public(row, SimulationConfig.model_validate_json(config_json))
 
 
 @router.get("", response_model=RunsPublic)
 def list_runs(store: StoreDep, owner: OwnerDep,
-              status: RunStatus | None = None,
+              status: ApiStatus | None = None,
               sweep_id: Annotated[str | None, Query(max_length=100)] = None,
               limit: Annotated[int, Query(ge=1, le=500)] = 50,
               cursor: Annotated[str | None, Query(pattern=r"^[0-9]{1,18}$",
                                                   description="next_cursor of the last page")]
               = None) -> RunsPublic:
-    """This key's runs, newest first, ``limit`` per page."""
-    rows, count = store.list_runs(owner, status, limit + 1,
+    """This key's run summaries, newest first, ``limit`` per page."""
+    rows, count = store.list_runs(owner, status.value if status else None, limit + 1,
                                   int(cursor) if cursor is not None else None, sweep_id)
     more = len(rows) > limit
     rows = rows[:limit]
-    return RunsPublic(data=[run_public(r) for r in rows], count=count,
-                      next_cursor=str(rows[-1]["seq"]) if more else None)
+    return RunsPublic(data=[run_summary(r) for r in rows], count=count,
+                      next_cursor=str(rows[-1].seq) if more else None)
 
 
 @router.get("/{run_id}", response_model=RunPublic, responses=_NOT_FOUND)
-async def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> RunPublic:
-    """Status, progress, timestamps, error and (once finished) metrics of one run."""
-    return run_public(_owned_run(store, run_id, owner))
+def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> RunPublic:
+    """Status, progress, timestamps, error, config and (once finished) metrics of one run."""
+    row = _owned_run(store, run_id, owner)
+    return run_public(row, run_config(store, row))
 
 
 @router.delete("/{run_id}", response_model=RunPublic, responses={
     **_NOT_FOUND, 409: {"description": "The run has already finished."}})
-async def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
-                     owner: OwnerDep) -> RunPublic:
-    """Cancel: a queued run never starts; a running one stops at its next controller step."""
+def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
+               owner: OwnerDep) -> RunPublic:
+    """Cancel: a queued run never starts; a running one stops within about a second."""
     row = _owned_run(store, run_id, owner)
-    if row["status"] in FINAL_STATUSES:
-        raise HTTPException(409, f"run {run_id!r} already {row['status']}")
-    row = store.request_cancel(run_id)
+    if row.status in FINAL:
+        raise HTTPException(409, f"run {run_id!r} already {row.status}")
+    row = store.request_cancel(run_id) or row
     dispatcher.cancel(run_id)
-    return run_public(row)
+    return run_public(row, run_config(store, row))
 
 
 @router.get("/{run_id}/timeseries", responses={
     **_NOT_FOUND, 409: {"description": "The run has no time series yet."},
     200: {"content": {"text/csv": {}}, "model": TimeseriesPublic}})
 def get_timeseries(run_id: str, store: StoreDep, owner: OwnerDep,
-                   format: Literal["json", "csv"] = "json"):
-    """The run's time series as JSON columns or CSV (units in the column names)."""
+                   format: Literal["json", "csv"] = "json",
+                   every: Annotated[int, Query(ge=1, le=1_000_000, description=(
+                       "Keep every n-th row (and the last one): decimation."))] = 1
+                   ) -> StreamingResponse:
+    """The run's time series as JSON columns or CSV (units in the column names), streamed."""
     row = _owned_run(store, run_id, owner)
     blob = store.timeseries_npz(run_id)
     if blob is None:
-        raise HTTPException(409, f"run {run_id!r} is {row['status']} and has no time series")
-    series = SimulationResult.timeseries_from_npz_bytes(blob)
+        raise HTTPException(409, f"run {run_id!r} is {row.status} and has no time series")
+    series = StoredSeries(blob, every)
     if format == "csv":
-        result = SimulationResult(
-            SimulationConfig.model_validate_json(row["config_json"]), "completed",
-            row["message"] or "", Metrics.model_validate_json(row["metrics_json"]), series)
-        return PlainTextResponse(result.timeseries_csv(), media_type="text/csv")
-    return TimeseriesPublic(run_id=run_id, columns=list(series),
-                            data={k: v.tolist() for k, v in series.items()})
+        return StreamingResponse(series.csv_chunks(), media_type="text/csv")
+    return StreamingResponse(series.json_chunks(run_id), media_type="application/json")
 
 
 @router.get("/{run_id}/events", responses={
@@ -134,19 +140,21 @@ async def stream_events(run_id: str, store: StoreDep, owner: OwnerDep) -> Stream
                              headers={"Cache-Control": "no-cache"})
 
 
-async def _events(store, run_id: str):
+async def _events(store: Store, run_id: str):
     last = None
     quiet_s = 0.0
     while True:
         row = store.get_run(run_id)
-        if row["status"] in FINAL_STATUSES:
-            yield _sse("state", run_public(row).model_dump_json())
+        if row is None:
             return
-        now = (row["status"], round(row["progress"], 4))
+        if row.status in FINAL:
+            yield _sse("state", run_summary(row).model_dump_json())
+            return
+        now = (row.status, round(row.progress, 4))
         if now != last:
             last, quiet_s = now, 0.0
-            yield _sse("progress", json.dumps({"id": run_id, "status": row["status"],
-                                               "progress": row["progress"]}))
+            yield _sse("progress", json.dumps({"id": run_id, "status": row.status,
+                                               "progress": row.progress}))
         elif quiet_s >= SSE_HEARTBEAT_S:
             quiet_s = 0.0
             yield ": keep-alive\n\n"

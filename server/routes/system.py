@@ -1,21 +1,23 @@
-"""``/v1/system`` (force levels, defaults, limits) and ``/v1/health``."""
+"""``/v1/system`` (force levels, defaults, limits), ``/v1/health`` and ``/metrics``."""
 
 from __future__ import annotations
 
 import typing
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
+from fastapi.responses import Response
 
 import ddc_core
 from ddc_core import ForceLevels, SimulationConfig
 from ddc_core.config import ControllerConfig
 
+from ..auth import known_owner
 from ..deps import OwnerDep, SettingsDep, StoreDep
-from ..models import ForceLevelPublic, HealthPublic, SystemPublic
+from ..models import ForceLevelPublic, HealthPublic, LimitsPublic, SystemPublic
 
 __all__ = ["router", "controller_kinds"]
 
-router = APIRouter(prefix="/v1", tags=["system"])
+router = APIRouter(tags=["system"])
 
 
 def controller_kinds() -> list[str]:
@@ -24,28 +26,39 @@ def controller_kinds() -> list[str]:
     return [model.model_fields["kind"].default for model in typing.get_args(union)]
 
 
-@router.get("/system", response_model=SystemPublic)
+@router.get("/v1/system", response_model=SystemPublic)
 def get_system(settings: SettingsDep, owner: OwnerDep) -> SystemPublic:
     """The default system's force-level table, the default run config and the limits."""
     defaults = SimulationConfig()
     levels = ForceLevels.from_system(defaults.system)
     steady = levels.steady_positions_m()
+    limits = LimitsPublic(**{name: getattr(settings, name) for name in LimitsPublic.model_fields})
     return SystemPublic(
         levels=[ForceLevelPublic(level=i + 1, force_n=float(levels.forces_n[i]),
                                  lines=levels.lines[i].tolist(),
                                  pressures_pa=levels.pressures_pa[i].tolist(),
                                  steady_position_m=float(steady[i]))
                 for i in range(levels.count)],
-        defaults=defaults, controller_kinds=controller_kinds(),
-        limits={"max_duration_s": settings.max_duration_s,
-                "max_sweep_points": settings.max_sweep_points,
-                "max_queued_per_key": settings.max_queued_per_key,
-                "max_body_bytes": settings.max_body_bytes})
+        defaults=defaults, controller_kinds=controller_kinds(), limits=limits)
 
 
-@router.get("/health", response_model=HealthPublic)
-def get_health(store: StoreDep, settings: SettingsDep) -> HealthPublic:
-    """Liveness (no key needed) with the queue length."""
-    queued, running = store.status_counts()
+@router.get("/v1/health", response_model=HealthPublic, response_model_exclude_none=True)
+def get_health(request: Request, store: StoreDep, settings: SettingsDep) -> HealthPublic:
+    """Liveness for anyone; version, executor state and queue only with a valid key."""
+    if known_owner(request) is None:
+        return HealthPublic(status="ok")
+    executor = request.app.state.executor
+    counts = store.status_counts()
     return HealthPublic(status="ok", version=ddc_core.__version__, executor=settings.executor,
-                        queued=queued, running=running)
+                        executor_state=executor.state(), workers=executor.capacity(),
+                        queued=counts["queued"], running=counts["running"])
+
+
+@router.get("/metrics", response_class=Response,
+            responses={200: {"content": {"text/plain": {}}}})
+def get_metrics(request: Request, owner: OwnerDep) -> Response:
+    """Prometheus text format: runs by status, queue depth per key, durations, workers."""
+    from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+
+    return Response(generate_latest(request.app.state.metrics.registry),
+                    media_type=CONTENT_TYPE_LATEST)

@@ -28,7 +28,7 @@ def test_core_cli_imports_no_web_stack():
 def test_bad_settings_exit_2_naming_the_field(tmp_path):
     result = run_cli("-m", "ddc_cli", "serve", "--workers", "0", "--data-dir",
                      str(tmp_path))
-    assert result.returncode == 2 and "workers: must be 1..256, got 0" in result.stderr
+    assert result.returncode == 2 and "workers: Input should be greater than or equal to 1" in result.stderr
     result = run_cli("-m", "ddc_cli", "serve", "--executor", "ray://x", "--data-dir",
                      str(tmp_path))
     assert result.returncode == 2 and "executor" in result.stderr

@@ -1,0 +1,200 @@
+"""The local executor: one worker process per slot, each isolated from the others.
+
+Each slot owns a process (forkserver, else spawn) and a thread here that hands it jobs
+over a pipe and writes what it reports (which worker started, progress) to the store, so
+this process stays the store's only writer. A cancel sets the slot's shared cancel token,
+which the worker reads between steps; a run still going ``cancel_grace_s`` later has its
+process killed and the slot starts a fresh one. A worker that dies costs only its own
+run an attempt (:class:`WorkerLost`); the other slots never notice.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import threading
+from concurrent.futures import Future
+
+from ddc_core.sweeps import pool_context
+
+from .executors import JobExecutor
+from .store import Store
+from .worker import Job, RunOutcome, local_worker_main
+
+__all__ = ["LocalWorkers", "WorkerLost"]
+
+log = logging.getLogger("ddc.server")
+
+
+class WorkerLost(RuntimeError):
+    """The worker process of a run died before it answered."""
+
+
+class _Slot:
+    """One worker process and the thread that feeds it."""
+
+    def __init__(self, owner: LocalWorkers, index: int):
+        self.owner = owner
+        self.index = index
+        self.jobs: queue.Queue[tuple[Job, Future, int] | None] = queue.Queue()
+        self.busy: Job | None = None
+        self.token = 0
+        self.cancel_token = pool_context().RawValue("q", 0)
+        self.killed_for_cancel = False
+        self.process = None
+        self._lock = threading.Lock()
+        self.thread = threading.Thread(target=self._serve, name=f"ddc-slot-{index}",
+                                       daemon=True)
+
+    def _spawn(self) -> None:
+        ctx = pool_context()
+        parent, child = ctx.Pipe()
+        o = self.owner
+        self.process = ctx.Process(
+            target=local_worker_main, name=f"ddc-worker-{self.index}", daemon=True,
+            args=(child, self.cancel_token, os.getpid(), o.niceness, o.memory_bytes))
+        self.process.start()
+        child.close()
+        self.conn = parent
+
+    def _serve(self) -> None:
+        self._spawn()
+        while not self.owner.closed:
+            item = self.jobs.get()
+            if item is None:
+                return
+            job, future, token = item
+            try:
+                self.conn.send((job, token))
+                outcome: RunOutcome | BaseException = self._follow(job)
+            except (EOFError, OSError):
+                outcome = self._lost(job)
+            with self._lock:
+                self.busy = None  # free before the future's callbacks dispatch again
+            if isinstance(outcome, BaseException):
+                future.set_exception(outcome)
+            else:
+                future.set_result(outcome)
+
+    def _follow(self, job: Job) -> RunOutcome | BaseException:
+        store = self.owner.store
+        while True:
+            kind, value = self.conn.recv()
+            if kind == "started":
+                store.mark_worker(job.run_id, job.attempt, value)
+            elif kind == "progress":
+                store.set_progress(job.run_id, job.attempt, value)
+            elif kind == "done":
+                return value
+            else:
+                return RuntimeError(value)
+
+    def _lost(self, job: Job) -> RunOutcome | BaseException:
+        process = self.process
+        process.join(timeout=5)
+        code = process.exitcode
+        if self.owner.closed:
+            return WorkerLost("the server is stopping")
+        if self.killed_for_cancel:
+            outcome: RunOutcome | BaseException = RunOutcome(
+                "cancelled", f"cancelled; the worker did not stop within "
+                             f"{self.owner.cancel_grace_s:g} s and was restarted", None, None)
+        else:
+            self.owner.deaths += 1
+            log.warning("worker %s died (exit code %s) running %s; starting a fresh one",
+                        process.pid, code, job.run_id)
+            outcome = WorkerLost(f"its worker process {process.pid} died (exit code {code})")
+        self._spawn()
+        return outcome
+
+    def submit(self, job: Job, future: Future) -> None:
+        with self._lock:
+            self.token += 1
+            self.busy = job
+            self.killed_for_cancel = False
+            self.jobs.put((job, future, self.token))
+
+    def cancel(self, run_id: str) -> bool:
+        """Stop ``run_id`` if this slot runs it; kill the process after the grace time."""
+        with self._lock:
+            if self.busy is None or self.busy.run_id != run_id:
+                return False
+            token = self.token
+        self.cancel_token.value = token
+        timer = threading.Timer(self.owner.cancel_grace_s, self._kill_if_still, (token,))
+        timer.daemon = True
+        timer.start()
+        return True
+
+    def _kill_if_still(self, token: int) -> None:
+        with self._lock:
+            if self.busy is None or self.token != token or self.process is None:
+                return
+            self.killed_for_cancel = True
+            process = self.process
+            run_id = self.busy.run_id
+        log.warning("run %s did not stop within %g s of its cancel; killing worker %s",
+                    run_id, self.owner.cancel_grace_s, process.pid)
+        process.kill()
+
+    def stop(self) -> None:
+        self.jobs.put(None)
+        if self.process is not None and self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout=5)
+
+
+class LocalWorkers(JobExecutor):
+    """``workers`` isolated worker processes on this machine (see the module docstring).
+
+    Parameters
+    ----------
+    store : Store
+    workers : int
+        Slots, one run each.
+    niceness : int
+        Added to each worker's nice value.
+    memory_bytes : int
+        Address-space limit of each worker (0: none).
+    cancel_grace_s : float
+        How long a cancelled run may take to stop before its worker is killed.
+    """
+
+    lost_errors = (WorkerLost,)
+
+    def __init__(self, store: Store, workers: int, niceness: int = 0, memory_bytes: int = 0,
+                 cancel_grace_s: float = 1.0):
+        self.store = store
+        self.niceness = niceness
+        self.memory_bytes = memory_bytes
+        self.cancel_grace_s = cancel_grace_s
+        self.closed = False
+        self.deaths = 0
+        self._slots = [_Slot(self, i) for i in range(workers)]
+        for slot in self._slots:
+            slot.thread.start()
+
+    def capacity(self) -> int:
+        return len(self._slots)
+
+    def state(self) -> str:
+        return "ok"
+
+    def submit(self, job: Job) -> Future:
+        future: Future = Future()
+        for slot in self._slots:
+            if slot.busy is None:
+                slot.submit(job, future)
+                return future
+        raise RuntimeError("every local worker is busy")
+
+    def cancel(self, run_id: str) -> None:
+        for slot in self._slots:
+            if slot.cancel(run_id):
+                return
+
+    def shutdown(self) -> None:
+        self.closed = True
+        for slot in self._slots:
+            slot.stop()
