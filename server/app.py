@@ -7,6 +7,7 @@ lifespan starts and stops the dispatcher and checkpoints the WAL on a clean stop
 
 from __future__ import annotations
 
+import gc
 import ipaddress
 import logging
 from contextlib import asynccontextmanager
@@ -77,6 +78,7 @@ def create_app(settings: Settings | None = None,
         if requeued:
             log.warning("queued again %d runs left running by the last stop", requeued)
         dispatcher.start()
+        gc.freeze()  # what start-up made is never garbage: keep it out of every collection
         log.info("ddc API: data in %s, executor %s", settings.data_dir, settings.executor)
         try:
             yield

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import socket
 import sys
 from collections.abc import Callable
@@ -58,8 +59,17 @@ def bind_port(host: str, port: int, flag: str) -> socket.socket:
     return sock
 
 
+class _Stopped(Exception):
+    """SIGINT or SIGTERM reached ``ddc serve`` (after uvicorn's own clean shutdown)."""
+
+
+def _stopped(signum, frame) -> None:
+    raise _Stopped(signum)
+
+
 def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
-    """Serve the API with uvicorn until SIGINT or SIGTERM (both stop it cleanly).
+    """Serve the API with uvicorn until SIGINT or SIGTERM: both stop it cleanly (runs in
+    flight are queued again, the WAL is checkpointed, the sidecar stopped) and exit 0.
 
     Parameters
     ----------
@@ -91,15 +101,20 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     started = None
+    previous = {sig: signal.signal(sig, _stopped) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         started = sidecar(settings) if sidecar is not None else None
         config = uvicorn.Config(app, log_level=args.log_level, access_log=False)
         uvicorn.Server(config).run(sockets=[sock])
+    except _Stopped:
+        pass  # uvicorn shut down (lifespan ended), then passed the signal on to us
     except ValueError as exc:  # the sidecar's port
         print(f"error: {exc}", file=sys.stderr)
         app.state.executor.shutdown()
         return 2
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if started is not None:
             started.stop()
         sock.close()

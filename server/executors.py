@@ -62,6 +62,13 @@ def dask_address(spec: str) -> str:
     return "tcp://" + spec.removeprefix("dask://") if spec.startswith("dask://") else spec
 
 
+def _tls_configured() -> bool:
+    import dask
+
+    return bool(dask.config.get("distributed.comm.tls.ca-file", None)
+                and dask.config.get("distributed.comm.tls.client.cert", None))
+
+
 class DaskExecutor(JobExecutor):
     """Runs on a Dask distributed scheduler at ``address`` (``tcp://`` or ``tls://``).
 
@@ -89,9 +96,13 @@ class DaskExecutor(JobExecutor):
         self._state = "disconnected"
         self._no_workers_since: float | None = None
         self._closed = threading.Event()
+        if address.startswith("tls://") and not _tls_configured():
+            raise ValueError(f"executor: {address} needs Dask's TLS settings (the CA file, "
+                             f"this client's certificate and key: DASK_DISTRIBUTED__COMM__TLS"
+                             f"__CA_FILE, __CLIENT__CERT, __CLIENT__KEY); see docs/api.md")
         try:
             self.client = self._connect()
-        except OSError as exc:
+        except Exception as exc:
             raise ValueError(f"executor: cannot reach the Dask scheduler at {address} "
                              f"({type(exc).__name__}: {exc})") from None
         self._refresh()

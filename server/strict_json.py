@@ -56,7 +56,12 @@ def parse_strict_json(body: bytes) -> Any:
         if isinstance(value, _NonFinite):
             seen.append(True)
         return value
-    data = json.loads(body, parse_constant=constant, parse_float=number)
+    try:
+        text = body.decode("utf-8") if isinstance(body, bytes) else body
+    except UnicodeDecodeError as exc:
+        raise json.JSONDecodeError(f"the body is not UTF-8 ({exc.reason})", "", exc.start) \
+            from None
+    data = json.loads(text, parse_constant=constant, parse_float=number)
     if seen:
         path, text = _find(data, []) or ([], "?")
         where = ".".join(str(p) for p in path)

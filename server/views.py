@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from functools import lru_cache
 from typing import Any
+
+from fastapi import Response
 
 from ddc_core import Metrics, SimulationConfig
 
 from .models import RunLinks, RunPublic, RunSummary
 from .store import RunRow, Store
 
-__all__ = ["run_summary", "run_public", "run_config", "timestamp"]
+__all__ = ["run_summary", "run_public", "run_config", "run_response", "timestamp"]
 
 
 def timestamp(epoch_s: float | None) -> datetime | None:
@@ -39,13 +42,39 @@ def run_summary(row: RunRow) -> RunSummary:
 
 def run_config(store: Store, row: RunRow) -> SimulationConfig:
     """The validated config of a run: its own, or its sweep's base with its overrides."""
+    return SimulationConfig.model_validate_json(config_json_of(store, row))
+
+
+def config_json_of(store: Store, row: RunRow) -> str:
+    """The stored (already validated) config JSON of a run; a sweep point's is its base
+    with its overrides, made once and then kept (the last 256)."""
+    if row.config_json is not None:
+        return row.config_json
+    return _point_config_json(store, row.sweep_id or "", row.overrides_json or "{}")
+
+
+@lru_cache(maxsize=256)
+def _point_config_json(store: Store, sweep_id: str, overrides_json: str) -> str:
+    import json
+
     from ddc_core.sweeps import apply_overrides
 
-    if row.config_json is not None:
-        return SimulationConfig.model_validate_json(row.config_json)
-    sweep = store.get_sweep(row.sweep_id or "")
+    sweep = store.get_sweep(sweep_id)
     base = SimulationConfig.model_validate_json(sweep.base_json if sweep else "{}")
-    return apply_overrides(base, row.overrides)
+    return apply_overrides(base, json.loads(overrides_json)).model_dump_json()
+
+
+def run_response(store: Store, row: RunRow, config_json: str | None = None,
+                 status_code: int = 200, headers: dict[str, str] | None = None) -> Response:
+    """A :class:`RunPublic` answer spliced from the summary and the stored config JSON.
+
+    The config was validated when it was stored: parsing and re-serialising it for
+    every answer would hold the interpreter for tens of ms with a large trajectory.
+    """
+    summary = run_summary(row).model_dump_json()
+    config = config_json if config_json is not None else config_json_of(store, row)
+    return Response(f'{summary[:-1]}, "config": {config}}}', status_code=status_code,
+                    media_type="application/json", headers=headers)
 
 
 def run_public(row: RunRow, config: SimulationConfig) -> RunPublic:

@@ -135,11 +135,11 @@ def local_worker_main(conn, cancel_token, server_pid: int, niceness: int,
     """
     import resource
 
-    import ddc_core.simulation  # noqa: F401  (load the kernels before the limit applies)
-
-    if niceness:
+    if niceness:  # first: even loading the kernels must not slow the API
         os.nice(niceness)
     _watch_server(server_pid)
+    import ddc_core.simulation  # noqa: F401  (load the kernels before the limit applies)
+
     if memory_bytes:
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
     worker = f"{socket.gethostname()}:{os.getpid()}"

@@ -14,8 +14,6 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Header, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
 
-from ddc_core import SimulationConfig
-
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
 from ..limits import check_queue
@@ -24,7 +22,7 @@ from ..status import FINAL, ApiStatus
 from ..store import RunRow, Store
 from ..strict_json import StrictJsonRoute
 from ..timeseries import StoredSeries
-from ..views import run_config, run_public, run_summary
+from ..views import run_response, run_summary
 
 __all__ = ["router", "SSE_POLL_S"]
 
@@ -47,31 +45,29 @@ def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
     422: {"description": "Invalid, or over this server's cost budget (the field named)."},
     429: {"description": "This key has too much queued work; see Retry-After."}})
 async def submit_run(config: SimulationRequest, store: StoreDep, settings: SettingsDep,
-                     dispatcher: DispatcherDep, owner: OwnerDep, response: Response,
+                     dispatcher: DispatcherDep, owner: OwnerDep,
                      idempotency_key: Annotated[str | None,
                                                 Header(min_length=1, max_length=200)] = None
-                     ) -> RunPublic:
+                     ) -> Response:
     """Queue one simulation. The same ``Idempotency-Key`` returns the same run."""
     check_cost(config, settings, [])
     config_json = config.model_dump_json()
     if idempotency_key is not None:
         existing = store.find_idempotent(owner, idempotency_key)
         if existing is not None:
-            return _replay(existing, config_json, response)
+            return _replay(store, existing, config_json)
     check_queue(store.count_active(owner), 1, settings.max_queued_per_key)
     row, created = store.create_run(owner, config_json, idempotency_key)
     if not created:
-        return _replay(row, config_json, response)
+        return _replay(store, row, config_json)
     dispatcher.wake()
-    response.headers["Location"] = f"/v1/runs/{row.id}"
-    return run_public(row, config)
+    return run_response(store, row, config_json, 202, {"Location": f"/v1/runs/{row.id}"})
 
 
-def _replay(row: RunRow, config_json: str, response: Response) -> RunPublic:
+def _replay(store: Store, row: RunRow, config_json: str) -> Response:
     if row.config_json != config_json:
         raise HTTPException(409, "Idempotency-Key was already used with a different body")
-    response.headers["Location"] = f"/v1/runs/{row.id}"
-    return run_public(row, SimulationConfig.model_validate_json(config_json))
+    return run_response(store, row, config_json, 202, {"Location": f"/v1/runs/{row.id}"})
 
 
 @router.get("", response_model=RunsPublic)
@@ -92,23 +88,22 @@ def list_runs(store: StoreDep, owner: OwnerDep,
 
 
 @router.get("/{run_id}", response_model=RunPublic, responses=_NOT_FOUND)
-def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> RunPublic:
+def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> Response:
     """Status, progress, timestamps, error, config and (once finished) metrics of one run."""
-    row = _owned_run(store, run_id, owner)
-    return run_public(row, run_config(store, row))
+    return run_response(store, _owned_run(store, run_id, owner))
 
 
 @router.delete("/{run_id}", response_model=RunPublic, responses={
     **_NOT_FOUND, 409: {"description": "The run has already finished."}})
 def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
-               owner: OwnerDep) -> RunPublic:
+               owner: OwnerDep) -> Response:
     """Cancel: a queued run never starts; a running one stops within about a second."""
     row = _owned_run(store, run_id, owner)
     if row.status in FINAL:
         raise HTTPException(409, f"run {run_id!r} already {row.status}")
     row = store.request_cancel(run_id) or row
     dispatcher.cancel(run_id)
-    return run_public(row, run_config(store, row))
+    return run_response(store, row)
 
 
 @router.get("/{run_id}/timeseries", responses={

@@ -6,18 +6,21 @@ point's run keeps only its overrides.
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 from typing import Any
 
 from fastapi import APIRouter, HTTPException
 from pydantic import ValidationError
 
-from ddc_core.sweeps import apply_overrides, expand_grid, pareto_front
+from ddc_core.sweeps import apply_overrides, pareto_front
 
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
 from ..limits import check_queue, limit_error
 from ..models import SweepCreate, SweepPoint, SweepPublic
+from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import Store, SweepRow
 from ..strict_json import StrictJsonRoute
@@ -30,29 +33,46 @@ router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonR
 HEADLINE_METRICS = ("e_mse_mm2", "e_rms_mm", "e_max_mm", "e_used_kj", "p_used_kw", "n_shift")
 
 
-def _expand(body: SweepCreate, max_points: int) -> list[tuple[dict, Any]]:
-    count = len(body.points) if body.points is not None else _grid_size(body.grid or {})
+def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]:
+    """Every point's overrides: the grid's combinations in order, or the points."""
     source = "points" if body.points is not None else "grid"
-    if count > max_points:
-        raise limit_error([source], f"{source}: {count} points, more than this server's "
-                                    f"limit of {max_points}", count, max_points)
+    if body.points is not None:
+        overrides = body.points
+    else:
+        grid = body.grid or {}
+        if not grid:
+            raise limit_error(["grid"], "grid: give at least one parameter with a list of "
+                                        "values", grid, None)
+        for path, values in grid.items():
+            if not values:
+                raise limit_error(["grid", path], f"grid.{path}: needs a non-empty list of "
+                                                  f"values", values, None)
+        count = math.prod(len(v) for v in grid.values())
+        if count > max_points:
+            raise limit_error(["grid"], f"grid: {count} points, more than this server's "
+                                        f"limit of {max_points}", count, max_points)
+        overrides = [dict(zip(grid, combo, strict=True))
+                     for combo in itertools.product(*grid.values())]
+    if len(overrides) > max_points:
+        raise limit_error([source], f"{source}: {len(overrides)} points, more than this "
+                                    f"server's limit of {max_points}", len(overrides),
+                          max_points)
+    return overrides
+
+
+def _check_point(body: SweepCreate, overrides: dict[str, Any], settings: Settings) -> None:
+    """Validate and price one point; its config is dropped again (only overrides are kept,
+    so a sweep over a large base never holds every point's config at once)."""
+    source = "points" if body.points is not None else "grid"
     try:
-        if body.grid is not None:
-            return expand_grid(body.base, body.grid, max_points)
-        return [(ov, apply_overrides(body.base, ov)) for ov in body.points or []]
+        config = apply_overrides(body.base, overrides)
     except ValidationError as exc:
         first = exc.errors()[0]
-        raise limit_error([source], f"{source}: {first['msg']}", first.get("input"),
-                          None) from exc
+        raise limit_error([source], f"{source}: point {overrides}: {first['msg']}",
+                          first.get("input"), None) from exc
     except (ValueError, TypeError, AttributeError) as exc:
         raise limit_error([source], str(exc), None, None) from exc
-
-
-def _grid_size(grid: dict) -> int:
-    count = 1
-    for values in grid.values():
-        count *= len(values)
-    return count
+    check_cost(config, settings, [source])
 
 
 @router.post("", status_code=202, response_model=SweepPublic, responses={
@@ -61,15 +81,14 @@ def _grid_size(grid: dict) -> int:
 def submit_sweep(body: SweepCreate, store: StoreDep, settings: SettingsDep,
                  dispatcher: DispatcherDep, owner: OwnerDep) -> SweepPublic:
     """Queue every point of a sweep as its own run (at most ``max_sweep_points``)."""
-    source = "points" if body.points is not None else "grid"
     check_cost(body.base, settings, ["base"])
-    points = _expand(body, settings.max_sweep_points)
-    for _, config in points:
-        check_cost(config, settings, [source])
+    points = _point_overrides(body, settings.max_sweep_points)
     check_queue(store.count_active(owner), len(points), settings.max_queued_per_key)
+    for overrides in points:
+        _check_point(body, overrides, settings)
     sweep_id = store.create_sweep(owner, body.base.model_dump_json(),
                                   body.grid if body.grid is not None else body.points or [],
-                                  [ov for ov, _ in points])
+                                  points)
     dispatcher.wake()
     sweep = store.get_sweep(sweep_id)
     assert sweep is not None

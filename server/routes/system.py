@@ -43,7 +43,7 @@ def get_system(settings: SettingsDep, owner: OwnerDep) -> SystemPublic:
 
 
 @router.get("/v1/health", response_model=HealthPublic, response_model_exclude_none=True)
-def get_health(request: Request, store: StoreDep, settings: SettingsDep) -> HealthPublic:
+async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -> HealthPublic:
     """Liveness for anyone; version, executor state and queue only with a valid key."""
     if known_owner(request) is None:
         return HealthPublic(status="ok")

@@ -1,19 +1,33 @@
-"""``ddc serve`` wiring: lazy registration, settings errors, a real start through `ddc`."""
+"""``ddc serve`` wiring: lazy registration, one-line start errors, ports, a clean stop."""
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 import time
 
 import httpx
 
-from tests.support.server_process import free_port
+from tests.support.server_process import ServerProcess, free_port
 
 
 def run_cli(*args: str, timeout_s: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], capture_output=True, text=True,
                           timeout=timeout_s)
+
+
+def serve(tmp_path, *flags: str, timeout_s: float = 60) -> subprocess.CompletedProcess:
+    return run_cli("-m", "ddc_cli", "serve", "--data-dir", str(tmp_path / "data"),
+                   "--workers", "1", "--dashboard-port", "0", *flags, timeout_s=timeout_s)
+
+
+def one_line_error(result: subprocess.CompletedProcess, *words: str) -> None:
+    assert result.returncode == 2, result.stderr
+    lines = [x for x in result.stderr.splitlines() if x.startswith("error:")]
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
 
 
 def test_core_cli_imports_no_web_stack():
@@ -26,34 +40,55 @@ def test_core_cli_imports_no_web_stack():
 
 
 def test_bad_settings_exit_2_naming_the_field(tmp_path):
-    result = run_cli("-m", "ddc_cli", "serve", "--workers", "0", "--data-dir",
-                     str(tmp_path))
-    assert result.returncode == 2 and "workers: Input should be greater than or equal to 1" in result.stderr
-    result = run_cli("-m", "ddc_cli", "serve", "--executor", "ray://x", "--data-dir",
-                     str(tmp_path))
-    assert result.returncode == 2 and "executor" in result.stderr
+    one_line_error(serve(tmp_path, "--workers", "0"), "workers", "greater than or equal to 1")
+    one_line_error(serve(tmp_path, "--executor", "ray://x"), "executor", "tls://")
 
 
-def test_ddc_serve_answers_and_stops(tmp_path):
+def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     port = free_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "ddc_cli", "serve", "--port", str(port), "--data-dir",
-         str(tmp_path / "data"), "--workers", "1", "--dashboard-port", "0"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                health = httpx.get(f"http://127.0.0.1:{port}/v1/health", timeout=1)
-                break
-            except httpx.HTTPError:
-                assert time.monotonic() < deadline and process.poll() is None
-                time.sleep(0.1)
-        assert health.json()["status"] == "ok"
-        assert (tmp_path / "data" / "ddc.sqlite3").is_file()
-    finally:
-        process.terminate()
-        output, _ = process.communicate(timeout=30)
-    # uvicorn shuts down cleanly, then re-raises the SIGTERM it caught.
-    assert "Application shutdown complete" in output
-    assert process.returncode in (0, -15), output
+    one_line_error(serve(tmp_path, "--executor", f"dask://127.0.0.1:{port}"),
+                   "executor", "cannot reach the Dask scheduler", str(port))
+    one_line_error(serve(tmp_path, "--executor", f"tls://127.0.0.1:{port}"),
+                   "executor", "TLS settings", "CA_FILE")
+
+
+def test_busy_ports_exit_2_naming_the_flag(tmp_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        one_line_error(serve(tmp_path, "--port", str(port)), f"--port {port}")
+        result = run_cli("-m", "ddc_cli", "serve", "--data-dir", str(tmp_path / "data"),
+                         "--workers", "1", "--port", "0", "--dashboard-port", str(port))
+        one_line_error(result, f"--dashboard-port {port}")
+
+
+def test_corrupt_database_is_one_line_naming_the_file(tmp_path):
+    (tmp_path / "data").mkdir()
+    db = tmp_path / "data" / "ddc.sqlite3"
+    db.write_bytes(b"SQLite format 3\x00" + b"\x07" * 4096)
+    one_line_error(serve(tmp_path), str(db))
+
+
+def test_port_0_hands_the_sidecar_the_bound_port_and_sigterm_stops_cleanly(tmp_path):
+    result = run_cli("-m", "tests.support.serve_with_probe", str(tmp_path / "data"),
+                     timeout_s=90)
+    assert "sidecar port" in result.stdout, result.stdout + result.stderr
+    port = int(result.stdout.split("sidecar port")[1].split()[0])
+    assert port > 0 and "202" in result.stdout and "sidecar stopped" in result.stdout
+    assert result.returncode == 0, result.stderr
+    assert "leaked semaphore" not in result.stderr and "Traceback" not in result.stderr
+    wal = tmp_path / "data" / "ddc.sqlite3-wal"
+    assert not wal.exists() or wal.stat().st_size == 0  # checkpointed on the way out
+
+
+def test_non_loopback_without_keys_warns_and_docs_work_offline(tmp_path):
+    with ServerProcess(tmp_path / "data", ["--workers", "1", "--host", "0.0.0.0",
+                                           "--log-level", "warning"]) as server:
+        docs = httpx.get(server.url + "/docs")
+        assert docs.status_code == 200 and "/docs/static/swagger-ui-bundle.js" in docs.text
+        assert "cdn" not in docs.text.lower()
+        bundle = httpx.get(server.url + "/docs/static/swagger-ui-bundle.js")
+        assert bundle.status_code == 200 and len(bundle.content) > 100_000
+        time.sleep(0.2)
+    assert "without API keys" in server.log_path.read_text()
