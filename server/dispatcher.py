@@ -157,7 +157,7 @@ class Dispatcher:
         except self.executor.lost_errors as exc:
             if self._stopping.is_set():
                 pass  # still 'running': queued again at the next start
-            elif run.attempt < self.max_attempts:
+            elif run.attempt < self.max_attempts or not getattr(exc, "counts_as_attempt", True):
                 log.warning("run %s lost its worker (attempt %d); queued again", run.id,
                             run.attempt)
                 self.store.requeue_run(run.id, run.attempt)

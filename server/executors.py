@@ -54,7 +54,12 @@ class JobExecutor(ABC):
 
 
 class DaskLost(RuntimeError):
-    """The Dask scheduler or every worker went away while the run was in flight."""
+    """The Dask scheduler or every worker went away while the run was in flight.
+
+    The run is queued again however often this happens: it says nothing about the run.
+    """
+
+    counts_as_attempt = False
 
 
 def dask_address(spec: str) -> str:
@@ -193,6 +198,7 @@ class DaskExecutor(JobExecutor):
             except self._killed_worker as exc:
                 future.set_exception(RuntimeError(f"Dask gave up on the run: {exc}"))
             except (CancelledError, OSError) as exc:  # the scheduler forgot it
+                self._state = "disconnected"  # dispatch nothing until the monitor looked
                 future.set_exception(DaskLost(f"{type(exc).__name__}: {exc}"))
             except BaseException as exc:  # the worker's own error, passed on as is
                 future.set_exception(exc)

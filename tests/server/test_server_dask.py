@@ -1,11 +1,16 @@
-"""The Dask executor: a real LocalCluster (2 worker processes, 1 thread each)."""
+"""The Dask executor: a real LocalCluster, and a real scheduler and worker as processes."""
 
 from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
 
 import httpx
 import pytest
 
-from tests.support.server_process import ServerProcess, wait_run
+from tests.support.server_process import ServerProcess, free_port, wait_run
 
 distributed = pytest.importorskip("distributed")
 
@@ -47,3 +52,101 @@ def test_sweep_progress_and_cancel_through_dask(cluster, tmp_path):
         stopped = wait_run(client, long_run, timeout_s=15)
         assert stopped["status"] == "cancelled"
         assert stopped["metrics"]["simulated_s"] < 600
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as sock:
+        return sock.connect_ex(("127.0.0.1", port)) == 0
+
+
+class DaskProcesses:
+    """A real ``dask scheduler`` and ``dask worker`` as processes, each killable."""
+
+    def __init__(self, tmp_path):
+        self.port = free_port()
+        self.address = f"127.0.0.1:{self.port}"
+        self.tmp_path = tmp_path
+        self.scheduler: subprocess.Popen | None = None
+        self.worker: subprocess.Popen | None = None
+
+    def _spawn(self, *args: str) -> subprocess.Popen:
+        log = open(self.tmp_path / f"dask-{args[0]}.log", "ab")
+        return subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_" + args[0],
+                                 *args[1:]], stdout=log, stderr=subprocess.STDOUT)
+
+    def start_scheduler(self) -> None:
+        self.scheduler = self._spawn("scheduler", "--host", "127.0.0.1", "--port",
+                                     str(self.port), "--dashboard-address", ":0")
+        deadline = time.monotonic() + 60
+        while not _listening(self.port):
+            assert time.monotonic() < deadline and self.scheduler.poll() is None
+            time.sleep(0.1)
+
+    def start_worker(self) -> None:
+        self.worker = self._spawn("worker", f"tcp://{self.address}", "--nthreads", "1",
+                                  "--nworkers", "1", "--dashboard-address", ":0")
+
+    def kill_scheduler(self) -> None:
+        self.scheduler.kill()
+        self.scheduler.wait(timeout=10)
+
+    def stop(self) -> None:
+        for process in (self.worker, self.scheduler):
+            if process is not None and process.poll() is None:
+                process.kill()
+                process.wait(timeout=10)
+
+
+def wait_health(client, state: str, timeout_s: float = 60.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        health = client.get("/v1/health").json()
+        if health["executor_state"] == state:
+            return health
+        assert time.monotonic() < deadline, health
+        time.sleep(0.2)
+
+
+@pytest.fixture
+def dask_processes(tmp_path):
+    processes = DaskProcesses(tmp_path)
+    yield processes
+    processes.stop()
+
+
+@pytest.mark.slow
+def test_zero_workers_is_reported_and_nothing_sits_running(dask_processes, tmp_path):
+    dask_processes.start_scheduler()
+    flags = ["--executor", f"dask://{dask_processes.address}"]
+    with ServerProcess(tmp_path / "data", flags) as server, \
+            httpx.Client(base_url=server.url, timeout=30) as client:
+        assert wait_health(client, "no_workers")["workers"] == 0
+        run_id = client.post("/v1/runs", json={"duration_s": 1.0}).json()["id"]
+        time.sleep(2.0)  # several dispatch rounds: none may claim it
+        assert client.get(f"/v1/runs/{run_id}").json()["status"] == "queued"
+        dask_processes.start_worker()
+        assert wait_run(client, run_id, timeout_s=90)["status"] == "succeeded"
+        assert client.get("/v1/health").json()["executor_state"] == "ok"
+
+
+@pytest.mark.slow
+def test_run_completes_after_the_scheduler_is_killed_and_restarted(dask_processes, tmp_path):
+    dask_processes.start_scheduler()
+    dask_processes.start_worker()
+    body = {"duration_s": 120.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
+            "trajectory": {"segments": [{"duration_s": 120.0, "target_m": 0.0}]}}
+    flags = ["--executor", f"dask://{dask_processes.address}"]
+    with ServerProcess(tmp_path / "data", flags) as server, \
+            httpx.Client(base_url=server.url, timeout=30) as client:
+        wait_health(client, "ok")
+        run_id = client.post("/v1/runs", json=body).json()["id"]
+        wait_run(client, run_id, until=("running",), timeout_s=60,
+                 check=lambda r: r["progress"] > 0)
+        dask_processes.kill_scheduler()
+        wait_health(client, "disconnected", timeout_s=30)
+        assert client.get(f"/v1/runs/{run_id}").json()["status"] == "queued"  # given back
+        dask_processes.start_scheduler()
+        wait_health(client, "ok", timeout_s=90)
+        done = wait_run(client, run_id, timeout_s=180)
+        assert done["status"] == "succeeded" and done["attempt"] >= 2, done
+        assert done["metrics"]["simulated_s"] == pytest.approx(120.0)
