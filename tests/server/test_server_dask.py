@@ -146,6 +146,10 @@ def test_run_completes_after_the_scheduler_is_killed_and_restarted(dask_processe
         wait_health(client, "disconnected", timeout_s=30)
         assert client.get(f"/v1/runs/{run_id}").json()["status"] == "queued"  # given back
         dask_processes.start_scheduler()
+        # A Dask worker exits once its scheduler is gone (its nanny closes too), so the
+        # deployment restarts both, as systemd or a cluster manager would.
+        assert wait_health(client, "no_workers", timeout_s=60)["workers"] == 0
+        dask_processes.start_worker()
         wait_health(client, "ok", timeout_s=90)
         done = wait_run(client, run_id, timeout_s=180)
         assert done["status"] == "succeeded" and done["attempt"] >= 2, done
