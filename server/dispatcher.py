@@ -7,6 +7,7 @@ any crash. Finished futures are turned into final run states here (:func:`finish
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -145,7 +146,7 @@ class Dispatcher:
             except Exception as exc:
                 self._finish_error(run, exc)
                 continue
-            future.add_done_callback(lambda f, run=run: self._done(run, f))
+            future.add_done_callback(functools.partial(self._done, run))
 
     def _done(self, run: RunRow, future: Future) -> None:
         try:

@@ -15,6 +15,7 @@ import os
 import queue
 import threading
 from concurrent.futures import Future
+from typing import Any
 
 from ddc_core.sweeps import pool_context
 
@@ -42,7 +43,7 @@ class _Slot:
         self.token = 0
         self.cancel_token = pool_context().RawValue("q", 0)
         self.killed_for_cancel = False
-        self.process = None
+        self.process: Any = None
         self._lock = threading.Lock()
         self.thread = threading.Thread(target=self._serve, name=f"ddc-slot-{index}",
                                        daemon=True)
@@ -51,10 +52,11 @@ class _Slot:
         ctx = pool_context()
         parent, child = ctx.Pipe()
         o = self.owner
-        self.process = ctx.Process(
+        process = ctx.Process(
             target=local_worker_main, name=f"ddc-worker-{self.index}", daemon=True,
             args=(child, self.cancel_token, os.getpid(), o.niceness, o.memory_bytes))
-        self.process.start()
+        process.start()
+        self.process = process
         child.close()
         self.conn = parent
 

@@ -149,10 +149,13 @@ def local_worker_main(conn, cancel_token, server_pid: int, niceness: int,
         except (EOFError, OSError):
             return
         conn.send(("started", worker))
+        def send_progress(fraction: float) -> None:
+            conn.send(("progress", fraction))
+
+        def stop_asked(mine: int = token) -> bool:
+            return bool(cancel_token.value == mine)
         try:
-            outcome = execute(job, lambda f: conn.send(("progress", f)),
-                              lambda t=token: cancel_token.value == t)
-            conn.send(("done", outcome))
+            conn.send(("done", execute(job, send_progress, stop_asked)))
         except MemoryError:
             conn.send(("error", f"MemoryError: the run needed more than this worker's "
                                 f"memory limit of {memory_bytes / 2**20:.0f} MiB"))

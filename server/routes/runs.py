@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
@@ -30,7 +30,8 @@ router = APIRouter(prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute
 
 SSE_POLL_S = 0.25
 SSE_HEARTBEAT_S = 15.0
-_NOT_FOUND = {404: {"description": "No such run for this key."}}
+_NOT_FOUND: dict[int | str, dict[str, Any]] = {
+    404: {"description": "No such run for this key."}}
 
 
 def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:

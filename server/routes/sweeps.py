@@ -9,6 +9,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from datetime import UTC, datetime
 from typing import Any
 
 from fastapi import APIRouter, HTTPException
@@ -24,7 +25,6 @@ from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import Store, SweepRow
 from ..strict_json import StrictJsonRoute
-from ..views import timestamp
 
 __all__ = ["router", "HEADLINE_METRICS"]
 
@@ -115,10 +115,11 @@ def _sweep_public(store: Store, sweep: SweepRow) -> SweepPublic:
             index=row.sweep_index or 0, run_id=row.id, overrides=row.overrides,
             status=ApiStatus(row.status), error=row.error,
             **{k: metrics.get(k) for k in HEADLINE_METRICS}))
-    done = [p for p in points if p.status is ApiStatus.SUCCEEDED]
-    front = pareto_front([(p.e_used_kj, p.e_mse_mm2) for p in done])
+    done = [p for p in points if p.status is ApiStatus.SUCCEEDED
+            and p.e_used_kj is not None and p.e_mse_mm2 is not None]
+    front = pareto_front([(p.e_used_kj or 0.0, p.e_mse_mm2 or 0.0) for p in done])
     finished = sum(counts[s] for s in FINAL)
-    return SweepPublic(id=sweep.id, created_at=timestamp(sweep.created_at),
+    return SweepPublic(id=sweep.id, created_at=datetime.fromtimestamp(sweep.created_at, tz=UTC),
                        total=sweep.total, finished=finished,
                        progress=finished / max(sweep.total, 1), counts=counts,
                        points=points, pareto_front=[done[i].index for i in front])
