@@ -15,6 +15,8 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
 
+from ddc_core.status import RunStatus
+
 from .executors import JobExecutor
 from .status import ApiStatus, from_core_status
 from .store import RunRow, Store
@@ -43,7 +45,7 @@ def finish_state(outcome: RunOutcome) -> FinishState:
     status = from_core_status(outcome.core_status)
     return FinishState(status, outcome.message,
                        outcome.message if status is ApiStatus.FAILED else None,
-                       outcome.core_status == "stroke_exceeded", outcome.metrics_json,
+                       outcome.core_status is RunStatus.STROKE_EXCEEDED, outcome.metrics_json,
                        outcome.npz)
 
 

@@ -17,6 +17,7 @@ import threading
 from concurrent.futures import Future
 from typing import Any
 
+from ddc_core.status import RunStatus
 from ddc_core.sweeps import pool_context
 
 from .executors import JobExecutor
@@ -100,7 +101,7 @@ class _Slot:
             return WorkerLost("the server is stopping")
         if self.killed_for_cancel:
             outcome: RunOutcome | BaseException = RunOutcome(
-                "cancelled", f"cancelled; the worker did not stop within "
+                RunStatus.CANCELLED, f"cancelled; the worker did not stop within "
                              f"{self.owner.cancel_grace_s:g} s and was restarted", None, None)
         else:
             self.owner.deaths += 1

@@ -1,64 +1,52 @@
 """A stored time series streamed as CSV or JSON, in chunks, optionally decimated.
 
-The npz blob holds one compressed column per series; rows are written ``CHUNK_ROWS`` at
-a time, so the text of a 600 s run at 1000 Hz is never built whole in memory. The
-generators are synchronous: Starlette runs each step in its thread pool, so a large
-series never blocks the event loop.
+The npz blob holds one compressed column per series (``ddc_core.results.TimeSeries``);
+the text is written a block of rows at a time, so that of a 600 s run at 1000 Hz is never
+built whole in memory. The generators are synchronous: Starlette runs each step in its
+thread pool, so a large series never blocks the event loop.
 """
 
 from __future__ import annotations
 
-import io
 import json
 from collections.abc import Iterator
 
 import numpy as np
 
-from ddc_core import SimulationResult
+from ddc_core.results import TimeSeries
 
-__all__ = ["StoredSeries", "CHUNK_ROWS"]
+__all__ = ["decimated", "json_chunks", "CHUNK_ROWS"]
 
 CHUNK_ROWS = 20_000
 
 
-class StoredSeries:
-    """The columns of a stored series, every ``every``-th row (the first and, so the end
-    is kept, always the last)."""
+def decimated(blob: bytes, every: int = 1) -> TimeSeries:
+    """The stored series keeping every ``every``-th row, the first and always the last."""
+    series = TimeSeries.from_npz(blob)
+    rows = len(next(iter(series.values()))) if len(series) else 0
+    if every == 1 or rows == 0:
+        return series
+    index = np.arange(0, rows, every)
+    if index[-1] != rows - 1:
+        index = np.append(index, rows - 1)
+    return TimeSeries({name: series[name][index] for name in series})
 
-    def __init__(self, blob: bytes, every: int = 1):
-        series = SimulationResult.timeseries_from_npz_bytes(blob)
-        rows = len(next(iter(series.values()))) if series else 0
-        index = np.arange(0, rows, every)
-        if rows and index[-1] != rows - 1:
-            index = np.append(index, rows - 1)
-        self.columns = list(series)
-        self._data = {k: v[index] for k, v in series.items()}
-        self.rows = len(index)
 
-    def csv_chunks(self) -> Iterator[str]:
-        """A header line, then the rows as CSV, ``CHUNK_ROWS`` per chunk."""
-        yield ",".join(self.columns) + "\n"
-        for start in range(0, self.rows, CHUNK_ROWS):
-            block = np.column_stack([self._data[c][start:start + CHUNK_ROWS]
-                                     for c in self.columns])
-            out = io.StringIO()
-            np.savetxt(out, block, delimiter=",", fmt="%.9g")
-            yield out.getvalue()
+def _numbers(values: np.ndarray) -> str:
+    if np.isfinite(values).all():
+        return ", ".join(map(repr, values.tolist()))
+    return ", ".join(repr(v) if np.isfinite(v) else "null" for v in values.tolist())
 
-    def json_chunks(self, run_id: str) -> Iterator[str]:
-        """``{"run_id", "columns", "data": {column: [...]}}`` as text, in chunks."""
-        yield (f'{{"run_id": {json.dumps(run_id)}, "columns": {json.dumps(self.columns)}, '
-               f'"data": {{')
-        for n, column in enumerate(self.columns):
-            yield ("" if n == 0 else ", ") + json.dumps(column) + ": ["
-            values = self._data[column]
-            for start in range(0, self.rows, CHUNK_ROWS):
-                block = values[start:start + CHUNK_ROWS]
-                if np.isfinite(block).all():
-                    part = ", ".join(map(repr, block.tolist()))
-                else:  # JSON has no NaN: such a value is null
-                    part = ", ".join("null" if not np.isfinite(v) else repr(v)
-                                     for v in block.tolist())
-                yield ("" if start == 0 else ", ") + part
-            yield "]"
-        yield "}}"
+
+def json_chunks(series: TimeSeries, run_id: str) -> Iterator[str]:
+    """``{"run_id", "columns", "data": {column: [...]}}`` as text, in chunks (JSON has no
+    NaN: a non-finite value is null)."""
+    columns = list(series)
+    yield f'{{"run_id": {json.dumps(run_id)}, "columns": {json.dumps(columns)}, "data": {{'
+    for n, column in enumerate(columns):
+        yield ("" if n == 0 else ", ") + json.dumps(column) + ": ["
+        values = series[column]
+        for start in range(0, len(values), CHUNK_ROWS):
+            yield ("" if start == 0 else ", ") + _numbers(values[start:start + CHUNK_ROWS])
+        yield "]"
+    yield "}}"

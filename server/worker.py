@@ -17,6 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from ddc_core.status import RunStatus
+
 __all__ = ["Job", "RunOutcome", "execute", "local_worker_main", "run_in_dask_worker",
            "PROGRESS_TOPIC", "cancel_event_name"]
 
@@ -48,7 +50,7 @@ class RunOutcome:
     and series are None when the run was stopped without a result.
     """
 
-    core_status: str
+    core_status: RunStatus
     message: str
     metrics_json: str | None
     npz: bytes | None
@@ -71,8 +73,8 @@ def execute(job: Job, progress: Callable[[float], None],
 
     stop = _throttled(should_stop, CANCEL_POLL_PERIOD_S)
     result = simulate(_config(job), progress=_progress_writer(progress), should_stop=stop)
-    return RunOutcome(str(result.status), result.message, result.metrics.model_dump_json(),
-                      result.to_npz_bytes())
+    return RunOutcome(RunStatus(result.status), result.message,
+                      result.metrics.model_dump_json(), result.to_npz_bytes())
 
 
 def _throttled(check: Callable[[], bool], period_s: float) -> Callable[[], bool]:

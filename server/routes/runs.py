@@ -21,7 +21,7 @@ from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
 from ..status import FINAL, ApiStatus
 from ..store import RunRow, Store
 from ..strict_json import StrictJsonRoute
-from ..timeseries import StoredSeries
+from ..timeseries import decimated, json_chunks
 from ..views import run_response, run_summary
 
 __all__ = ["router", "SSE_POLL_S"]
@@ -120,10 +120,10 @@ def get_timeseries(run_id: str, store: StoreDep, owner: OwnerDep,
     blob = store.timeseries_npz(run_id)
     if blob is None:
         raise HTTPException(409, f"run {run_id!r} is {row.status} and has no time series")
-    series = StoredSeries(blob, every)
+    series = decimated(blob, every)
     if format == "csv":
-        return StreamingResponse(series.csv_chunks(), media_type="text/csv")
-    return StreamingResponse(series.json_chunks(run_id), media_type="application/json")
+        return StreamingResponse(series.iter_csv_rows(), media_type="text/csv")
+    return StreamingResponse(json_chunks(series, run_id), media_type="application/json")
 
 
 @router.get("/{run_id}/events", responses={

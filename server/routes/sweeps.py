@@ -15,6 +15,7 @@ from typing import Any
 from fastapi import APIRouter, HTTPException
 from pydantic import ValidationError
 
+from ddc_core.metrics import HEADLINE_METRICS
 from ddc_core.sweeps import apply_overrides, pareto_front
 
 from ..cost import check_cost
@@ -26,11 +27,10 @@ from ..status import FINAL, ApiStatus
 from ..store import Store, SweepRow
 from ..strict_json import StrictJsonRoute
 
-__all__ = ["router", "HEADLINE_METRICS"]
+__all__ = ["router"]
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonRoute)
 
-HEADLINE_METRICS = ("e_mse_mm2", "e_rms_mm", "e_max_mm", "e_used_kj", "p_used_kw", "n_shift")
 
 
 def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]:

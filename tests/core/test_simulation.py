@@ -44,6 +44,7 @@ class ConstantLevel:
         return {"calls": self.calls}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
 def test_pid_fsa_tracks_the_default_trajectory(kind):
     result = simulate(SimulationConfig(plant=PlantConfig(kind=kind)))
@@ -52,8 +53,10 @@ def test_pid_fsa_tracks_the_default_trajectory(kind):
     assert m.simulated_s == pytest.approx(38.0)
     assert m.e_rms_mm < 3.0
     assert m.e_max_mm < 10.0
-    assert m.e_mse_mm2 == pytest.approx(m.e_rms_mm**2)
     ts = result.timeseries
+    # eq. 24 from the output time series (100 Hz) agrees with the metric (1 kHz record).
+    sampled = np.mean((ts["x_ref_m"] - ts["x_m"]) ** 2) * 1e6
+    assert sampled == pytest.approx(m.e_mse_mm2, rel=0.05)
     assert ts["t_s"][-1] == pytest.approx(38.0)
     assert np.max(ts["x_ref_m"]) == pytest.approx(0.10)
     assert np.min(ts["x_ref_m"]) == pytest.approx(-0.08)
@@ -62,6 +65,7 @@ def test_pid_fsa_tracks_the_default_trajectory(kind):
     assert m.n_shift > 100  # a discrete drive tracks by shifting
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
 def test_w4_75_draws_less_energy_than_w4_0(kind):
     def run(w4):
@@ -129,6 +133,7 @@ def test_fused_loop_runs_a_last_sample_cut_short_by_the_duration():
     assert_same_run(fused, generic)
 
 
+@pytest.mark.slow
 def test_progress_is_monotone_and_reaches_one():
     seen = []
     result = simulate(SimulationConfig(duration_s=20.0), progress=seen.append, fused=False)
