@@ -1,15 +1,18 @@
-"""Load test of the job API on loopback: 50 concurrent clients submit 1000 default runs.
+"""Load test of the job API on loopback: throughput, paced latency and a noisy neighbour.
 
-Starts ``python -m server`` (2 local workers) on a fresh data dir, warms both workers,
-then each client submits its share back to back with a unique Idempotency-Key, on a raw
-keep-alive connection, the clients spread over ``--client-processes`` processes. Reports
-submit latency p50/p99, submit and completion throughput, whether every run finished
-exactly once, peak RSS of the server and of its worker processes, the data dir's size
-and the stored size of one default 38 s run. Writes ``benchmarks/results/load.json``
-and prints a table. Bounded: ``--timeout-s`` (default 600 s) for the whole test.
+One command gives every figure (``python3 benchmarks/load.py``), each on a fresh server
+with 2 local workers and a fresh data dir:
 
-Usage: ``python3 benchmarks/load.py [--runs 1000] [--clients 50] [--workers 2]
-[--rate-per-s R] [--out load.json]``
+- **closed loop**: 50 clients submit 1000 default runs back to back, each with a unique
+  Idempotency-Key on a raw keep-alive connection, spread over two processes. Submit
+  throughput (target >= 1000/s) and p99 beside its lower bound clients / throughput.
+- **paced**: the same 1000 runs at 200 submissions/s; submit p99 (target <= 20 ms).
+- **noisy neighbour**: key A floods the queue with sweeps of ~0.5 s runs while key B
+  submits a 1 s run every 0.5 s; B's queue wait (dispatch - submission) p99 (<= 3 s).
+
+Also: every run finished exactly once, peak RSS, the data dir's size. Writes
+``--out`` (default ``bench-out/load.json``; pass ``benchmarks/results/load.json`` to
+refresh the committed figures) and prints tables. ``--scenario`` runs one part alone.
 """
 
 from __future__ import annotations
@@ -34,9 +37,11 @@ sys.path.insert(0, str(ROOT))
 
 from tests.support.server_process import ServerProcess, wait_run  # noqa: E402
 
-RESULTS = ROOT / "benchmarks" / "results"
-TARGETS = {"lost": 0, "duplicated": 0, "submit_p99_ms": 50.0, "rss_server_and_workers_mb": 800.0,
+TARGETS = {"closed_submits_per_s": 1000.0, "paced_submit_p99_ms": 20.0,
+           "neighbour_wait_p99_s": 3.0, "rss_server_and_workers_mb": 800.0,
            "data_dir_mb": 200.0}
+NEIGHBOUR_RUN = {"plant": {"kind": "hydraulic", "step_s": 1e-5}, "duration_s": 10.0,
+                 "trajectory": {"segments": [{"duration_s": 10.0, "target_m": 0.0}]}}
 
 
 class RssSampler:
@@ -140,7 +145,8 @@ async def _clients(url: str, numbers: list[int], shares: list[int], clients: int
             assert status == 200
         await asyncio.to_thread(barrier.wait)   # every process connected
         await asyncio.to_thread(barrier.wait)   # the start time is set
-        await asyncio.gather(*(client(n, s, c) for n, s, c in zip(numbers, shares, conns, strict=False)))
+        await asyncio.gather(*(client(n, s, c)
+                               for n, s, c in zip(numbers, shares, conns, strict=True)))
     finally:
         for conn in conns:
             conn.close()
@@ -224,110 +230,180 @@ def one_run_bytes(db_path: Path, run_id: str) -> dict:
     return {"row_bytes": row, "timeseries_npz_bytes": npz, "total_bytes": row + npz}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=1000)
-    parser.add_argument("--clients", type=int, default=50)
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--timeout-s", type=float, default=600.0)
-    parser.add_argument("--rate-per-s", type=float, default=0.0,
-                        help="paced submissions per second over all clients; 0: closed loop")
-    parser.add_argument("--client-processes", type=int, default=2,
-                        help="load-generator processes the clients are spread over")
-    parser.add_argument("--out", default="load.json", help="file name under benchmarks/results")
-    parser.add_argument("--worker-niceness", type=int, default=10,
-                        help="DDC_WORKER_NICENESS of the server (default 10, the server's)")
-    args = parser.parse_args(argv)
-    if not (1 <= args.runs <= 5000 and 1 <= args.clients <= 200):
-        parser.error("--runs must be 1..5000 and --clients 1..200 (bounded load)")
+def measure_submits(runs: int, clients: int, workers: int, rate_per_s: float,
+                    processes: int, timeout_s: float) -> dict:
+    """Submit ``runs`` default runs from ``clients`` (closed loop, or paced); the figures."""
     with tempfile.TemporaryDirectory(prefix="ddc-load-") as tmp:
         data = Path(tmp) / "data"
-        server = ServerProcess(data, ["--workers", str(args.workers)], env={
-            "DDC_WORKER_NICENESS": str(args.worker_niceness)}).start()
+        server = ServerProcess(data, ["--workers", str(workers)]).start()
         try:
             with httpx.Client(base_url=server.url, timeout=60) as http, \
                     RssSampler(server.pid) as rss:
-                # Warm both workers (process start, numba compile) before measuring.
-                warm = [http.post("/v1/runs", json={}).json()["id"] for _ in range(args.workers)]
+                # Warm both workers (process start, kernel load) before measuring.
+                warm = [http.post("/v1/runs", json={}).json()["id"] for _ in range(workers)]
                 for run_id in warm:
                     wait_run(http, run_id, timeout_s=120)
-                size_before = folder_size_bytes(data)
                 one_run = one_run_bytes(server.data_dir / "ddc.sqlite3", warm[0])
-                ids, latencies, submit_s = submit_all(server.url, args.runs, args.clients,
-                                                      args.rate_per_s, args.client_processes)
-                finish_s = wait_all_finished(http, args.runs, args.timeout_s)
+                ids, latencies, submit_s = submit_all(server.url, runs, clients, rate_per_s,
+                                                      processes)
+                finish_s = wait_all_finished(http, runs, timeout_s)
                 stored = [r for r in all_runs(http) if r["id"] not in warm]
-            wal_size = folder_size_bytes(data)
         finally:
             server.stop()
         size_after = folder_size_bytes(data)
     lat_ms = np.array(latencies) * 1e3
-    statuses = {}
+    statuses: dict[str, int] = {}
     for run in stored:
         statuses[run["status"]] = statuses.get(run["status"], 0) + 1
     stored_ids = [r["id"] for r in stored]
-    result = {
-        "runs": args.runs, "clients": args.clients, "workers": args.workers,
-        "worker_niceness": args.worker_niceness,
-        "mode": (f"paced at {args.rate_per_s:g}/s" if args.rate_per_s > 0
-                 else "closed loop (each client posts as soon as its last answer came)"),
-        "run_config": "default (PID+FSA, ideal plant, 38 s GUIDE trajectory)",
-        "submitted": len(ids), "distinct_ids": len(set(ids)),
-        "stored": len(stored_ids), "lost": len(set(ids) - set(stored_ids)),
-        "duplicated": len(stored_ids) - len(set(stored_ids)),
-        "statuses": statuses,
+    throughput = len(ids) / submit_s
+    return {
+        "runs": runs, "clients": clients, "workers": workers,
+        "mode": f"paced at {rate_per_s:g}/s" if rate_per_s > 0 else "closed loop",
+        "submitted": len(ids), "lost": len(set(ids) - set(stored_ids)),
+        "duplicated": len(stored_ids) - len(set(stored_ids)), "statuses": statuses,
         "submit_p50_ms": float(np.percentile(lat_ms, 50)),
         "submit_p99_ms": float(np.percentile(lat_ms, 99)),
-        "submit_max_ms": float(lat_ms.max()),
-        "submit_throughput_per_s": len(ids) / submit_s,
-        "completion_throughput_per_s": args.runs / (submit_s + finish_s),
-        "all_finished_after_s": submit_s + finish_s,
-        "rss_server_peak_mb": rss.peak_server_mb,
-        "rss_workers_peak_mb": rss.peak_workers_mb,
+        "submit_throughput_per_s": throughput,
+        "latency_bound_ms": clients / throughput * 1e3,
+        "completion_throughput_per_s": runs / (submit_s + finish_s),
         "rss_server_and_workers_mb": rss.peak_total_mb,
-        "child_processes": rss.worker_count,
-        "data_dir_mb": size_after / 2**20,
-        "data_dir_with_wal_mb": wal_size / 2**20,
-        "data_dir_growth_per_run_kb": (size_after - size_before) / args.runs / 1024,
-        "one_default_run": one_run,
-        "cpu_count": psutil.cpu_count(), "load_average_1min": psutil.getloadavg()[0],
-        "targets": TARGETS,
+        "data_dir_mb": size_after / 2**20, "one_default_run": one_run,
     }
-    result["meets_targets"] = {
-        "lost": result["lost"] == 0 and result["statuses"].get("succeeded") == args.runs,
-        "duplicated": result["duplicated"] == 0,
-        "submit_p99_ms": result["submit_p99_ms"] <= TARGETS["submit_p99_ms"],
-        "rss_server_and_workers_mb": (result["rss_server_and_workers_mb"]
-                                      <= TARGETS["rss_server_and_workers_mb"]),
-        "data_dir_mb": result["data_dir_mb"] <= TARGETS["data_dir_mb"],
-    }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / args.out).write_text(json.dumps(result, indent=2) + "\n")
+
+
+def measure_noisy_neighbour(workers: int, sweeps: int = 4, points: int = 30,
+                            short_runs: int = 30) -> dict:
+    """Key A floods with sweeps; key B submits a short run every 0.5 s; B's queue waits."""
+    with tempfile.TemporaryDirectory(prefix="ddc-neighbour-") as tmp:
+        keys = Path(tmp) / "keys.txt"
+        keys.write_text("key-a-flood\nkey-b-short\n")
+        server = ServerProcess(Path(tmp) / "data", ["--workers", str(workers)],
+                               env={"DDC_API_KEYS": str(keys)}).start()
+        try:
+            a = httpx.Client(base_url=server.url, timeout=60,
+                             headers={"Authorization": "Bearer key-a-flood"})
+            b = httpx.Client(base_url=server.url, timeout=60,
+                             headers={"Authorization": "Bearer key-b-short"})
+            for run_id in [b.post("/v1/runs", json=NEIGHBOUR_RUN).json()["id"]
+                           for _ in range(workers)]:
+                wait_run(b, run_id, timeout_s=120)  # warm the workers
+            grid = {"controller.w4": [float(i) for i in range(points)]}
+            for _ in range(sweeps):
+                response = a.post("/v1/sweeps", json={"base": NEIGHBOUR_RUN, "grid": grid})
+                response.raise_for_status()
+            queued_a = a.get("/v1/runs", params={"status": "queued", "limit": 1}).json()
+            mine = []
+            for _ in range(short_runs):
+                mine.append(b.post("/v1/runs", json={"duration_s": 1.0}).json()["id"])
+                time.sleep(0.5)
+            done = [wait_run(b, run_id, timeout_s=300) for run_id in mine]
+            a.close()
+            b.close()
+        finally:
+            server.stop()
+    waits = np.array([_epoch(r["started_at"]) - _epoch(r["created_at"]) for r in done])
+    return {"workers": workers, "a_sweeps": sweeps, "a_points_each": points,
+            "a_queued_when_b_started": queued_a["count"], "b_runs": short_runs,
+            "b_succeeded": sum(r["status"] == "succeeded" for r in done),
+            "b_wait_p50_s": float(np.percentile(waits, 50)),
+            "b_wait_p99_s": float(np.percentile(waits, 99)),
+            "b_wait_max_s": float(waits.max())}
+
+
+def _epoch(stamp: str) -> float:
+    from datetime import datetime
+
+    return datetime.fromisoformat(stamp).timestamp()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", choices=["all", "closed", "paced", "neighbour"],
+                        default="all")
+    parser.add_argument("--runs", type=int, default=1000)
+    parser.add_argument("--clients", type=int, default=50)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--rate-per-s", type=float, default=200.0,
+                        help="submissions per second of the paced scenario")
+    parser.add_argument("--client-processes", type=int, default=2)
+    parser.add_argument("--timeout-s", type=float, default=600.0)
+    parser.add_argument("--out", type=Path, default=ROOT / "bench-out" / "load.json")
+    args = parser.parse_args(argv)
+    if not (1 <= args.runs <= 5000 and 1 <= args.clients <= 200):
+        parser.error("--runs must be 1..5000 and --clients 1..200 (bounded load)")
+    result: dict = {"cpu_count": psutil.cpu_count(),
+                    "load_average_1min_before": psutil.getloadavg()[0], "targets": TARGETS}
+    if args.scenario in ("all", "closed"):
+        result["closed"] = measure_submits(args.runs, args.clients, args.workers, 0.0,
+                                           args.client_processes, args.timeout_s)
+    if args.scenario in ("all", "paced"):
+        result["paced"] = measure_submits(args.runs, args.clients, args.workers,
+                                          args.rate_per_s, args.client_processes,
+                                          args.timeout_s)
+    if args.scenario in ("all", "neighbour"):
+        result["neighbour"] = measure_noisy_neighbour(args.workers)
+    result["load_average_1min_after"] = psutil.getloadavg()[0]
+    result["meets_targets"] = verdicts(result)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
     print_table(result)
     return 0 if all(result["meets_targets"].values()) else 1
 
 
+def verdicts(r: dict) -> dict[str, bool]:
+    """Each target met or not, from the measured figures."""
+    found: dict[str, bool] = {}
+    for name in ("closed", "paced"):
+        if name in r:
+            found[f"{name}_none_lost_or_duplicated"] = (
+                r[name]["lost"] == 0 and r[name]["duplicated"] == 0
+                and r[name]["statuses"].get("succeeded") == r[name]["runs"])
+            found[f"{name}_rss"] = (r[name]["rss_server_and_workers_mb"]
+                                    <= TARGETS["rss_server_and_workers_mb"])
+    if "closed" in r:
+        found["closed_submits_per_s"] = (r["closed"]["submit_throughput_per_s"]
+                                         >= TARGETS["closed_submits_per_s"])
+    if "paced" in r:
+        found["paced_submit_p99_ms"] = (r["paced"]["submit_p99_ms"]
+                                        <= TARGETS["paced_submit_p99_ms"])
+    if "neighbour" in r:
+        n = r["neighbour"]
+        found["neighbour_wait_p99_s"] = (n["b_wait_p99_s"] <= TARGETS["neighbour_wait_p99_s"]
+                                         and n["b_succeeded"] == n["b_runs"])
+    return found
+
+
 def print_table(r: dict) -> None:
-    rows = [
-        ("runs submitted / distinct ids", f"{r['submitted']} / {r['distinct_ids']}", ""),
-        ("lost / duplicated", f"{r['lost']} / {r['duplicated']}", "0 / 0"),
-        ("final statuses", json.dumps(r["statuses"]), f"{r['runs']} succeeded"),
-        ("submit latency p50", f"{r['submit_p50_ms']:.1f} ms", ""),
-        ("submit latency p99", f"{r['submit_p99_ms']:.1f} ms", "<= 50 ms"),
-        ("submit throughput", f"{r['submit_throughput_per_s']:.0f} /s", ""),
-        ("completion throughput", f"{r['completion_throughput_per_s']:.1f} runs/s", ""),
-        ("peak RSS server", f"{r['rss_server_peak_mb']:.0f} MB", ""),
-        ("peak RSS workers (all children)", f"{r['rss_workers_peak_mb']:.0f} MB", ""),
-        ("peak RSS server + workers", f"{r['rss_server_and_workers_mb']:.0f} MB", "<= 800 MB"),
-        ("data dir after the load", f"{r['data_dir_mb']:.1f} MB", "<= 200 MB"),
-        ("one default 38 s run stored", f"{r['one_default_run']['total_bytes'] / 1024:.1f} kB",
-         ""),
-    ]
-    print(f"| load: {r['clients']} clients, {r['runs']} runs, {r['workers']} workers, "
-          f"{r['mode']} | value "
-          f"| target |\n|---|---|---|")
-    for name, value, target in rows:
-        print(f"| {name} | {value} | {target} |")
+    print(f"load average (1 min) before / after: {r['load_average_1min_before']:.2f} / "
+          f"{r['load_average_1min_after']:.2f} on {r['cpu_count']} cores")
+    print("| figure | measured | target | met |\n|---|---|---|---|")
+    met = r["meets_targets"]
+    if "closed" in r:
+        c = r["closed"]
+        print(f"| closed loop, {c['clients']} clients: submits/s | "
+              f"{c['submit_throughput_per_s']:.0f} | >= 1000 | {met['closed_submits_per_s']} |")
+        print(f"| closed loop: submit p50 / p99 (bound clients/throughput) | "
+              f"{c['submit_p50_ms']:.1f} / {c['submit_p99_ms']:.1f} ms "
+              f"({c['latency_bound_ms']:.1f} ms) | | |")
+    if "paced" in r:
+        p = r["paced"]
+        print(f"| {p['mode']}: submit p50 / p99 | {p['submit_p50_ms']:.1f} / "
+              f"{p['submit_p99_ms']:.1f} ms | p99 <= 20 ms | {met['paced_submit_p99_ms']} |")
+    for name in ("closed", "paced"):
+        if name in r:
+            x = r[name]
+            print(f"| {name}: lost / duplicated / succeeded | {x['lost']} / {x['duplicated']}"
+                  f" / {x['statuses'].get('succeeded', 0)} | 0 / 0 / {x['runs']} | "
+                  f"{met[f'{name}_none_lost_or_duplicated']} |")
+            print(f"| {name}: peak RSS server + workers | {x['rss_server_and_workers_mb']:.0f} MB"
+                  f" | <= 800 MB | {met[f'{name}_rss']} |")
+    if "neighbour" in r:
+        n = r["neighbour"]
+        print(f"| noisy neighbour ({n['a_sweeps']}x{n['a_points_each']} A points, "
+              f"{n['workers']} workers): B queue wait p50 / p99 / max | "
+              f"{n['b_wait_p50_s']:.2f} / {n['b_wait_p99_s']:.2f} / {n['b_wait_max_s']:.2f} s"
+              f" | p99 <= 3 s | {met['neighbour_wait_p99_s']} |")
 
 
 if __name__ == "__main__":

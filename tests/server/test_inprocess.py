@@ -1,0 +1,135 @@
+"""The in-process tier: FastAPI's TestClient, a real Store file and the real dispatcher,
+with an executor whose runs end when the test says so (no worker processes, no sleeps)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+
+from ddc_core import SimulationConfig, simulate
+from ddc_core.status import RunStatus
+from server.app import create_app
+from server.cost import estimate_cost
+from server.fair_queue import FairQueue
+from server.settings import Settings
+from server.status import ApiStatus, from_core_status
+from server.worker import RunOutcome
+from tests.support.fake_executor import ControlledExecutor
+
+KEYS = {"alice": "key-alice-in", "bob": "key-bob-in"}
+
+
+@pytest.fixture(scope="module")
+def real_outcome() -> RunOutcome:
+    result = simulate(SimulationConfig(duration_s=0.1))
+    return RunOutcome(result.status, result.message, result.metrics.model_dump_json(),
+                      result.to_npz_bytes())
+
+
+@pytest.fixture
+def app_and_executor(tmp_path):
+    keys = tmp_path / "keys.txt"
+    keys.write_text("\n".join(KEYS.values()) + "\n")
+    executor = ControlledExecutor(slots=1)
+    settings = Settings(data_dir=tmp_path / "data", api_keys=keys, max_attempts=2)
+    with TestClient(create_app(settings, executor=executor)) as client:
+        yield client, executor
+
+
+def as_(client: TestClient, who: str) -> dict[str, str]:
+    return {"Authorization": f"Bearer {KEYS[who]}"}
+
+
+def wait_status(client, run_id: str, who: str, status: str) -> dict:
+    deadline = time.monotonic() + 10
+    while True:
+        run = client.get(f"/v1/runs/{run_id}", headers=as_(client, who)).json()
+        if run["status"] == status:
+            return run
+        assert time.monotonic() < deadline, run
+        time.sleep(0.01)
+
+
+def test_a_flooding_key_gets_its_share_and_the_other_key_the_next_slot(app_and_executor,
+                                                                       real_outcome):
+    client, executor = app_and_executor
+    flood = client.post("/v1/sweeps", headers=as_(client, "alice"),
+                        json={"base": {"duration_s": 1}, "grid": {"controller.w4": [0, 1, 2]}})
+    assert flood.status_code == 202
+    first = executor.wait_jobs(1)[0]
+    short = client.post("/v1/runs", headers=as_(client, "bob"), json={"duration_s": 1}).json()
+    executor.finish(first.run_id, real_outcome)
+    assert executor.wait_jobs(2)[1].run_id == short["id"]  # not alice's second point
+    assert first.config_json is None and first.overrides == {"controller.w4": 0}
+
+
+def test_a_lost_worker_requeues_then_fails_the_run(app_and_executor):
+    client, executor = app_and_executor
+    run = client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1}).json()
+    executor.lose(executor.wait_jobs(1)[0].run_id)
+    second = executor.wait_jobs(2)[1]
+    assert second.run_id == run["id"] and second.attempt == 2
+    executor.lose(run["id"])
+    failed = wait_status(client, run["id"], "alice", "failed")
+    assert "worker process died on each of 2 attempts" in failed["error"]
+
+
+def test_stroke_exceeded_is_failed_with_metrics_and_series_kept(app_and_executor,
+                                                                real_outcome):
+    client, executor = app_and_executor
+    run = client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1}).json()
+    executor.wait_jobs(1)
+    left = RunOutcome(RunStatus.STROKE_EXCEEDED, "left the stroke at t = 0.05 s",
+                      real_outcome.metrics_json, real_outcome.npz)
+    executor.finish(run["id"], left)
+    failed = wait_status(client, run["id"], "alice", "failed")
+    assert failed["stroke_exceeded"] and failed["error"] == left.message
+    assert failed["metrics"]["simulated_s"] == pytest.approx(0.1)
+    csv = client.get(f"/v1/runs/{run['id']}/timeseries", headers=as_(client, "alice"),
+                     params={"format": "csv"}).text.splitlines()
+    assert len(csv) == 1 + 11 and csv[0].startswith("t_s,x_ref_m,x_m")
+
+
+def test_cancel_reaches_the_executor_for_a_running_run(app_and_executor):
+    client, executor = app_and_executor
+    run = client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1}).json()
+    executor.wait_jobs(1)
+    wait_status(client, run["id"], "alice", "running")
+    answer = client.delete(f"/v1/runs/{run['id']}", headers=as_(client, "alice")).json()
+    assert answer["cancel_requested"] and executor.cancelled == [run["id"]]
+
+
+def test_status_mapping_covers_every_final_core_status():
+    assert from_core_status(RunStatus.COMPLETED) is ApiStatus.SUCCEEDED
+    assert from_core_status(RunStatus.CANCELLED) is ApiStatus.CANCELLED
+    assert from_core_status(RunStatus.STROKE_EXCEEDED) is ApiStatus.FAILED
+    assert from_core_status(RunStatus.ERROR) is ApiStatus.FAILED
+    with pytest.raises(KeyError):
+        from_core_status(RunStatus.RUNNING)
+
+
+def test_cost_estimates_follow_the_fields():
+    default = estimate_cost(SimulationConfig())
+    assert default.duration_s == 38 and default.plant_steps == pytest.approx(38_000)
+    assert default.controller_steps == pytest.approx(38_000) and default.solver_work == 0
+    de = estimate_cost(SimulationConfig.model_validate(
+        {"controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 9, "de_popsize": 4},
+         "duration_s": 1.0}))
+    assert de.solver_work == pytest.approx(10 * (9 + 1) * 4 * 5 * 5)
+
+
+def test_fair_queue_prefers_fewest_running_then_longest_unserved():
+    fair = FairQueue()
+    assert fair.pick({"a": 1, "b": 5}, {"a": 1}) == ("b", 5)
+    assert fair.pick({"a": 1, "b": 6}, {}) == ("a", 1)  # b was served last
+    assert fair.pick({"a": 2, "b": 6}, {}) == ("b", 6)
+
+
+def test_settings_read_the_environment_and_flags_win(monkeypatch):
+    monkeypatch.setenv("DDC_WORKERS", "3")
+    monkeypatch.setenv("DDC_MAX_SOLVER_WORK", "12345")
+    assert Settings.from_env().workers == 3
+    assert Settings.from_env(workers=1).workers == 1
+    assert Settings.from_env().max_solver_work == 12345
