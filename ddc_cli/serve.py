@@ -11,28 +11,31 @@ log = logging.getLogger("ddc.serve")
 
 
 def add_serve_args(p: argparse.ArgumentParser) -> None:
-    """The ``serve`` flags: the API's (``server.cli``)."""
+    """The ``serve`` flags: the API's (``server.cli``) and the dashboard's classroom ones."""
     from server.cli import add_serve_args as add_api_args
+    from web.cli import add_classroom_args
 
     add_api_args(p)
+    add_classroom_args(p)
 
 
 def run_serve(args: argparse.Namespace) -> int:
     """Serve the API, with the dashboard on ``settings.dashboard_port`` (0 disables it)."""
     from server.cli import run_serve as run_api
+    from web.cli import classroom_options
 
-    return run_api(args, sidecar=_start_dashboard)
+    options = classroom_options(args)   # bad flags are refused before anything starts
+    return run_api(args, sidecar=lambda settings: _start_dashboard(settings, options))
 
 
-def _start_dashboard(settings):
-    """Start the dashboard for ``settings``; it talks to the API over HTTP like any client."""
+def _start_dashboard(settings, options: dict):
+    """Start the dashboard for ``settings``; it talks to the API over HTTP like any client.
+
+    It holds no API key: with ``DDC_API_KEYS`` each dashboard user enters their own.
+    """
     if settings.dashboard_port == 0:
         return None
-    from server.auth import load_keys
     from web.app import start_dashboard
 
     api_url = f"http://{settings.host}:{settings.port}"
-    keys = load_keys(settings.api_keys)
-    # With keys, the dashboard's runs panel submits and lists as the file's first key.
-    api_key = next(iter(keys)) if keys else None
-    return start_dashboard(settings.host, settings.dashboard_port, api_url, api_key=api_key)
+    return start_dashboard(settings.host, settings.dashboard_port, api_url, **options)

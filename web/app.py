@@ -1,24 +1,34 @@
 """The dashboard server: a viser app with one live session per browser tab.
 
-``start_dashboard(host, port, api_url)`` is what ``ddc serve`` and ``ddc dashboard``
+``start_dashboard(host, port, api_url, ...)`` is what ``ddc serve`` and ``ddc dashboard``
 call. It returns at once; the returned :class:`Dashboard` serves until ``stop()``.
+
+Tabs beyond ``max_sessions`` wait on a "Dashboard full" page and join, oldest first,
+as soon as a slot frees; a session without user input (controls or camera) for
+``idle_timeout_s`` ends and frees its slot. Websockets from foreign web pages are
+refused (:mod:`web.origins`).
 """
 
 from __future__ import annotations
 
 import threading
+import time
+from collections.abc import Iterable
 
 import viser
 
 from ddc_core.config import Mpc1Config, Mpc2Config, PlantConfig, SimulationConfig
 from ddc_core.simulation import build_controller
 
-from .defaults import DEFAULT_MAX_SESSIONS
+from .defaults import DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_SESSIONS
 from .live import ControllerFactory, LiveSimulation
+from .origins import OriginPolicy, install_origin_check
 from .runs import RunsClient, RunsPoller
 from .session import DashboardSession, SessionOptions
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
+
+_DEFAULT_OPTIONS = SessionOptions()
 
 
 def warm_up() -> None:
@@ -34,7 +44,7 @@ def warm_up() -> None:
 
 
 class Dashboard:
-    """A running dashboard: viser server, sessions and the runs poller.
+    """A running dashboard: viser server, sessions, the waiting tabs and the runs poller.
 
     Parameters
     ----------
@@ -43,40 +53,50 @@ class Dashboard:
     api_url : str or None
         Base URL of the job API; None leaves the runs panel disconnected.
     max_sessions : int
-        Live sessions at once; later tabs get a message instead.
+        Live sessions at once; later tabs wait on a "full" page.
     controller_factory : callable
         Builds a controller from a config (``build_controller``).
     options : SessionOptions
         Pacing of every session.
     runs_period_s : float
-        How often the recent-runs list is fetched.
-    api_key : str or None
-        The key the runs panel submits and lists with, when the API has keys.
+        How often the recent-runs lists are fetched (once per key in use).
+    allow_origins : iterable of str
+        Origins besides the dashboard's own whose pages may open its websocket.
+    idle_timeout_s : float
+        A session without user input this long ends and frees its slot.
     """
 
     def __init__(self, host: str, port: int, api_url: str | None = None,
                  max_sessions: int = DEFAULT_MAX_SESSIONS,
                  controller_factory: ControllerFactory = build_controller,
-                 options: SessionOptions = SessionOptions(), runs_period_s: float = 3.0,
-                 api_key: str | None = None):
+                 options: SessionOptions = _DEFAULT_OPTIONS, runs_period_s: float = 3.0,
+                 allow_origins: Iterable[str] = (),
+                 idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S):
         if not 1 <= max_sessions <= 1000:
             raise ValueError(f"max_sessions: must be 1..1000, got {max_sessions}")
         if not 0 <= port <= 65535:
             raise ValueError(f"port: must be 0..65535, got {port}")
+        if not 1.0 <= idle_timeout_s <= 86400.0:
+            raise ValueError(f"idle_timeout_s: must be 1..86400 s, got {idle_timeout_s:g}")
         self.api_url = api_url
         self.max_sessions = max_sessions
         self.controller_factory = controller_factory
         self.options = options
+        self.idle_timeout_s = idle_timeout_s
+        self.origin_policy = OriginPolicy(allow_origins)
         self.sessions: dict[int, DashboardSession] = {}
-        self.rejected: set[int] = set()
+        self.waiting: dict[int, tuple[viser.ClientHandle, viser.GuiMarkdownHandle]] = {}
+        self.idle: set[int] = set()
+        self.refused: set[int] = set()
         self._gone: set[int] = set()
         self._lock = threading.Lock()
-        self.runs_client = RunsClient(api_url, api_key=api_key) if api_url else None
+        self.runs_client = RunsClient(api_url) if api_url else None
         self.runs_poller = (RunsPoller(self.runs_client, runs_period_s)
                             if self.runs_client else None)
         warm_up()
         self.server = viser.ViserServer(host=host, port=port, label="DDC live dashboard",
                                         verbose=False)
+        install_origin_check(self.server, self.origin_policy, self.refused)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.server.scene.add_grid("/grid", width=4.0, height=2.0, cell_size=0.1,
                                    position=(0.4, 0.0, -0.62))
@@ -84,6 +104,10 @@ class Dashboard:
         self.server.initial_camera.look_at = (0.72, 0.0, -0.1)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
+        self._stop = threading.Event()
+        self._reaper = threading.Thread(target=self._reap_idle, name="ddc-idle-reaper",
+                                        daemon=True)
+        self._reaper.start()
 
     @property
     def port(self) -> int:
@@ -96,16 +120,29 @@ class Dashboard:
         host = self.server.get_host()
         return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.port}"
 
+    @property
+    def rejected(self) -> set[int]:
+        """Ids of the tabs waiting for a slot."""
+        return set(self.waiting)
+
     def _connect(self, client: viser.ClientHandle) -> None:
-        with self._lock:
-            full = len(self.sessions) >= self.max_sessions
-            if full:
-                self.rejected.add(client.client_id)
-        if full:
-            client.gui.add_markdown(
-                f"### Dashboard full\nAll {self.max_sessions} live sessions are in use. "
-                "Close another tab, or reload this page in a while.")
+        if client.client_id in self.refused:
             return
+        with self._lock:
+            full = len(self.sessions) >= self.max_sessions or bool(self.waiting)
+            if full:
+                note = client.gui.add_markdown(self._full_text())
+                self.waiting[client.client_id] = (client, note)
+        if not full:
+            self._start_session(client)
+
+    def _full_text(self) -> str:
+        return (f"### Dashboard full\nAll {self.max_sessions} live sessions are in use. "
+                f"This page joins by itself as soon as one frees ({len(self.waiting) + 1} "
+                "waiting); sessions without input end after "
+                f"{self.idle_timeout_s / 60:g} min.")
+
+    def _start_session(self, client: viser.ClientHandle) -> None:
         session = DashboardSession(client, self.runs_client, self.runs_poller,
                                    self.controller_factory, self.options)
         with self._lock:
@@ -116,18 +153,49 @@ class Dashboard:
         if gone:
             session.stop()
 
+    def _admit_waiting(self) -> None:
+        """Give free slots to the tabs that wait, oldest first."""
+        while True:
+            with self._lock:
+                if not self.waiting or len(self.sessions) >= self.max_sessions:
+                    return
+                client_id = next(iter(self.waiting))
+                client, note = self.waiting.pop(client_id)
+            note.remove()
+            self._start_session(client)
+
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             session = self.sessions.pop(client.client_id, None)
-            if client.client_id in self.rejected:
-                self.rejected.discard(client.client_id)
-            elif session is None:  # left while its session was still being built
+            known = (self.waiting.pop(client.client_id, None) is not None
+                     or client.client_id in self.idle or client.client_id in self.refused)
+            self.idle.discard(client.client_id)
+            self.refused.discard(client.client_id)
+            if session is None and not known:  # left while its session was being built
                 self._gone.add(client.client_id)
         if session is not None:
             session.stop()
+        self._admit_waiting()
+
+    def _reap_idle(self) -> None:
+        """End the sessions without user input for ``idle_timeout_s``."""
+        while not self._stop.wait(min(1.0, self.idle_timeout_s / 4)):
+            now = time.monotonic()
+            with self._lock:
+                idle = [(cid, s) for cid, s in self.sessions.items()
+                        if now - s.last_input > self.idle_timeout_s]
+                for cid, _ in idle:
+                    del self.sessions[cid]
+                    self.idle.add(cid)
+            for _, session in idle:
+                session.end_idle(self.idle_timeout_s)
+            if idle:
+                self._admit_waiting()
 
     def stop(self) -> None:
         """End every session, the poller and the viser server."""
+        self._stop.set()
+        self._reaper.join(timeout=5)
         with self._lock:
             sessions = list(self.sessions.values())
             self.sessions.clear()
@@ -140,7 +208,8 @@ class Dashboard:
 
 def start_dashboard(host: str, port: int, api_url: str | None = None,
                     max_sessions: int = DEFAULT_MAX_SESSIONS,
-                    api_key: str | None = None) -> Dashboard:
+                    allow_origins: Iterable[str] = (),
+                    idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S) -> Dashboard:
     """Start the dashboard in the background and return its handle (``.stop()``).
 
     Parameters
@@ -148,11 +217,14 @@ def start_dashboard(host: str, port: int, api_url: str | None = None,
     host, port : str, int
         Where to listen.
     api_url : str or None
-        The job API's base URL (``http://127.0.0.1:8000``), or None.
+        The job API's base URL (``http://127.0.0.1:8000``), or None. With API keys,
+        each session uses the key its user enters; the dashboard holds none.
     max_sessions : int
         Cap on live sessions.
-    api_key : str or None
-        The job API key the runs panel uses (``ddc serve`` passes the first of
-        ``DDC_API_KEYS``).
+    allow_origins : iterable of str
+        Embedding pages' origins allowed besides the dashboard's own.
+    idle_timeout_s : float
+        Idle time after which a session ends.
     """
-    return Dashboard(host, port, api_url, max_sessions=max_sessions, api_key=api_key)
+    return Dashboard(host, port, api_url, max_sessions=max_sessions,
+                     allow_origins=allow_origins, idle_timeout_s=idle_timeout_s)

@@ -5,9 +5,36 @@ from __future__ import annotations
 import argparse
 import threading
 
-from .defaults import DEFAULT_HOST, DEFAULT_MAX_SESSIONS, DEFAULT_PORT
+from .defaults import DEFAULT_HOST, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_SESSIONS, DEFAULT_PORT
 
-__all__ = ["add_dashboard_args", "run_dashboard"]
+__all__ = ["add_dashboard_args", "add_classroom_args", "classroom_options", "run_dashboard"]
+
+
+def add_classroom_args(parser: argparse.ArgumentParser) -> None:
+    """The flags ``ddc dashboard`` and ``ddc serve`` share: embedding and idle sessions."""
+    parser.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                        help="a web page origin (https://host[:port]) besides the "
+                        "dashboard's own that may embed it and open its websocket; "
+                        "repeat for several")
+    parser.add_argument("--idle-timeout", type=float, default=DEFAULT_IDLE_TIMEOUT_S / 60,
+                        metavar="MIN", help="minutes without input after which a live "
+                        "session ends and frees its slot "
+                        f"(default {DEFAULT_IDLE_TIMEOUT_S / 60:g})")
+
+
+def classroom_options(args: argparse.Namespace) -> dict:
+    """``start_dashboard`` keywords from the shared flags; InputError naming a bad flag."""
+    from ddc_core.errors import InputError
+
+    from .origins import normalize_origin
+
+    if not 1 / 60 <= args.idle_timeout <= 1440:
+        raise InputError(f"--idle-timeout: must be 0.0167..1440 min, got {args.idle_timeout:g}")
+    try:
+        origins = [normalize_origin(o) for o in args.allow_origin]
+    except ValueError as exc:
+        raise InputError(f"--{str(exc).replace('_', '-')}") from exc
+    return {"allow_origins": origins, "idle_timeout_s": args.idle_timeout * 60}
 
 
 def add_dashboard_args(parser: argparse.ArgumentParser) -> None:
@@ -16,9 +43,11 @@ def add_dashboard_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=DEFAULT_PORT,
                         help=f"port (default {DEFAULT_PORT})")
     parser.add_argument("--api-url", help="job API base URL, e.g. http://127.0.0.1:8000; "
-                        "without it the runs panel says the API is not connected")
+                        "without it the runs panel says the API is not connected. With API "
+                        "keys, each user enters their own key in the dashboard")
     parser.add_argument("--max-sessions", type=int, default=DEFAULT_MAX_SESSIONS,
                         help=f"live sessions at once (default {DEFAULT_MAX_SESSIONS})")
+    add_classroom_args(parser)
 
 
 def run_dashboard(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
@@ -27,9 +56,10 @@ def run_dashboard(args: argparse.Namespace, stop: threading.Event | None = None)
 
     from .app import start_dashboard
 
+    options = classroom_options(args)
     try:
         dashboard = start_dashboard(args.host, args.port, args.api_url,
-                                    max_sessions=args.max_sessions)
+                                    max_sessions=args.max_sessions, **options)
     except ValueError as exc:
         raise InputError(f"--{str(exc).replace('_', '-')}") from exc
     except OSError as exc:

@@ -10,9 +10,8 @@ import viser
 from .controls import CONTROLLER_LABELS, W1_SLIDER, W4_SLIDER, ControlValues, snap_horizon_s
 from .live import LiveFrame
 from .presets import TRAJECTORY_PRESETS
-from .runs import format_runs_markdown
 
-__all__ = ["ControlPanel", "LivePanel", "RunsPanel", "SPEEDS", "EXAGGERATIONS"]
+__all__ = ["ControlPanel", "LivePanel", "SPEEDS", "EXAGGERATIONS"]
 
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
@@ -206,25 +205,3 @@ class LivePanel:
 def _duration(seconds: float) -> str:
     """A short time in the unit that shows it: us below 1 ms, else ms."""
     return f"{seconds * 1e6:.1f} us" if seconds < 1e-3 else f"{seconds * 1e3:.1f} ms"
-
-
-class RunsPanel:
-    """Submit the present settings as a full run; list the recent runs."""
-
-    def __init__(self, gui: viser.GuiApi, connected: bool, on_submit: Callable[[], None]):
-        with gui.add_folder("Runs (job API)"):
-            self.submit = gui.add_button("Submit run", icon=viser.Icon.SEND,
-                                         disabled=not connected)
-            self.status = gui.add_markdown(
-                "" if connected else "**Job API not connected**: start the dashboard "
-                "with `ddc serve` or `ddc dashboard --api-url URL` to submit runs.")
-            self.table = gui.add_markdown("" if not connected else "_loading..._")
-        self.submit.on_click(lambda _: on_submit())
-        self.shown_version = -1
-
-    def show_runs(self, runs: list[dict], error: str, version: int) -> None:
-        """Show the poller's list, if it changed since last shown."""
-        if version == self.shown_version:
-            return
-        self.shown_version = version
-        self.table.content = format_runs_markdown(runs) + (f"\n\n_{error}_" if error else "")

@@ -1,24 +1,34 @@
-"""The dashboard's side of the job API: submit a run, list the recent ones.
+"""The dashboard's side of the job API: submit a run, list the recent ones, per key.
 
 Contract (the ``server`` package implements it): ``POST {api_url}/v1/runs`` with a
 SimulationConfig JSON body answers 202 with ``{"id", "status", ...}``;
 ``GET {api_url}/v1/runs?limit=10`` answers ``{"data": [...], "count": n}``, each run
-with ``id``, ``status``, ``progress`` and, when done, ``metrics``.
+with ``id``, ``status``, ``progress`` and, when done, ``metrics``. With API keys
+configured both answer 401 without a known ``Authorization: Bearer KEY``; each key
+sees only its own runs.
 
-One :class:`RunsPoller` per dashboard fetches the list every few seconds in its own
-thread, so no session waits on the network while it draws.
+The dashboard holds no key of its own: each session sends the key its user typed.
+One :class:`RunsPoller` per dashboard fetches the list in its own thread, once per
+period for each distinct key in use (sessions that share a key share the fetch; a
+keyless API is fetched once per period whatever the number of sessions), so no
+session waits on the network while it draws.
 """
 
 from __future__ import annotations
 
 import threading
-import time
+from collections import Counter
+from dataclasses import dataclass
 
 import httpx
 
 from ddc_core.config import SimulationConfig
 
-__all__ = ["RunsClient", "RunsPoller", "format_runs_markdown"]
+__all__ = ["KeyRefused", "RunsClient", "RunsPoller", "RunsView", "format_runs_markdown"]
+
+
+class KeyRefused(RuntimeError):
+    """The API answered 401: no key, or a key it does not know."""
 
 
 class RunsClient:
@@ -30,56 +40,110 @@ class RunsClient:
         Base URL, e.g. ``http://127.0.0.1:8000``.
     timeout_s : float
         Per-request timeout.
-    api_key : str or None
-        Sent as ``Authorization: Bearer`` when the API has keys.
     """
 
-    def __init__(self, api_url: str, timeout_s: float = 3.0, api_key: str | None = None):
+    def __init__(self, api_url: str, timeout_s: float = 3.0):
         self.api_url = api_url.rstrip("/")
         self.timeout_s = timeout_s
-        self.headers = {"Authorization": f"Bearer {api_key}"} if api_key else {}
 
-    def submit(self, config: SimulationConfig) -> dict:
-        """POST ``config`` as a new run; returns the API's answer (id, status...)."""
-        response = httpx.post(f"{self.api_url}/v1/runs", json=config.model_dump(mode="json"),
-                              headers=self.headers, timeout=self.timeout_s)
-        if response.status_code not in (200, 201, 202):
-            raise RuntimeError(f"POST /v1/runs answered {response.status_code}: "
+    @staticmethod
+    def _headers(key: str | None) -> dict[str, str]:
+        return {"Authorization": f"Bearer {key}"} if key else {}
+
+    @staticmethod
+    def _check(response: httpx.Response, what: str) -> None:
+        if response.status_code == 401:
+            raise KeyRefused("key refused" if "authorization" in {
+                k.lower() for k in response.request.headers} else "an API key is needed")
+        if response.status_code >= 400:
+            raise RuntimeError(f"{what} answered {response.status_code}: "
                                f"{response.text[:300]}")
+
+    def submit(self, config: SimulationConfig, key: str | None = None) -> dict:
+        """POST ``config`` as a new run with ``key``; returns the API's answer (id, status...).
+
+        Raises :class:`KeyRefused` on 401, RuntimeError on another error answer.
+        """
+        response = httpx.post(f"{self.api_url}/v1/runs", json=config.model_dump(mode="json"),
+                              headers=self._headers(key), timeout=self.timeout_s)
+        self._check(response, "POST /v1/runs")
         return response.json()
 
-    def recent(self, limit: int = 10) -> list[dict]:
-        """The ``limit`` most recent runs, newest first as the API orders them."""
+    def recent(self, limit: int = 10, key: str | None = None) -> list[dict]:
+        """The ``limit`` most recent runs of ``key``, newest first as the API orders them."""
         response = httpx.get(f"{self.api_url}/v1/runs", params={"limit": limit},
-                             headers=self.headers, timeout=self.timeout_s)
-        response.raise_for_status()
+                             headers=self._headers(key), timeout=self.timeout_s)
+        self._check(response, "GET /v1/runs")
         return list(response.json().get("data", []))
+
+    def link(self, path: str) -> str:
+        """The absolute address of an API ``path`` such as ``/v1/runs/ID``."""
+        return f"{self.api_url}{path}"
+
+
+@dataclass(frozen=True)
+class RunsView:
+    """What the poller last saw for one key: the runs, or why not, and a change counter."""
+
+    runs: tuple[dict, ...] = ()
+    error: str = ""
+    version: int = 0
 
 
 class RunsPoller:
-    """Keeps the recent-runs list fresh in a background thread.
+    """Keeps each key's recent-runs list fresh in one background thread.
+
+    Parameters
+    ----------
+    client : RunsClient
+        The API.
+    period_s : float
+        Time between two rounds of fetches (each round fetches every key in use once).
+    limit : int
+        Runs listed.
 
     Attributes
     ----------
-    runs : list of dict
-        The last list fetched.
-    error : str
-        Why the last fetch failed ("" after a success).
-    version : int
-        Grows on every fetch whose result differs from the previous one.
+    keys_required : bool or None
+        Whether the API refuses a request without a key (None until it has answered).
+    requests : int
+        List requests sent so far (for tests and the benchmark).
     """
 
     def __init__(self, client: RunsClient, period_s: float = 3.0, limit: int = 10):
+        if period_s <= 0:
+            raise ValueError(f"runs_period_s: must be > 0, got {period_s}")
         self.client = client
         self.period_s = period_s
         self.limit = limit
-        self.runs: list[dict] = []
-        self.error = ""
-        self.version = 0
+        self.keys_required: bool | None = None
+        self.requests = 0
+        self._users: Counter[str | None] = Counter()
+        self._views: dict[str | None, RunsView] = {}
+        self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="ddc-runs-poller", daemon=True)
         self._thread.start()
+
+    def subscribe(self, key: str | None) -> None:
+        """A session lists with ``key`` (None: without a key) from now on."""
+        with self._lock:
+            self._users[key] += 1
+        self._wake.set()
+
+    def unsubscribe(self, key: str | None) -> None:
+        """A session no longer lists with ``key``."""
+        with self._lock:
+            self._users[key] -= 1
+            if self._users[key] <= 0:
+                del self._users[key]
+                self._views.pop(key, None)
+
+    def view(self, key: str | None) -> RunsView:
+        """The last list fetched for ``key``."""
+        with self._lock:
+            return self._views.get(key, RunsView())
 
     def refresh_soon(self) -> None:
         """Fetch now instead of at the end of the period (after a submit)."""
@@ -91,18 +155,37 @@ class RunsPoller:
         self._wake.set()
         self._thread.join(timeout=5)
 
+    def _fetch(self, key: str | None) -> tuple[tuple[dict, ...] | None, str]:
+        self.requests += 1
+        try:
+            runs = tuple(self.client.recent(self.limit, key))
+        except KeyRefused as exc:
+            if key is None:
+                self.keys_required = True
+            return (), str(exc)
+        except (httpx.HTTPError, RuntimeError, ValueError) as exc:
+            return None, f"job API not reachable: {exc}"
+        if key is None:
+            self.keys_required = False
+        return runs, ""
+
     def _loop(self) -> None:
         while not self._stop.is_set():
-            try:
-                runs, error = self.client.recent(self.limit), ""
-            except (httpx.HTTPError, ValueError) as exc:
-                runs, error = self.runs, f"job API not reachable: {exc}"
-            if runs != self.runs or error != self.error:
-                self.runs, self.error = runs, error
-                self.version += 1
+            with self._lock:
+                keys = list(self._users)
+            if self.keys_required is None and None not in keys:
+                keys.append(None)   # learn whether the API wants keys
+            for key in keys:
+                runs, error = self._fetch(key)
+                with self._lock:
+                    old = self._views.get(key, RunsView())
+                    runs = old.runs if runs is None else runs
+                    if (runs, error) != (old.runs, old.error) and (
+                            key in self._users or key is None):
+                        self._views[key] = RunsView(runs, error, old.version + 1)
             self._wake.wait(self.period_s)
             self._wake.clear()
-            time.sleep(0.05)
+            self._stop.wait(0.05)
 
 
 def _metric(run: dict, key: str, fmt: str) -> str:
@@ -110,17 +193,22 @@ def _metric(run: dict, key: str, fmt: str) -> str:
     return format(value, fmt) if isinstance(value, (int, float)) else "-"
 
 
-def format_runs_markdown(runs: list[dict]) -> str:
-    """A Markdown table of ``runs``: id, status, progress and the main metrics."""
+def format_runs_markdown(runs: list[dict] | tuple[dict, ...], api_url: str = "") -> str:
+    """A Markdown table of ``runs``: full id, status, progress, the main metrics, and
+    links to each run (status and metrics, JSON) and its time series (CSV)."""
     if not runs:
         return "_no runs yet_"
-    lines = ["| run | status | % | e_rms mm | e_max mm | P_used kW | N_shift |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| run | status | % | e_rms mm | e_max mm | P_used kW | N_shift | results |",
+             "|---|---|---|---|---|---|---|---|"]
     for run in runs:
         progress = run.get("progress")
         pct = f"{100 * progress:.0f}" if isinstance(progress, (int, float)) else "-"
+        run_id = str(run.get("id", "?"))
+        base = f"{api_url}/v1/runs/{run_id}"
+        links = (f"[metrics]({base}) [CSV]({base}/timeseries?format=csv)"
+                 if run.get("status") == "succeeded" else f"[status]({base})")
         lines.append(
-            f"| {str(run.get('id', '?'))[:12]} | {run.get('status', '?')} | {pct} | "
+            f"| `{run_id}` | {run.get('status', '?')} | {pct} | "
             f"{_metric(run, 'e_rms_mm', '.2f')} | {_metric(run, 'e_max_mm', '.2f')} | "
-            f"{_metric(run, 'p_used_kw', '.2f')} | {_metric(run, 'n_shift', 'd')} |")
+            f"{_metric(run, 'p_used_kw', '.2f')} | {_metric(run, 'n_shift', 'd')} | {links} |")
     return "\n".join(lines)

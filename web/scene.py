@@ -81,7 +81,8 @@ class DdcScene:
         # the part of the chamber that the stroke never uncovers.
         self.chambers = []
         self.chamber_labels = []
-        for i, (z, h, d) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m, lay.directions, strict=False)):
+        for i, (z, h, d) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m, lay.directions,
+                                          strict=False)):
             cap = lay.left_cap_x_m if d > 0 else lay.right_cap_x_m
             vertices, faces = _unit_box(d, depth * 0.96, h * 0.94)
             self.chambers.append(self._mesh_simple(

@@ -21,13 +21,14 @@ from dataclasses import dataclass
 import viser
 from pydantic import ValidationError
 
-from ddc_core.errors import format_validation_error
 from ddc_core.config import SimulationConfig
+from ddc_core.errors import format_validation_error
 
 from .controls import CONTROLLER_LABELS, ControlValues, config_from_controls
 from .live import ControllerFactory, LiveSimulation
-from .panels import ControlPanel, LivePanel, RunsPanel
+from .panels import ControlPanel, LivePanel
 from .runs import RunsClient, RunsPoller
+from .runs_panel import RunsPanel
 from .scene import DdcScene
 
 __all__ = ["DashboardSession", "SessionOptions"]
@@ -83,8 +84,7 @@ class DashboardSession:
                  options: SessionOptions = SessionOptions()):
         self.client = client
         self.options = options
-        self.runs_client = runs_client
-        self.runs_poller = runs_poller
+        self.last_input = time.monotonic()
         base = SimulationConfig()
         self.simulation = LiveSimulation(config_from_controls(ControlValues(), base),
                                          controller_factory)
@@ -106,14 +106,21 @@ class DashboardSession:
             self.live = LivePanel(gui, self.simulation.plant.n_chambers)
             self.controls = ControlPanel(gui, self._on_settings, self._on_transport,
                                          self._on_view)
-            self.runs = RunsPanel(gui, runs_client is not None, self._on_submit)
+            self.runs = RunsPanel(gui, runs_client, runs_poller,
+                                  lambda: self.simulation.requested_config, self.touch)
+        client.camera.on_update(lambda _: self.touch())
         self._thread = threading.Thread(target=self._loop, daemon=True,
                                         name=f"ddc-session-{client.client_id}")
         self._thread.start()
 
     # -- callbacks (viser's threads) -------------------------------------------------
 
+    def touch(self) -> None:
+        """Note user input now (the idle timeout counts from the last one)."""
+        self.last_input = time.monotonic()
+
     def _on_settings(self, values: ControlValues) -> None:
+        self.touch()
         try:
             config = config_from_controls(values, self.simulation.requested_config)
         except ValidationError as exc:
@@ -128,6 +135,7 @@ class DashboardSession:
             self._requested_at[version] = time.perf_counter()
 
     def _on_transport(self, action: str) -> None:
+        self.touch()
         if action == "reset":
             self.simulation.request_reset()
         else:
@@ -135,24 +143,9 @@ class DashboardSession:
             self.controls.show_playing(self.playing)
 
     def _on_view(self, speed: float, exaggeration: float) -> None:
+        self.touch()
         self.speed = speed
         self.scene.set_exaggeration(exaggeration)
-
-    def _on_submit(self) -> None:
-        if self.runs_client is None:
-            return
-        config = self.simulation.requested_config
-        try:
-            answer = self.runs_client.submit(config)
-        except Exception as exc:  # network and API errors alike are shown, not raised
-            self.runs.status.content = f"**submit failed:** {exc}"
-            return
-        self.runs.status.content = (f"submitted run `{answer.get('id', '?')}` "
-                                    f"({answer.get('status', '?')}): "
-                                    f"{config.controller.kind.upper()}, "
-                                    f"{config.plant.kind} plant")
-        if self.runs_poller is not None:
-            self.runs_poller.refresh_soon()
 
     # -- the session thread ----------------------------------------------------------
 
@@ -161,6 +154,16 @@ class DashboardSession:
         self._stop.set()
         if threading.current_thread() is not self._thread:
             self._thread.join(timeout=5)
+        self.runs.close()
+
+    def end_idle(self, idle_timeout_s: float) -> None:
+        """End the session after ``idle_timeout_s`` without input; the tab says so."""
+        self.stop()
+        self.client.gui.reset()
+        self.client.gui.add_markdown(
+            f"### Session ended\nNo input for {idle_timeout_s / 60:g} min, so this tab's "
+            "live session ended and its slot went to others. Reload the page to start "
+            "a new one.")
 
     @property
     def alive(self) -> bool:
@@ -226,9 +229,7 @@ class DashboardSession:
                                       self.playing)
             if self.frames_sent % self.options.plot_every == 0:
                 self.live.update_plots(sim.history())
-            if self.runs_poller is not None:
-                self.runs.show_runs(self.runs_poller.runs, self.runs_poller.error,
-                                    self.runs_poller.version)
+            self.runs.refresh()
             if sim.controller_message and frame.settings_version == sim.settings_version:
                 self.controls.show_controller(_LABELS[frame.config.controller.kind])
                 self.controls.message.content = f"**{sim.controller_message}**"

@@ -73,9 +73,11 @@ def test_poller_reports_an_unreachable_api():
     poller = RunsPoller(RunsClient(f"http://127.0.0.1:{port}", timeout_s=0.5), period_s=0.2)
     try:
         end = time.monotonic() + 5
-        while not poller.error and time.monotonic() < end:
+        while not poller.view(None).error and time.monotonic() < end:
             time.sleep(0.05)
-        assert "not reachable" in poller.error and poller.runs == []
+        view = poller.view(None)
+        assert "not reachable" in view.error and view.runs == ()
+        assert poller.keys_required is None
     finally:
         poller.stop()
 
@@ -84,10 +86,14 @@ def test_markdown_table_shows_status_progress_and_metrics():
     text = format_runs_markdown([
         {"id": "run_abcdef123456", "status": "succeeded", "progress": 1.0,
          "metrics": {"e_rms_mm": 1.234, "e_max_mm": 2.5, "p_used_kw": 6.0, "n_shift": 9}},
-        {"id": "run_0123456789ab", "status": "running", "progress": 0.4, "metrics": None}])
+        {"id": "run_0123456789ab", "status": "running", "progress": 0.4, "metrics": None}],
+        "http://api:8000")
     rows = text.splitlines()
-    assert rows[2] == "| run_abcdef12 | succeeded | 100 | 1.23 | 2.50 | 6.00 | 9 |"
-    assert rows[3] == "| run_01234567 | running | 40 | - | - | - | - |"
+    base = "http://api:8000/v1/runs/run_abcdef123456"
+    assert rows[2] == (f"| `run_abcdef123456` | succeeded | 100 | 1.23 | 2.50 | 6.00 | 9 | "
+                       f"[metrics]({base}) [CSV]({base}/timeseries?format=csv) |")
+    assert rows[3] == ("| `run_0123456789ab` | running | 40 | - | - | - | - | "
+                       "[status](http://api:8000/v1/runs/run_0123456789ab) |")
     assert format_runs_markdown([]) == "_no runs yet_"
 
 

@@ -73,25 +73,51 @@ def test_each_client_gets_its_own_independent_session(dashboard):
         b.close()
 
 
-def test_sessions_are_capped_with_a_message_and_end_on_disconnect(dashboard):
+def test_a_full_dashboard_makes_tabs_wait_and_admits_them_when_a_slot_frees(dashboard):
     d = dashboard(max_sessions=2)
     a, b = connect(d), connect(d)
     wait_until(lambda: len(d.sessions) == 2, what="two sessions")
     c = ProbeClient(f"ws://127.0.0.1:{d.port}")
+    e = ProbeClient(f"ws://127.0.0.1:{d.port}")
     try:
         assert "All 2 live sessions are in use" in c.wait_for_markdown("Dashboard full")
-        assert len(d.sessions) == 2 and len(d.rejected) == 1
+        e.wait_for_markdown("Dashboard full")
+        assert len(d.sessions) == 2 and len(d.rejected) == 2
         first = d.sessions[min(d.sessions)]
         a.close()
-        wait_until(lambda: len(d.sessions) == 1 and not first.alive, what="session ended")
-        c.close()
-        wait_until(lambda: not d.rejected, what="rejected client gone")
-        e = connect(d)                          # the freed slot is usable again
-        wait_until(lambda: len(d.sessions) == 2, what="new session")
+        # The oldest waiting tab takes the freed slot by itself, without a reload.
+        c.wait_for_gui("Submit run")
+        wait_until(lambda: not first.alive and len(d.sessions) == 2, what="c admitted")
+        assert d.rejected == {max(d.rejected)} and len(d.rejected) == 1
         e.close()
+        wait_until(lambda: not d.rejected, what="waiting client gone")
     finally:
         b.close()
         c.close()
+        e.close()
+
+
+def test_an_idle_session_ends_and_frees_its_slot(dashboard):
+    d = dashboard(max_sessions=1, idle_timeout_s=2.0)
+    a = connect(d)
+    b = ProbeClient(f"ws://127.0.0.1:{d.port}")
+    try:
+        b.wait_for_markdown("Dashboard full")
+        session_a = next(iter(d.sessions.values()))
+        # Input keeps a session alive past the timeout...
+        for _ in range(3):
+            time.sleep(0.8)
+            a.set_value("W4 (log10)", 1.0)
+        assert session_a.alive and d.sessions == {min(d.sessions): session_a}
+        # ...without input it ends, says so, and the waiting tab gets the slot.
+        assert "No input for" in a.wait_for_markdown("Session ended", timeout_s=10)
+        b.wait_for_gui("Submit run")
+        wait_until(lambda: len(d.sessions) == 1 and session_a not in d.sessions.values(),
+                   what="b admitted")
+        assert not session_a.alive
+    finally:
+        a.close()
+        b.close()
 
 
 def test_scene_shows_the_simulation_state(dashboard):
