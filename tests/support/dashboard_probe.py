@@ -15,6 +15,7 @@ import time
 import msgspec
 import viser
 import zstandard
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 __all__ = ["ProbeClient", "CHROMIUM_ARGS", "launch_chromium", "wait_until"]
@@ -40,6 +41,8 @@ class ProbeClient:
     on_message : callable, optional
         Called as ``on_message(message_dict, received_perf_counter)`` for every decoded
         server message, from the receiving thread.
+    origin : str, optional
+        The ``Origin`` header to send, as a browser page at that origin would.
 
     Attributes
     ----------
@@ -51,7 +54,7 @@ class ProbeClient:
         ``time.perf_counter()`` of each websocket frame received.
     """
 
-    def __init__(self, url: str, on_message=None):
+    def __init__(self, url: str, on_message=None, origin: str | None = None):
         self.gui: dict[str, str] = {}
         self.content: dict[str, str] = {}
         self.frames: list[float] = []
@@ -59,11 +62,15 @@ class ProbeClient:
         self._lock = threading.Lock()
         self._zstd = zstandard.ZstdDecompressor()
         self._ws = connect(url, subprotocols=[f"viser-v{viser.__version__}"],
-                           max_size=None, open_timeout=10)
+                           max_size=None, open_timeout=10, origin=origin)
         self.closed = threading.Event()
+        self.close_code: int | None = None
         self._thread = threading.Thread(target=self._receive, daemon=True)
         self._thread.start()
-        self.send_camera()
+        try:
+            self.send_camera()
+        except ConnectionClosed:  # refused at once (e.g. its Origin): see close_code
+            pass
 
     def send(self, message: dict) -> None:
         """Send one client message, e.g. ``{"type": "GuiUpdateMessage", ...}``."""
@@ -130,6 +137,7 @@ class ProbeClient:
         except Exception:  # connection closed or server gone: the probe just ends
             pass
         finally:
+            self.close_code = self._ws.close_code
             self.closed.set()
 
     def _track(self, message: dict) -> None:
