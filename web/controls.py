@@ -8,6 +8,7 @@ number of controller steps, and the controller, plant and trajectory choices.
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass
 
 from ddc_core.config import (
@@ -21,10 +22,13 @@ from ddc_core.config import (
 
 from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
 
-__all__ = ["CONTROLLER_LABELS", "LogSlider", "W1_SLIDER", "W4_SLIDER", "ControlValues",
+__all__ = ["CONTROLLER_LABELS", "PLANT_KINDS", "LogSlider", "W1_SLIDER", "W4_SLIDER",
+           "ControlValues",
            "config_from_controls", "snap_horizon_s"]
 
 CONTROLLER_LABELS = {"MPC1": "mpc1", "MPC2": "mpc2", "PID+FSA": "pid"}
+# Every plant model the config allows, in its order.
+PLANT_KINDS: tuple[str, ...] = typing.get_args(PlantConfig.model_fields["kind"].annotation)
 
 
 @dataclass(frozen=True)
@@ -56,8 +60,10 @@ class LogSlider:
         return float(min(max(pos, self.off_exponent + self.step), self.max_exponent))
 
 
-# W1 weighs energy (1/J) against W2-weighted squared error; the config allows 0..1.
-W1_SLIDER = LogSlider(off_exponent=-8.0, max_exponent=0.0, step=0.1)
+# W1 weighs energy (1/J) against W2-weighted squared error; the config allows 0..1, but
+# from about 1e-3 up energy dominates and the load just holds still, so the slider
+# stops at 1e-2.
+W1_SLIDER = LogSlider(off_exponent=-8.0, max_exponent=-2.0, step=0.1)
 # W4 is in N/J: 100 N/J weighs a 1 kJ shift like a 100 kN force error.
 W4_SLIDER = LogSlider(off_exponent=-1.0, max_exponent=4.0, step=0.1)
 

@@ -1,26 +1,43 @@
-"""The GUI of one client: controls, live readouts, uPlot charts and the runs panel."""
+"""The GUI of one client: the tuning controls, the live readouts and the uPlot charts.
+
+Layout (so that controls and readouts are on screen together down to a 768 px tall
+window or a 900 px iframe): the readouts and the e(t) chart sit above a tab group;
+the "Tune" tab holds the controls, "Plots" the other charts (see
+:mod:`web.session` for the remaining tabs).
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 import viser
 
-from .controls import CONTROLLER_LABELS, W1_SLIDER, W4_SLIDER, ControlValues, snap_horizon_s
+from .controls import (
+    CONTROLLER_LABELS,
+    PLANT_KINDS,
+    W1_SLIDER,
+    W4_SLIDER,
+    ControlValues,
+    snap_horizon_s,
+)
 from .live import LiveFrame
 from .presets import TRAJECTORY_PRESETS
 
-__all__ = ["ControlPanel", "LivePanel", "SPEEDS", "EXAGGERATIONS"]
+__all__ = ["ControlPanel", "LivePanel", "PlotsPanel", "SPEEDS", "EXAGGERATIONS",
+           "GRAPHICS"]
 
-SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
+SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
+GRAPHICS = ("auto", "full", "low")
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 _BAR = 1e5
+_X_AXIS = {"x": {"time": False}}
 
 
 class ControlPanel:
-    """Controller, tuning, plant, trajectory and transport controls.
+    """Transport, controller, tuning, plant, trajectory and view controls.
 
     Parameters
     ----------
@@ -29,60 +46,64 @@ class ControlPanel:
     on_settings : callable
         Called with the new :class:`ControlValues` after any tuning control moved.
     on_transport : callable
-        Called with "play", "pause" or "reset".
+        Called with "play", "pause", "step", "reset" or "defaults".
     on_view : callable
-        Called with (speed factor, position exaggeration) when either changes.
+        Called with (speed factor, position exaggeration, graphics mode) on a change.
     """
 
     def __init__(self, gui: viser.GuiApi, on_settings: Callable[[ControlValues], None],
                  on_transport: Callable[[str], None],
-                 on_view: Callable[[float, float], None]):
+                 on_view: Callable[[float, float, str], None]):
         self.gui = gui
         self._on_settings = on_settings
         self._on_view = on_view
+        self._quiet = False
         v = ControlValues()
-        with gui.add_folder("Simulation"):
-            self.play = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
-            self.reset = gui.add_button("Reset", icon=viser.Icon.REFRESH)
-            self.speed = gui.add_dropdown("Speed", SPEEDS, initial_value="1x")
-            self.exaggeration = gui.add_dropdown("Position drawn", EXAGGERATIONS,
-                                                 initial_value="1:1")
-            self.plant = gui.add_dropdown("Plant", ("ideal", "hydraulic"), initial_value=v.plant)
-            self.trajectory = gui.add_dropdown("Trajectory", tuple(TRAJECTORY_PRESETS),
-                                               initial_value=v.trajectory)
-        with gui.add_folder("Controller tuning"):
-            self.controller = gui.add_dropdown("Controller", tuple(CONTROLLER_LABELS),
-                                               initial_value=v.controller)
-            self.w1 = gui.add_slider(
-                "W1 (log10)", min=W1_SLIDER.off_exponent, max=W1_SLIDER.max_exponent,
-                step=W1_SLIDER.step, initial_value=W1_SLIDER.position(v.w1),
-                marks=((W1_SLIDER.off_exponent, "0"), (-6.0, "1e-6"), (-3.0, "1e-3"),
-                       (0.0, "1")),
-                hint="MPC1 weight on energy (1/J); the leftmost position is W1 = 0")
-            self.delta = gui.add_slider("delta (mm)", min=0.5, max=20.0, step=0.5,
-                                        initial_value=v.delta_mm,
-                                        hint="MPC2 tracking bound abs(e) < delta")
-            self.ts = gui.add_slider("T_s (s)", min=0.02, max=0.5, step=0.01,
-                                     initial_value=v.sample_time_s, hint="MPC step")
-            self.th = gui.add_slider("T_H (s)", min=0.1, max=3.0, step=0.05,
-                                     initial_value=v.horizon_s,
-                                     hint="MPC horizon, snapped to whole steps of T_s")
-            self.w4 = gui.add_slider(
-                "W4 (log10)", min=W4_SLIDER.off_exponent, max=W4_SLIDER.max_exponent,
-                step=W4_SLIDER.step, initial_value=W4_SLIDER.position(v.w4),
-                marks=((W4_SLIDER.off_exponent, "0"), (1.0, "10"), (2.0, "100"),
-                       (4.0, "1e4")),
-                hint="PID+FSA weight on shift loss (N/J); the leftmost position is W4 = 0")
-            self.tuning = gui.add_markdown("")
-            self.message = gui.add_markdown("")
+        self.transport = gui.add_button_group("Run", ("Pause", "Step", "Reset", "Defaults"),
+                                              hint="Step: one controller sample (paused); "
+                                              "Defaults: every setting back to its default")
+        self.controller = gui.add_dropdown("Controller", tuple(CONTROLLER_LABELS),
+                                           initial_value=v.controller)
+        self.w1 = gui.add_slider(
+            "W1 (log10)", min=W1_SLIDER.off_exponent, max=W1_SLIDER.max_exponent,
+            step=W1_SLIDER.step, initial_value=W1_SLIDER.position(v.w1),
+            marks=((W1_SLIDER.off_exponent, "0"), (-6.0, "1e-6"), (-4.0, "1e-4"),
+                   (W1_SLIDER.max_exponent, "1e-2")),
+            hint="MPC1 weight on energy (1/J), as log10; the leftmost position is W1 = 0")
+        self.delta = gui.add_slider("delta (mm)", min=0.5, max=20.0, step=0.5,
+                                    initial_value=v.delta_mm,
+                                    hint="MPC2 tracking bound abs(e) < delta")
+        self.ts = gui.add_slider("T_s (s)", min=0.02, max=0.5, step=0.01,
+                                 initial_value=v.sample_time_s, hint="MPC step")
+        self.th = gui.add_slider("T_H (s)", min=0.02, max=3.0, step=0.01,
+                                 initial_value=v.horizon_s,
+                                 hint="MPC horizon, snapped to whole steps of T_s")
+        self.w4 = gui.add_slider(
+            "W4 (log10)", min=W4_SLIDER.off_exponent, max=W4_SLIDER.max_exponent,
+            step=W4_SLIDER.step, initial_value=W4_SLIDER.position(v.w4),
+            marks=((W4_SLIDER.off_exponent, "0"), (1.0, "10"), (2.0, "100"),
+                   (4.0, "1e4")),
+            hint="PID+FSA weight on shift loss (N/J), as log10; the leftmost position is 0")
+        self.message = gui.add_markdown("")
+        self.plant = gui.add_dropdown("Plant", PLANT_KINDS, initial_value=v.plant)
+        self.trajectory = gui.add_dropdown("Trajectory", tuple(TRAJECTORY_PRESETS),
+                                           initial_value=v.trajectory)
+        self.speed = gui.add_dropdown("Speed", SPEEDS, initial_value="1x",
+                                      hint="below 1x: slow motion")
+        self.exaggeration = gui.add_dropdown("Position drawn", EXAGGERATIONS,
+                                             initial_value="1:1")
+        self.graphics = gui.add_dropdown(
+            "Graphics", GRAPHICS, initial_value="auto",
+            hint="low: fewer scene updates and simple meshes (auto: low when the "
+            "browser renders WebGL in software)")
+        self.sliders = {s._impl.uuid: s for s in (self.w1, self.delta, self.ts, self.th, self.w4)}
         self._sync_visibility()
         for handle in (self.controller, self.w1, self.delta, self.ts, self.th, self.w4,
                        self.plant, self.trajectory):
             handle.on_update(lambda _: self._settings_changed())
-        self.play.on_click(lambda _: on_transport(
-            "pause" if self.play.label == "Pause" else "play"))
-        self.reset.on_click(lambda _: on_transport("reset"))
-        for handle in (self.speed, self.exaggeration):
+        self.transport.on_click(lambda e: on_transport(
+            {"Pause": "pause", "Play": "play"}.get(e.target.value, e.target.value.lower())))
+        for handle in (self.speed, self.exaggeration, self.graphics):
             handle.on_update(lambda _: self._view_changed())
 
     def values(self) -> ControlValues:
@@ -94,10 +115,58 @@ class ControlPanel:
             w4=W4_SLIDER.value(self.w4.value), plant=self.plant.value,
             trajectory=self.trajectory.value)
 
+    def set_values(self, values: ControlValues) -> None:
+        """Move every control to ``values`` and apply them once."""
+        self._quiet = True
+        try:
+            self.controller.value = values.controller
+            self.w1.value = W1_SLIDER.position(values.w1)
+            self.delta.value = values.delta_mm
+            self.ts.value = values.sample_time_s
+            self.th.value = values.horizon_s
+            self.w4.value = W4_SLIDER.position(values.w4)
+            self.plant.value = values.plant
+            self.trajectory.value = values.trajectory
+        finally:
+            self._quiet = False
+        self._settings_changed()
+
+    def set_view(self, speed: str | None = None, graphics: str | None = None) -> None:
+        """Set the speed and graphics dropdowns (URL parameters)."""
+        if speed is not None:
+            self.speed.value = speed
+        if graphics is not None:
+            self.graphics.value = graphics
+
+    def apply_typed(self, uuid: str, text: str) -> None:
+        """A value typed into a slider's box: applied if it is a number, clamped to the
+        slider's range; the message says what happened in the slider's units."""
+        slider = self.sliders.get(uuid)
+        if slider is None:
+            return
+        label, unit = _label_and_unit(slider.label)
+        try:
+            typed = float(text.strip().replace(",", "."))
+        except ValueError:
+            typed = math.nan
+        if not math.isfinite(typed):
+            self.message.content = (f"**{label}:** {text.strip()[:20]!r} is not a number; "
+                                    f"kept {slider.value:g}{unit}")
+            return
+        value = min(max(typed, slider.min), slider.max)
+        if value != typed:
+            self.message.content = (
+                f"**{label}:** {typed:g}{unit} is outside {slider.min:g}..{slider.max:g}"
+                f"{unit}; set to {value:g}{unit}")
+        else:
+            self.message.content = ""
+        slider.value = value
+
     def show_playing(self, playing: bool) -> None:
         """Label the play/pause button for the present state."""
-        self.play.label = "Pause" if playing else "Play"
-        self.play.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+        options = ("Pause" if playing else "Play", "Step", "Reset", "Defaults")
+        if tuple(self.transport.options) != options:
+            self.transport.options = options
 
     def show_controller(self, label: str) -> None:
         """Set the controller dropdown back (when the chosen one is not available)."""
@@ -106,18 +175,23 @@ class ControlPanel:
             self._sync_visibility()
 
     def _settings_changed(self) -> None:
+        if self._quiet:
+            return
         self._sync_visibility()
         values = self.values()
-        self.tuning.content = (f"W1 = {values.w1:.3g} 1/J, T_H = {values.horizon_s:g} s "
-                               f"({round(values.horizon_s / values.sample_time_s)} steps), "
-                               f"W4 = {values.w4:.3g} N/J")
+        if abs(self.th.value - values.horizon_s) > 1e-9:   # show the horizon that applies
+            self._quiet = True
+            try:
+                self.th.value = values.horizon_s
+            finally:
+                self._quiet = False
         self._on_settings(values)
 
     def _view_changed(self) -> None:
         speed = float(self.speed.value.rstrip("x"))
         exaggeration = 1.0 if self.exaggeration.value == "1:1" else float(
             self.exaggeration.value.lstrip("x"))
-        self._on_view(speed, exaggeration)
+        self._on_view(speed, exaggeration, self.graphics.value)
 
     def _sync_visibility(self) -> None:
         kind = CONTROLLER_LABELS[self.controller.value]
@@ -127,60 +201,55 @@ class ControlPanel:
         self.w4.visible = kind == "pid"
 
 
-class LivePanel:
-    """Readouts and uPlot charts over the sliding window."""
+def _label_and_unit(label: str) -> tuple[str, str]:
+    """("delta", " mm") from "delta (mm)"; log10 sliders have no unit."""
+    name, _, unit = label.partition(" (")
+    unit = unit.rstrip(")")
+    return name, "" if unit in ("", "log10") else f" {unit}"
 
-    def __init__(self, gui: viser.GuiApi, n_chambers: int):
-        self.gui = gui
+
+def _tuning(frame: LiveFrame) -> str:
+    c = frame.config.controller
+    if c.kind == "pid":
+        return f"W4 {c.w4:.3g} N/J"
+    steps = f"T_s {c.sample_time_s:g} s, T_H {c.horizon_s:g} s"
+    if c.kind == "mpc1":
+        return f"W1 {c.w1:.3g} 1/J, {steps}"
+    return f"delta {c.delta_m * 1e3:g} mm, {steps}"
+
+
+class LivePanel:
+    """Readouts, the state line and the e(t) chart: always on screen."""
+
+    def __init__(self, gui: viser.GuiApi):
+        empty = np.zeros(1)
         self.readout = gui.add_markdown("starting...")
         self.status = gui.add_markdown("")
-        empty = np.zeros(1)
-        x_axis = {"x": {"time": False}}
-        with gui.add_folder("Live plots"):
-            self.position = gui.add_uplot(
-                (empty, empty, empty),
-                ({"label": "t (s)"}, {"label": "x (mm)", "stroke": _COLORS[0], "width": 1.5},
-                 {"label": "x_ref (mm)", "stroke": _COLORS[1], "dash": (4.0, 3.0)}),
-                title="position vs reference", scales=x_axis, aspect=2.0)
-            self.level = gui.add_uplot(
-                (empty, empty), ({"label": "t (s)"},
-                                 {"label": "level", "stroke": _COLORS[2], "width": 1.5}),
-                title="force level", scales=x_axis, aspect=2.5)
-            self.pressures = gui.add_uplot(
-                (empty,) * (n_chambers + 1),
-                ({"label": "t (s)"},) + tuple(
-                    {"label": f"p{i + 1} (bar)", "stroke": _COLORS[i % len(_COLORS)]}
-                    for i in range(n_chambers)),
-                title="chamber pressures", scales=x_axis, aspect=2.0)
-            self.power = gui.add_uplot(
-                (empty, empty, empty),
-                ({"label": "t (s)"},
-                 {"label": "power (kW)", "stroke": _COLORS[4], "scale": "kW"},
-                 {"label": "energy (kJ)", "stroke": _COLORS[3], "scale": "kJ"}),
-                title="line power and cumulative energy",
-                scales={**x_axis, "kW": {"auto": True}, "kJ": {"auto": True}},
-                axes=({}, {"scale": "kW", "label": "kW"},
-                      {"scale": "kJ", "side": 1, "label": "kJ", "grid": {"show": False}}),
-                aspect=2.0)
+        self.error = gui.add_uplot(
+            (empty,) * 5,
+            ({"label": "t (s)"}, {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5},
+             {"label": "+delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
+             {"label": "-delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
+             {"label": "band broken", "stroke": _COLORS[1], "width": 0,
+              "points": {"show": True, "size": 6, "fill": _COLORS[1]}}),
+            title="tracking error e = x_ref - x", scales=_X_AXIS, aspect=3.2)
+        self.band_note = gui.add_markdown("")
 
-    def update_readouts(self, frame: LiveFrame, achieved_speed: float, speed: float,
-                        behind: bool, playing: bool) -> None:
-        """Show the running metrics, the settings in effect and the real-time state."""
+    def update_readouts(self, frame: LiveFrame, figures, since: str, achieved_speed: float,
+                        speed: float, behind: bool, playing: bool) -> None:
+        """Show the figures since the last change, the settings in effect and the state.
+
+        ``figures`` is the :class:`~web.trials.Trial` under way; ``since`` says since when.
+        """
         m = frame.metrics
-        c = frame.config.controller
-        tuning = {"pid": lambda: f"W4 {c.w4:.3g} N/J",
-                  "mpc1": lambda: f"W1 {c.w1:.3g} 1/J, T_s {c.sample_time_s:g} s, "
-                                  f"T_H {c.horizon_s:g} s",
-                  "mpc2": lambda: f"delta {c.delta_m * 1e3:g} mm, T_s {c.sample_time_s:g} s, "
-                                  f"T_H {c.horizon_s:g} s"}[c.kind]()
         self.readout.content = (
-            f"**t** {frame.t_s:7.2f} s &nbsp; **e_rms** {m.e_rms_mm:.2f} mm &nbsp; "
-            f"**e_max** {m.e_max_mm:.2f} mm  \n"
-            f"**P_used** {m.p_used_kw:.2f} kW &nbsp; **E** {m.e_used_kj:.1f} kJ &nbsp; "
-            f"**N_shift** {m.n_shift}  \n"
-            f"**solve/step** {_duration(m.solve_time_last_s)} (mean "
-            f"{_duration(m.solve_time_mean_s)}, max {_duration(m.solve_time_max_s)})  \n"
-            f"**in effect:** {c.kind.upper()} {tuning}, {frame.config.plant.kind} plant")
+            f"**t** {frame.t_s:7.2f} s &nbsp; **e_rms** {figures.e_rms_mm:.2f} mm &nbsp; "
+            f"**e_max** {figures.e_max_mm:.2f} mm &nbsp; **P_used** "
+            f"{figures.p_used_kw:.2f} kW &nbsp; **N_shift** {figures.n_shift}  \n"
+            f"_{since}_ &nbsp; **E** {m.e_used_kj:.1f} kJ &nbsp; **solve/step** "
+            f"{_duration(m.solve_time_last_s)} (max {_duration(m.solve_time_max_s)})  \n"
+            f"**in effect:** {frame.config.controller.kind.upper()} {_tuning(frame)}, "
+            f"{frame.config.plant.kind} plant")
         if frame.status != "running":
             state = f"**stopped:** {frame.message}"
         elif not playing:
@@ -192,7 +261,59 @@ class LivePanel:
             state = f"real time {speed:g}x (achieved {achieved_speed:.2f}x)"
         self.status.content = state
 
-    def update_plots(self, history: dict[str, np.ndarray]) -> None:
+    def update_error(self, frame: LiveFrame, history: dict[str, np.ndarray]) -> None:
+        """Redraw e(t) in mm; with MPC2 the +-delta band and a dot where it is broken."""
+        t = history["t_s"]
+        e_mm = (history["x_ref_m"] - history["x_m"]) * 1e3
+        c = frame.config.controller
+        if c.kind == "mpc2":
+            delta = c.delta_m * 1e3
+            band = np.full_like(t, delta)
+            broken = np.where(np.abs(e_mm) > delta, e_mm, np.nan)
+            self.error.data = (t, e_mm, band, -band, broken)
+            note = (f"MPC2 keeps abs(e) < {delta:g} mm at its samples, every T_s = "
+                    f"{c.sample_time_s:g} s; between samples e can leave the band "
+                    "(red dots).")
+        else:
+            nan = np.full_like(t, np.nan)
+            self.error.data = (t, e_mm, nan, nan, nan)
+            note = ""
+        if self.band_note.content != note:
+            self.band_note.content = note
+
+
+class PlotsPanel:
+    """Position, force level, pressures and power over the sliding window."""
+
+    def __init__(self, gui: viser.GuiApi, n_chambers: int):
+        empty = np.zeros(1)
+        self.position = gui.add_uplot(
+            (empty, empty, empty),
+            ({"label": "t (s)"}, {"label": "x (mm)", "stroke": _COLORS[0], "width": 1.5},
+             {"label": "x_ref (mm)", "stroke": _COLORS[1], "dash": (4.0, 3.0)}),
+            title="position vs reference", scales=_X_AXIS, aspect=2.5)
+        self.level = gui.add_uplot(
+            (empty, empty), ({"label": "t (s)"},
+                             {"label": "level", "stroke": _COLORS[2], "width": 1.5}),
+            title="force level", scales=_X_AXIS, aspect=3.0)
+        self.pressures = gui.add_uplot(
+            (empty,) * (n_chambers + 1),
+            ({"label": "t (s)"},) + tuple(
+                {"label": f"p{i + 1} (bar)", "stroke": _COLORS[i % len(_COLORS)]}
+                for i in range(n_chambers)),
+            title="chamber pressures", scales=_X_AXIS, aspect=2.5)
+        self.power = gui.add_uplot(
+            (empty, empty, empty),
+            ({"label": "t (s)"},
+             {"label": "power (kW)", "stroke": _COLORS[4], "scale": "kW"},
+             {"label": "energy (kJ)", "stroke": _COLORS[3], "scale": "kJ"}),
+            title="line power and cumulative energy",
+            scales={**_X_AXIS, "kW": {"auto": True}, "kJ": {"auto": True}},
+            axes=({}, {"scale": "kW", "label": "kW"},
+                  {"scale": "kJ", "side": 1, "label": "kJ", "grid": {"show": False}}),
+            aspect=2.5)
+
+    def update(self, history: dict[str, np.ndarray]) -> None:
         """Redraw the charts from the sliding window."""
         t = history["t_s"]
         self.position.data = (t, history["x_m"] * 1e3, history["x_ref_m"] * 1e3)

@@ -3,11 +3,12 @@ paces them.
 
 The thread runs at ``frame_rate_hz`` (30 by default): each tick it advances the
 simulation by one frame of wall time x speed (spending at most half a frame on it),
-then sends one batched update (``client.atomic()``) of the scene and readouts; the
-charts are redrawn every ``plot_every`` ticks. A tick that comes late is made up for
-(up to three frames), so that the rate holds at 30/s on a loaded machine. When the
-simulation cannot keep up, the debt is capped at ``max_lag_s`` of wall time (so it
-never runs away) and the panel says it is behind.
+then sends one batched update (``client.atomic()``) of the readouts and, every
+``scene_every`` ticks (more in low-graphics mode), the scene; the charts are redrawn
+every ``plot_every`` ticks. Paused, "Step" advances one controller sample. A tick
+that comes late is made up for (up to three frames), so that the rate holds at 30/s
+on a loaded machine. When the simulation cannot keep up, the debt is capped at
+``max_lag_s`` of wall time (so it never runs away) and the panel says it is behind.
 """
 
 from __future__ import annotations
@@ -18,18 +19,24 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
 import viser
 from pydantic import ValidationError
 
 from ddc_core.config import SimulationConfig
 from ddc_core.errors import format_validation_error
 
+from .bridge import ClientBridge
 from .controls import CONTROLLER_LABELS, ControlValues, config_from_controls
+from .export import trials_csv, trials_json, window_csv, window_json
+from .lab import settings_from_url
+from .lab_panel import LabPanel, TriesPanel
 from .live import ControllerFactory, LiveSimulation
-from .panels import ControlPanel, LivePanel
+from .panels import ControlPanel, LivePanel, PlotsPanel
 from .runs import RunsClient, RunsPoller
 from .runs_panel import RunsPanel
 from .scene import DdcScene
+from .trials import TrialTracker
 
 __all__ = ["DashboardSession", "SessionOptions"]
 
@@ -37,6 +44,11 @@ log = logging.getLogger(__name__)
 _LABELS = {kind: label for label, kind in CONTROLLER_LABELS.items()}
 # A late frame is made up for by sending the next ones at once, up to this many.
 _CATCH_UP_FRAMES = 3
+# The default camera, and the scene width (px) it frames; narrower views back off.
+_CAMERA_POSITION = np.array((0.72, -1.45, 0.5))
+_CAMERA_LOOK_AT = np.array((0.72, 0.0, -0.1))
+_FRAMED_WIDTH_PX = 900.0
+_PANEL_WIDTH_PX = 420.0
 
 
 @dataclass(frozen=True)
@@ -51,17 +63,22 @@ class SessionOptions:
         Redraw the charts every this many frames.
     max_lag_s : float
         Wall time of simulation debt kept before the session declares itself behind.
+    scene_every, low_scene_every : int
+        Send the scene every this many frames, in full and in low-graphics mode.
     """
 
     frame_rate_hz: float = 30.0
     plot_every: int = 3
     max_lag_s: float = 0.25
+    scene_every: int = 1
+    low_scene_every: int = 6
 
     def __post_init__(self):
         if not 0 < self.frame_rate_hz <= 30:
             raise ValueError(f"frame_rate_hz: must be in (0, 30], got {self.frame_rate_hz}")
-        if self.plot_every < 1:
-            raise ValueError(f"plot_every: must be >= 1, got {self.plot_every}")
+        for name in ("plot_every", "scene_every", "low_scene_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: must be >= 1, got {getattr(self, name)}")
 
 
 class DashboardSession:
@@ -90,11 +107,17 @@ class DashboardSession:
                                          controller_factory)
         self.playing = True
         self.speed = 1.0
+        self.low_graphics = False
+        self.graphics_mode = "auto"
+        self.renderer = ""
         self.achieved_speed = 0.0
         self.behind = False
         self.frames_sent = 0
-        self.frame_times = deque(maxlen=600)
+        self.frame_times: deque[float] = deque(maxlen=600)
         self.latencies_s: deque[float] = deque(maxlen=200)
+        self.trials = TrialTracker()
+        self._values_of: dict[int, ControlValues] = {0: ControlValues()}
+        self._step_pending = False
         self._requested_at: dict[int, float] = {}
         self._requests_lock = threading.Lock()
         self._recent: deque[tuple[float, float]] = deque(maxlen=int(options.frame_rate_hz) + 1)
@@ -102,12 +125,22 @@ class DashboardSession:
         gui = client.gui
         with client.atomic():
             self.scene = DdcScene(client.scene, self.simulation.config.system)
-            gui.add_markdown("### DDC live dashboard")
-            self.live = LivePanel(gui, self.simulation.plant.n_chambers)
-            self.controls = ControlPanel(gui, self._on_settings, self._on_transport,
-                                         self._on_view)
-            self.runs = RunsPanel(gui, runs_client, runs_poller,
-                                  lambda: self.simulation.requested_config, self.touch)
+            gui.add_markdown("**DDC live dashboard**")
+            self.live = LivePanel(gui)
+            tabs = gui.add_tab_group()
+            with tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+                self.controls = ControlPanel(gui, self._on_settings, self._on_transport,
+                                             self._on_view)
+            with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
+                self.plots = PlotsPanel(gui, self.simulation.plant.n_chambers)
+            with tabs.add_tab("Tries", viser.Icon.LIST):
+                self.tries = TriesPanel(gui, self._apply_values, self._export_tries)
+            with tabs.add_tab("Runs", viser.Icon.SEND):
+                self.runs = RunsPanel(gui, runs_client, runs_poller,
+                                      lambda: self.simulation.requested_config, self.touch)
+            with tabs.add_tab("Lab", viser.Icon.INFO_CIRCLE):
+                self.lab = LabPanel(gui, self._apply_values, self._export_window)
+            self.bridge = ClientBridge(gui, self._on_info, self._on_typed)
         client.camera.on_update(lambda _: self.touch())
         self._thread = threading.Thread(target=self._loop, daemon=True,
                                         name=f"ddc-session-{client.client_id}")
@@ -129,23 +162,79 @@ class DashboardSession:
         except ValueError as exc:
             self.controls.message.content = f"**not applied:** {exc}"
             return
-        self.controls.message.content = ""
         with self._requests_lock:
             version = self.simulation.request(config)
+            self._values_of[version] = values
             self._requested_at[version] = time.perf_counter()
+
+    def _apply_values(self, values: ControlValues) -> None:
+        """Presets, "Back to try", "Defaults" and URL parameters: all controls at once."""
+        self.touch()
+        self.controls.set_values(values)
+
+    def _on_typed(self, uuid: str, text: str) -> None:
+        self.touch()
+        self.controls.apply_typed(uuid, text)
 
     def _on_transport(self, action: str) -> None:
         self.touch()
         if action == "reset":
             self.simulation.request_reset()
+        elif action == "defaults":
+            self.controls.set_view(speed="1x")
+            self._apply_values(ControlValues())
+        elif action == "step":
+            self.playing = False
+            self._step_pending = True
         else:
             self.playing = action == "play"
-            self.controls.show_playing(self.playing)
+        self.controls.show_playing(self.playing)
 
-    def _on_view(self, speed: float, exaggeration: float) -> None:
+    def _on_view(self, speed: float, exaggeration: float, graphics: str) -> None:
         self.touch()
         self.speed = speed
         self.scene.set_exaggeration(exaggeration)
+        self.graphics_mode = graphics
+        self._choose_graphics()
+
+    def _choose_graphics(self) -> None:
+        software = any(s in self.renderer.lower() for s in ("swiftshader", "llvmpipe",
+                                                            "software", "none"))
+        self.low_graphics = self.graphics_mode == "low" or (
+            self.graphics_mode == "auto" and software)
+
+    def _on_info(self, info: dict) -> None:
+        """The page's address, size and renderer: URL settings, graphics, framing."""
+        first = not self.renderer
+        self.renderer = str(info.get("renderer", "")) or "unknown"
+        self._choose_graphics()
+        width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
+        scene_px = max(width - _PANEL_WIDTH_PX, 250.0)
+        back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
+        self.client.camera.look_at = tuple(_CAMERA_LOOK_AT)
+        self.client.camera.position = tuple(
+            _CAMERA_LOOK_AT + back_off * (_CAMERA_POSITION - _CAMERA_LOOK_AT))
+        if not first:
+            return
+        asked = settings_from_url(str(info.get("href", "")))
+        self.controls.set_view(asked.speed, asked.graphics)
+        if asked.values is not None:
+            self.controls.set_values(asked.values)
+        if asked.notes:
+            self.lab.notes.content = "**URL parameters:** " + "; ".join(asked.notes)
+
+    def _export_window(self, fmt: str) -> None:
+        self.touch()
+        history, config = self.simulation.history(), self.simulation.config
+        content = window_csv(history) if fmt == "csv" else window_json(history, config)
+        self.client.send_file_download(f"ddc-live-window.{fmt}", content,
+                                       save_immediately=True)
+
+    def _export_tries(self, fmt: str) -> None:
+        self.touch()
+        trials = self.trials.trials
+        content = trials_csv(trials) if fmt == "csv" else trials_json(trials)
+        self.client.send_file_download(f"ddc-tries.{fmt}", content, save_immediately=True)
 
     # -- the session thread ----------------------------------------------------------
 
@@ -170,6 +259,11 @@ class DashboardSession:
         """Whether the session thread still runs."""
         return self._thread.is_alive()
 
+    def _step_s(self) -> float:
+        """One controller sample: T_s for the MPC, the FSA period for PID+FSA."""
+        c = self.simulation.config.controller
+        return c.fsa_period_s if c.kind == "pid" else c.sample_time_s
+
     def _loop(self) -> None:
         period = 1.0 / self.options.frame_rate_hz
         sim = self.simulation
@@ -186,14 +280,14 @@ class DashboardSession:
                 lag_cap = t_before + self.options.max_lag_s * self.speed
                 capped = target > lag_cap
                 target = min(target, lag_cap)
-                try:
-                    sim.advance(target, wall_budget_s=0.5 * period)
-                except Exception as exc:  # a controller error pauses, shown in the panel
-                    sim.status, sim.message = "error", f"controller error: {exc!r}"
+                self._advance(target, 0.5 * period)
                 self._measure_speed(time.perf_counter(), sim.t_s)
                 self.behind = capped or (len(self._recent) > 10
                                          and self.achieved_speed < 0.9 * self.speed)
             else:
+                if self._step_pending and sim.status == "running":
+                    self._step_pending = False
+                    self._advance(sim.t_s + self._step_s(), None)
                 target = sim.t_s
                 self._recent.clear()
                 self.achieved_speed = 0.0
@@ -212,6 +306,13 @@ class DashboardSession:
                 next_tick = time.perf_counter()
             self._stop.wait(max(pause, 0.0))
 
+    def _advance(self, target: float, budget_s: float | None) -> None:
+        sim = self.simulation
+        try:
+            sim.advance(target, wall_budget_s=budget_s)
+        except Exception as exc:  # a controller error pauses, shown in the panel
+            sim.status, sim.message = "error", f"controller error: {exc!r}"
+
     def _measure_speed(self, wall_s: float, sim_s: float) -> None:
         """Simulated seconds per wall second over the last second of frames."""
         if self._recent and sim_s < self._recent[-1][1]:  # a reset restarted the clock
@@ -223,12 +324,25 @@ class DashboardSession:
     def _send_frame(self) -> None:
         sim = self.simulation
         frame = sim.frame()
+        o = self.options
+        plot = self.frames_sent % o.plot_every == 0
+        scene_every = o.low_scene_every if self.low_graphics else o.scene_every
         with self.client.atomic():
-            self.scene.update(frame)
-            self.live.update_readouts(frame, self.achieved_speed, self.speed, self.behind,
-                                      self.playing)
-            if self.frames_sent % self.options.plot_every == 0:
-                self.live.update_plots(sim.history())
+            if self.frames_sent % scene_every == 0:
+                self.scene.update(frame)
+            if plot:
+                history = sim.history()
+                values = self._values_of.get(frame.settings_version, ControlValues())
+                n_trials = len(self.trials.trials)
+                self.trials.observe(frame, history, values)
+                self.live.update_error(frame, history)
+                self.plots.update(history)
+                if len(self.trials.trials) != n_trials:
+                    self.tries.show(self.trials.trials)
+            current = self.trials.current()
+            since = f"since t = {self.trials.since_s:.1f} s ({self.trials.reason})"
+            self.live.update_readouts(frame, current, since, self.achieved_speed,
+                                      self.speed, self.behind, self.playing)
             self.runs.refresh()
             if sim.controller_message and frame.settings_version == sim.settings_version:
                 self.controls.show_controller(_LABELS[frame.config.controller.kind])

@@ -128,7 +128,7 @@ def test_scene_shows_the_simulation_state(dashboard):
         wait_until(lambda: d.sessions, what="session")
         session = next(iter(d.sessions.values()))
         wait_until(lambda: session.simulation.t_s > 2.5, what="t > 2.5 s")
-        probe.set_value("Pause", True)
+        probe.set_value("Run", "Pause")
         wait_until(lambda: not session.playing, what="pause")
         time.sleep(0.3)                         # frames after the pause show the held state
         frame = session.simulation.frame()

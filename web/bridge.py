@@ -1,0 +1,148 @@
+"""A small script in each tab that tells its session what viser does not.
+
+viser sends neither the page's URL, nor its width, nor what the browser renders with,
+and the number box beside each slider sends every keystroke as a value. The script
+(run from an HTML element of the session's own GUI, so only in that tab) fixes both:
+
+* it reports ``{"href", "width", "height", "renderer"}`` on load and on resize,
+  through a text input of the session that it hides (typing a value into a React
+  input and firing ``input`` is what a user does);
+* it holds back keystrokes in a slider's number box and sends the typed text once,
+  on Enter or when the box loses focus, as ``{"typed": {"uuid", "text"}}``. The
+  session parses, clamps and applies it (:meth:`ClientBridge.on_typed`) and the box
+  is set back to what is in effect.
+
+The style sheet keeps the control panel compact (see :data:`PANEL_CSS`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from html import escape
+
+import viser
+
+__all__ = ["ClientBridge", "PANEL_CSS"]
+
+log = logging.getLogger(__name__)
+
+PANEL_CSS = """
+.mantine-Slider-root { margin-right: 0.3em; }
+.mantine-NumberInput-input { width: 3.6rem !important; }
+"""
+
+_SCRIPT = r"""
+(function () {
+  var infoUuid = "%(uuid)s";
+  function row(uuid) {
+    var label = document.querySelector('label[for="' + uuid + '"]');
+    return label ? label.closest('.mantine-Flex-root') : null;
+  }
+  function send(payload) {
+    var r = row(infoUuid);
+    if (!r) { setTimeout(function () { send(payload); }, 200); return; }
+    r.parentElement.style.display = 'none';
+    var input = r.querySelector('input');
+    var setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, 'value').set;
+    setter.call(input, JSON.stringify(payload) + ' #' + Date.now());
+    input.dispatchEvent(new Event('input', {bubbles: true}));
+  }
+  function renderer() {
+    try {
+      var gl = document.createElement('canvas').getContext('webgl');
+      var ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
+      return ext ? String(gl.getParameter(ext.UNMASKED_RENDERER_WEBGL)) : (gl ? 'unknown' : 'none');
+    } catch (e) { return 'none'; }
+  }
+  function info() {
+    send({href: location.href, width: window.innerWidth, height: window.innerHeight,
+          renderer: renderer()});
+  }
+  function sliderBox(el) {
+    if (!el || el.tagName !== 'INPUT' || !el.closest('.mantine-NumberInput-root')) return null;
+    var p = el.parentElement;
+    while (p && !p.querySelector('[role="slider"]')) p = p.parentElement;
+    if (!p) return null;
+    var label = null, q = p;
+    while (q && !(label = q.querySelector('label[for]'))) q = q.parentElement;
+    return label ? label.htmlFor : null;
+  }
+  function commit(el) {
+    var uuid = sliderBox(el);
+    if (!uuid || el.dataset.ddcBefore === undefined) return;
+    var text = el.value, before = el.dataset.ddcBefore;
+    delete el.dataset.ddcBefore;
+    if (text === before) return;
+    el.value = before;
+    send({typed: {uuid: uuid, text: text}});
+  }
+  if (!window.ddcBridge) {
+    window.ddcBridge = true;
+    window.addEventListener('input', function (e) {
+      var el = e.target;
+      if (sliderBox(el)) {
+        if (el.dataset.ddcBefore === undefined) el.dataset.ddcBefore = el.defaultValue;
+        e.stopImmediatePropagation();
+      }
+    }, true);
+    window.addEventListener('focusin', function (e) {
+      if (sliderBox(e.target)) e.target.dataset.ddcBefore = e.target.value;
+    }, true);
+    window.addEventListener('keydown', function (e) {
+      if (e.key === 'Enter' && sliderBox(e.target)) { commit(e.target); e.preventDefault(); }
+    }, true);
+    window.addEventListener('focusout', function (e) { commit(e.target); }, true);
+    var timer = null;
+    window.addEventListener('resize', function () {
+      clearTimeout(timer); timer = setTimeout(info, 300);
+    });
+  }
+  info();
+})();
+"""
+
+
+class ClientBridge:
+    """The per-tab script and the hidden input it reports through.
+
+    Parameters
+    ----------
+    gui : viser.GuiApi
+        The session's ``client.gui``.
+    on_info : callable
+        Called with the page's ``{"href", "width", "height", "renderer"}``.
+    on_typed : callable
+        Called with (slider uuid, typed text) when a number box is committed.
+    """
+
+    def __init__(self, gui: viser.GuiApi, on_info: Callable[[dict], None],
+                 on_typed: Callable[[str, str], None]):
+        self._on_info = on_info
+        self._on_typed = on_typed
+        self.info: dict = {}
+        self.box = gui.add_text("ddc client", "", hint="filled in by the page's script")
+        script = escape(_SCRIPT % {"uuid": self.box._impl.uuid}, quote=True)
+        self.html = gui.add_html(
+            f"<style>{PANEL_CSS}</style>"
+            f'<img alt="" src="data:," style="display:none" onerror="{script}">')
+        self.box.on_update(lambda _: self._received(self.box.value))
+
+    def _received(self, raw: str) -> None:
+        text = raw.rsplit(" #", 1)[0]
+        if not text:
+            return
+        try:
+            payload = json.loads(text)
+        except ValueError:
+            log.warning("client bridge: not JSON: %r", text[:200])
+            return
+        if not isinstance(payload, dict):
+            return
+        typed = payload.get("typed")
+        if isinstance(typed, dict):
+            self._on_typed(str(typed.get("uuid", "")), str(typed.get("text", "")))
+        elif "href" in payload:
+            self.info = payload
+            self._on_info(payload)
