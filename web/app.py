@@ -32,15 +32,12 @@ _DEFAULT_OPTIONS = SessionOptions()
 
 
 def warm_up() -> None:
-    """Load the numba kernels of both plants and of the MPC solver (where this build has
-    it) now, rather than in the first session that uses them."""
+    """Load the numba kernels of both plants and of the MPC solver now, rather than in
+    the first session that uses them."""
     for kind in ("ideal", "hydraulic"):
         LiveSimulation(SimulationConfig(plant=PlantConfig(kind=kind))).advance(0.06)
     for controller in (Mpc1Config(), Mpc2Config()):
-        try:
-            LiveSimulation(SimulationConfig(controller=controller)).advance(0.2)
-        except ImportError:  # the MPC is not in this build; sessions will say so
-            return
+        LiveSimulation(SimulationConfig(controller=controller)).advance(0.2)
 
 
 class Dashboard:

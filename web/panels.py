@@ -168,12 +168,6 @@ class ControlPanel:
         if tuple(self.transport.options) != options:
             self.transport.options = options
 
-    def show_controller(self, label: str) -> None:
-        """Set the controller dropdown back (when the chosen one is not available)."""
-        if self.controller.value != label:
-            self.controller.value = label
-            self._sync_visibility()
-
     def _settings_changed(self) -> None:
         if self._quiet:
             return

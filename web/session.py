@@ -27,7 +27,7 @@ from ddc_core.config import SimulationConfig
 from ddc_core.errors import format_validation_error
 
 from .bridge import ClientBridge
-from .controls import CONTROLLER_LABELS, ControlValues, config_from_controls
+from .controls import ControlValues, config_from_controls
 from .export import trials_csv, trials_json, window_csv, window_json
 from .lab import settings_from_url
 from .lab_panel import LabPanel, TriesPanel
@@ -41,7 +41,6 @@ from .trials import TrialTracker
 __all__ = ["DashboardSession", "SessionOptions"]
 
 log = logging.getLogger(__name__)
-_LABELS = {kind: label for label, kind in CONTROLLER_LABELS.items()}
 # A late frame is made up for by sending the next ones at once, up to this many.
 _CATCH_UP_FRAMES = 3
 # The default camera, and the scene width (px) it frames; narrower views back off.
@@ -307,11 +306,7 @@ class DashboardSession:
             self._stop.wait(max(pause, 0.0))
 
     def _advance(self, target: float, budget_s: float | None) -> None:
-        sim = self.simulation
-        try:
-            sim.advance(target, wall_budget_s=budget_s)
-        except Exception as exc:  # a controller error pauses, shown in the panel
-            sim.status, sim.message = "error", f"controller error: {exc!r}"
+        self.simulation.advance(target, wall_budget_s=budget_s)  # errors: status "error"
 
     def _measure_speed(self, wall_s: float, sim_s: float) -> None:
         """Simulated seconds per wall second over the last second of frames."""
@@ -344,9 +339,6 @@ class DashboardSession:
             self.live.update_readouts(frame, current, since, self.achieved_speed,
                                       self.speed, self.behind, self.playing)
             self.runs.refresh()
-            if sim.controller_message and frame.settings_version == sim.settings_version:
-                self.controls.show_controller(_LABELS[frame.config.controller.kind])
-                self.controls.message.content = f"**{sim.controller_message}**"
         sent = time.perf_counter()
         self.frames_sent += 1
         self.frame_times.append(sent)
