@@ -1,0 +1,229 @@
+"""The dashboard as a class uses it, in headless chromium (SwiftShader, no GPU)."""
+
+import shutil
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import httpx
+import pytest
+
+pytestmark = pytest.mark.browser
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+if shutil.which("chromium") is None:
+    pytest.skip("chromium is not installed", allow_module_level=True)
+
+from tests.support.dashboard_probe import launch_chromium, wait_until  # noqa: E402
+from tests.support.server_process import ServerProcess  # noqa: E402
+from web.app import Dashboard  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        b = launch_chromium(p)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def dashboard():
+    made = []
+
+    def make(**kwargs):
+        d = Dashboard("127.0.0.1", 0, **kwargs)
+        made.append(d)
+        return d
+
+    yield make
+    for d in made:
+        d.stop()
+
+
+def open_page(browser, url, width=1366, height=768):
+    page = browser.new_page(viewport={"width": width, "height": height},
+                            accept_downloads=True)
+    page.goto(url)
+    page.get_by_text("in effect:").first.wait_for(timeout=60000)
+    return page
+
+
+def session_of(d):
+    wait_until(lambda: d.sessions, what="session")
+    return d.sessions[max(d.sessions)]
+
+
+def in_viewport(page, locator, height):
+    box = locator.bounding_box()
+    return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height
+
+
+def test_controls_and_readouts_share_one_viewport(browser, dashboard):
+    d = dashboard()
+    page = open_page(browser, d.url, 1366, 768)
+    try:
+        page.get_by_text("W4 (log10)").first.wait_for(timeout=30000)
+        for thing in (page.get_by_text("e_rms").first, page.get_by_text("in effect:").first,
+                      page.get_by_text("W4 (log10)").first,
+                      page.locator('[role="slider"]').first,
+                      page.get_by_text("tracking error e = x_ref - x").first):
+            assert in_viewport(page, thing, 768), thing
+    finally:
+        page.close()
+
+
+def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard):
+    d = dashboard()
+    page = browser.new_page(viewport={"width": 1000, "height": 900})
+    try:
+        page.set_content(f'<iframe src="{d.url}" style="width:900px;height:900px;border:0">'
+                         '</iframe>')
+        frame = page.frame_locator("iframe")
+        frame.get_by_text("in effect:").first.wait_for(timeout=60000)
+        for text in ("e_rms", "in effect:", "W4 (log10)"):
+            box = frame.get_by_text(text).first.bounding_box()
+            assert box is not None and box["y"] + box["height"] <= 900, text
+    finally:
+        page.close()
+
+
+def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, dashboard):
+    d = dashboard()
+    page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=0.5x")
+    try:
+        session = session_of(d)
+        page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(
+            timeout=30000)
+        assert session.simulation.config.controller.delta_m == pytest.approx(3e-3)
+        assert session.speed == 0.5
+        # e(t) in mm with the +-delta band (series of the chart), and the note.
+        page.get_by_text("+delta").first.wait_for(timeout=10000)
+        page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=10000)
+        wait_until(lambda: len(session.live.error.data[0]) > 20, what="e(t) samples")
+        t, e, upper, lower, broken = session.live.error.data
+        assert set(upper.tolist()) == {3.0} and set(lower.tolist()) == {-3.0}
+        assert ((broken == broken) == (abs(e) > 3.0)).all()   # dots where it is broken
+    finally:
+        page.close()
+
+
+def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
+    d = dashboard()
+    page = open_page(browser, d.url + "/?controller=mpc2")
+    try:
+        session = session_of(d)
+        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
+        box = page.locator('.mantine-NumberInput-input').first
+        box.click()
+        box.press("End")
+        for key in ("Backspace",) * 4 + tuple("1000"):
+            box.press(key)
+        time.sleep(1.0)     # keystrokes alone apply nothing
+        assert session.simulation.requested_config.controller.delta_m == pytest.approx(3e-3)
+        box.press("Enter")
+        page.get_by_text("delta: 1000 mm is outside 0.5..20 mm; set to 20 mm").first.wait_for(
+            timeout=10000)
+        page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=10000)
+        # A value applies on blur too.
+        box.click()
+        box.press("End")
+        for key in ("Backspace",) * 4 + tuple("7"):
+            box.press(key)
+        page.get_by_text("Controller").first.click()
+        page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=10000)
+    finally:
+        page.close()
+
+
+def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
+    d = dashboard()
+    page = open_page(browser, d.url)
+    try:
+        session = session_of(d)
+        wait_until(lambda: session.simulation.t_s > 1.0, what="running")
+        page.get_by_role("tab", name="Lab").click()
+        with page.expect_download(timeout=20000) as info:
+            page.get_by_role("button", name="CSV").first.click()
+        text = open(info.value.path()).read().splitlines()
+        assert text[0].startswith("t_s,x_mm,x_ref_mm,e_mm,level,power_w,energy_j,p1_pa")
+        assert len(text) > 20
+        assert all(len(row.split(",")) == len(text[0].split(",")) for row in text[1:])
+    finally:
+        page.close()
+
+
+def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashboard,
+                                                                 tmp_path):
+    keys = tmp_path / "keys.txt"
+    keys.write_text("student-key-0001\n")
+    with ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)}) as server:
+        d = dashboard(api_url=server.url, runs_period_s=0.5)
+        page = open_page(browser, d.url)
+        try:
+            page.get_by_role("tab", name="Runs").click()
+            page.get_by_text("enter your API key").first.wait_for(timeout=20000)
+            page.get_by_role("button", name="Submit run").click()
+            page.get_by_text("the job API needs a key").first.wait_for(timeout=10000)
+            runs = httpx.get(f"{server.url}/v1/runs",
+                             headers={"Authorization": "Bearer student-key-0001"}).json()
+            assert runs["count"] == 0
+        finally:
+            page.close()
+
+
+class _ForeignPage(BaseHTTPRequestHandler):
+    def do_GET(self):
+        body = b"<html><body>another site</body></html>"
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args):
+        pass
+
+
+_OPEN_WS = """async (url) => await new Promise((done) => {
+  const ws = new WebSocket(url, ["viser-v" + VERSION]);
+  ws.onopen = () => { setTimeout(() => done("open:" + ws.readyState), 500); };
+  ws.onclose = (e) => done("closed:" + e.code);
+})"""
+
+
+def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
+    import viser
+
+    d = dashboard()
+    foreign = ThreadingHTTPServer(("127.0.0.1", 0), _ForeignPage)
+    threading.Thread(target=foreign.serve_forever, daemon=True).start()
+    page = browser.new_page()
+    try:
+        script = _OPEN_WS.replace("VERSION", repr(viser.__version__))
+        ws_url = f"ws://127.0.0.1:{d.port}"
+        page.goto(f"http://127.0.0.1:{foreign.server_port}/")
+        assert page.evaluate(script, ws_url) == "closed:1008"
+        assert d.origin_policy.refused == 1 and not d.sessions
+        page.goto(d.url)                        # the dashboard's own page may connect
+        assert page.evaluate(script, ws_url) == "open:1"
+    finally:
+        page.close()
+        foreign.shutdown()
+
+
+def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
+    d = dashboard(max_sessions=1, idle_timeout_s=15.0)
+    first = open_page(browser, d.url)
+    session = session_of(d)
+    second = browser.new_page()
+    try:
+        second.goto(d.url)
+        second.get_by_text("Dashboard full").first.wait_for(timeout=15000)
+        assert session.alive
+        first.get_by_text("Session ended").first.wait_for(timeout=40000)
+        second.get_by_text("in effect:").first.wait_for(timeout=30000)
+        assert len(d.sessions) == 1 and not session.alive
+    finally:
+        first.close()
+        second.close()
