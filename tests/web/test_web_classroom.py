@@ -213,17 +213,19 @@ def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
 
 
 def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
-    d = dashboard(max_sessions=1, idle_timeout_s=15.0)
+    d = dashboard(max_sessions=1, idle_timeout_s=3600.0)
     first = open_page(browser, d.url)
     session = session_of(d)
     second = browser.new_page()
     try:
         second.goto(d.url)
-        second.get_by_text("Dashboard full").first.wait_for(timeout=15000)
+        # A second tab connects after its first WebGL frame: slow in software GL.
+        second.get_by_text("Dashboard full").first.wait_for(timeout=90000)
         assert session.alive
-        first.get_by_text("Session ended").first.wait_for(timeout=40000)
+        d.idle_timeout_s = 3.0        # read live: the first tab has been idle longer
+        first.get_by_text("Session ended").first.wait_for(timeout=30000)
         second.get_by_text("in effect:").first.wait_for(timeout=30000)
-        assert len(d.sessions) == 1 and not session.alive
+        assert not session.alive   # (the second one, idle too, ends 3 s later)
     finally:
         first.close()
         second.close()
