@@ -1,22 +1,24 @@
 """Benchmark of the live dashboard: update rate, slider-to-screen latency, memory.
 
 For each scenario (number of sessions x speed) a fresh dashboard server runs in its own
-process; headless protocol clients (:class:`tests.support.dashboard_probe.ProbeClient`, one per session)
-run here, so they do not share the server's interpreter. Measured:
+process; headless protocol clients
+(:class:`tests.support.dashboard_probe.ProbeClient`, one per session) run here, so
+they do not share the server's interpreter. Measured:
 
 * update rate: readout updates each client receives per second (one per frame sent),
   and the simulation's achieved speed from the readout's clock;
 * slider latency over the websocket: from sending a W4 slider change to receiving the
   first frame whose readout shows the new W4 in effect (server applies it at the next
   controller step, then draws); every client does this repeatedly while all run;
-* browser latency (chromium, optional): in the page, from the slider's keydown to the
-  next animation frame after the readout shows the new W4 (one extra tab beside the
-  protocol clients); then again with the WebGL canvas hidden, which shows how much of
-  it is software rendering (this machine has no GPU: chromium draws with SwiftShader);
-* server memory: resident set growth per session (psutil), and server CPU load.
+* server memory: resident set growth per session (psutil), and server CPU load;
+* then, unless ``--no-browser``, what chromium paints (SwiftShader, no GPU) against
+  a fresh server: see :mod:`benchmarks.dashboard_paint` (paint rate in low-graphics
+  mode, slider to painted readout, three tabs opened together).
 
-Writes ``benchmarks/results/dashboard.json`` and prints a table. Targets: >= 30
-updates/s, <= 200 ms latency, real time, with 10 sessions; <= 50 MB per session.
+Writes ``--out`` (default ``bench-out/dashboard.json``) with the machine's load
+(``uptime``) before and after, and prints a table. Targets: >= 30 updates/s,
+<= 200 ms latency, real time, with 10 sessions; <= 50 MB per session; in the browser
+>= 20 painted updates/s, <= 300 ms median slider latency, 3 tabs live within 5 s.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 from tests.support.dashboard_probe import ProbeClient, launch_chromium  # noqa: E402
 from web.controls import W1_SLIDER, W4_SLIDER  # noqa: E402
 
-RESULTS = ROOT / "benchmarks" / "results" / "dashboard.json"
+RESULTS = ROOT / "bench-out" / "dashboard.json"
 SERVER_CODE = """
 import sys
 from web.app import start_dashboard
@@ -146,69 +148,13 @@ def measure_latency(probe: ProbeClient, watcher: Watcher, knob: str, changes: in
     return out
 
 
-BROWSER_JS = """
-async ([target]) => {
-  const thumb = document.querySelector('[role="slider"][aria-valuemin="-1"][aria-valuemax="4"]');
-  thumb.focus();
-  return await new Promise((resolve) => {
-    let t0 = 0;
-    const obs = new MutationObserver((records) => {
-      for (const r of records) {
-        if ((r.target.textContent || "").includes(target)) {
-          obs.disconnect();
-          requestAnimationFrame(() => resolve(performance.now() - t0));
-          return;
-        }
-      }
-    });
-    obs.observe(document.body, {subtree: true, childList: true, characterData: true});
-    t0 = performance.now();
-    thumb.dispatchEvent(new KeyboardEvent("keydown", {key: "ArrowRight", bubbles: true}));
-    setTimeout(() => resolve(-1), 10000);
-  });
-}
-"""
-
-
-def browser_latency(port: int, changes: int, screenshot: Path | None,
-                    viewport: tuple[int, int]) -> dict[bool, list[float]]:
-    """Slider keydown to painted readout, measured inside a chromium tab, with the 3D
-    canvas drawn (False) and hidden (True)."""
-    from playwright.sync_api import sync_playwright
-
-    out = {False: [], True: []}
-    with sync_playwright() as p:
-        browser = launch_chromium(p)
-        page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-        page.goto(f"http://127.0.0.1:{port}")
-        page.wait_for_selector("canvas", timeout=60000)
-        page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
-        time.sleep(2.0)
-        position = -1.0
-        for hidden in (False, True):
-            if hidden:  # diagnostic: the same with the WebGL canvas not drawn
-                page.evaluate("document.querySelectorAll('canvas').forEach("
-                              "c => c.style.visibility = 'hidden')")
-                time.sleep(1.0)
-            for _ in range(changes):
-                position = round(position + 0.1, 1)
-                ms = page.evaluate(BROWSER_JS, [KNOBS["PID+FSA"][2](position)])
-                if ms >= 0:
-                    out[hidden].append(ms / 1e3)
-                time.sleep(0.3)
-        browser.close()
-    if screenshot is not None:
-        take_screenshot(port, screenshot)
-    return out
-
-
 def take_screenshot(port: int, path: Path) -> None:
-    """A 1400x900 view of a fresh tab, 12 s into the default trajectory."""
+    """A 1366x768 view of a fresh tab, 12 s into the default trajectory."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
         browser = launch_chromium(p)
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page = browser.new_page(viewport={"width": 1366, "height": 768})
         page.goto(f"http://127.0.0.1:{port}")
         page.wait_for_selector("canvas", timeout=60000)
         page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
@@ -221,9 +167,7 @@ def take_screenshot(port: int, path: Path) -> None:
 
 
 def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
-                 browser: bool, screenshot: Path | None,
-                 viewport: tuple[int, int] = (1400, 900), plant: str = "ideal",
-                 controller: str = "PID+FSA") -> dict:
+                 plant: str = "ideal", controller: str = "PID+FSA") -> dict:
     proc, port = start_server()
     server = psutil.Process(proc.pid)
     probes, watchers = [], []
@@ -272,9 +216,6 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
             t.join()
         latencies = np.array([x for lst in lat_lists for x in lst])
         rss_n = server.memory_info().rss
-        browser_lat = {False: [], True: []}
-        if browser and controller == "PID+FSA" and shutil.which("chromium"):
-            browser_lat = browser_latency(port, changes, screenshot, viewport)
         result = {
             "sessions": n_sessions, "speed": speed, "plant": plant, "controller": controller,
             "window_s": seconds,
@@ -284,9 +225,6 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
                                "median": float(np.median(speeds))},
             "behind_fraction_max": float(np.max(behind)),
             "latency_ws_s": _stats(latencies),
-            "latency_browser_s": _stats(np.array(browser_lat[False])),
-            "latency_browser_canvas_hidden_s": _stats(np.array(browser_lat[True])),
-            "browser_viewport": list(viewport) if browser_lat[False] else None,
             "server_cpu_cores": cpu_load,
             "server_rss_mb": {"idle": rss0 / 2**20, "loaded": rss_n / 2**20,
                               "per_session": (rss_n - rss0) / 2**20 / n_sessions},
@@ -308,13 +246,11 @@ def _stats(values: np.ndarray) -> dict:
 
 def print_table(results: list[dict]) -> None:
     head = (f"{'sessions':>8} {'speed':>5} {'upd/s min':>9} {'med':>5} {'sim x':>6} "
-            f"{'behind':>6} {'ws lat med':>10} {'p95':>6} {'max':>6} {'browser med':>11} "
-            f"{'p95':>6} {'no-3D med':>9} {'MB/sess':>7} {'cpu':>5}")
+            f"{'behind':>6} {'ws lat med':>10} {'p95':>6} {'max':>6} {'MB/sess':>7} {'cpu':>5}")
     print(head)
     print("-" * len(head))
     for r in results:
-        ws, br = r["latency_ws_s"], r["latency_browser_s"]
-        hid = r["latency_browser_canvas_hidden_s"]
+        ws = r["latency_ws_s"]
 
         def ms(d, k):
             return f"{d[k] * 1e3:.0f}ms" if d.get("n") else "-"
@@ -322,9 +258,23 @@ def print_table(results: list[dict]) -> None:
         print(f"{r['sessions']:>8} {r['speed']:>5} {r['updates_per_s']['min']:>9.1f} "
               f"{r['updates_per_s']['median']:>5.1f} {r['achieved_speed']['min']:>6.2f} "
               f"{r['behind_fraction_max']:>6.0%} {ms(ws, 'median'):>10} {ms(ws, 'p95'):>6} "
-              f"{ms(ws, 'max'):>6} {ms(br, 'median'):>11} {ms(br, 'p95'):>6} "
-              f"{ms(hid, 'median'):>9} "
-              f"{r['server_rss_mb']['per_session']:>7.1f} {r['server_cpu_cores']:>5.2f}")
+              f"{ms(ws, 'max'):>6} {r['server_rss_mb']['per_session']:>7.1f} "
+              f"{r['server_cpu_cores']:>5.2f}")
+
+
+def _uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def _print_browser(b: dict) -> None:
+    rate, lat, tabs = b["paint_low_graphics"], b["slider_to_paint_s"], b["three_tabs_live_s"]
+    print(f"browser, low graphics: {rate['per_s']:.1f} painted readout updates/s "
+          f"(target >= 20: {'met' if rate['met'] else 'NOT met'})")
+    print(f"browser slider to painted readout: median {lat['median'] * 1e3:.0f} ms over "
+          f"{lat['n']} (target <= 300 ms: {'met' if lat['met'] else 'NOT met'})")
+    print("three tabs opened together, live after: " + ", ".join(
+        f"{v:.1f} s" for v in tabs["each"]) + f" (target <= 5 s: "
+        f"{'met' if tabs['met'] else 'NOT met'})")
 
 
 def main(argv=None) -> int:
@@ -334,31 +284,42 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=10.0, help="rate window per scenario")
     parser.add_argument("--changes", type=int, default=10, help="slider changes per client")
     parser.add_argument("--no-browser", action="store_true", help="skip the chromium part")
-    parser.add_argument("--screenshot", type=Path, help="save a 1400x900 screenshot here")
-    parser.add_argument("--viewport", default="1400x900", help="browser size WxH")
+    parser.add_argument("--screenshot", type=Path, help="save a 1366x768 screenshot here")
     parser.add_argument("--plant", choices=["ideal", "hydraulic"], default="ideal")
-    parser.add_argument("--controller", choices=list(KNOBS), default="PID+FSA",
-                        help="the browser part runs with PID+FSA only")
+    parser.add_argument("--controller", choices=list(KNOBS), default="PID+FSA")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
+    load_before = _uptime()
     results = []
     for speed in args.speeds.split(","):
         for n in (int(s) for s in args.sessions.split(",")):
-            shot = args.screenshot if (n == 1 and speed == "1x") else None
             print(f"scenario: {n} session(s) at {speed}, {args.controller}, {args.plant} "
                   "plant ...", flush=True)
-            viewport = tuple(int(v) for v in args.viewport.split("x"))
-            results.append(run_scenario(n, speed, args.seconds, args.changes,
-                                        not args.no_browser, shot, viewport, args.plant,
+            results.append(run_scenario(n, speed, args.seconds, args.changes, args.plant,
                                         args.controller))
     print_table(results)
+    browser = None
+    if not args.no_browser and shutil.which("chromium"):
+        from benchmarks.dashboard_paint import measure_browser
+
+        print("browser: paint rate, slider latency, three tabs ...", flush=True)
+        proc, port = start_server()
+        try:
+            browser = measure_browser(f"http://127.0.0.1:{port}", args.seconds,
+                                      args.changes)
+            if args.screenshot is not None:
+                take_screenshot(port, args.screenshot)
+        finally:
+            stop_server(proc)
+        _print_browser(browser)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({
         "benchmark": "dashboard", "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
                                                                time.gmtime()),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                     "platform": platform.platform()},
-        "method": __doc__, "results": results}, indent=2))
+        "load": {"before": load_before, "after": _uptime()},
+        "method": __doc__, "results": results, "browser": browser}, indent=2))
     print(f"wrote {args.out}")
     return 0
 

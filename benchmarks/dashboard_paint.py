@@ -1,0 +1,151 @@
+"""What a student's browser paints: the dashboard in headless chromium (SwiftShader).
+
+Used by ``benchmarks/dashboard.py`` (``--browser``). Three measurements, each in the
+page itself (``performance.now()``, a ``MutationObserver`` on the readouts and
+``requestAnimationFrame``, so a number counts only what reached a painted frame):
+
+* paint rate: animation frames per second in which the readout text changed, in one
+  tab in low-graphics mode (``?graphics=low``), over ``seconds``;
+* slider latency: from a W4 slider keydown to the first painted frame whose readout
+  shows the new W4 in effect (the server applies it at the next controller step);
+* three tabs opened together: seconds from opening them until each shows a live
+  readout (its clock has advanced).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from tests.support.dashboard_probe import launch_chromium
+
+__all__ = ["paint_rate", "slider_latency", "tabs_to_live", "measure_browser"]
+
+PAINT_JS = """
+async (seconds) => await new Promise((resolve) => {
+  const readout = [...document.querySelectorAll('p, div')].find(
+      (e) => e.children.length < 30 && (e.textContent || '').startsWith('t ')
+              && (e.textContent || '').includes('e_rms'));
+  let changed = false, painted = 0;
+  const obs = new MutationObserver(() => { changed = true; });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+  const t0 = performance.now();
+  const tick = () => {
+    if (changed) { painted += 1; changed = false; }
+    if (performance.now() - t0 < seconds * 1000) requestAnimationFrame(tick);
+    else { obs.disconnect(); resolve([painted, (performance.now() - t0) / 1000,
+                                      readout ? 1 : 0]); }
+  };
+  requestAnimationFrame(tick);
+})
+"""
+
+SLIDER_JS = """
+async ([target]) => {
+  const thumb = document.querySelector('[role="slider"][aria-valuemin="-1"][aria-valuemax="4"]');
+  thumb.focus();
+  return await new Promise((resolve) => {
+    let t0 = 0;
+    const obs = new MutationObserver(() => {
+      if ((document.body.textContent || '').includes(target)) {
+        obs.disconnect();
+        requestAnimationFrame(() => resolve(performance.now() - t0));
+      }
+    });
+    obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+    t0 = performance.now();
+    thumb.dispatchEvent(new KeyboardEvent("keydown", {key: "ArrowRight", bubbles: true}));
+    setTimeout(() => resolve(-1), 10000);
+  });
+}
+"""
+
+_CLOCK_JS = """() => { const m = (document.body.textContent || '').match(/t\\s+([0-9.]+) s/);
+  return m ? parseFloat(m[1]) : -1; }"""
+
+
+def _open(browser, url: str, viewport=(1366, 768)):
+    page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    page.goto(url)
+    page.get_by_text("in effect:").first.wait_for(timeout=120000)
+    return page
+
+
+def paint_rate(browser, url: str, seconds: float) -> dict:
+    """Painted readout updates per second in one low-graphics tab."""
+    page = _open(browser, url + "/?graphics=low")
+    try:
+        time.sleep(2.0)
+        painted, elapsed, _ = page.evaluate(PAINT_JS, seconds)
+    finally:
+        page.close()
+    return {"painted": int(painted), "seconds": float(elapsed),
+            "per_s": float(painted / elapsed)}
+
+
+def slider_latency(browser, url: str, changes: int) -> list[float]:
+    """Keydown on the W4 slider to the painted readout, seconds, ``changes`` times."""
+    from web.controls import W4_SLIDER
+
+    page = _open(browser, url + "/?graphics=low")
+    out = []
+    try:
+        time.sleep(2.0)
+        position = W4_SLIDER.off_exponent
+        for _ in range(changes):
+            position = round(position + W4_SLIDER.step, 1)
+            ms = page.evaluate(SLIDER_JS, [f"W4 {W4_SLIDER.value(position):.3g} N/J"])
+            if ms >= 0:
+                out.append(ms / 1e3)
+            time.sleep(0.3)
+    finally:
+        page.close()
+    return out
+
+
+def tabs_to_live(browser, url: str, tabs: int, timeout_s: float = 120.0) -> list[float]:
+    """Open ``tabs`` tabs together; seconds until each shows an advancing clock."""
+    t0 = time.perf_counter()
+    pages = [browser.new_page(viewport={"width": 1366, "height": 768}) for _ in range(tabs)]
+    for page in pages:
+        page.goto(url, wait_until="commit")
+    first_t: list[float | None] = [None] * tabs
+    live: list[float | None] = [None] * tabs
+    try:
+        while None in live and time.perf_counter() - t0 < timeout_s:
+            for i, page in enumerate(pages):
+                if live[i] is not None:
+                    continue
+                clock = page.evaluate(_CLOCK_JS)
+                if clock >= 0 and first_t[i] is None:
+                    first_t[i] = clock
+                elif clock >= 0 and first_t[i] is not None and clock > first_t[i]:
+                    live[i] = time.perf_counter() - t0
+            time.sleep(0.05)
+    finally:
+        for page in pages:
+            page.close()
+    return [v if v is not None else float("inf") for v in live]
+
+
+def measure_browser(url: str, seconds: float, changes: int) -> dict:
+    """All three measurements against the dashboard at ``url``, with their verdicts."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = launch_chromium(p)
+        try:
+            rate = paint_rate(browser, url, seconds)
+            latency = slider_latency(browser, url, changes)
+            three = tabs_to_live(browser, url, 3)
+        finally:
+            browser.close()
+    median = float(np.median(latency)) if latency else float("inf")
+    return {
+        "paint_low_graphics": {**rate, "target_per_s": 20.0, "met": rate["per_s"] >= 20.0},
+        "slider_to_paint_s": {"n": len(latency), "median": median,
+                              "all": [round(v, 4) for v in latency], "target_median": 0.3,
+                              "met": median <= 0.3},
+        "three_tabs_live_s": {"each": three, "target": 5.0, "met": max(three) <= 5.0},
+    }
