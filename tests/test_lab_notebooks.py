@@ -1,0 +1,62 @@
+"""The lab notebooks of docs/labs: committed without outputs, and they run from a fresh kernel.
+
+Each notebook starts its own ``ddc serve`` (``DDC_API_URL`` is removed from the
+environment), studies its controller through the library and through the REST API, and
+prints the study's table twice (library, then API) and its figures.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+ROOT = Path(__file__).resolve().parents[1]
+LABS = ROOT / "docs" / "labs"
+# Each notebook's table header (its first columns).
+HEADERS = {
+    "lab1-pid-fsa-w4.ipynb": "| W4 N/J | e_rms mm | e_max mm | e_mse mm^2 | P_used kW |",
+    "lab2-mpc1-w1.ipynb": "| W1     | e_rms mm | e_max mm | e_mse mm^2 | P_used kW |",
+    "lab3-mpc2-delta-ts.ipynb": "| delta mm | T_s s | e_max mm | e_max at samples mm |",
+}
+
+
+def test_every_lab_notebook_is_listed():
+    assert sorted(p.name for p in LABS.glob("*.ipynb")) == sorted(HEADERS)
+
+
+@pytest.mark.parametrize("name", sorted(HEADERS))
+def test_notebook_is_committed_without_outputs(name):
+    notebook = nbformat.read(LABS / name, as_version=4)
+    code = [cell for cell in notebook.cells if cell.cell_type == "code"]
+    assert code
+    assert all(not cell.outputs and cell.execution_count is None for cell in code)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(HEADERS))
+def test_notebook_runs_and_prints_its_table(name, monkeypatch):
+    monkeypatch.delenv("DDC_API_URL", raising=False)
+    monkeypatch.delenv("DDC_API_KEY", raising=False)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    notebook = nbformat.read(LABS / name, as_version=4)
+    NotebookClient(notebook, timeout=240, startup_timeout=120, kernel_name="python3",
+                   resources={"metadata": {"path": str(LABS)}}).execute()
+
+    outputs = [out for cell in notebook.cells if cell.cell_type == "code"
+               for out in cell.outputs]
+    text = "".join(out.get("text", "") for out in outputs if out.output_type == "stream")
+    images = [out for out in outputs if "image/png" in out.get("data", {})]
+    assert not [out for out in outputs if out.output_type == "error"]
+    assert text.count(HEADERS[name]) == 2, text  # the library's table and the API's
+    assert "(library)" in text and "(REST API, sweep swp_" in text
+    # The API runs the library's code: results agree up to the float32 time series storage.
+    gaps = [float(g) for g in re.findall(r"largest difference[^:\n]*: ([-0-9.e+]+)", text)]
+    assert gaps and max(gaps) < 1e-3, gaps
+    assert "private ddc serve stopped" in text
+    assert len(images) >= 2
