@@ -85,6 +85,10 @@ def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
     if url:
         api = LabApi(url.rstrip("/"), key=os.environ.get("DDC_API_KEY"))
         api.client.get("/v1/health").raise_for_status()
+        if api.client.get("/v1/runs", params={"limit": 1}).status_code == 401:
+            api.close()
+            raise PermissionError(f"the API at {url} refused the key: set DDC_API_KEY to "
+                                  "the key your lecturer gave you")
         return api
     data_dir = Path(tempfile.mkdtemp(prefix="ddc-lab-"))
     port = _free_port()
@@ -119,12 +123,13 @@ def _free_port() -> int:
 
 def _poll(fetch: Callable[[], dict], done: Callable[[dict], bool],
           describe: Callable[[dict], str], timeout_s: float, interval_s: float) -> dict:
-    deadline, last = time.monotonic() + timeout_s, ""
+    start, last = time.monotonic(), ""
+    deadline = start + timeout_s
     while True:
         item = fetch()
         line = describe(item)
         if line != last:
-            print(line, flush=True)
+            print(f"{line} ({time.monotonic() - start:.1f} s)", flush=True)
             last = line
         if done(item):
             return item
