@@ -49,14 +49,15 @@ class LabApi:
         self._data_dir = data_dir
         atexit.register(self.close)
 
-    @property
-    def own_server(self) -> bool:
-        """True when this object started the server (and will stop it)."""
-        return self._process is not None
-
     def close(self) -> None:
-        """Close the client; stop our own server and delete its temporary data dir."""
+        """Close the client; stop our own server and delete its temporary data dir.
+
+        Says what it did the first time; later calls (as at exit) do nothing.
+        """
+        if self.client.is_closed:
+            return
         self.client.close()
+        print("private ddc serve stopped" if self._process is not None else "API client closed")
         if self._process is not None:
             if self._process.poll() is None:
                 self._process.terminate()
@@ -89,6 +90,7 @@ def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
             api.close()
             raise PermissionError(f"the API at {url} refused the key: set DDC_API_KEY to "
                                   "the key your lecturer gave you")
+        print(f"API at {api.url}")
         return api
     data_dir = Path(tempfile.mkdtemp(prefix="ddc-lab-"))
     port = _free_port()
@@ -96,8 +98,10 @@ def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
                "--port", str(port), "--data-dir", str(data_dir / "store"),
                "--workers", str(workers), "--dashboard-port", "0", "--log-level", "warning"]
     log_path = data_dir / "server.log"
+    # A private loopback server has no keys, whatever the surrounding shell exports.
+    env = {k: v for k, v in os.environ.items() if k != "DDC_API_KEYS"}
     with open(log_path, "wb") as log:
-        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
     api = LabApi(f"http://127.0.0.1:{port}", process=process, data_dir=data_dir)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -107,6 +111,7 @@ def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
             raise RuntimeError(f"ddc serve exited with {process.returncode}:\n{log_text}")
         try:
             if api.client.get("/v1/health", timeout=1.0).status_code == 200:
+                print(f"API at {api.url} (a private ddc serve)")
                 return api
         except httpx.HTTPError:
             pass
