@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 
 __all__ = ["LabApi", "connect", "print_table", "wait_run", "wait_sweep",
            "error_mm", "FINAL_STATUSES"]
@@ -161,10 +162,8 @@ def wait_run(client: httpx.Client, run_id: str, timeout_s: float = 300.0,
                  timeout_s, interval_s)
 
 
-def error_mm(timeseries: dict[str, Any]):
+def error_mm(timeseries: dict[str, Any]) -> np.ndarray:
     """The tracking error x - x_ref in mm of a time series (library arrays or API lists)."""
-    import numpy as np
-
     return 1e3 * (np.asarray(timeseries["x_m"]) - np.asarray(timeseries["x_ref_m"]))
 
 
