@@ -2,7 +2,8 @@
 
 Each notebook starts its own ``ddc serve`` (``DDC_API_URL`` is removed from the
 environment), studies its controller through the library and through the REST API, and
-prints the study's table twice (library, then API) and its figures.
+prints the study's table twice (library, then API) and its figures. The numbers in each
+lab sheet's table must be the ones its notebook prints.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ HEADERS = {
     "lab2-mpc1-w1.ipynb": "| W1     | e_rms mm | e_max mm | e_mse mm^2 | P_used kW |",
     "lab3-mpc2-delta-ts.ipynb": "| delta mm | T_s s | e_max mm | e_max at samples mm |",
 }
+# How many leading columns of each table name the study's settings.
+KEY_COLUMNS = {"lab1-pid-fsa-w4.ipynb": 1, "lab2-mpc1-w1.ipynb": 1, "lab3-mpc2-delta-ts.ipynb": 2}
 
 
 def test_every_lab_notebook_is_listed():
@@ -60,3 +63,44 @@ def test_notebook_runs_and_prints_its_table(name, monkeypatch):
     assert gaps and max(gaps) < 1e-3, gaps
     assert "private ddc serve stopped" in text
     assert len(images) >= 2
+    _check_sheet_matches(name, text)
+
+
+def _markdown_tables(text: str) -> list[tuple[list[str], list[list[str]]]]:
+    """(header, rows) of every Markdown table in ``text``."""
+    tables, lines = [], []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            lines.append([cell.strip() for cell in line.strip().strip("|").split("|")])
+        elif lines:
+            tables.append((lines[0], lines[2:]))
+            lines = []
+    return tables
+
+
+def _number(cell: str) -> float | None:
+    try:
+        return float(cell)
+    except ValueError:
+        return None
+
+
+def _check_sheet_matches(name: str, text: str) -> None:
+    """Every number of the sheet's table equals the notebook's library table, as printed."""
+    header, rows = _markdown_tables(text)[0]
+    sheet = (LABS / name).with_suffix(".md").read_text()
+    [(sheet_header, sheet_rows)] = [t for t in _markdown_tables(sheet) if t[0][0] == header[0]]
+    keys = KEY_COLUMNS[name]
+    printed = {tuple(_number(c) for c in row[:keys]): row for row in rows}
+    compared = 0
+    for sheet_row in sheet_rows:
+        key = tuple(_number(c) for c in sheet_row[:keys])
+        if None in key:
+            continue  # a row of another controller, for comparison
+        assert key in printed, (sheet_row, sorted(printed))
+        for column, cell in zip(sheet_header[keys:], sheet_row[keys:], strict=True):
+            if column in header:
+                value = printed[key][header.index(column)]
+                assert _number(cell) == _number(value), (name, key, column, cell, value)
+                compared += 1
+    assert compared >= len(rows)
