@@ -73,7 +73,7 @@ class LabApi:
             self._data_dir = None
 
 
-def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
+def connect(workers: int = 2, timeout_s: float = 300.0) -> LabApi:
     """The API at ``DDC_API_URL``, or a fresh private ``ddc serve`` when it is unset.
 
     Parameters
@@ -81,7 +81,8 @@ def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
     workers : int
         Simulation processes of the private server.
     timeout_s : float
-        How long to wait for the private server's ``/v1/health``.
+        How long to wait for the private server's ``/v1/health``; its first start on a
+        machine compiles the solver kernels (10-35 s, more on a busy machine).
     """
     url = os.environ.get("DDC_API_URL")
     if url:
@@ -93,6 +94,11 @@ def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
                                   "the key your lecturer gave you")
         print(f"API at {api.url}")
         return api
+    return _start_private(workers, timeout_s)
+
+
+def _start_private(workers: int, timeout_s: float) -> LabApi:
+    """A ``ddc serve`` of our own; its log (the first start's kernel compiling) is relayed."""
     data_dir = Path(tempfile.mkdtemp(prefix="ddc-lab-"))
     port = _free_port()
     command = [sys.executable, "-m", "ddc_cli", "serve", "--host", "127.0.0.1",
@@ -104,21 +110,29 @@ def connect(workers: int = 2, timeout_s: float = 60.0) -> LabApi:
     with open(log_path, "wb") as log:
         process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
     api = LabApi(f"http://127.0.0.1:{port}", process=process, data_dir=data_dir)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    print(f"starting a private ddc serve on port {port}...", flush=True)
+    deadline, shown = time.monotonic() + timeout_s, 0
+    while True:
+        log_text = log_path.read_text(errors="replace")
+        print(log_text[shown:], end="", flush=True)
+        shown = len(log_text)
         if process.poll() is not None:
-            log_text = log_path.read_text()[-2000:]
             api.close()
-            raise RuntimeError(f"ddc serve exited with {process.returncode}:\n{log_text}")
+            raise RuntimeError(f"ddc serve exited with {process.returncode}:\n"
+                               f"{log_text[-2000:]}")
         try:
             if api.client.get("/v1/health", timeout=1.0).status_code == 200:
+                if log_text and not log_text.endswith("\n"):
+                    print()
                 print(f"API at {api.url} (a private ddc serve)")
                 return api
         except httpx.HTTPError:
             pass
+        if time.monotonic() > deadline:
+            api.close()
+            raise TimeoutError(f"ddc serve did not answer within {timeout_s:g} s:\n"
+                               f"{log_text[-2000:]}")
         time.sleep(0.2)
-    api.close()
-    raise TimeoutError(f"ddc serve did not answer within {timeout_s:g} s")
 
 
 def _free_port() -> int:
