@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import viser
 
+from ddc_core.config import BAR_PA as _BAR
 from ddc_core.config import SystemConfig
 
 from .geometry import CylinderLayout, pressure_rgb, valve_rgb
@@ -17,7 +18,6 @@ from .live import LiveFrame
 
 __all__ = ["DdcScene"]
 
-_BAR = 1e5
 _ROOT = "/ddc"
 _LINE_RGB = (120, 120, 130)
 _BODY_RGB = (170, 190, 210)
@@ -81,7 +81,8 @@ class DdcScene:
         # the part of the chamber that the stroke never uncovers.
         self.chambers = []
         self.chamber_labels = []
-        for i, (z, h, d) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m, lay.directions, strict=False)):
+        for i, (z, h, d) in enumerate(zip(lay.lane_z_m, lay.lane_heights_m, lay.directions,
+                                          strict=False)):
             cap = lay.left_cap_x_m if d > 0 else lay.right_cap_x_m
             vertices, faces = _unit_box(d, depth * 0.96, h * 0.94)
             self.chambers.append(self._mesh_simple(

@@ -20,8 +20,8 @@ import numpy as np
 
 from ..config import Mpc1Config, Mpc2Config
 from ..mpc import MpcModel, MpcProblem, SolveResult
-from ..plants import Plant, PlantState
-from ..trajectory import Trajectory
+from ..plants import PlantState
+from .base import ControlSetup, Reference
 
 __all__ = ["Mpc", "BUDGET_RESERVE"]
 
@@ -44,9 +44,9 @@ class Mpc:
         self.model: MpcModel | None = None
         self._stop = np.zeros(1, dtype=np.int64)  # read by the solver kernel, nogil
 
-    def reset(self, plant: Plant) -> None:
-        """Build the prediction model for ``plant``'s system and clear the counters."""
-        self.model = MpcModel(plant.system, self.config)
+    def reset(self, setup: ControlSetup) -> None:
+        """Build the prediction model for ``setup``'s system and clear the counters."""
+        self.model = MpcModel(setup.system, self.config)
         self._plan: np.ndarray | None = None
         self._predicted: np.ndarray | None = None
         self.last_problem: MpcProblem | None = None
@@ -72,7 +72,7 @@ class Mpc:
         ValueError
             For an unknown name or a value outside the config's allowed range.
         """
-        allowed = {"mpc1": ("w1", "w2"), "mpc2": ("delta_m",)}[self.config.kind]
+        allowed = sorted(self.config.live_fields)
         unknown = sorted(set(params) - set(allowed))
         if unknown:
             raise ValueError(f"{', '.join(unknown)}: not live-tunable for {self.config.kind} "
@@ -97,11 +97,12 @@ class Mpc:
         """True after :meth:`cancel`, until the next :meth:`reset`."""
         return bool(self._stop[0])
 
-    def step(self, t_s: float, state: PlantState, reference: Trajectory) -> int:
+    def step(self, t_s: float, state: PlantState, reference: Reference) -> int:
         """Solve this step's problem and return the first level of the optimum."""
         start = time.perf_counter()
         model = self.model
-        assert model is not None, "reset() first"
+        if model is None:
+            raise RuntimeError("Mpc.step: call reset() first")
         if self._predicted is not None:
             self._prediction_errors.append(state.x_m - self._predicted[0])
         problem = MpcProblem.from_reference(model, t_s, state.x_m, state.v_m_s, state.level,
