@@ -10,9 +10,9 @@ issue 13 asks for comes out of one run (about 1-2 min; ``--quick``: seconds):
 * **N = 50 closed loop**: T_s = 0.02 s, T_H = 1 s on the default trajectory, MPC1
   (W1 = 0, 1e-5) and MPC2 (delta = 1, 3 mm), ideal and hydraulic plants, exact and with
   ``time_budget_s = BUDGET_S``: solve and whole-step times, proven share, worst gap,
-  budget overruns. The runs "without a budget" stop a step at ``EXACT_CAP_S`` so that
-  the benchmark ends (MPC1 with W1 = 0 at N = 50 is not provable in seconds per step);
-  a step stopped there counts as not proven.
+  budget overruns. The runs "without a budget" (ideal plant only, to keep the run short)
+  stop a step at ``EXACT_CAP_S`` so that the benchmark ends (MPC1 with W1 = 0 at N = 50
+  is not provable in seconds per step); a step stopped there counts as not proven.
 * **N = 5 closed loop** (T_s = 0.1 s): the median solve time of the earlier target.
 * **SCIP** side by side on a few cold N = 8 problems, when pyscipopt is installed.
 """
@@ -150,7 +150,7 @@ def run_realtime_benchmark(quick: bool = False, progress=None) -> dict:
     loop = []
     for plant in ("ideal", "hydraulic"):
         for name in LOOP_CASES:
-            for budget in (None, BUDGET_S):
+            for budget in (None, BUDGET_S) if plant == "ideal" else (BUDGET_S,):
                 say(f"N=50 {name} {plant} budget={budget}")
                 loop.append(_loop_row(name, plant, budget, duration))
     warm = []
