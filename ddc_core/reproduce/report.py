@@ -8,6 +8,7 @@ import os
 import time
 from typing import TYPE_CHECKING
 
+from ..config import SystemConfig
 from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE, tradeoff
 from .paper_data import PAPER_SOLVE_TIME_S
 from .report_tables import (
@@ -99,6 +100,11 @@ def _differences(rep: Reproduction) -> list[str]:
     calibrated = rep.calibration["values"]
     vd = calibrated["system.dead_volume_m3"]
     beta = calibrated["system.bulk_modulus_pa"]
+    default = SystemConfig()
+    stroke_volume = default.chamber_areas_m2[0] * default.half_length_m
+    v_beta_ratio = ((vd + stroke_volume) / beta) / (
+        (default.dead_volume_m3 + stroke_volume) / default.bulk_modulus_pa)
+    falls = tradeoff(5, "", rep.calibration["fig8"], "W4").reproduced
     return [
         "## Where ours differ from the paper, and why", "",
         "- Chamber volumes (Vd = 2 L, L0 = 0.3 m), bulk modulus (1 GPa) and valve size "
@@ -108,7 +114,8 @@ def _differences(rep: Reproduction) -> list[str]:
         "as they are.",
         "- W1 and W4 are the paper's values, but what they weigh (shift energy, "
         "0.5 dp^2 V / beta) scales with the assumed V / beta, so the same W1 or W4 is a "
-        "different trade-off here than on the paper's rig.",
+        "different trade-off here than on the paper's rig (the calibrated chamber 1 has "
+        f"{v_beta_ratio:.2f}x the default's V / beta).",
         f"- MPC1 with W1 = 0 draws {mpc1_w0['p_used_kw'] / pid_star['p_used_kw']:.2f}x the "
         f"starred PID's energy (the paper: "
         f"{mpc1_w0['paper_p_used_kw'] / pid_star['paper_p_used_kw']:.2f}x): our PID+FSA at "
@@ -116,8 +123,10 @@ def _differences(rep: Reproduction) -> list[str]:
         f"- MPC1's errors are {min(error_ratio):.1f}-{max(error_ratio):.1f}x lower than the "
         f"paper's in the three Table 3 rows (the exact optimum here; see the DE ladder for "
         f"what a budget-limited solver gives).",
-        "- PID+FSA's energy is not monotone in W4 (claim 5); docs/model.md explains why "
-        "(the FSA's one-step trade-off against a PID that re-demands the force later).",
+        "- PID+FSA's energy is not monotone in W4 on the default model (claim 5); on the "
+        f"calibrated model the same sweep {'falls' if falls else 'does not fall'} by claim "
+        "5's rule. docs/model.md explains why (the FSA's one-step trade-off against a PID "
+        "that re-demands the force later, on this model's volumes and valve).",
         "- Fig. 5's trajectory is not in the paper's text; a 38 s chain of moves and holds "
         "with the same character stands in for it.",
         "- The paper's W2 is not given; ours is the MPC1 default (docs/mpc.md).",
