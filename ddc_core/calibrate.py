@@ -231,6 +231,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
     try:
         if not 1 <= args.max_evals <= 1000:
             raise ValueError(f"--max-evals: must be 1..1000, got {args.max_evals}")
+        if args.workers is not None and not 1 <= args.workers <= 64:
+            raise ValueError(f"--workers: must be 1..64, got {args.workers}")
         parameters = [parse_fit(text) for text in args.fit]
         if not args.targets.is_file():
             raise ValueError(f"--targets: no such file {args.targets}")

@@ -74,3 +74,6 @@ def test_cli_reads_targets_and_writes_the_fit(tmp_path, capsys):
     bad = main(["calibrate", "--targets", str(csv_path), "--fit", "x=1:0.5"])
     assert bad == 2
     assert "--fit x: bounds need 0 < low < high" in capsys.readouterr().err
+    assert main(["calibrate", "--targets", str(csv_path), "--fit", "system.valve_kv=1e-6:1e-5",
+                 "--workers", "0"]) == 2
+    assert "--workers: must be 1..64, got 0" in capsys.readouterr().err
