@@ -115,8 +115,14 @@ def read_targets_csv(path: Path) -> list[CalibrationTarget]:
         raise ValueError(f"--targets {path}: no rows")
     targets = []
     for number, row in enumerate(rows, start=2):
-        metrics = {k.removeprefix("target."): float(v) for k, v in row.items()
-                   if k.startswith("target.") and v not in ("", None)}
+        metrics = {}
+        for key, text in row.items():
+            if key.startswith("target.") and text not in ("", None):
+                value = _cell(text)
+                if not isinstance(value, float) or not math.isfinite(value):
+                    raise ValueError(f"--targets {path}: line {number}, {key}: expected a "
+                                     f"number, got {text!r}")
+                metrics[key.removeprefix("target.")] = value
         if not metrics:
             raise ValueError(f"--targets {path}: line {number} has no target.<metric> value")
         overrides = {k: _cell(v) for k, v in row.items()

@@ -62,6 +62,10 @@ def test_cli_reads_targets_and_writes_the_fit(tmp_path, capsys):
     targets = read_targets_csv(csv_path)
     assert targets[1].overrides == {"controller.w4": 75.0, "duration_s": 2.0}
     assert targets[1].metrics == {"p_used_kw": 2.0}  # the empty cell is left out
+    broken = tmp_path / "broken.csv"
+    broken.write_text("controller.w4,target.p_used_kw\n0,abc\n")
+    with pytest.raises(ValueError, match="line 2, target.p_used_kw: expected a number"):
+        read_targets_csv(broken)
     out = tmp_path / "fit.json"
     code = main(["calibrate", "--targets", str(csv_path), "--fit",
                  "system.bulk_modulus_pa=0.5e9:1.5e9", "--plant", "ideal", "--max-evals", "2",
