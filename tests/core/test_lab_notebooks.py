@@ -3,7 +3,8 @@
 Each notebook starts its own ``ddc serve`` (``DDC_API_URL`` is removed from the
 environment), studies its controller through the library and through the REST API, and
 prints the study's table twice (library, then API) and its figures. The numbers in each
-lab sheet's table must be the ones its notebook prints.
+lab sheet's table must be the ones its notebook prints, and the lecturer's dashboard
+addresses must open with the settings the sheets ask for.
 """
 
 from __future__ import annotations
@@ -38,6 +39,32 @@ def test_notebook_is_committed_without_outputs(name):
     code = [cell for cell in notebook.cells if cell.cell_type == "code"]
     assert code
     assert all(not cell.outputs and cell.execution_count is None for cell in code)
+
+
+# The settings each lab's dashboard address in docs/labs/README.md must put in effect.
+DASHBOARD_SETTINGS = {
+    "1": {"controller": "PID+FSA", "w4": 75.0, "plant": "hydraulic"},
+    "2": {"controller": "MPC1", "w1": 1e-5, "sample_time_s": 0.1, "horizon_s": 0.5,
+          "plant": "hydraulic"},
+    "3": {"controller": "MPC2", "delta_mm": 3.0, "sample_time_s": 0.1, "horizon_s": 0.5,
+          "plant": "hydraulic"},
+    "3, task A.3": {"controller": "MPC2", "delta_mm": 3.0, "sample_time_s": 0.5,
+                    "plant": "hydraulic"},
+}
+
+
+def test_lab_dashboard_addresses_open_with_the_sheets_settings():
+    from web.lab import settings_from_url
+
+    rows = re.findall(r"^  \| ([^|]+?) \| `(http://LAB-HOST:8080/\?[^`]+)` \|$",
+                      (LABS / "README.md").read_text(), flags=re.M)
+    assert sorted(label for label, _ in rows) == sorted(DASHBOARD_SETTINGS)
+    for label, url in rows:
+        settings = settings_from_url(url)
+        assert settings.notes == (), (url, settings.notes)
+        assert settings.values is not None
+        for field, value in DASHBOARD_SETTINGS[label].items():
+            assert getattr(settings.values, field) == value, (url, field)
 
 
 @pytest.mark.slow
