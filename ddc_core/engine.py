@@ -113,6 +113,8 @@ class ClosedLoop:
         self.errors = ErrorStats()
         self.recorder = self.recorder_factory(config)
         self._new_record_buffer()
+        if math.isfinite(self.end_t_s):
+            self.recorder.reserve(1 + self._steps_until(self.end_t_s) // self._stride)
         p = self.plant
         first = np.concatenate([[self.x0_m, 0.0, levels.force(self.initial_level)],
                                 p.level_p[self.initial_level - 1], np.zeros(p.n_lines)])

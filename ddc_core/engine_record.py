@@ -20,6 +20,10 @@ RecordTable = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 class Recorder(Protocol):
     """Where a :class:`~ddc_core.engine.ClosedLoop` puts its samples."""
 
+    def reserve(self, rows: int) -> None:
+        """A hint: about ``rows`` samples will come (a recorder may ignore it)."""
+        ...
+
     def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
             levels: np.ndarray) -> None:
         """Take a block of samples (the first block is the state at the start)."""
@@ -38,13 +42,33 @@ class FullRecorder:
     """Keeps every sample and every decision time (a batch run)."""
 
     def __init__(self) -> None:
-        self._blocks: list[RecordTable] = []
+        self._count = 0
+        self._reserved = 0
+        self._table: RecordTable | None = None
         self._times: list[float] = []
+
+    def reserve(self, rows: int) -> None:
+        """Make room for ``rows`` samples at once (it grows past them if need be)."""
+        self._reserved = max(self._reserved, rows)
 
     def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
             levels: np.ndarray) -> None:
         """Take a block of samples."""
-        self._blocks.append((t_s, x_ref_m, rows.copy(), levels.copy()))
+        n0, n1 = self._count, self._count + len(t_s)
+        if self._table is None or n1 > len(self._table[0]):
+            self._grow(max(n1, self._reserved, 2 * n0), rows.shape[1], levels.dtype)
+        assert self._table is not None
+        for column, part in zip(self._table, (t_s, x_ref_m, rows, levels), strict=True):
+            column[n0:n1] = part
+        self._count = n1
+
+    def _grow(self, capacity: int, n_cols: int, level_dtype: np.dtype) -> None:
+        table = (np.empty(capacity), np.empty(capacity), np.empty((capacity, n_cols)),
+                 np.empty(capacity, dtype=level_dtype))
+        if self._table is not None:
+            for new, old in zip(table, self._table, strict=True):
+                new[:self._count] = old[:self._count]
+        self._table = table
 
     def add_step_time(self, seconds: float) -> None:
         """Take the wall time of one controller decision."""
@@ -55,25 +79,12 @@ class FullRecorder:
         return np.asarray(self._times, dtype=float)
 
     def table(self) -> RecordTable:
-        """Times, reference positions, kernel rows and levels of every sample.
-
-        The blocks are joined into one table in place of them, each freed once copied,
-        so that a long run holds its samples about once, not twice.
-        """
-        n = sum(len(block[0]) for block in self._blocks)
-        t0, x0, rows0, levels0 = self._blocks[0]
-        table = (np.empty(n), np.empty(n), np.empty((n, rows0.shape[1])),
-                 np.empty(n, dtype=levels0.dtype))
-        pos = 0
-        self._blocks.reverse()
-        while self._blocks:
-            block = self._blocks.pop()
-            size = len(block[0])
-            for out, part in zip(table, block, strict=True):
-                out[pos:pos + size] = part
-            pos += size
-        self._blocks = [table]
-        return table
+        """Times, reference positions, kernel rows and levels of every sample (views)."""
+        if self._table is None:
+            raise ValueError("table: no samples recorded yet")
+        n = self._count
+        t, x_ref, rows, levels = self._table
+        return t[:n], x_ref[:n], rows[:n], levels[:n]
 
 
 class WindowRecorder:
@@ -107,6 +118,9 @@ class WindowRecorder:
         self.n_step_times = 0
         self.max_step_time_s = 0.0
         self.last_step_time_s = 0.0
+
+    def reserve(self, rows: int) -> None:
+        """The window keeps its own size; nothing to reserve."""
 
     def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
             levels: np.ndarray) -> None:
