@@ -21,8 +21,9 @@ __all__ = ["ForceLevels", "chamber_volume", "chamber_volumes"]
 def chamber_volume(dead_volume_m3, half_length_m, area_m2, direction, x_m):
     """Volume of a chamber at piston position ``x_m``: ``V = Vd + A (L0 + d x)``.
 
-    A chamber pushing +x (d = +1) grows as x grows. Takes scalars or arrays; the plant
-    and FSA kernels call it too, so the formula lives here only.
+    A chamber pushing +x (d = +1) grows as x grows. The plant and FSA kernels call it;
+    Python code calls ``chamber_volume.py_func`` (plain numpy, scalars or arrays, nothing
+    to compile), so the formula lives here only.
     """
     return dead_volume_m3 + area_m2 * (half_length_m + direction * x_m)
 
@@ -31,8 +32,8 @@ def chamber_volumes(system: SystemConfig, x_m: float) -> np.ndarray:
     """Volumes of all chambers of ``system`` at piston position ``x_m``."""
     areas = np.asarray(system.chamber_areas_m2, dtype=float)
     directions = np.asarray(system.chamber_directions, dtype=float)
-    return chamber_volume(system.dead_volume_m3, system.half_length_m, areas, directions,
-                          float(x_m))
+    return chamber_volume.py_func(system.dead_volume_m3, system.half_length_m, areas,
+                                  directions, float(x_m))
 
 
 @dataclass(frozen=True)

@@ -427,8 +427,8 @@ class Plant:
 
     def fluid_energy_j(self) -> float:
         """Stored compression energy sum V_i p_i^2 / (2 beta)."""
-        vol = chamber_volume(self.system.dead_volume_m3, self.system.half_length_m,
-                             self.areas, self.dirs, float(self.s[0]))
+        vol = chamber_volume.py_func(self.system.dead_volume_m3, self.system.half_length_m,
+                                     self.areas, self.dirs, float(self.s[0]))
         p = self.s[2:2 + self.n_chambers]
         return float(np.sum(vol * p**2) / (2 * self.system.bulk_modulus_pa))
 
