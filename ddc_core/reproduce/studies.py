@@ -8,7 +8,9 @@ stated, and the hydraulic plant keeps it comparable with Table 3).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
+from ..calibrate import CalibrationTarget, FitParameter
 from ..config import (
     MAX_HORIZON_STEPS,
     SimulationConfig,
@@ -16,10 +18,18 @@ from ..config import (
     TrajectorySegment,
     snap_horizon_s,
 )
+from ..sweeps import apply_overrides
+from ..tuning import scan_grid
 from .paper_data import TABLE3
 
-__all__ = ["Study", "studies", "table3_configs", "quick_trajectory", "base_config",
-           "TUNING", "horizon_for"]
+__all__ = ["Study", "studies", "table3_configs", "table3_overrides", "table3_targets",
+           "quick_trajectory", "base_config", "tuning_plan",
+           "CALIBRATED_FIELDS", "FIG6B_SMALLEST_TS_S"]
+
+# Fig. 6b starts at 0.04 s, not the paper's 0.02 s: T_H = 1 s at T_s = 0.02 s needs
+# N = 50 steps; the exact solver accepts it, but one such run of the 38 s trajectory did
+# not finish within 5 minutes (the N = 25 run at 0.04 s took 75 s, both at load 10).
+FIG6B_SMALLEST_TS_S = 0.04
 
 
 @dataclass
@@ -51,19 +61,11 @@ def base_config(controller: dict, plant: str, quick: bool) -> SimulationConfig:
     return SimulationConfig.model_validate(data)
 
 
-def horizon_for(sample_time_s: float, horizon_s: float) -> tuple[float, bool]:
-    """The horizon closest to ``horizon_s`` that is a whole number (1..30) of steps.
-
-    Returns the horizon and whether the 30-step cap shortened it.
-    """
-    capped = round(horizon_s / sample_time_s) > MAX_HORIZON_STEPS
-    return snap_horizon_s(horizon_s, sample_time_s), capped
-
-
 def studies(quick: bool) -> list[Study]:
     """Fig. 6a, 6b, 7a, 7b and 8 as lists of configs."""
     th_values = [0.1, 0.3, 0.5, 1.0] if quick else [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
-    ts_values = [0.05, 0.1, 0.2] if quick else [0.04, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
+    ts_values = [0.05, 0.1, 0.2] if quick else [FIG6B_SMALLEST_TS_S, 0.05, 0.075, 0.1, 0.15,
+                                                 0.2, 0.25, 0.3]
     w1_values = [0.0, 1e-5, 1e-4] if quick else [0.0, 2e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4]
     delta_mm = [1.0, 3.0, 10.0] if quick else [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0]
     w4_values = [0.0, 75.0, 300.0] if quick else [0.0, 25.0, 50.0, 75.0, 100.0, 180.0, 300.0,
@@ -74,8 +76,8 @@ def studies(quick: bool) -> list[Study]:
                                           "ideal", quick) for th in th_values])
     ts_configs, notes = [], []
     for ts in ts_values:
-        th, capped = horizon_for(ts, 1.0)
-        if capped or abs(th - 1.0) > 1e-9:
+        th = snap_horizon_s(1.0, ts)
+        if abs(th - 1.0) > 1e-9:
             notes.append(f"T_s = {ts:g} s runs with T_H = {th:.3g} s "
                          f"(a whole number of steps, at most {MAX_HORIZON_STEPS})")
         ts_configs.append(base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts}, "ideal",
@@ -94,24 +96,47 @@ def studies(quick: bool) -> list[Study]:
     return [fig6a, fig6b, fig7a, fig7b, fig8]
 
 
-def table3_configs(quick: bool) -> list[SimulationConfig]:
-    """The paper's nine Table 3 rows (T_H = 0.5 s, T_s = 0.1 s, hydraulic plant)."""
-    configs = []
+def table3_overrides() -> list[dict[str, Any]]:
+    """The controller of each of the paper's nine Table 3 rows, as config overrides."""
+    rows: list[dict[str, Any]] = []
     for kind, w1, w4, delta_mm, *_ in TABLE3:
-        controller = {"kind": kind}
         if kind == "mpc1":
-            controller["w1"] = w1
-        elif kind == "mpc2":
-            controller["delta_m"] = delta_mm * 1e-3
+            rows.append({"controller.kind": kind, "controller.w1": w1})
+        elif kind == "mpc2" and delta_mm is not None:
+            rows.append({"controller.kind": kind, "controller.delta_m": delta_mm * 1e-3})
         else:
-            controller["w4"] = w4
-        configs.append(base_config(controller, "hydraulic", quick))
-    return configs
+            rows.append({"controller.kind": kind, "controller.w4": w4})
+    return rows
 
 
-# Re-tuning of the starred rows: (controller kind, parameter path, low, high, log scale).
-TUNING = [
-    ("mpc1", "controller.w1", 1e-7, 1e-3, True),
-    ("mpc2", "controller.delta_m", 0.2e-3, 20e-3, True),
-    ("pid", "controller.w4", 0.0, 1000.0, False),
+def table3_configs(quick: bool, system: dict | None = None) -> list[SimulationConfig]:
+    """The paper's nine Table 3 rows (T_H = 0.5 s, T_s = 0.1 s, hydraulic plant), on the
+    default system or with ``system`` fields replaced (a calibrated one)."""
+    base = base_config({"kind": "pid"}, "hydraulic", quick)
+    return [apply_overrides(base, row | (system or {})) for row in table3_overrides()]
+
+
+def table3_targets() -> list[CalibrationTarget]:
+    """Table 3 as calibration targets: each row's P_used and N_shift."""
+    return [CalibrationTarget(row, {"p_used_kw": ref[4], "n_shift": float(ref[7])})
+            for row, ref in zip(table3_overrides(), TABLE3, strict=True)]
+
+
+# What the paper leaves open and the energy depends on, within plausible bounds: dead
+# volume 0.25-10 L per chamber, effective bulk modulus 0.4-1.6 GPa (oil with hoses and
+# some air), valve 40-600 L/min at 5 bar.
+CALIBRATED_FIELDS = [
+    FitParameter("system.dead_volume_m3", 0.25e-3, 10e-3),
+    FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
+    FitParameter("system.valve_kv", 40 / 60e3 / 5e5**0.5, 600 / 60e3 / 5e5**0.5),
 ]
+
+
+def tuning_plan(quick: bool) -> list[tuple[str, str, list[float], bool]]:
+    """Re-tuning of the starred rows: (kind, parameter path, scan grid, log scale)."""
+    points = 5 if quick else 9
+    return [
+        ("mpc1", "controller.w1", scan_grid(0.0, 1e-3, points + 1, True), True),
+        ("mpc2", "controller.delta_m", scan_grid(0.5e-3, 10e-3, points, True), True),
+        ("pid", "controller.w4", scan_grid(0.0, 400.0, points, False), False),
+    ]
