@@ -1,5 +1,4 @@
-"""Shared by every test: skips by marker where a real part is missing, and the
-``wait_until`` helper as a fixture.
+"""Shared by every test: skips by marker where a real part is missing.
 
 ``browser`` tests need Debian's chromium, ``dask`` tests the ``distributed`` package;
 where one is missing its tests are skipped with the reason, not failed. The fast edit
@@ -29,11 +28,3 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         for item in items:
             if marker in item.keywords:
                 item.add_marker(skip)
-
-
-@pytest.fixture
-def wait_until():
-    """``wait_until(predicate, timeout_s=30, what=...)``: poll until true, else fail."""
-    from tests.support.dashboard_probe import wait_until as helper  # imports viser
-
-    return helper
