@@ -15,10 +15,10 @@ from importlib import metadata as _metadata
 from typing import TYPE_CHECKING, Any
 
 __all__ = [
-    "Controller", "ForceLevels", "Metrics", "Mpc", "Mpc1Config", "Mpc2Config", "PidFsa",
-    "PidFsaConfig", "Plant", "PlantConfig", "PlantState", "SimulationConfig",
-    "SimulationResult", "SystemConfig", "Trajectory", "TrajectoryConfig",
-    "TrajectorySegment", "build_controller", "simulate",
+    "ClosedLoop", "Controller", "ForceLevels", "Metrics", "Mpc", "Mpc1Config", "Mpc2Config",
+    "PidFsa", "PidFsaConfig", "Plant", "PlantConfig", "PlantState", "RunStatus",
+    "SimulationConfig", "SimulationResult", "SystemConfig", "TimeSeries", "Trajectory",
+    "TrajectoryConfig", "TrajectorySegment", "build_controller", "simulate",
 ]
 try:  # the version is set once, in pyproject.toml
     __version__ = _metadata.version("ddc")
@@ -36,6 +36,9 @@ _HOME = {
     "Plant": ".plants",
     "PlantState": ".plants",
     "SimulationResult": ".results",
+    "TimeSeries": ".results",
+    "ClosedLoop": ".engine",
+    "RunStatus": ".status",
     "build_controller": ".simulation",
     "simulate": ".simulation",
     "Trajectory": ".trajectory",
@@ -53,11 +56,13 @@ if TYPE_CHECKING:
         TrajectorySegment,
     )
     from .controllers import Controller, Mpc, PidFsa
+    from .engine import ClosedLoop
     from .levels import ForceLevels
     from .metrics import Metrics
     from .plants import Plant, PlantState
-    from .results import SimulationResult
+    from .results import SimulationResult, TimeSeries
     from .simulation import build_controller, simulate
+    from .status import RunStatus
     from .trajectory import Trajectory
 
 
