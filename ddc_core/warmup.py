@@ -10,16 +10,22 @@ A group is **cold** when one of its kernels has no valid entry in numba's cache 
 (the ``.nbi`` file is missing, was written by another numba version, or belongs to an older
 source file: numba's own test, read through its cache object). ``warm(tasks, stream)``
 runs the cold tasks, with one line of progress on ``stream``; ``ddc warmup`` runs them all.
+When the index file is plainly absent from the folder numba will use (the usual first run),
+the line starts before numba is even imported, so it comes within moments of the start.
 Where numba's cache internals differ from what this module expects, a group counts as
 warm and numba compiles silently, as it would without this module.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import sys
 import time
 from dataclasses import dataclass
 from functools import cache
 from importlib import import_module
+from pathlib import Path
 from typing import Any, TextIO
 
 __all__ = ["NOTICE", "TASKS", "WarmupTask", "cache_folder", "tasks_for", "warm"]
@@ -55,6 +61,26 @@ class WarmupTask:
     def is_cold(self) -> bool:
         """True when some kernel of the group would be compiled rather than loaded."""
         return not all(_cached(kernel) for kernel in self.dispatchers())
+
+    def index_missing(self) -> bool:
+        """True when the cache index of the group's first kernel is absent from the folder
+        numba uses for it, found without importing numba; False when it is there or the
+        folder is unclear."""
+        module, _, name = self.kernels[0].partition(":")
+        source = Path(__file__).parent.joinpath(*module.split(".")[1:]).with_suffix(".py")
+        folder = os.path.dirname(os.path.abspath(source))
+        root = os.environ.get("NUMBA_CACHE_DIR")
+        if root:  # numba's folder for a source folder: its name and the SHA-1 of its path
+            digest = hashlib.sha1(folder.encode()).hexdigest()
+            cache = Path(root) / f"{os.path.basename(folder)}_{digest}"
+        elif os.access(folder, os.W_OK):
+            cache = Path(folder) / "__pycache__"
+        else:  # numba falls back to a per-user folder
+            return False
+        if cache.exists() and not os.access(cache, os.W_OK):
+            return False
+        tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+        return not any(cache.glob(f"{source.stem}.{name}-*.{tag}.nbi"))
 
     def run(self) -> None:
         """Run the task's short simulation, compiling or loading its kernels."""
@@ -129,11 +155,20 @@ def warm(tasks: tuple[WarmupTask, ...], stream: TextIO, only_cold: bool = True,
     float
         Seconds spent.
     """
+    # Say it before importing numba when the cache plainly lacks a kernel (the common
+    # first run); otherwise after numba's own test.
+    early = only_cold and any(task.index_missing() for task in tasks)
+    if early:
+        stream.write(notice)
+        stream.flush()
     todo = [task for task in tasks if not only_cold or task.is_cold()]
     if not todo:
+        if early:  # not reached with numba's usual cache locations
+            stream.write(" nothing to compile\n")
         return 0.0
-    stream.write(notice)
-    stream.flush()
+    if not early:
+        stream.write(notice)
+        stream.flush()
     t0 = time.perf_counter()
     for number, task in enumerate(todo, start=1):
         t_task = time.perf_counter()

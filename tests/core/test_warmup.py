@@ -29,6 +29,7 @@ for plant in ("ideal", "hydraulic", "lag"):
                 {"plant": {"kind": plant}, "controller": controller, "duration_s": 0.3})
             assert simulate(config, fused=fused).status == "completed"
 print("cold:", [task.is_cold() for task in TASKS])
+print("index missing:", [task.index_missing() for task in TASKS])
 """
 
 
@@ -74,10 +75,19 @@ def test_warmup_compiles_every_kernel_that_any_run_uses(tmp_path):
     every = run(["-c", EVERY_PATH], cache)
     assert every.returncode == 0, every.stderr
     assert "cold: [False, False, False]" in every.stdout
+    assert "index missing: [False, False, False]" in every.stdout
     assert cache_files(cache) == compiled  # nothing compiled, nothing rewritten
     # A kernel whose cache index is gone counts as cold; the others stay warm.
     [index] = cache.rglob("engine_pid._pid_block_hydraulic-*.nbi")
     index.unlink()
     again = run(["-c", "from ddc_core.warmup import TASKS\n"
+                 "print([task.index_missing() for task in TASKS])\n"
                  "print([task.is_cold() for task in TASKS])"], cache)
-    assert again.stdout.strip() == "[False, True, False]", again.stderr
+    assert again.stdout.split("\n")[:2] == ["[False, True, False]"] * 2, again.stderr
+
+
+def test_an_empty_cache_is_seen_without_importing_numba(tmp_path):
+    probe = ("import sys\nfrom ddc_core.warmup import TASKS\n"
+             "print([task.index_missing() for task in TASKS], 'numba' in sys.modules)")
+    done = run(["-c", probe], tmp_path / "empty")
+    assert done.stdout.strip() == "[True, True, True] False", done.stderr
