@@ -112,10 +112,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     warnings = reach_warnings(config)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    from .simulation import simulate
     from .warmup import tasks_for, warm
 
     warm(tasks_for(config.plant.kind, config.controller.kind), sys.stderr)
+    from .simulation import simulate
+
     show = not args.no_progress and sys.stderr.isatty()
     result = simulate(config, progress=_ProgressBar(sys.stderr) if show else None)
     if args.csv:
@@ -141,10 +142,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     _check_output_folder(args.out)
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
         raise InputError(f"--workers: must be 1..{MAX_WORKERS}, got {args.workers}")
-    from .reproduce import reproduce
     from .warmup import TASKS, warm
 
     warm(TASKS, sys.stderr)
+    from .reproduce import reproduce
+
     bar = _ProgressBar(sys.stderr) if sys.stderr.isatty() else None
     rep = reproduce(args.out, quick=args.quick, workers=args.workers,
                     progress=(lambda done, total: bar(done / total)) if bar else None)
@@ -159,10 +161,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     _check_output_folder(args.out)
-    from .mpc.bench import run_and_write
     from .warmup import TASKS, warm
 
     warm(TASKS, sys.stderr)
+    from .mpc.bench import run_and_write
+
     return run_and_write(args.out, quick=args.quick)
 
 
