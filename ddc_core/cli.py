@@ -109,12 +109,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     _check_output_file("--csv", args.csv, {".csv"})
     if args.plot is not None:
         _check_output_file("--plot", args.plot, _plot_suffixes())
-    warnings = reach_warnings(config)
-    for warning in warnings:
-        print(f"warning: {warning}", file=sys.stderr)
     from .warmup import tasks_for, warm
 
     warm(tasks_for(config.plant.kind, config.controller.kind), sys.stderr)
+    warnings = reach_warnings(config)
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     from .simulation import simulate
 
     show = not args.no_progress and sys.stderr.isatty()
