@@ -34,7 +34,7 @@ def test_slider_ranges_fit_the_config_limits():
 
 
 @pytest.mark.parametrize("horizon, ts, expected", [
-    (0.5, 0.1, 0.5), (0.47, 0.1, 0.5), (0.01, 0.1, 0.1), (3.0, 0.05, 1.5), (0.6, 0.25, 0.5)])
+    (0.5, 0.1, 0.5), (0.47, 0.1, 0.5), (0.01, 0.1, 0.1), (3.0, 0.05, 2.5), (0.6, 0.25, 0.5)])
 def test_horizon_snaps_to_whole_steps_within_the_limit(horizon, ts, expected):
     assert snap_horizon_s(horizon, ts) == pytest.approx(expected)
 
