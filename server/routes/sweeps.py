@@ -1,69 +1,98 @@
-"""``/v1/sweeps``: a grid or list of points over a base config, each point one run."""
+"""``/v1/sweeps``: a grid or list of points over a base config, each point one run.
+
+Every point is validated and priced at submission; the base is stored once and each
+point's run keeps only its overrides.
+"""
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
+from datetime import UTC, datetime
 from typing import Any
 
 from fastapi import APIRouter, HTTPException
 from pydantic import ValidationError
 
 from ddc_core.metrics import HEADLINE_METRICS
-from ddc_core.sweeps import apply_overrides, expand_grid, pareto_front
+from ddc_core.sweeps import apply_overrides, pareto_front
 
+from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
-from ..limits import check_duration, check_queue, limit_error
+from ..limits import check_queue, limit_error
 from ..models import SweepCreate, SweepPoint, SweepPublic
-from ..store import FINAL_STATUSES, RUN_STATUSES
-from ..views import timestamp
+from ..settings import Settings
+from ..status import FINAL, ApiStatus
+from ..store import Store, SweepRow
+from ..strict_json import StrictJsonRoute
 
 __all__ = ["router"]
 
-router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"])
-
-_HEADLINE = HEADLINE_METRICS
+router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonRoute)
 
 
-def _expand(body: SweepCreate, max_points: int) -> list[tuple[dict, Any]]:
-    count = len(body.points) if body.points is not None else _grid_size(body.grid)
+
+def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]:
+    """Every point's overrides: the grid's combinations in order, or the points."""
     source = "points" if body.points is not None else "grid"
-    if count > max_points:
-        raise limit_error([source], f"{source}: {count} points, more than this server's "
-                                    f"limit of {max_points}", count, max_points)
+    if body.points is not None:
+        overrides = body.points
+    else:
+        grid = body.grid or {}
+        if not grid:
+            raise limit_error(["grid"], "grid: give at least one parameter with a list of "
+                                        "values", grid, None)
+        for path, values in grid.items():
+            if not values:
+                raise limit_error(["grid", path], f"grid.{path}: needs a non-empty list of "
+                                                  f"values", values, None)
+        count = math.prod(len(v) for v in grid.values())
+        if count > max_points:
+            raise limit_error(["grid"], f"grid: {count} points, more than this server's "
+                                        f"limit of {max_points}", count, max_points)
+        overrides = [dict(zip(grid, combo, strict=True))
+                     for combo in itertools.product(*grid.values())]
+    if len(overrides) > max_points:
+        raise limit_error([source], f"{source}: {len(overrides)} points, more than this "
+                                    f"server's limit of {max_points}", len(overrides),
+                          max_points)
+    return overrides
+
+
+def _check_point(body: SweepCreate, overrides: dict[str, Any], settings: Settings) -> None:
+    """Validate and price one point; its config is dropped again (only overrides are kept,
+    so a sweep over a large base never holds every point's config at once)."""
+    source = "points" if body.points is not None else "grid"
     try:
-        if body.grid is not None:
-            return expand_grid(body.base, body.grid, max_points)
-        return [(ov, apply_overrides(body.base, ov)) for ov in body.points]
+        config = apply_overrides(body.base, overrides)
     except ValidationError as exc:
         first = exc.errors()[0]
-        raise limit_error([source], f"{source}: {first['msg']}", first.get("input"),
-                          None) from exc
+        raise limit_error([source], f"{source}: point {overrides}: {first['msg']}",
+                          first.get("input"), None) from exc
     except (ValueError, TypeError, AttributeError) as exc:
         raise limit_error([source], str(exc), None, None) from exc
-
-
-def _grid_size(grid: dict) -> int:
-    count = 1
-    for values in grid.values():
-        count *= len(values)
-    return count
+    check_cost(config, settings, [source])
 
 
 @router.post("", status_code=202, response_model=SweepPublic, responses={
+    422: {"description": "Invalid, or a point over this server's cost budget."},
     429: {"description": "This key has too much queued work; see Retry-After."}})
 def submit_sweep(body: SweepCreate, store: StoreDep, settings: SettingsDep,
                  dispatcher: DispatcherDep, owner: OwnerDep) -> SweepPublic:
     """Queue every point of a sweep as its own run (at most ``max_sweep_points``)."""
-    points = _expand(body, settings.max_sweep_points)
-    source = "points" if body.points is not None else "grid"
-    for _, config in points:
-        check_duration(config, settings.max_duration_s, [source])
+    check_cost(body.base, settings, ["base"])
+    points = _point_overrides(body, settings.max_sweep_points)
     check_queue(store.count_active(owner), len(points), settings.max_queued_per_key)
+    for overrides in points:
+        _check_point(body, overrides, settings)
     sweep_id = store.create_sweep(owner, body.base.model_dump_json(),
-                                  body.grid if body.grid is not None else body.points,
-                                  [(ov, cfg.model_dump_json()) for ov, cfg in points])
+                                  body.grid if body.grid is not None else body.points or [],
+                                  points)
     dispatcher.wake()
-    return _sweep_public(store, store.get_sweep(sweep_id))
+    sweep = store.get_sweep(sweep_id)
+    assert sweep is not None
+    return _sweep_public(store, sweep)
 
 
 @router.get("/{sweep_id}", response_model=SweepPublic,
@@ -76,20 +105,21 @@ def get_sweep(sweep_id: str, store: StoreDep, owner: OwnerDep) -> SweepPublic:
     return _sweep_public(store, sweep)
 
 
-def _sweep_public(store, sweep: dict) -> SweepPublic:
-    rows = store.sweep_points(sweep["id"])
-    points, counts = [], {s: 0 for s in RUN_STATUSES}
+def _sweep_public(store: Store, sweep: SweepRow) -> SweepPublic:
+    rows = store.sweep_points(sweep.id)
+    points, counts = [], {s: 0 for s in ApiStatus}
     for row in rows:
-        counts[row["status"]] += 1
-        metrics = json.loads(row["metrics_json"]) if row["metrics_json"] else {}
+        counts[ApiStatus(row.status)] += 1
+        metrics = json.loads(row.metrics_json) if row.metrics_json else {}
         points.append(SweepPoint(
-            index=row["sweep_index"], run_id=row["id"],
-            overrides=json.loads(row["overrides_json"]), status=row["status"],
-            error=row["error"], **{k: metrics.get(k) for k in _HEADLINE}))
-    done = [p for p in points if p.status == "succeeded"]
-    front = pareto_front([(p.e_used_kj, p.e_mse_mm2) for p in done])
-    finished = sum(counts[s] for s in FINAL_STATUSES)
-    return SweepPublic(id=sweep["id"], created_at=timestamp(sweep["created_at"]),
-                       total=sweep["total"], finished=finished,
-                       progress=finished / max(sweep["total"], 1), counts=counts,
+            index=row.sweep_index or 0, run_id=row.id, overrides=row.overrides,
+            status=ApiStatus(row.status), error=row.error,
+            **{k: metrics.get(k) for k in HEADLINE_METRICS}))
+    done = [p for p in points if p.status is ApiStatus.SUCCEEDED
+            and p.e_used_kj is not None and p.e_mse_mm2 is not None]
+    front = pareto_front([(p.e_used_kj or 0.0, p.e_mse_mm2 or 0.0) for p in done])
+    finished = sum(counts[s] for s in FINAL)
+    return SweepPublic(id=sweep.id, created_at=datetime.fromtimestamp(sweep.created_at, tz=UTC),
+                       total=sweep.total, finished=finished,
+                       progress=finished / max(sweep.total, 1), counts=counts,
                        points=points, pareto_front=[done[i].index for i in front])

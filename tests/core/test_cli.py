@@ -120,7 +120,7 @@ def no_run(monkeypatch):
 USER_ERRORS = [
     (["simulate", "--plot", "{d}/missing/run.png"], "--plot", "folder"),
     (["simulate", "--plot", "{d}/run.txt"], "--plot", "unsupported extension ('.txt')"),
-    (["simulate", "--plot", "{d}"], "--plot", "unsupported extension (none)"),
+    (["simulate", "--plot", "{d}"], "--plot", "is a folder"),
     (["simulate", "--csv", "{d}/missing/run.csv"], "--csv", "does not exist"),
     (["simulate", "--csv", "{d}/run.png"], "--csv", "use .csv"),
     (["simulate", "--controller", "mpc2", "--delta-mm", "-3"], "--delta-mm",
@@ -160,7 +160,8 @@ USER_ERRORS = [
     (["reproduce", "--out", "{d}/report", "--workers", "0"], "--workers",
      "must be 1..64, got 0"),
     (["reproduce", "--out", "{d}/taken.txt"], "--out {d}/taken.txt", "is a file"),
-    (["bench", "--out", "{d}/taken.txt"], "--out {d}/taken.txt", "is a file"),
+    (["bench", "--out", "{d}/taken.txt"], "--out {d}/taken.txt", "unsupported extension"),
+    (["bench", "--out", "{d}"], "--out {d}", "is a folder"),
 ]
 
 
@@ -227,7 +228,7 @@ def help_text(command: str, capsys) -> str:
     ("simulate", ["--delta-mm DELTA_MM MPC2 tracking bound delta (default 3 mm)",
                   "(default 0.064 s)", "(default 100 Hz)", "(default 4e+07 N/m)"]),
     ("reproduce", ["1..64"]),
-    ("bench", ["(default: bench-out)"]),
+    ("bench", ["JSON file, Markdown written beside it"]),
     ("warmup", ["Compile every numba kernel", "ideal plant + PID+FSA", "MPC exact solver"]),
     ("serve", ["DDC_PORT, default 8000"]),
     ("dashboard", ["(default 8080)"]),
