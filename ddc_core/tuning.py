@@ -1,9 +1,11 @@
-"""Tune one controller parameter: the least-energy setting that meets a target error.
+"""Tune one controller parameter: the least-energy setting at a target error.
 
-Neither error nor energy is assumed monotone in the parameter (PID+FSA's energy is not
-in W4, see docs/model.md). A scan over a grid finds the region; a refinement then
-narrows in on the least-energy feasible point by midpoints towards its neighbours and
-bisects the error's crossing of the target.
+"At the target" means an e_mse in the band ``(1 - tolerance) * target .. target``: the
+paper compares controllers "tuned to the same error", so a run far below the target is
+not at it. Neither error nor energy is assumed monotone in the parameter (PID+FSA's
+energy is not in W4, see docs/model.md). A scan over a grid finds the region; a
+refinement then narrows in on the least-energy point in the band by midpoints towards its
+neighbours and bisects the error's crossing of the target.
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ Evaluate = Callable[[SimulationConfig], dict]
 class TuningResult:
     """The tuned value, its run summary and every (value, e_mse, P_used) tried.
 
-    ``met`` is False when no value tried met the target; ``value`` is then the one
-    with the smallest error.
+    ``met`` is False when no value tried reached the band; ``value`` is then the
+    least-energy one below the target, or, if none is, the one with the smallest error.
     """
 
     path: str
@@ -66,8 +68,8 @@ def _closest_crossing(values: list[float], error: Callable[[float], float],
 
 def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
                    grid: Sequence[float], evaluate: Evaluate, refinements: int = 4,
-                   log_scale: bool = True) -> TuningResult:
-    """The least-energy value of ``path`` whose run has e_mse at most the target.
+                   log_scale: bool = True, tolerance: float = 0.1) -> TuningResult:
+    """The least-energy value of ``path`` whose run has e_mse in the target band.
 
     Parameters
     ----------
@@ -88,7 +90,12 @@ def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
         the common error even where energy is not monotone).
     log_scale : bool
         Midpoints geometric (for parameters spanning decades).
+    tolerance : float
+        Width of the band below the target, as a share of it (1.0 accepts any error up
+        to the target).
     """
+    if not 0.0 < tolerance <= 1.0:
+        raise ValueError(f"tolerance: must be in (0, 1], got {tolerance}")
     summaries: dict[float, dict] = {}
 
     def run_summary(value: float) -> None:
@@ -101,6 +108,9 @@ def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
     def power(value: float) -> float:
         return summaries[value]["metrics"]["p_used_kw"]
 
+    def in_band(value: float) -> bool:
+        return (1.0 - tolerance) * target_e_mse_mm2 <= error(value) <= target_e_mse_mm2
+
     for value in grid:
         run_summary(value)
     for _ in range(refinements):
@@ -108,7 +118,7 @@ def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
         feasible = [v for v in values if error(v) <= target_e_mse_mm2]
         if not feasible:
             break
-        best = min(feasible, key=power)
+        best = min([v for v in feasible if in_band(v)] or feasible, key=power)
         i = values.index(best)
         for j in (i - 1, i + 1):
             if 0 <= j < len(values):
@@ -118,7 +128,8 @@ def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
             run_summary(_between(*crossing, log_scale))
     values = sorted(summaries)
     feasible = [v for v in values if error(v) <= target_e_mse_mm2]
-    met = bool(feasible)
-    value = min(feasible, key=power) if met else min(values, key=error)
+    band = [v for v in feasible if in_band(v)]
+    met = bool(band)
+    value = min(band or feasible, key=power) if feasible else min(values, key=error)
     history = [(v, error(v), power(v)) for v in values]
     return TuningResult(path, value, summaries[value], target_e_mse_mm2, met, history)

@@ -15,7 +15,7 @@ from ..config import CONTROLLER_LABELS, DEFAULT_TAU_F_S, PidFsaConfig, SystemCon
 from ..metrics import HEADLINE_METRICS
 from ..sweeps import apply_overrides, local_executor, run_many, run_point
 from ..tuning import tune_for_error
-from .claims import Claim, judge_claims
+from .claims import TUNED_TOLERANCE, Claim, judge_claims
 from .control_figures import write_control_figures
 from .de_compare import DE_LADDER, de_ladder
 from .figures import plot_pareto, plot_study_pair
@@ -107,7 +107,8 @@ def _tune(pool: Executor, quick: bool, ticks: _Progress) -> dict[str, dict]:
     with ThreadPoolExecutor(3) as threads:
         jobs = {kind: threads.submit(tune_for_error,
                                      base_config({"kind": kind}, "hydraulic", quick), path,
-                                     TARGET_E_MSE_MM2, grid, evaluate, refinements, log_scale)
+                                     TARGET_E_MSE_MM2, grid, evaluate, refinements, log_scale,
+                                     TUNED_TOLERANCE)
                 for kind, path, grid, log_scale in tuning_plan(quick)}
         tunings = {kind: job.result() for kind, job in jobs.items()}
     return {kind: _row(t.summary, controller=kind, parameter=t.path, value=t.value,

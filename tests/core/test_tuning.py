@@ -29,12 +29,37 @@ def test_least_energy_point_of_a_non_monotone_curve():
     # largest w meeting the target (w = 200) is NOT the least-energy one.
     evaluate, _ = _synthetic(lambda w: 1.0 + w / 100.0, lambda w: 1.0 + ((w - 60.0) / 50) ** 2)
     result = tune_for_error(BASE, "controller.w4", 3.0, scan_grid(0, 400, 9, False),
-                            evaluate, refinements=6, log_scale=False)
+                            evaluate, refinements=6, log_scale=False, tolerance=1.0)
     assert result.met
     assert result.value == pytest.approx(60.0, abs=4.0)
     assert all(e <= 3.0 for v, e, p in result.history if v == result.value)
     feasible = [(p, v) for v, e, p in result.history if e <= 3.0]
     assert result.value == min(feasible)[1]
+
+
+def test_least_energy_point_at_the_common_error():
+    # Same curves, tuned to the same error: only e_mse in 2.7..3.0 counts, so the least
+    # energy there is at the band's low edge (w = 170), not the unconstrained minimum.
+    evaluate, _ = _synthetic(lambda w: 1.0 + w / 100.0, lambda w: 1.0 + ((w - 60.0) / 50) ** 2)
+    result = tune_for_error(BASE, "controller.w4", 3.0, scan_grid(0, 400, 9, False),
+                            evaluate, refinements=8, log_scale=False, tolerance=0.1)
+    assert result.met
+    assert 2.7 <= result.summary["metrics"]["e_mse_mm2"] <= 3.0
+    assert result.value == pytest.approx(170.0, abs=6.0)
+    band = [(p, v) for v, e, p in result.history if 2.7 <= e <= 3.0]
+    assert result.value == min(band)[1]
+
+
+def test_a_band_never_reached_is_not_met():
+    # The error jumps from 1 to 5 between two grid values closer than the refinement.
+    evaluate, _ = _synthetic(lambda w: 1.0 if w < 100 else 5.0, lambda w: 1.0 / (1 + w))
+    result = tune_for_error(BASE, "controller.w4", 3.0, [0.0, 99.9, 100.0], evaluate,
+                            refinements=2, log_scale=False)
+    assert not result.met
+    below = [(p, v) for v, e, p in result.history if e <= 3.0]
+    assert result.value == min(below)[1]  # the least-energy run below the target, flagged
+    with pytest.raises(ValueError, match="tolerance"):
+        tune_for_error(BASE, "controller.w4", 3.0, [0.0], evaluate, tolerance=0.0)
 
 
 def test_minimum_at_the_error_limit_is_found_by_bisecting_the_crossing():
