@@ -44,7 +44,9 @@ def test_dashboard_submits_through_the_api_as_the_first_key(tmp_path):
             if runs:
                 break
             time.sleep(0.1)
-        assert len(runs) == 1 and runs[0]["config"]["controller"]["kind"] == "pid"
+        assert len(runs) == 1 and "config" not in runs[0]  # lists give summaries
+        shown = httpx.get(f"{server.url}/v1/runs/{runs[0]['id']}", headers=teacher).json()
+        assert shown["config"]["controller"]["kind"] == "pid"
         assert httpx.get(f"{server.url}/v1/runs", headers=student).json()["data"] == []
         assert httpx.get(f"{server.url}/v1/runs").status_code == 401
     finally:
