@@ -74,14 +74,6 @@ class Settings(BaseSettings):
         return Path(self.data_dir) / "ddc.sqlite3"
 
     @classmethod
-    def from_env(cls, environ: dict[str, str] | None = None, **overrides: Any) -> Settings:
-        """Defaults, then ``DDC_<FIELD>`` variables, then ``overrides`` that are not None.
-
-        ``environ`` replaces ``os.environ`` (tests).
-        """
-        given = {k: v for k, v in overrides.items() if v is not None}
-        if environ is None:
-            return cls(**given)
-        values = {name: environ[f"DDC_{name.upper()}"] for name in cls.model_fields
-                  if environ.get(f"DDC_{name.upper()}")}
-        return cls.model_validate({**values, **given})
+    def from_env(cls, **overrides: Any) -> Settings:
+        """Defaults, then ``DDC_<FIELD>`` variables, then ``overrides`` that are not None."""
+        return cls(**{k: v for k, v in overrides.items() if v is not None})

@@ -23,11 +23,12 @@ import time
 import uuid
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 from .fair_queue import FairQueue
+from .rows import RunRow, SweepRow
 from .status import ApiStatus
 
 __all__ = ["Store", "StoreError", "RunRow", "SweepRow"]
@@ -82,48 +83,6 @@ CREATE TABLE IF NOT EXISTS sweeps (
 
 class StoreError(OSError):
     """The database file cannot be used (corrupt, not SQLite, unreadable)."""
-
-
-@dataclass(frozen=True)
-class RunRow:
-    """One row of ``runs``; ``config_json`` is None for sweep points and summaries."""
-
-    id: str
-    owner: str
-    status: str
-    progress: float
-    created_at: float
-    started_at: float | None
-    finished_at: float | None
-    error: str | None
-    message: str | None
-    stroke_exceeded: int
-    metrics_json: str | None
-    sweep_id: str | None
-    sweep_index: int | None
-    overrides_json: str | None
-    worker: str | None
-    attempt: int
-    cancel_requested: int
-    seq: int
-    config_json: str | None = None
-
-    @property
-    def overrides(self) -> dict[str, Any]:
-        """The sweep point's overrides ({} for a single run)."""
-        return json.loads(self.overrides_json) if self.overrides_json else {}
-
-
-@dataclass(frozen=True)
-class SweepRow:
-    """One row of ``sweeps``."""
-
-    id: str
-    owner: str
-    created_at: float
-    base_json: str
-    grid_json: str
-    total: int
 
 
 _SUMMARY = ", ".join(f.name for f in fields(RunRow) if f.name != "config_json")
