@@ -8,7 +8,7 @@ import os
 import time
 from typing import TYPE_CHECKING
 
-from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE
+from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE, tradeoff
 from .paper_data import PAPER_SOLVE_TIME_S
 from .report_tables import (
     NAMES,
@@ -122,8 +122,10 @@ def _differences(rep: Reproduction) -> list[str]:
         "with the same character stands in for it.",
         "- The paper's W2 is not given; ours is the MPC1 default (docs/mpc.md).",
         f"- Fig. 6b starts at T_s = {FIG6B_SMALLEST_TS_S:g} s, not the paper's 0.02 s: "
-        "T_H = 1 s at 0.02 s needs N = 50 steps, beyond the exact solver's 30-step cap in "
-        "the time this run allows.", ""]
+        "T_H = 1 s at 0.02 s needs N = 50 steps. The exact solver accepts N = 50, but one "
+        "such run of the 38 s trajectory did not finish within 5 minutes on this 2-core "
+        "machine (load average 10; the N = 25 run at 0.04 s took 75 s there), which the "
+        "reproduction's 10-minute budget cannot hold.", ""]
 
 
 def _control(control: dict) -> list[str]:
@@ -156,6 +158,10 @@ def write_report(rep: Reproduction, studies: list[Study], target: float) -> None
     lines += table3_lines(rep.table3_rows, rep.calibrated_rows)
     lines += ["", "### Calibration (`ddc calibrate` on Table 3)", ""]
     lines += calibration_lines(rep.calibration, bounds)
+    fig8 = tradeoff(5, "", rep.calibration["fig8"], "W4")
+    lines += ["", f"Fig. 8's W4 sweep on the calibrated model (`data/fig8_calibrated.csv`), "
+              f"judged by claim 5's rule: {'falls' if fig8.reproduced else 'does not fall'} "
+              f"robustly ({fig8.evidence})."]
     lines += ["", "## Tuned to the same error", "",
               f"Each controller's one parameter scanned and refined for the least P_used with "
               f"e_mse at most {target:g} mm^2 (the paper's 'maximum 3 mm mean squared "

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from ddc_cli import main
 from ddc_core.calibrate import (
     CalibrationTarget,
     FitParameter,
@@ -13,7 +14,6 @@ from ddc_core.calibrate import (
     parse_fit,
     read_targets_csv,
 )
-from ddc_cli import main
 from ddc_core.config import SimulationConfig
 from ddc_core.sweeps import apply_overrides, run_point
 
