@@ -298,17 +298,20 @@ def measure_noisy_neighbour(workers: int, sweeps: int = 4, points: int = 30,
                 mine.append(b.post("/v1/runs", json={"duration_s": 1.0}).json()["id"])
                 time.sleep(0.5)
             done = [wait_run(b, run_id, timeout_s=300) for run_id in mine]
+            a_runs = a.get("/v1/runs", params={"status": "succeeded", "limit": 500}).json()
             a.close()
             b.close()
         finally:
             server.stop()
     waits = np.array([_epoch(r["started_at"]) - _epoch(r["created_at"]) for r in done])
+    a_wall = [_epoch(r["finished_at"]) - _epoch(r["started_at"]) for r in a_runs["data"]]
     return {"workers": workers, "a_sweeps": sweeps, "a_points_each": points,
             "a_queued_when_b_started": queued_a["count"], "b_runs": short_runs,
             "b_succeeded": sum(r["status"] == "succeeded" for r in done),
             "b_wait_p50_s": float(np.percentile(waits, 50)),
             "b_wait_p99_s": float(np.percentile(waits, 99)),
-            "b_wait_max_s": float(waits.max())}
+            "b_wait_max_s": float(waits.max()),
+            "a_run_wall_median_s": float(np.median(a_wall)) if a_wall else None}
 
 
 def _epoch(stamp: str) -> float:
@@ -404,6 +407,8 @@ def print_table(r: dict) -> None:
               f"{n['workers']} workers): B queue wait p50 / p99 / max | "
               f"{n['b_wait_p50_s']:.2f} / {n['b_wait_p99_s']:.2f} / {n['b_wait_max_s']:.2f} s"
               f" | p99 <= 3 s | {met['neighbour_wait_p99_s']} |")
+        print(f"| noisy neighbour: one A run's wall time (median; B waits for at most the "
+              f"rest of one) | {n['a_run_wall_median_s'] or float('nan'):.2f} s | | |")
 
 
 if __name__ == "__main__":
