@@ -83,7 +83,7 @@ def test_shift_loss_table_is_half_dp_squared_volume_over_beta():
     volumes = chamber_volumes(system, 0.0)
     expected = 0.5 * (160 * BAR) ** 2 * volumes.sum() / 1e9
     assert table[0, 26] == pytest.approx(expected, rel=1e-12)
-    # GUIDE: a full 160 bar shift of chamber 1 alone costs about 1.2 kJ.
+    # The model docs: a full 160 bar shift of chamber 1 alone costs about 1.2 kJ.
     assert 0.5 * (160 * BAR) ** 2 * volumes[0] / 1e9 == pytest.approx(1.16e3, rel=0.01)
 
 
