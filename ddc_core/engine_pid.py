@@ -14,11 +14,12 @@ from typing import Any
 import numba
 import numpy as np
 
-from . import levels, plants
+from . import levels, plant_kernels
 from .controllers import pid
 from .controllers.base import Controller
 from .controllers.pid import PidFsa, fsa_select, pid_update
-from .plants import _BETA, _L0, _VD, Plant, advance_hydraulic, advance_ideal
+from .plant_kernels import _BETA, _L0, _VD, advance_hydraulic, advance_ideal, advance_lag
+from .plants import Plant
 
 __all__ = ["is_fusable", "run_fused_samples"]
 
@@ -112,7 +113,7 @@ def _drop_stale_kernel_cache(kernels, callee_modules) -> None:
     """Empty the on-disk cache of ``kernels`` when a module they call into is newer.
 
     numba checks a cached kernel against its own source file only, so after an edit of
-    plants.py or pid.py the fused kernels would load the old machine code of the plant and
+    plant_kernels.py or pid.py the fused kernels would load the old machine code of the plant and
     PID they inline. (Uses numba's cache internals; where they differ, does nothing.)
     """
     newest = max(os.path.getmtime(module.__file__) for module in callee_modules)
@@ -126,7 +127,7 @@ def _drop_stale_kernel_cache(kernels, callee_modules) -> None:
             pass
 
 
-_drop_stale_kernel_cache(_PID_BLOCKS.values(), [levels, plants, pid])
+_drop_stale_kernel_cache(_PID_BLOCKS.values(), [levels, plant_kernels, pid])
 # The plant and FSA kernels inline levels.chamber_volume.
-_drop_stale_kernel_cache([advance_ideal, advance_hydraulic, plants._hydraulic_step,
-                          fsa_select], [levels])
+_drop_stale_kernel_cache([advance_ideal, advance_lag, advance_hydraulic,
+                          plant_kernels._hydraulic_step, fsa_select], [levels])

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from .plants import (
+from .plant_kernels import (
     LEDGER_DAMPER_LOSS,
     LEDGER_LINES,
     LEDGER_MOTION_LOSS,
     LEDGER_PISTON_WORK,
     LEDGER_SHIFT_LOSS,
-    Plant,
 )
+from .plants import Plant
 
 __all__ = ["Metrics", "EnergyBreakdown", "ErrorStats", "compute_metrics", "HEADLINE_METRICS"]
 

@@ -93,12 +93,13 @@ class WarmupTask:
 _PID = ("ddc_core.controllers.pid:pid_update", "ddc_core.controllers.pid:fsa_select")
 TASKS = (
     WarmupTask("ideal plant + PID+FSA", {"plant": {"kind": "ideal"}, "duration_s": 0.1},
-               ("ddc_core.engine_pid:_pid_block_ideal", "ddc_core.plants:advance_ideal", *_PID)),
-    WarmupTask("hydraulic plant + PID+FSA", {"plant": {"kind": "hydraulic"}, "duration_s": 0.1},
-               ("ddc_core.engine_pid:_pid_block_hydraulic", "ddc_core.plants:advance_hydraulic",
+               ("ddc_core.engine_pid:_pid_block_ideal", "ddc_core.plant_kernels:advance_ideal",
                 *_PID)),
+    WarmupTask("hydraulic plant + PID+FSA", {"plant": {"kind": "hydraulic"}, "duration_s": 0.1},
+               ("ddc_core.engine_pid:_pid_block_hydraulic",
+                "ddc_core.plant_kernels:advance_hydraulic", *_PID)),
     WarmupTask("MPC exact solver", {"controller": {"kind": "mpc1"}, "duration_s": 0.2},
-               ("ddc_core.mpc.exact:solve_kernel", "ddc_core.plants:advance_ideal")),
+               ("ddc_core.mpc.exact:solve_kernel", "ddc_core.plant_kernels:advance_ideal")),
 )
 
 

@@ -7,7 +7,8 @@ from scipy.integrate import solve_ivp
 
 from ddc_core.config import PlantConfig, SimulationConfig, SystemConfig
 from ddc_core.levels import ForceLevels, chamber_volumes
-from ddc_core.plants import LEDGER_MOTION_LOSS, LEDGER_SHIFT_LOSS, Plant
+from ddc_core.plant_kernels import LEDGER_MOTION_LOSS, LEDGER_SHIFT_LOSS
+from ddc_core.plants import Plant
 from ddc_core.simulation import simulate
 
 BAR = 1e5

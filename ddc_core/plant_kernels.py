@@ -1,0 +1,367 @@
+"""The plants' numba kernels: one integration step and ``advance_*`` loops per plant.
+
+:class:`ddc_core.plants.Plant` holds the state arrays these kernels update in place;
+the fused PID+FSA loop (``ddc_core.engine_pid``) calls them too.
+
+Integration
+-----------
+* ``ideal``: the exact zero-order-hold solution of M a + B v + K x = F over each step,
+  shift losses 0.5 dp^2 V / beta charged at each level change and throttling
+  kt abs(v)^3 integrated by the trapezoid rule.
+* ``lag``: the ideal plant with each chamber pressure, and so the force, following its
+  level through the first-order lag of eq. 20 (exact exponential per step; the load sees
+  the step's mean force). The pressure drop between line and lagging chamber is booked
+  as motion loss, so the energy balance still closes.
+* ``hydraulic``: eq. 1-4 with the implicit trapezoidal rule (A-stable, second order,
+  no numerical dissipation of stored fluid energy), solved per step by Newton on the
+  arrow-shaped Jacobian: each chamber pressure couples only to the velocity, so the
+  linear solve is a scalar Schur complement. The orifice law is
+  ``Q = kv dp / (dp^2 + p_t^2)^(1/4)``: ``kv sqrt(abs(dp))`` above the laminar transition
+  ``p_t`` and linear with finite gain ``kv / sqrt(p_t)`` below it, smooth everywhere.
+  Chamber volumes are evaluated at the predicted mid-step position.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .levels import chamber_volume
+
+__all__ = [
+    "advance_ideal",
+    "advance_lag",
+    "advance_hydraulic",
+    "orifice_flow",
+    "LEDGER_SHIFT_LOSS",
+    "LEDGER_MOTION_LOSS",
+    "LEDGER_PISTON_WORK",
+    "LEDGER_DAMPER_LOSS",
+    "LEDGER_LINES",
+    "SHIFT_SETTLE_PA",
+]
+
+LEDGER_SHIFT_LOSS = 0
+LEDGER_MOTION_LOSS = 1
+LEDGER_PISTON_WORK = 2
+LEDGER_DAMPER_LOSS = 3
+LEDGER_LINES = 4  # then drawn per line, then returned per line
+
+# Scalar parameters, packed into one float64 array for the kernels.
+_M, _B, _K, _BETA, _VD, _L0, _KV, _PT, _TSW, _H, _LIMIT, _KT, _SETTLE = range(13)
+_TAUF = 13  # eq. 20's tau_f; 0 except on the lag plant
+SHIFT_SETTLE_PA = 1e5
+
+
+@numba.njit(cache=True)
+def orifice_flow(dp, kv, p_t):
+    """Flow through an open orifice for pressure drop ``dp`` (upstream minus chamber)."""
+    return kv * dp / np.sqrt(np.sqrt(dp * dp + p_t * p_t))
+
+
+@numba.njit(cache=True, inline="always")
+def _orifice_gain(dp, kv, p_t):
+    s = dp * dp + p_t * p_t
+    return kv * (0.5 * dp * dp + p_t * p_t) / (s * np.sqrt(np.sqrt(s)))
+
+
+@numba.njit(cache=True, inline="always")
+def _chamber_flows(p, u, line_p, sc, q, g):
+    """Net inflow ``q[i]`` of each chamber and its gain ``g[i] = -dq/dp``."""
+    n, m = u.shape
+    for i in range(n):
+        qi = 0.0
+        gi = 0.0
+        for j in range(m):
+            if u[i, j] > 0.0:
+                dp = line_p[j] - p[i]
+                qi += u[i, j] * orifice_flow(dp, sc[_KV], sc[_PT])
+                gi += u[i, j] * _orifice_gain(dp, sc[_KV], sc[_PT])
+        q[i] = qi
+        g[i] = gi
+
+
+@numba.njit(cache=True, inline="always")
+def _valve_power(p, u, line_p, sc, drawn, returned, valve, h):
+    """Add ``h`` times the line and valve powers at pressures ``p`` (for the trapezoid)."""
+    n, m = u.shape
+    for i in range(n):
+        for j in range(m):
+            if u[i, j] > 0.0:
+                qij = u[i, j] * orifice_flow(line_p[j] - p[i], sc[_KV], sc[_PT])
+                e = line_p[j] * qij * h
+                if e > 0.0:
+                    drawn[j] += e
+                else:
+                    returned[j] -= e
+                valve[i] += (line_p[j] - p[i]) * qij * h
+
+
+@numba.njit(cache=True)
+def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
+    """One implicit-trapezoid step of eq. 1-4; updates ``s = (x, v, p...)`` in place.
+
+    ``w`` is a (9, n_chambers) work array, so that the step allocates nothing.
+    """
+    n, m = u.shape
+    h = sc[_H]
+    mass, damp, stiff, beta = sc[_M], sc[_B], sc[_K], sc[_BETA]
+    p0, q0, g0, p1, q1, g1, vol, r, jii = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
+    x0 = s[0]
+    v0 = s[1]
+    # Valve openings move toward their targets (instantly when no ramp is set).
+    for i in range(n):
+        for j in range(m):
+            goal = 1.0 if target[i] == j else 0.0
+            if sc[_TSW] <= 0.0:
+                u[i, j] = goal
+            elif u[i, j] < goal:
+                u[i, j] = min(goal, u[i, j] + h / sc[_TSW])
+            elif u[i, j] > goal:
+                u[i, j] = max(goal, u[i, j] - h / sc[_TSW])
+    force0 = 0.0
+    for i in range(n):
+        p0[i] = s[2 + i]
+        force0 += dirs[i] * areas[i] * p0[i]
+        vol[i] = chamber_volume(sc[_VD], sc[_L0], areas[i], dirs[i], x0 + 0.5 * h * v0)
+    _chamber_flows(p0, u, line_p, sc, q0, g0)
+    # Newton on (p1, v1) with x1 = x0 + h (v0 + v1) / 2, from a linearised Euler guess.
+    accel0 = force0 - damp * v0 - stiff * x0
+    v1 = v0 + h * accel0 / mass
+    for i in range(n):
+        c = h * beta / vol[i]
+        p1[i] = p0[i] + c * (q0[i] - dirs[i] * areas[i] * v0) / (1.0 + c * g0[i])
+    jvv = 1.0 + 0.5 * h * damp / mass + 0.25 * h * h * stiff / mass
+    for _ in range(50):
+        _chamber_flows(p1, u, line_p, sc, q1, g1)
+        x1 = x0 + 0.5 * h * (v0 + v1)
+        force1 = 0.0
+        for i in range(n):
+            force1 += dirs[i] * areas[i] * p1[i]
+        r_v = v1 - v0 - 0.5 * h / mass * (accel0 + force1 - damp * v1 - stiff * x1)
+        schur = jvv
+        rhs = -r_v
+        for i in range(n):
+            c = 0.5 * h * beta / vol[i]
+            a = dirs[i] * areas[i]
+            r[i] = p1[i] - p0[i] - c * (q0[i] + q1[i] - a * (v0 + v1))
+            jii[i] = 1.0 + c * g1[i]
+            j_vi = -0.5 * h / mass * a
+            schur -= j_vi * c * a / jii[i]
+            rhs += j_vi * r[i] / jii[i]
+        dv = rhs / schur
+        v1 += dv
+        biggest = 0.0
+        for i in range(n):
+            dpi = -(r[i] + 0.5 * h * beta / vol[i] * dirs[i] * areas[i] * dv) / jii[i]
+            p1[i] += dpi
+            biggest = max(biggest, abs(dpi))
+        if biggest < 1e-3:
+            break
+    x1 = x0 + 0.5 * h * (v0 + v1)
+    force1 = 0.0
+    for i in range(n):
+        force1 += dirs[i] * areas[i] * p1[i]
+    # Trapezoid quadrature of every power in the ledger; r collects each valve's loss.
+    r[:] = 0.0
+    drawn = ledger[LEDGER_LINES:LEDGER_LINES + m]
+    returned = ledger[LEDGER_LINES + m:LEDGER_LINES + 2 * m]
+    _valve_power(p0, u, line_p, sc, drawn, returned, r, 0.5 * h)
+    _valve_power(p1, u, line_p, sc, drawn, returned, r, 0.5 * h)
+    for i in range(n):
+        if shifting[i]:
+            ledger[LEDGER_SHIFT_LOSS] += r[i]
+            if abs(line_p[target[i]] - p1[i]) < sc[_SETTLE]:
+                shifting[i] = False
+        else:
+            ledger[LEDGER_MOTION_LOSS] += r[i]
+    ledger[LEDGER_PISTON_WORK] += 0.5 * h * (force0 * v0 + force1 * v1)
+    ledger[LEDGER_DAMPER_LOSS] += 0.5 * h * damp * (v0 * v0 + v1 * v1)
+    s[0] = x1
+    s[1] = v1
+    for i in range(n):
+        s[2 + i] = p1[i]
+
+
+@numba.njit(cache=True, inline="always")
+def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
+    """One exact ZOH step of the load under constant ``force``, with modelled losses."""
+    n = areas.shape[0]
+    m = line_p.shape[0]
+    h = sc[_H]
+    x0 = s[0]
+    v0 = s[1]
+    x1 = ad[0, 0] * x0 + ad[0, 1] * v0 + bd[0] * force
+    v1 = ad[1, 0] * x0 + ad[1, 1] * v0 + bd[1] * force
+    dx = x1 - x0
+    v3 = 0.5 * (abs(v0) ** 3 + abs(v1) ** 3) * h
+    net = np.zeros(m)
+    for i in range(n):
+        j = lines[i]
+        throttle = areas[i] ** 3 / sc[_KV] ** 2 * v3
+        net[j] += dirs[i] * areas[i] * line_p[j] * dx + throttle
+        ledger[LEDGER_MOTION_LOSS] += throttle
+    for j in range(m):
+        if net[j] > 0.0:
+            ledger[LEDGER_LINES + j] += net[j]
+        else:
+            ledger[LEDGER_LINES + m + j] -= net[j]
+    ledger[LEDGER_PISTON_WORK] += force * dx
+    ledger[LEDGER_DAMPER_LOSS] += 0.5 * h * sc[_B] * (v0 * v0 + v1 * v1)
+    s[0] = x1
+    s[1] = v1
+
+
+@numba.njit(cache=True, inline="always")
+def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_lines):
+    """Charge the compression loss of shifting every chamber to ``new_level`` at once."""
+    n = areas.shape[0]
+    m = line_p.shape[0]
+    for i in range(n):
+        pa = s[2 + i]
+        pb = level_p[new_level, i]
+        if pa == pb:
+            continue
+        vol = chamber_volume(sc[_VD], sc[_L0], areas[i], dirs[i], s[0])
+        e = pb * vol * (pb - pa) / sc[_BETA]
+        j = level_lines[new_level, i]
+        if e > 0.0:
+            ledger[LEDGER_LINES + j] += e
+        else:
+            ledger[LEDGER_LINES + m + j] -= e
+        ledger[LEDGER_SHIFT_LOSS] += 0.5 * (pb - pa) ** 2 * vol / sc[_BETA]
+        s[2 + i] = pb
+
+
+@numba.njit(cache=True, inline="always")
+def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
+    """Write one row (x, v, F, p..., cumulative net line energies) of the record."""
+    n = areas.shape[0]
+    f = 0.0
+    for i in range(n):
+        f += dirs[i] * areas[i] * s[2 + i]
+    rec[rec_pos, 0] = s[0]
+    rec[rec_pos, 1] = s[1]
+    rec[rec_pos, 2] = f
+    for i in range(n):
+        rec[rec_pos, 3 + i] = s[2 + i]
+    for j in range(n_lines):
+        rec[rec_pos, 3 + n + j] = (ledger[LEDGER_LINES + j]
+                                   - ledger[LEDGER_LINES + n_lines + j])
+    rec_levels[rec_pos] = level + 1
+
+
+@numba.njit(cache=True, inline="always")
+def _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos, areas, dirs,
+               n_lines, limit):
+    """Count a step and record a row when due; the next free row, negative past the stroke."""
+    current[2] += 1
+    if current[2] % stride == 0 and rec_pos < rec.shape[0]:
+        _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines)
+        rec_pos += 1
+    if abs(s[0]) > limit:
+        return -1 - rec_pos
+    return rec_pos
+
+
+@numba.njit(cache=True, inline="always")
+def _count_shift(current, level, level_lines):
+    """Book a level change: one shift, and two valve actions per chamber changing line."""
+    for i in range(level_lines.shape[1]):
+        if level_lines[current[0], i] != level_lines[level, i]:
+            current[3] += 2
+    current[0] = level
+    current[1] += 1
+
+
+@numba.njit(cache=True)
+def advance_ideal(s, u, shifting, current, ledger, level, n_steps, stride, rec,
+                  rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines):
+    """Apply 0-based ``level`` to the ideal plant; see :func:`advance_hydraulic`."""
+    if sc[_TAUF] > 0.0:  # the lag plant (and so the fused PID loop) runs through here
+        return advance_lag(s, u, shifting, current, ledger, level, n_steps, stride, rec,
+                           rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+                           level_lines)
+    n = areas.shape[0]
+    if level != current[0]:
+        _ideal_shift(s, level, ledger, sc, areas, dirs, line_p, level_p, level_lines)
+        _count_shift(current, level, level_lines)
+    target = level_lines[level]
+    force = 0.0
+    for i in range(n):
+        force += dirs[i] * areas[i] * level_p[level, i]
+    for _ in range(n_steps):
+        _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
+        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
+                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
+
+
+@numba.njit(cache=True)
+def advance_lag(s, u, shifting, current, ledger, level, n_steps, stride, rec,
+                rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines):
+    """Apply 0-based ``level`` to the lag plant (eq. 20); see :func:`advance_hydraulic`.
+
+    A shift books the ideal plant's compression exchange at once (from the pressures
+    reached so far); the pressures then approach the level's by ``exp(-t / tau_f)``.
+    """
+    n = areas.shape[0]
+    if level != current[0]:
+        _ideal_shift(s.copy(), level, ledger, sc, areas, dirs, line_p, level_p, level_lines)
+        _count_shift(current, level, level_lines)
+    target = level_lines[level]
+    h = sc[_H]
+    decay = np.exp(-h / sc[_TAUF])
+    mean_share = sc[_TAUF] / h * (1.0 - decay)  # of the initial gap, averaged over a step
+    p_mean = np.empty(n)
+    for _ in range(n_steps):
+        force = 0.0
+        for i in range(n):
+            gap = s[2 + i] - level_p[level, i]
+            p_mean[i] = level_p[level, i] + gap * mean_share
+            force += dirs[i] * areas[i] * p_mean[i]
+            s[2 + i] = level_p[level, i] + gap * decay
+        x0 = s[0]
+        _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
+        for i in range(n):
+            drop = line_p[target[i]] - p_mean[i]
+            ledger[LEDGER_MOTION_LOSS] += dirs[i] * areas[i] * drop * (s[0] - x0)
+        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
+                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
+
+
+@numba.njit(cache=True)
+def advance_hydraulic(s, u, shifting, current, ledger, level, n_steps, stride, rec,
+                      rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+                      level_lines):
+    """Apply 0-based ``level`` for ``n_steps`` steps, recording every ``stride`` steps.
+
+    ``current`` holds (level, shifts, steps, valve actions) and is updated in place, as are
+    the state ``s``, valve openings ``u``, per-chamber ``shifting`` flags and ``ledger``.
+
+    Returns
+    -------
+    int
+        The next free row of ``rec``; negative (minus one minus it) when the stroke limit
+        was left, in which case the kernel stops at that step.
+    """
+    n = areas.shape[0]
+    if level != current[0]:
+        for i in range(n):
+            if level_lines[current[0], i] != level_lines[level, i]:
+                shifting[i] = True
+        _count_shift(current, level, level_lines)
+    target = level_lines[level]
+    work = np.empty((9, n))
+    for _ in range(n_steps):
+        _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, work)
+        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
+                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
