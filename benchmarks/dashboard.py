@@ -158,10 +158,9 @@ def take_screenshot(port: int, path: Path) -> None:
         page.goto(f"http://127.0.0.1:{port}")
         page.wait_for_selector("canvas", timeout=60000)
         page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
-        close = page.locator("button.mantine-Notification-closeButton")
-        if close.count():
-            close.first.click()
         time.sleep(12.0)
+        page.evaluate("document.querySelectorAll('.mantine-Notification-root')"
+                      ".forEach(n => n.remove())")
         page.screenshot(path=str(path))
         browser.close()
 
@@ -307,11 +306,11 @@ def main(argv=None) -> int:
         try:
             browser = measure_browser(f"http://127.0.0.1:{port}", args.seconds,
                                       args.changes)
+            _print_browser(browser)
             if args.screenshot is not None:
                 take_screenshot(port, args.screenshot)
         finally:
             stop_server(proc)
-        _print_browser(browser)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({
         "benchmark": "dashboard", "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",

@@ -219,14 +219,20 @@ class LivePanel:
         empty = np.zeros(1)
         self.readout = gui.add_markdown("starting...")
         self.status = gui.add_markdown("")
+        # uPlot draws nothing at all when a series holds NaN, so the band is a second
+        # chart (shown with MPC2) and the breaks a series of excess beyond the band.
         self.error = gui.add_uplot(
+            (empty, empty),
+            ({"label": "t (s)"}, {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5}),
+            title="tracking error e = x_ref - x", scales=_X_AXIS, aspect=3.2)
+        self.band = gui.add_uplot(
             (empty,) * 5,
             ({"label": "t (s)"}, {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5},
              {"label": "+delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
              {"label": "-delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-             {"label": "band broken", "stroke": _COLORS[1], "width": 0,
-              "points": {"show": True, "size": 6, "fill": _COLORS[1]}}),
-            title="tracking error e = x_ref - x", scales=_X_AXIS, aspect=3.2)
+             {"label": "beyond band", "stroke": _COLORS[4], "width": 2.0}),
+            title="tracking error e = x_ref - x, band +-delta", scales=_X_AXIS, aspect=3.2,
+            visible=False)
         self.band_note = gui.add_markdown("")
 
     def update_readouts(self, frame: LiveFrame, figures, since: str, achieved_speed: float,
@@ -256,21 +262,23 @@ class LivePanel:
         self.status.content = state
 
     def update_error(self, frame: LiveFrame, history: dict[str, np.ndarray]) -> None:
-        """Redraw e(t) in mm; with MPC2 the +-delta band and a dot where it is broken."""
+        """Redraw e(t) in mm; with MPC2 the +-delta band and how far e is beyond it."""
         t = history["t_s"]
         e_mm = (history["x_ref_m"] - history["x_m"]) * 1e3
         c = frame.config.controller
-        if c.kind == "mpc2":
+        mpc2 = c.kind == "mpc2"
+        if self.band.visible != mpc2:
+            self.band.visible, self.error.visible = mpc2, not mpc2
+        if mpc2:
             delta = c.delta_m * 1e3
             band = np.full_like(t, delta)
-            broken = np.where(np.abs(e_mm) > delta, e_mm, np.nan)
-            self.error.data = (t, e_mm, band, -band, broken)
+            beyond = np.sign(e_mm) * np.maximum(np.abs(e_mm) - delta, 0.0)
+            self.band.data = (t, e_mm, band, -band, beyond)
             note = (f"MPC2 keeps abs(e) < {delta:g} mm at its samples, every T_s = "
-                    f"{c.sample_time_s:g} s; between samples e can leave the band "
-                    "(red dots).")
+                    f"{c.sample_time_s:g} s; between samples e can leave the band (the "
+                    "orange line shows by how much).")
         else:
-            nan = np.full_like(t, np.nan)
-            self.error.data = (t, e_mm, nan, nan, nan)
+            self.error.data = (t, e_mm)
             note = ""
         if self.band_note.content != note:
             self.band_note.content = note

@@ -124,7 +124,6 @@ class DashboardSession:
         gui = client.gui
         with client.atomic():
             self.scene = DdcScene(client.scene, self.simulation.config.system)
-            gui.add_markdown("**DDC live dashboard**")
             self.live = LivePanel(gui)
             tabs = gui.add_tab_group()
             with tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):

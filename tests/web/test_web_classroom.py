@@ -1,12 +1,15 @@
 """The dashboard as a class uses it, in headless chromium (SwiftShader, no GPU)."""
 
+import io
 import shutil
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import httpx
+import numpy as np
 import pytest
+from PIL import Image
 
 pytestmark = pytest.mark.browser
 
@@ -98,12 +101,18 @@ def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, d
         assert session.simulation.config.controller.delta_m == pytest.approx(3e-3)
         assert session.speed == 0.5
         # e(t) in mm with the +-delta band (series of the chart), and the note.
-        page.get_by_text("+delta").first.wait_for(timeout=10000)
-        page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=10000)
-        wait_until(lambda: len(session.live.error.data[0]) > 20, what="e(t) samples")
-        t, e, upper, lower, broken = session.live.error.data
+        page.get_by_text("+delta").first.wait_for(timeout=30000)
+        page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
+        time.sleep(2.0)
+        wait_until(lambda: len(session.live.band.data[0]) > 20, what="e(t) samples")
+        t, e, upper, lower, beyond = session.live.band.data
         assert set(upper.tolist()) == {3.0} and set(lower.tolist()) == {-3.0}
-        assert ((broken == broken) == (abs(e) > 3.0)).all()   # dots where it is broken
+        assert ((beyond != 0) == (abs(e) > 3.0)).all()   # marked where it is broken
+        assert np.allclose(np.abs(beyond[beyond != 0]), np.abs(e[beyond != 0]) - 3.0)
+        assert np.isfinite(np.concatenate([t, e, beyond])).all()   # uPlot draws no NaN
+        # The chart is drawn: its canvas is not blank.
+        chart = page.locator(".uplot canvas").first
+        assert np.asarray(Image.open(io.BytesIO(chart.screenshot())).convert("L")).std() > 5
     finally:
         page.close()
 
