@@ -31,11 +31,15 @@ def run_serve(args: argparse.Namespace) -> int:
 def _start_dashboard(settings, options: dict):
     """Start the dashboard for ``settings``; it talks to the API over HTTP like any client.
 
-    It holds no API key: with ``DDC_API_KEYS`` each dashboard user enters their own.
+    ``settings.port`` is the API's port as bound (so ``--port 0`` works); a busy
+    ``--dashboard-port`` is a ValueError naming the flag, never a silent move. The dashboard
+    holds no API key: with ``DDC_API_KEYS`` each dashboard user enters their own.
     """
     if settings.dashboard_port == 0:
         return None
+    from server.cli import bind_port
     from web.app import start_dashboard
 
+    bind_port(settings.host, settings.dashboard_port, "--dashboard-port").close()
     api_url = f"http://{settings.host}:{settings.port}"
     return start_dashboard(settings.host, settings.dashboard_port, api_url, **options)

@@ -2,7 +2,8 @@
 
 These pydantic models are the single request schema of the library, the CLI and the
 job API. Every quantity is SI; the unit is part of the field name where it could be
-doubted. Defaults are those of ``GUIDE.md`` section 1 (the paper's Tab. 1 and Tab. 2).
+doubted. Defaults are the paper's Tab. 1 and Tab. 2 where it gives them, else the
+assumptions of docs/model.md (each with its reason).
 """
 
 from __future__ import annotations
@@ -24,11 +25,27 @@ __all__ = [
     "SimulationConfig",
     "MAX_DURATION_S",
     "MAX_HORIZON_STEPS",
+    "BAR_PA",
+    "CONTROLLER_LABELS",
+    "snap_horizon_s",
+    "DEFAULT_TAU_F_S",
 ]
 
 MAX_DURATION_S = 600.0
-MAX_HORIZON_STEPS = 30
-_BAR = 1e5
+MAX_HORIZON_STEPS = 50
+BAR_PA = 1e5
+_BAR = BAR_PA
+# Eq. 20's tau_f (the paper gives none): close to the 63 % time (8.2 ms) of a 160 bar
+# step of chamber 1 on the hydraulic plant with the default valve and volumes.
+DEFAULT_TAU_F_S = 0.008
+#: Display name of each controller kind.
+CONTROLLER_LABELS = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
+
+
+def snap_horizon_s(horizon_s: float, sample_time_s: float) -> float:
+    """The nearest horizon that is 1..MAX_HORIZON_STEPS whole controller steps."""
+    steps = min(max(round(horizon_s / sample_time_s), 1), MAX_HORIZON_STEPS)
+    return round(steps * sample_time_s, 6)
 
 
 class _Model(BaseModel):
@@ -43,7 +60,7 @@ def _is_multiple(value: float, step: float) -> bool:
 
 
 class SystemConfig(_Model):
-    """The load and the discrete displacement cylinder (GUIDE section 1)."""
+    """The load and the discrete displacement cylinder (docs/model.md, section 2)."""
 
     mass_kg: float = Field(660e3, gt=0, le=1e9, description="Load mass M.")
     damping_ns_per_m: float = Field(215e3, ge=0, le=1e10, description="Load damping B.")
@@ -95,18 +112,22 @@ class SystemConfig(_Model):
 class PlantConfig(_Model):
     """Which plant model the controller drives, and its integration step."""
 
-    kind: Literal["ideal", "hydraulic"] = Field(
-        "ideal", description="ideal: the level's force acts at once; hydraulic: eq. 1-4.")
+    kind: Literal["ideal", "hydraulic", "lag"] = Field(
+        "ideal", description="ideal: the level's force acts at once; hydraulic: eq. 1-4; "
+        "lag: the level's force through the first-order lag of eq. 20.")
     step_s: float | None = Field(
         None, gt=0, le=0.01,
-        description="Integration step; default 1 ms (ideal) or 0.2 ms (hydraulic).")
+        description="Integration step; default 1 ms (ideal, lag) or 0.2 ms (hydraulic).")
+    tau_f_s: float = Field(
+        DEFAULT_TAU_F_S, gt=0, le=1.0,
+        description="Force lag time constant tau_f of eq. 20 (lag plant only).")
 
     @property
     def resolved_step_s(self) -> float:
         """The integration step in seconds, with the per-kind default filled in."""
         if self.step_s is not None:
             return self.step_s
-        return 1e-3 if self.kind == "ideal" else 2e-4
+        return 2e-4 if self.kind == "hydraulic" else 1e-3
 
 
 class PidFsaConfig(_Model):
@@ -139,6 +160,10 @@ class _MpcBase(_Model):
     solver: Literal["exact", "de"] = Field("exact", description="Integer solver.")
     node_budget: int | None = Field(
         None, ge=1, le=10**9, description="Exact solver: stop after this many nodes.")
+    time_budget_s: float | None = Field(
+        None, gt=0, le=60.0,
+        description="Anytime mode: wall time per controller step in s (None: exact); the "
+                    "solver returns its best sequence and a proven lower bound by then.")
     de_maxiter: int = Field(60, ge=1, le=10000, description="DE generations.")
     de_popsize: int = Field(15, ge=2, le=1000, description="DE population factor.")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="DE random seed.")
@@ -205,7 +230,8 @@ class TrajectoryConfig(_Model):
 
     start_m: float = Field(0.0, ge=-100.0, le=100.0, description="Position at t = 0.")
     segments: list[TrajectorySegment] | None = Field(
-        None, max_length=10000, description="Moves and holds; default the 38 s GUIDE chain.")
+        None, max_length=10000,
+        description="Moves and holds; default the 38 s chain of docs/model.md.")
     samples: list[tuple[float, float]] | None = Field(
         None, max_length=200000, description="(t_s, x_m) samples, t ascending from 0.")
     max_velocity_m_s: float = Field(0.5, gt=0, le=10.0, description="Sanity bound on speed.")
@@ -225,7 +251,7 @@ class TrajectoryConfig(_Model):
         return self
 
     def resolved_segments(self) -> list[TrajectorySegment]:
-        """The segments, with the GUIDE default chain filled in."""
+        """The segments, with the default 38 s chain filled in."""
         if self.segments is not None:
             return self.segments
         return list(_DEFAULT_CHAIN)

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import cast
 
 import numpy as np
@@ -35,6 +36,8 @@ RECORD_PERIOD_S = 1e-3
 # Wall time one kernel call aims at, so that a stop or a wall budget lands soon.
 _CALL_WALL_S = 0.02
 _SCRATCH_ROWS = 4096
+_FIRST_CALL_STEPS = 1000     # until a call has been timed
+_MAX_CALL_STEPS = 1 << 24
 
 ControllerFactory = Callable[[SimulationConfig], Controller]
 RecorderFactory = Callable[[SimulationConfig], Recorder]
@@ -98,7 +101,8 @@ class ClosedLoop:
         self.config = config
         self.reference = reference if reference is not None else Trajectory(config.trajectory)
         self._set_end()
-        self.plant = Plant(config.system, config.plant.kind, config.plant.resolved_step_s)
+        self.plant = Plant(config.system, config.plant.kind, config.plant.resolved_step_s,
+                           config.plant.tau_f_s)
         levels = self.plant.levels
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
@@ -109,7 +113,6 @@ class ClosedLoop:
         self.controller_steps = 0
         self.errors = ErrorStats()
         self.recorder = self.recorder_factory(config)
-        self._max_steps = 1000
         self._new_record_buffer()
         p = self.plant
         first = np.concatenate([[self.x0_m, 0.0, levels.force(self.initial_level)],
@@ -140,8 +143,11 @@ class ClosedLoop:
         cols = 3 + self.plant.n_chambers + self.plant.n_lines
         self._rec = np.zeros((_SCRATCH_ROWS, cols))
         self._rec_levels = np.zeros(_SCRATCH_ROWS, dtype=np.int64)
-        self._rec_pos = 0
-        self._plant_rows = 0
+        self._rec_x_ref = np.zeros(_SCRATCH_ROWS)
+        self._max_steps = _FIRST_CALL_STEPS   # a new plant: its speed is still to measure
+        self._rec_pos = 0       # the next row the kernels write
+        self._handed = 0        # rows already handed to the recorder
+        self._plant_rows = 0    # rows of this plant before the buffer's first
 
     def _steps_per(self, period_s: float) -> int:
         return max(1, int(round(period_s / self.plant.step_s)))
@@ -157,8 +163,10 @@ class ClosedLoop:
         counts carry on) and a new controller; a trajectory change takes ``reference``
         (by default the new :class:`Trajectory`); a system change restarts at t = 0.
         """
-        self._flush()
         old = self.config
+        if new == old:
+            return
+        self._hand_over()
         if new.system != old.system:
             self._start(new, reference, None)
             return
@@ -172,18 +180,20 @@ class ClosedLoop:
         if not plant_changed and new.controller == old.controller:
             return
         changed = _changed_fields(old.controller.model_dump(), new.controller.model_dump())
-        if (not plant_changed and old.controller.kind == new.controller.kind
-                and changed <= new.controller.live_fields):
-            self.controller.update(**{f: getattr(new.controller, f) for f in changed})
-        else:
-            self._install(self.controller_factory(new))
+        with self._controller_errors("retuning"):
+            if (not plant_changed and old.controller.kind == new.controller.kind
+                    and changed <= new.controller.live_fields):
+                self.controller.update(**{f: getattr(new.controller, f) for f in changed})
+            else:
+                self._install(self.controller_factory(new))
 
     def _swap_plant(self) -> None:
+        self._flush()
         old = self.plant
         state = old.state
         self.t_base_s = self.t_s
         plant = Plant(self.config.system, self.config.plant.kind,
-                      self.config.plant.resolved_step_s)
+                      self.config.plant.resolved_step_s, self.config.plant.tau_f_s)
         plant.reset(state.level, state.x_m, state.v_m_s)
         plant.take_over_counters(old)
         self.plant = plant
@@ -247,7 +257,7 @@ class ClosedLoop:
                 if progress is not None:
                     progress(self.t_s)
         finally:
-            self._flush()
+            self._hand_over()
         return self.t_s
 
     def _steps_until(self, t_s: float) -> int:
@@ -263,31 +273,38 @@ class ClosedLoop:
         """One call of the controller's ``step``; its level applies until the next."""
         n_levels = self.plant.levels.count
         t0 = time.perf_counter()
-        try:
+        with self._controller_errors("step"):
             level = int(self.controller.step(self.t_s, self.plant.state, self.reference))
             if not 1 <= level <= n_levels:
                 raise ValueError(f"controller returned level {level}, allowed 1..{n_levels}")
-        except Exception as exc:
-            self.status = RunStatus.ERROR
-            self._error = f"controller error at t = {self.t_s:.3f} s: {exc!r}"
-            raise
         self.recorder.add_step_time(time.perf_counter() - t0)
         self.controller_steps += 1
         self._level = level
         self._steps_to_control = self._per_control
 
-    def _room_steps(self) -> int:
-        """Plant steps whose recorded rows still fit the record buffer (flushed if full)."""
+    @contextmanager
+    def _controller_errors(self, what: str) -> Iterator[None]:
+        """Let an error of the controller end the run with status ``error``, and raise it."""
+        try:
+            yield
+        except Exception as exc:
+            self.status = RunStatus.ERROR
+            self._error = f"controller error ({what}) at t = {self.t_s:.3f} s: {exc!r}"
+            raise
+
+    def _room_steps(self, need: int) -> int:
+        """Plant steps whose recorded rows still fit the record buffer; it is flushed
+        first when fewer than ``need`` would."""
         phase = self.plant.steps % self._stride
         room = (_SCRATCH_ROWS - self._rec_pos + 1) * self._stride - phase - 1
-        if room < self._stride:
+        if room < need:
             self._flush()
             room = (_SCRATCH_ROWS + 1) * self._stride - phase - 1
         return room
 
     def _hold(self, n_steps: int) -> None:
         """Apply the present level for up to ``n_steps`` plant steps (one kernel call)."""
-        n = max(1, min(n_steps, self._max_steps, self._room_steps()))
+        n = max(1, min(n_steps, self._max_steps, self._room_steps(self._stride)))
         t0 = time.perf_counter()
         pos = self.plant.advance(self._level, n, self._rec, self._rec_levels, self._rec_pos,
                                  self._stride)
@@ -297,7 +314,7 @@ class ClosedLoop:
     def _fused_samples(self, left: int, to_end: bool) -> None:
         """Whole PID+FSA samples in one kernel call; at the run's end a last one cut short."""
         per = self._per_control
-        limit = max(1, min(self._max_steps, self._room_steps()) // per)
+        limit = max(1, min(self._max_steps, self._room_steps(per)) // per)
         if left >= per:
             samples, steps = min(left // per, limit), per
         else:
@@ -324,21 +341,32 @@ class ClosedLoop:
         if wall_s > 1e-5:   # size the next call to about _CALL_WALL_S of wall time
             fit = int(steps / wall_s * _CALL_WALL_S)
             self._max_steps = max(1, min(fit, 4 * self._max_steps))
-        else:
-            self._max_steps *= 2
+        elif steps >= self._max_steps:
+            self._max_steps = min(2 * self._max_steps, _MAX_CALL_STEPS)
+
+    def _hand_over(self) -> None:
+        """Hand the rows written since the last call, with times and reference, to the
+        recorder."""
+        r0, r1 = self._handed, self._rec_pos
+        if r1 == r0:
+            return
+        t = self.t_base_s + (self._plant_rows + np.arange(r0, r1) + 1) * self._dt_rec
+        x_ref = self.reference.sample(t)[0]
+        self._rec_x_ref[r0:r1] = x_ref
+        self.recorder.add(t, x_ref, self._rec[r0:r1], self._rec_levels[r0:r1])
+        self._handed = r1
+
+    def _buffer_errors(self) -> np.ndarray:
+        rows = self._rec_pos
+        return self._rec_x_ref[:rows] - self._rec[:rows, 0]
 
     def _flush(self) -> None:
-        """Hand the buffered rows, with their times and reference, to the recorder."""
-        rows = self._rec_pos
-        if rows == 0:
-            return
-        t = self.t_base_s + (self._plant_rows + np.arange(rows) + 1) * self._dt_rec
-        x_ref = self.reference.sample(t)[0]
-        table = self._rec[:rows]
-        self.errors.add(x_ref - table[:, 0])
-        self.recorder.add(t, x_ref, table, self._rec_levels[:rows])
-        self._plant_rows += rows
-        self._rec_pos = 0
+        """Book the buffer's errors and empty it. The buffer fills at fixed rows, so a run
+        sums its errors in the same blocks however its ``advance`` calls fall."""
+        self._hand_over()
+        self.errors.add(self._buffer_errors())
+        self._plant_rows += self._rec_pos
+        self._rec_pos = self._handed = 0
 
     # -- reading --------------------------------------------------------------------
 
@@ -364,8 +392,9 @@ class ClosedLoop:
 
     def metrics(self, wall_time_s: float = 0.0) -> Metrics:
         """The metrics of the run so far (``wall_time_s``: what it cost, for the rate)."""
-        self._flush()
-        return compute_metrics(self.plant, self.errors, self.t_s, self.controller_steps,
+        self._hand_over()
+        errors = self.errors.plus(self._buffer_errors())
+        return compute_metrics(self.plant, errors, self.t_s, self.controller_steps,
                                self.recorder.step_times(), wall_time_s,
                                self.controller.stats())
 

@@ -11,13 +11,14 @@ import math
 import typing
 from dataclasses import dataclass
 
+from ddc_core.config import CONTROLLER_LABELS as CORE_LABELS
 from ddc_core.config import (
-    MAX_HORIZON_STEPS,
     Mpc1Config,
     Mpc2Config,
     PidFsaConfig,
     PlantConfig,
     SimulationConfig,
+    snap_horizon_s,
 )
 
 from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
@@ -26,7 +27,7 @@ __all__ = ["CONTROLLER_LABELS", "PLANT_KINDS", "LogSlider", "W1_SLIDER", "W4_SLI
            "ControlValues",
            "config_from_controls", "snap_horizon_s"]
 
-CONTROLLER_LABELS = {"MPC1": "mpc1", "MPC2": "mpc2", "PID+FSA": "pid"}
+CONTROLLER_LABELS = {label: kind for kind, label in CORE_LABELS.items()}  # label -> kind
 # Every plant model the config allows, in its order.
 PLANT_KINDS: tuple[str, ...] = typing.get_args(PlantConfig.model_fields["kind"].annotation)
 
@@ -80,12 +81,6 @@ class ControlValues:
     w4: float = 0.0
     plant: str = "ideal"
     trajectory: str = DEFAULT_TRAJECTORY
-
-
-def snap_horizon_s(horizon_s: float, sample_time_s: float) -> float:
-    """The nearest horizon that is 1..MAX_HORIZON_STEPS whole controller steps."""
-    steps = min(max(round(horizon_s / sample_time_s), 1), MAX_HORIZON_STEPS)
-    return round(steps * sample_time_s, 6)
 
 
 def config_from_controls(values: ControlValues, base: SimulationConfig) -> SimulationConfig:

@@ -14,6 +14,8 @@ from collections.abc import Callable
 import numpy as np
 import viser
 
+from ddc_core.config import BAR_PA as _BAR
+
 from .controls import (
     CONTROLLER_LABELS,
     PLANT_KINDS,
@@ -32,7 +34,6 @@ SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
 GRAPHICS = ("auto", "full", "low")
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-_BAR = 1e5
 _X_AXIS = {"x": {"time": False}}
 
 

@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from ddc_core.config import Mpc1Config, PidFsaConfig, PlantConfig, SimulationConfig, SystemConfig
+from ddc_core.config import (
+    Mpc1Config,
+    Mpc2Config,
+    PidFsaConfig,
+    PlantConfig,
+    SimulationConfig,
+    SystemConfig,
+)
 from ddc_core.simulation import build_controller, simulate
 from ddc_core.trajectory import Trajectory
 from web.live import LiveSimulation, LoopingReference
@@ -45,11 +52,14 @@ def fake_factory(config):
 
 # Record every 1 ms sample in both, so that every batch sample has its live twin.
 SAME_SAMPLE_CONFIGS = {
-    "pid-ideal": SimulationConfig(duration_s=3.0, output_rate_hz=1000.0),
+    "pid-ideal": SimulationConfig(duration_s=5.0, output_rate_hz=1000.0),
     "pid-hydraulic": SimulationConfig(plant=PlantConfig(kind="hydraulic"),
-                                      controller=PidFsaConfig(w4=20.0), duration_s=3.0,
+                                      controller=PidFsaConfig(w4=20.0), duration_s=5.0,
                                       output_rate_hz=1000.0),
-    "user-controller": SimulationConfig(controller=Mpc1Config(), duration_s=3.0,
+    # 5 samples per PID sample: a fused call must not run past the record buffer's end.
+    "pid-5ms": SimulationConfig(controller=PidFsaConfig(sample_time_s=0.005), duration_s=5.0,
+                                output_rate_hz=1000.0),
+    "user-controller": SimulationConfig(controller=Mpc1Config(), duration_s=5.0,
                                         output_rate_hz=1000.0),
 }
 
@@ -60,17 +70,29 @@ def test_live_and_batch_runs_give_the_same_samples_and_metrics(name, fused):
     config = SAME_SAMPLE_CONFIGS[name]
     batch = simulate(config, controller=fake_factory(config), fused=fused)
     live = LiveSimulation(config, fake_factory, sample_period_s=1e-3, fused=fused)
-    for until in (0.0137, 0.5, 1.2345, 2.2, 3.0):   # frames of uneven length
+    for until in (0.0137, 0.5, 1.2345, 2.2, 4.1, 5.0):   # frames of uneven length
         live.advance(until)
-    assert live.t_s == pytest.approx(3.0, abs=1e-12)
+    assert live.t_s == pytest.approx(5.0, abs=1e-12)
     window, series = live.history(), batch.timeseries
-    assert len(window["t_s"]) == len(series["t_s"]) == 3001
+    assert len(window["t_s"]) == len(series["t_s"]) == 5001  # more than one 4096-row buffer
     for column in ("t_s", "x_m", "x_ref_m", "level", "p1_pa", "p2_pa", "p3_pa"):
         np.testing.assert_array_equal(window[column], series[column], err_msg=column)
     live_m, batch_m = live.metrics(), batch.metrics
     for figure in ("e_rms_mm", "e_max_mm", "p_used_kw", "e_used_kj", "n_shift"):
         assert getattr(live_m, figure) == getattr(batch_m, figure), figure
     assert batch_m.n_shift > 0 and batch_m.e_rms_mm > 0
+
+
+def test_live_metrics_take_every_1_ms_sample_while_the_plots_take_one_per_20_ms():
+    config = SAME_SAMPLE_CONFIGS["pid-hydraulic"]
+    batch = simulate(config)
+    live = LiveSimulation(config)                # 20 ms plot samples, the default
+    for until in (0.7, 2.9, 5.0):
+        live.advance(until)
+    assert np.allclose(np.diff(live.history()["t_s"]), 0.02)
+    m = live.metrics()
+    assert (m.e_rms_mm, m.e_max_mm, m.e_used_kj) == (
+        batch.metrics.e_rms_mm, batch.metrics.e_max_mm, batch.metrics.e_used_kj)
 
 
 def test_w4_change_applies_at_the_next_step_without_restarting():
@@ -172,4 +194,34 @@ def test_window_holds_the_last_seconds_in_time_order():
     np.testing.assert_allclose(np.diff(h["energy_j"]), h["power_w"][1:] * 0.02, rtol=1e-9)
     m = live.metrics()
     assert m.p_used_kw == pytest.approx(m.e_used_kj / live.t_s)
-    assert m.solve_time_mean_s > 0 and m.solve_time_max_s >= m.solve_time_last_s
+    assert m.solve_time_last_s > 0 and m.solve_time_mean_s > 0   # decisions were timed
+
+
+def test_a_controller_error_stops_the_session_with_status_error_and_reset_restarts():
+    class Crashing(FakeMpc):
+        def step(self, t_s, state, reference):
+            if t_s >= 0.5:
+                raise RuntimeError("solver crashed")
+            return super().step(t_s, state, reference)
+
+    live = LiveSimulation(SimulationConfig(controller=Mpc1Config()),
+                          lambda c: Crashing(c.controller))
+    assert live.advance(2.0) == pytest.approx(0.5)
+    assert live.status == "error" and live.frame().status == "error"
+    assert "solver crashed" in live.frame().message
+    live.request_reset()
+    live.advance(0.3)
+    assert live.status == "running" and live.t_s == pytest.approx(0.3)
+
+
+def test_a_controller_that_cannot_be_built_is_status_error_not_a_dead_thread():
+    def picky(config):
+        if config.controller.kind == "mpc2":
+            raise ValueError("no MPC2 today")
+        return fake_factory(config)
+
+    live = LiveSimulation(SimulationConfig(controller=Mpc1Config()), picky)
+    live.advance(0.3)
+    live.request(live.config.model_copy(update={"controller": Mpc2Config()}))
+    live.advance(0.6)
+    assert live.status == "error" and "no MPC2 today" in live.message
