@@ -102,8 +102,10 @@ def config_from_controls(values: ControlValues, base: SimulationConfig) -> Simul
     if kind == "pid":
         controller = PidFsaConfig(**{**keep, "w4": values.w4})
     else:
+        # Live, a decision must come within its step: the solver gets T_s as its budget.
         mpc = {**keep, "sample_time_s": values.sample_time_s,
-               "horizon_s": snap_horizon_s(values.horizon_s, values.sample_time_s)}
+               "horizon_s": snap_horizon_s(values.horizon_s, values.sample_time_s),
+               "time_budget_s": values.sample_time_s}
         if kind == "mpc1":
             controller = Mpc1Config(**{**mpc, "w1": values.w1})
         else:

@@ -24,11 +24,15 @@ def api_with_keys(tmp_path_factory):
     keys = root / "keys.txt"
     keys.write_text(f"# two students\n{KEY_A}\n{KEY_B}\n")
     dashboard_port = free_port()
-    with ServerProcess(root / "data", args=["--dashboard-port", str(dashboard_port),
-                                            "--workers", "1"],
-                       env={"DDC_API_KEYS": str(keys)}) as server:
+    server = ServerProcess(root / "data", args=["--dashboard-port", str(dashboard_port),
+                                                "--workers", "1"],
+                           env={"DDC_API_KEYS": str(keys)})
+    server.start(timeout_s=300)   # a first start compiles the numba kernels
+    try:
         wait_until(lambda: _listening(dashboard_port), timeout_s=90, what="dashboard sidecar")
         yield server, dashboard_port
+    finally:
+        server.stop()
 
 
 def _listening(port):

@@ -166,7 +166,8 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
                                                                  tmp_path):
     keys = tmp_path / "keys.txt"
     keys.write_text("student-key-0001\n")
-    with ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)}) as server:
+    server = ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)})
+    with server.start(timeout_s=300):
         d = dashboard(api_url=server.url, runs_period_s=0.5)
         page = open_page(browser, d.url)
         try:

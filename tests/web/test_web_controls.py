@@ -3,7 +3,7 @@
 import pytest
 from pydantic import ValidationError
 
-from ddc_core.config import PlantConfig, SimulationConfig
+from ddc_core.config import MAX_HORIZON_STEPS, PlantConfig, SimulationConfig
 from web.controls import (
     W1_SLIDER,
     W4_SLIDER,
@@ -34,8 +34,9 @@ def test_slider_ranges_fit_the_config_limits():
 
 
 @pytest.mark.parametrize("horizon, ts, expected", [
-    (0.5, 0.1, 0.5), (0.47, 0.1, 0.5), (0.01, 0.1, 0.1), (3.0, 0.05, 1.5), (0.6, 0.25, 0.5)])
+    (0.5, 0.1, 0.5), (0.47, 0.1, 0.5), (0.01, 0.1, 0.1), (3.0, 0.02, 1.0), (0.6, 0.25, 0.5)])
 def test_horizon_snaps_to_whole_steps_within_the_limit(horizon, ts, expected):
+    assert MAX_HORIZON_STEPS == 50   # (3.0, 0.02) is capped at 50 steps
     assert snap_horizon_s(horizon, ts) == pytest.approx(expected)
 
 
@@ -89,3 +90,22 @@ def test_every_preset_starts_and_ends_at_rest_at_zero_and_validates():
         (x0, xe), (v0, ve) = ref.sample([0.0, ref.duration_s])
         assert abs(x0) < 1e-12 and abs(xe) < 1e-9, name
         assert abs(v0) < 1e-3 and abs(ve) < 1e-3, name
+
+
+def test_live_mpc_gets_its_sample_time_as_the_solver_budget():
+    for controller in ("MPC1", "MPC2"):
+        cfg = config_from_controls(ControlValues(controller=controller, sample_time_s=0.2,
+                                                 horizon_s=0.6), SimulationConfig())
+        assert cfg.controller.time_budget_s == pytest.approx(0.2)
+
+
+def test_the_plant_choice_lists_every_plant_kind_of_the_config():
+    import typing
+
+    from web.controls import PLANT_KINDS
+
+    assert PLANT_KINDS == typing.get_args(PlantConfig.model_fields["kind"].annotation)
+    assert "lag" in PLANT_KINDS
+    for kind in PLANT_KINDS:
+        assert config_from_controls(ControlValues(plant=kind), SimulationConfig()
+                                    ).plant.kind == kind
