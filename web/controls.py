@@ -99,6 +99,7 @@ def config_from_controls(values: ControlValues, base: SimulationConfig) -> Simul
     kind = CONTROLLER_LABELS[values.controller]
     keep = base.controller.model_dump() if base.controller.kind == kind else {}
     keep.pop("kind", None)
+    controller: PidFsaConfig | Mpc1Config | Mpc2Config
     if kind == "pid":
         controller = PidFsaConfig(**{**keep, "w4": values.w4})
     else:
@@ -110,8 +111,9 @@ def config_from_controls(values: ControlValues, base: SimulationConfig) -> Simul
             controller = Mpc1Config(**{**mpc, "w1": values.w1})
         else:
             controller = Mpc2Config(**{**mpc, "delta_m": values.delta_mm * 1e-3})
-    plant = PlantConfig(kind=values.plant, step_s=base.plant.step_s
-                        if base.plant.kind == values.plant else None)
+    plant = PlantConfig.model_validate(
+        {"kind": values.plant,
+         "step_s": base.plant.step_s if base.plant.kind == values.plant else None})
     return SimulationConfig.model_validate({
         **base.model_dump(exclude={"controller", "plant", "trajectory"}),
         "controller": controller.model_dump(), "plant": plant.model_dump(),

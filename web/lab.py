@@ -24,6 +24,7 @@ A value out of range is clamped and a bad one ignored; the session says which.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from .controls import CONTROLLER_LABELS, PLANT_KINDS, ControlValues
@@ -108,7 +109,8 @@ def settings_from_url(href: str) -> UrlSettings:
                          f"{list(CONTROLLER_LABELS)}")
     for name, (field, *_rest) in _NUMBERS.items():
         if name in query and (number := _number(name, query[name], notes)) is not None:
-            values, asked = replace(values, **{field: number}), True
+            changes: dict[str, Any] = {field: number}
+            values, asked = replace(values, **changes), True
     if "plant" in query:
         if query["plant"] in PLANT_KINDS:
             values, asked = replace(values, plant=query["plant"]), True

@@ -87,6 +87,9 @@ class LabPanel:
                                            hint="the last 10 s of samples, with e(t)")
         self.notes = gui.add_markdown("")
         gui.add_markdown(LEGEND)
-        self.preset.on_update(lambda _: self.preset.value in titles and on_preset(
-            titles[self.preset.value].values))
+        def chosen(_: object) -> None:
+            if self.preset.value in titles:
+                on_preset(titles[self.preset.value].values)
+
+        self.preset.on_update(chosen)
         self.export.on_click(lambda e: on_export(e.target.value.lower()))

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import viser
 
 from ddc_core.config import BAR_PA as _BAR
+from ddc_core.config import Mpc2Config
 
 from .controls import (
     CONTROLLER_LABELS,
@@ -34,7 +36,7 @@ SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
 GRAPHICS = ("auto", "full", "low")
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-_X_AXIS = {"x": {"time": False}}
+_X_AXIS: Any = {"x": {"time": False}}
 
 
 class ControlPanel:
@@ -120,14 +122,14 @@ class ControlPanel:
         """Move every control to ``values`` and apply them once."""
         self._quiet = True
         try:
-            self.controller.value = values.controller
-            self.w1.value = W1_SLIDER.position(values.w1)
-            self.delta.value = values.delta_mm
-            self.ts.value = values.sample_time_s
-            self.th.value = values.horizon_s
-            self.w4.value = W4_SLIDER.position(values.w4)
-            self.plant.value = values.plant
-            self.trajectory.value = values.trajectory
+            _assign(self.controller, values.controller)
+            _assign(self.w1, W1_SLIDER.position(values.w1))
+            _assign(self.delta, values.delta_mm)
+            _assign(self.ts, values.sample_time_s)
+            _assign(self.th, values.horizon_s)
+            _assign(self.w4, W4_SLIDER.position(values.w4))
+            _assign(self.plant, values.plant)
+            _assign(self.trajectory, values.trajectory)
         finally:
             self._quiet = False
         self._settings_changed()
@@ -135,9 +137,9 @@ class ControlPanel:
     def set_view(self, speed: str | None = None, graphics: str | None = None) -> None:
         """Set the speed and graphics dropdowns (URL parameters)."""
         if speed is not None:
-            self.speed.value = speed
+            _assign(self.speed, speed)
         if graphics is not None:
-            self.graphics.value = graphics
+            _assign(self.graphics, graphics)
 
     def apply_typed(self, uuid: str, text: str) -> None:
         """A value typed into a slider's box: applied if it is a number, clamped to the
@@ -161,7 +163,7 @@ class ControlPanel:
                 f"{unit}; set to {value:g}{unit}")
         else:
             self.message.content = ""
-        slider.value = value
+        _assign(slider, value)
 
     def show_playing(self, playing: bool) -> None:
         """Label the play/pause button for the present state."""
@@ -177,7 +179,7 @@ class ControlPanel:
         if abs(self.th.value - values.horizon_s) > 1e-9:   # show the horizon that applies
             self._quiet = True
             try:
-                self.th.value = values.horizon_s
+                _assign(self.th, values.horizon_s)
             finally:
                 self._quiet = False
         self._on_settings(values)
@@ -194,6 +196,16 @@ class ControlPanel:
         self.delta.visible = kind == "mpc2"
         self.ts.visible = self.th.visible = kind != "pid"
         self.w4.visible = kind == "pid"
+
+
+def _series(series: tuple[dict, ...]) -> Any:
+    """uPlot series built in a loop (viser types them as ``uplot.Series``)."""
+    return series
+
+
+def _assign(handle: Any, value: Any) -> None:
+    """Set a GUI input's value (viser's stubs type ``value`` as read-only)."""
+    handle.value = value
 
 
 def _label_and_unit(label: str) -> tuple[str, str]:
@@ -267,10 +279,10 @@ class LivePanel:
         t = history["t_s"]
         e_mm = (history["x_ref_m"] - history["x_m"]) * 1e3
         c = frame.config.controller
-        mpc2 = c.kind == "mpc2"
+        mpc2 = isinstance(c, Mpc2Config)
         if self.band.visible != mpc2:
             self.band.visible, self.error.visible = mpc2, not mpc2
-        if mpc2:
+        if isinstance(c, Mpc2Config):
             delta = c.delta_m * 1e3
             band = np.full_like(t, delta)
             beyond = np.sign(e_mm) * np.maximum(np.abs(e_mm) - delta, 0.0)
@@ -301,9 +313,9 @@ class PlotsPanel:
             title="force level", scales=_X_AXIS, aspect=3.0)
         self.pressures = gui.add_uplot(
             (empty,) * (n_chambers + 1),
-            ({"label": "t (s)"},) + tuple(
+            _series(({"label": "t (s)"},) + tuple(
                 {"label": f"p{i + 1} (bar)", "stroke": _COLORS[i % len(_COLORS)]}
-                for i in range(n_chambers)),
+                for i in range(n_chambers))),
             title="chamber pressures", scales=_X_AXIS, aspect=2.5)
         self.power = gui.add_uplot(
             (empty, empty, empty),

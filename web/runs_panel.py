@@ -85,7 +85,7 @@ class RunsPanel:
         self.poller.subscribe(key)
         self.poller.unsubscribe(self.key)
         self.key = key
-        self.key_box.value = ""
+        self.key_box.value = ""  # type: ignore[misc]  # viser's stubs: read-only
         self.shown_version = -1
         self.status.content = (f"key accepted (ending `{key[-4:]}`): runs are listed and "
                                "submitted with it" if key else "no key in use")

@@ -7,6 +7,8 @@ beyond the moving parts and the labels.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import viser
 
@@ -24,7 +26,7 @@ _BODY_RGB = (170, 190, 210)
 _GHOST_RGB = (255, 80, 60)
 _SCALE_STEPS = 9
 # Shadows cost a second render pass, and software GL (no GPU) pays for it per frame.
-_NO_SHADOW = {"cast_shadow": False, "receive_shadow": False}
+_NO_SHADOW: dict[str, Any] = {"cast_shadow": False, "receive_shadow": False}
 
 
 def _unit_box(direction: float, depth_m: float, height_m: float):
@@ -86,7 +88,8 @@ class DdcScene:
             cap = lay.left_cap_x_m if d > 0 else lay.right_cap_x_m
             vertices, faces = _unit_box(d, depth * 0.96, h * 0.94)
             self.chambers.append(self._mesh_simple(
-                f"{_ROOT}/chamber_{i + 1}", vertices, faces, color=(128, 128, 128),
+                f"{_ROOT}/chamber_{i + 1}", vertices=vertices, faces=faces,
+                color=(128, 128, 128),
                 flat_shading=True, position=(cap, 0.0, float(z)),
                 scale=(lay.half_length_m, 1.0, 1.0)))
             always_inside = cap + d * (lay.half_length_m - lay.stroke_limit_m) / 2
@@ -164,6 +167,11 @@ class DdcScene:
         self.valves = [[self._box(f"{_ROOT}/valve_{i + 1}_{j + 1}", color=(90, 90, 90),
                                    dimensions=(0.05, 0.05, 0.05), position=valves[i, j])
                         for j in range(m)] for i in range(n)]
+        for i in range(n):          # Vi.j: chamber i to line j (the legend says so)
+            for j in range(m):
+                sc.add_label(f"{_ROOT}/valve_{i + 1}_{j + 1}_label", f"V{i + 1}.{j + 1}",
+                             position=valves[i, j] + (0.0, 0.0, -0.045),
+                             anchor="top-center", font_screen_scale=0.55)
 
     def _build_pressure_scale(self) -> None:
         lay, sc = self.layout, self.scene
@@ -186,14 +194,14 @@ class DdcScene:
 
     # -- per frame ------------------------------------------------------------------
 
-    def _box(self, *args, **kwargs):
-        return self.scene.add_box(*args, **_NO_SHADOW, **kwargs)
+    def _box(self, name: str, **kwargs: Any) -> Any:
+        return self.scene.add_box(name, **{**_NO_SHADOW, **kwargs})
 
-    def _cylinder(self, *args, **kwargs):
-        return self.scene.add_cylinder(*args, **_NO_SHADOW, **kwargs)
+    def _cylinder(self, name: str, **kwargs: Any) -> Any:
+        return self.scene.add_cylinder(name, **{**_NO_SHADOW, **kwargs})
 
-    def _mesh_simple(self, *args, **kwargs):
-        return self.scene.add_mesh_simple(*args, **_NO_SHADOW, **kwargs)
+    def _mesh_simple(self, name: str, **kwargs: Any) -> Any:
+        return self.scene.add_mesh_simple(name, **{**_NO_SHADOW, **kwargs})
 
     def _set(self, handle, attr: str, value) -> None:
         """Assign ``handle.attr = value`` only when it differs from what was last sent
