@@ -70,7 +70,7 @@ class SessionOptions:
     plot_every: int = 3
     max_lag_s: float = 0.25
     scene_every: int = 1
-    low_scene_every: int = 6
+    low_scene_every: int = 10
 
     def __post_init__(self):
         if not 0 < self.frame_rate_hz <= 30:
@@ -200,6 +200,7 @@ class DashboardSession:
                                                             "software", "none"))
         self.low_graphics = self.graphics_mode == "low" or (
             self.graphics_mode == "auto" and software)
+        self.bridge.set_low_graphics(self.low_graphics)
 
     def _on_info(self, info: dict) -> None:
         """The page's address, size and renderer: URL settings, graphics, framing."""
