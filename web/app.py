@@ -24,7 +24,7 @@ from .defaults import DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_SESSIONS
 from .live import ControllerFactory, LiveSimulation
 from .origins import OriginPolicy, install_origin_check
 from .runs import RunsClient, RunsPoller
-from .session import DashboardSession, SessionOptions
+from .session import CAMERA_LOOK_AT, CAMERA_POSITION, DashboardSession, SessionOptions
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
 
@@ -97,8 +97,8 @@ class Dashboard:
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.server.scene.add_grid("/grid", width=4.0, height=2.0, cell_size=0.1,
                                    position=(0.4, 0.0, -0.62))
-        self.server.initial_camera.position = (0.72, -1.45, 0.5)
-        self.server.initial_camera.look_at = (0.72, 0.0, -0.1)
+        self.server.initial_camera.position = tuple(CAMERA_POSITION)
+        self.server.initial_camera.look_at = tuple(CAMERA_LOOK_AT)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._stop = threading.Event()

@@ -150,7 +150,9 @@ class CylinderLayout:
         n_lines = len(system.line_pressures_pa)
         line_y = (np.arange(n_lines) - (n_lines - 1) / 2) * 0.6 * depth
         manifold_z = -tops[-1] / 2 - 0.6 * l0
-        rod_length = 1.2 * l0
+        # Long enough that at the far -x end of the stroke the rod still leaves the right
+        # cap and the mass clears the cap (plate of 0.02 m outside its inner face).
+        rod_length = l0 + system.stroke_limit_m + 2 * thickness + 0.02
         mass = 0.8 * depth
         return cls(
             half_length_m=l0, stroke_limit_m=system.stroke_limit_m,

@@ -38,14 +38,14 @@ from .runs_panel import RunsPanel
 from .scene import DdcScene
 from .trials import TrialTracker
 
-__all__ = ["DashboardSession", "SessionOptions"]
+__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT"]
 
 log = logging.getLogger(__name__)
 # A late frame is made up for by sending the next ones at once, up to this many.
 _CATCH_UP_FRAMES = 3
 # The default camera, and the scene width (px) it frames; narrower views back off.
-_CAMERA_POSITION = np.array((0.72, -1.45, 0.5))
-_CAMERA_LOOK_AT = np.array((0.72, 0.0, -0.1))
+CAMERA_POSITION = np.array((0.84, -1.6, 0.55))
+CAMERA_LOOK_AT = np.array((0.84, 0.0, -0.1))
 _FRAMED_WIDTH_PX = 900.0
 _PANEL_WIDTH_PX = 420.0
 
@@ -210,9 +210,9 @@ class DashboardSession:
         width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
         scene_px = max(width - _PANEL_WIDTH_PX, 250.0)
         back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
-        self.client.camera.look_at = tuple(_CAMERA_LOOK_AT)
+        self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
         self.client.camera.position = tuple(
-            _CAMERA_LOOK_AT + back_off * (_CAMERA_POSITION - _CAMERA_LOOK_AT))
+            CAMERA_LOOK_AT + back_off * (CAMERA_POSITION - CAMERA_LOOK_AT))
         if not first:
             return
         asked = settings_from_url(str(info.get("href", "")))

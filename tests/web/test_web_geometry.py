@@ -114,3 +114,16 @@ def test_layout_follows_any_chamber_and_line_count():
     # Each valve column sits under its chamber's cap side, inside the body's length.
     assert lay.port_x_m[0] < 0 < lay.port_x_m[1]
     assert lay.left_cap_x_m < lay.port_x_m.min() and lay.port_x_m.max() < lay.right_cap_x_m
+
+
+@pytest.mark.parametrize("exaggeration", [1.0, 2.0, 5.0, 10.0])
+def test_mass_clears_the_right_cap_and_the_rod_shows_over_the_whole_stroke(exaggeration):
+    lay = CylinderLayout.from_system(SystemConfig())
+    cap_outer = lay.right_cap_x_m + 0.02           # the cap plate the scene draws
+    for x in np.linspace(-0.3, 0.3, 61):           # beyond the stroke too: clipped
+        xd = lay.display_x(x, exaggeration)
+        mass_left = lay.mass_centre_x(xd) - lay.mass_size_m / 2
+        rod_right = lay.rod_centre_x(xd) + lay.rod_length_m / 2
+        assert mass_left > cap_outer                # never drawn inside the cylinder
+        assert rod_right > cap_outer                # the rod is seen between cap and mass
+        assert lay.mass_centre_x(xd) + lay.mass_size_m / 2 < lay.wall_x_m
