@@ -7,8 +7,6 @@ and the number box beside each slider sends every keystroke as a value. The scri
 * it reports ``{"href", "width", "height", "renderer"}`` on load and on resize,
   through a text input of the session that it hides (typing a value into a React
   input and firing ``input`` is what a user does);
-* in low-graphics mode (:meth:`ClientBridge.set_low_graphics`, which re-renders the
-  script) it draws the 3D view at half resolution;
 * it holds back keystrokes in a slider's number box and sends the typed text once,
   on Enter or when the box loses focus, as ``{"typed": {"uuid", "text"}}``. The
   session parses, clamps and applies it (:meth:`ClientBridge.on_typed`) and the box
@@ -38,17 +36,6 @@ PANEL_CSS = """
 _SCRIPT = r"""
 (function () {
   var infoUuid = "%(uuid)s";
-  var low = %(low)s;
-  function applyLow() {
-    // Low graphics: the 3D view drawn at half resolution (a quarter of the pixels that
-    // software GL pays for), scaled back up to fill its place.
-    var c = Array.prototype.find.call(document.querySelectorAll('canvas'),
-                                      function (e) { return !e.closest('.uplot'); });
-    if (!c || !c.parentElement) { setTimeout(applyLow, 500); return; }
-    var p = c.parentElement, s = p.style;
-    s.width = low ? '50%%' : ''; s.height = low ? '50%%' : '';
-    s.transform = low ? 'scale(2)' : ''; s.transformOrigin = low ? '0 0' : '';
-  }
   function row(uuid) {
     var label = document.querySelector('label[for="' + uuid + '"]');
     return label ? label.closest('.mantine-Flex-root') : null;
@@ -112,7 +99,6 @@ _SCRIPT = r"""
       clearTimeout(timer); timer = setTimeout(info, 300);
     });
   }
-  applyLow();
   if (window.ddcInfoSent !== infoUuid) { window.ddcInfoSent = infoUuid; info(); }
 })();
 """
@@ -137,22 +123,11 @@ class ClientBridge:
         self._on_typed = on_typed
         self.info: dict = {}
         self.box = gui.add_text("ddc client", "", hint="filled in by the page's script")
-        self.low = False
-        self.html = gui.add_html(self._html())
+        script = escape(_SCRIPT % {"uuid": self.box._impl.uuid}, quote=True)
+        self.html = gui.add_html(
+            f"<style>{PANEL_CSS}</style>"
+            f'<img alt="" src="data:," style="display:none" onerror="{script}">')
         self.box.on_update(lambda _: self._received(self.box.value))
-
-    def _html(self) -> str:
-        script = escape(_SCRIPT % {"uuid": self.box._impl.uuid,
-                                   "low": "true" if self.low else "false"}, quote=True)
-        return (f"<style>{PANEL_CSS}</style>"
-                f'<img alt="" src="data:,{int(self.low)}" style="display:none" '
-                f'onerror="{script}">')
-
-    def set_low_graphics(self, low: bool) -> None:
-        """Draw the 3D view at half (low) or full resolution from now on."""
-        if low != self.low:
-            self.low = low
-            self.html.content = self._html()
 
     def _received(self, raw: str) -> None:
         text = raw.rsplit(" #", 1)[0]

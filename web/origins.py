@@ -10,12 +10,6 @@ that closes a refused connection (code 1008) there, so it never becomes a client
 
 A handshake without ``Origin`` does not come from a browser page (a script or a test
 client) and is let through: such a client could send any header it liked anyway.
-
-viser counts a client as connected at its first camera message, which a browser sends
-only after its first WebGL frame: seconds to minutes in software GL on a busy machine,
-with the readouts waiting for it. So an accepted connection is also handed a stand-in
-camera message at once (``connect_at_once``): its session starts and sends its panel
-while the browser still sets up the 3D view; the browser's own camera messages follow.
 """
 
 from __future__ import annotations
@@ -25,15 +19,10 @@ from collections.abc import Iterable
 from urllib.parse import urlsplit
 
 import viser
-from viser._messages import ViewerCameraMessage
 
 __all__ = ["OriginPolicy", "install_origin_check", "normalize_origin"]
 
 log = logging.getLogger(__name__)
-_STAND_IN_CAMERA = ViewerCameraMessage(
-    wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, -3.0, 1.0), fov=1.0, near=0.01, far=100.0,
-    image_height=720, image_width=1280, look_at=(0.0, 0.0, 0.0),
-    up_direction=(0.0, 0.0, 1.0))
 
 
 def normalize_origin(origin: str) -> str:
@@ -70,13 +59,11 @@ class OriginPolicy:
 
 
 def install_origin_check(server: viser.ViserServer, policy: OriginPolicy,
-                         refused: set[int], connect_at_once: bool = True) -> None:
+                         refused: set[int]) -> None:
     """Close websocket connections of ``server`` whose Origin ``policy`` refuses.
 
     The ids of refused clients are added to ``refused`` (so that a session is never
-    built for one whose camera message was already buffered). With
-    ``connect_at_once`` an accepted client is connected without waiting for its
-    browser's first camera message.
+    built for one whose camera message was already buffered).
     """
     websock = server._websock_server
 
@@ -88,8 +75,6 @@ def install_origin_check(server: viser.ViserServer, policy: OriginPolicy,
         headers = connection.request.headers
         origin, host = headers.get("Origin"), headers.get("Host")
         if policy.allows(origin, host):
-            if connect_at_once:
-                await conn._handle_incoming_message(conn.client_id, _STAND_IN_CAMERA)
             return
         refused.add(conn.client_id)
         policy.refused += 1

@@ -200,7 +200,6 @@ class DashboardSession:
                                                             "software", "none"))
         self.low_graphics = self.graphics_mode == "low" or (
             self.graphics_mode == "auto" and software)
-        self.bridge.set_low_graphics(self.low_graphics)
 
     def _on_info(self, info: dict) -> None:
         """The page's address, size and renderer: URL settings, graphics, framing."""

@@ -72,6 +72,10 @@ def test_controls_and_readouts_share_one_viewport(browser, dashboard):
                       page.locator('[role="slider"]').first,
                       page.get_by_text("tracking error e = x_ref - x").first):
             assert in_viewport(page, thing, 768), thing
+        # ...and the 3D scene is drawn beside them (not a blank view).
+        time.sleep(3.0)
+        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("L"))
+        assert shot[100:600, 100:900].std() > 10
     finally:
         page.close()
 
