@@ -237,9 +237,11 @@ def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
         second.get_by_text("Dashboard full").first.wait_for(timeout=90000)
         assert session.alive
         d.idle_timeout_s = 3.0        # read live: the first tab has been idle longer
+        wait_until(lambda: not session.alive, timeout_s=30, what="idle session ended")
+        d.idle_timeout_s = 3600.0     # so that the admitted tab is not idle at once
         first.get_by_text("Session ended").first.wait_for(timeout=30000)
-        second.get_by_text("in effect:").first.wait_for(timeout=30000)
-        assert not session.alive   # (the second one, idle too, ends 3 s later)
+        second.get_by_text("in effect:").first.wait_for(timeout=60000)
+        assert len(d.sessions) == 1 and session not in d.sessions.values()
     finally:
         first.close()
         second.close()
