@@ -171,7 +171,8 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
     keys = tmp_path / "keys.txt"
     keys.write_text("student-key-0001\n")
     server = ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)})
-    with server.start(timeout_s=300):
+    server.start(timeout_s=300)   # a first start compiles the numba kernels
+    try:
         d = dashboard(api_url=server.url, runs_period_s=0.5)
         page = open_page(browser, d.url)
         try:
@@ -184,6 +185,8 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
             assert runs["count"] == 0
         finally:
             page.close()
+    finally:
+        server.stop()
 
 
 class _ForeignPage(BaseHTTPRequestHandler):
