@@ -99,7 +99,7 @@ _SCRIPT = r"""
       clearTimeout(timer); timer = setTimeout(info, 300);
     });
   }
-  info();
+  if (window.ddcInfoSent !== infoUuid) { window.ddcInfoSent = infoUuid; info(); }
 })();
 """
 

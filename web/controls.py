@@ -99,17 +99,21 @@ def config_from_controls(values: ControlValues, base: SimulationConfig) -> Simul
     kind = CONTROLLER_LABELS[values.controller]
     keep = base.controller.model_dump() if base.controller.kind == kind else {}
     keep.pop("kind", None)
+    controller: PidFsaConfig | Mpc1Config | Mpc2Config
     if kind == "pid":
         controller = PidFsaConfig(**{**keep, "w4": values.w4})
     else:
+        # Live, a decision must come within its step: the solver gets T_s as its budget.
         mpc = {**keep, "sample_time_s": values.sample_time_s,
-               "horizon_s": snap_horizon_s(values.horizon_s, values.sample_time_s)}
+               "horizon_s": snap_horizon_s(values.horizon_s, values.sample_time_s),
+               "time_budget_s": values.sample_time_s}
         if kind == "mpc1":
             controller = Mpc1Config(**{**mpc, "w1": values.w1})
         else:
             controller = Mpc2Config(**{**mpc, "delta_m": values.delta_mm * 1e-3})
-    plant = PlantConfig(kind=values.plant, step_s=base.plant.step_s
-                        if base.plant.kind == values.plant else None)
+    plant = PlantConfig.model_validate(
+        {"kind": values.plant,
+         "step_s": base.plant.step_s if base.plant.kind == values.plant else None})
     return SimulationConfig.model_validate({
         **base.model_dump(exclude={"controller", "plant", "trajectory"}),
         "controller": controller.model_dump(), "plant": plant.model_dump(),

@@ -1,12 +1,15 @@
 """The dashboard as a class uses it, in headless chromium (SwiftShader, no GPU)."""
 
+import io
 import shutil
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import httpx
+import numpy as np
 import pytest
+from PIL import Image
 
 pytestmark = pytest.mark.browser
 
@@ -69,6 +72,10 @@ def test_controls_and_readouts_share_one_viewport(browser, dashboard):
                       page.locator('[role="slider"]').first,
                       page.get_by_text("tracking error e = x_ref - x").first):
             assert in_viewport(page, thing, 768), thing
+        # ...and the 3D scene is drawn beside them (not a blank view).
+        time.sleep(3.0)
+        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("L"))
+        assert shot[100:600, 100:900].std() > 10
     finally:
         page.close()
 
@@ -98,12 +105,18 @@ def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, d
         assert session.simulation.config.controller.delta_m == pytest.approx(3e-3)
         assert session.speed == 0.5
         # e(t) in mm with the +-delta band (series of the chart), and the note.
-        page.get_by_text("+delta").first.wait_for(timeout=10000)
-        page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=10000)
-        wait_until(lambda: len(session.live.error.data[0]) > 20, what="e(t) samples")
-        t, e, upper, lower, broken = session.live.error.data
+        page.get_by_text("+delta").first.wait_for(timeout=30000)
+        page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
+        time.sleep(2.0)
+        wait_until(lambda: len(session.live.band.data[0]) > 20, what="e(t) samples")
+        t, e, upper, lower, beyond = session.live.band.data
         assert set(upper.tolist()) == {3.0} and set(lower.tolist()) == {-3.0}
-        assert ((broken == broken) == (abs(e) > 3.0)).all()   # dots where it is broken
+        assert ((beyond != 0) == (abs(e) > 3.0)).all()   # marked where it is broken
+        assert np.allclose(np.abs(beyond[beyond != 0]), np.abs(e[beyond != 0]) - 3.0)
+        assert np.isfinite(np.concatenate([t, e, beyond])).all()   # uPlot draws no NaN
+        # The chart is drawn: its canvas is not blank.
+        chart = page.locator(".uplot canvas").first
+        assert np.asarray(Image.open(io.BytesIO(chart.screenshot())).convert("L")).std() > 5
     finally:
         page.close()
 
@@ -157,7 +170,9 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
                                                                  tmp_path):
     keys = tmp_path / "keys.txt"
     keys.write_text("student-key-0001\n")
-    with ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)}) as server:
+    server = ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)})
+    server.start(timeout_s=300)   # a first start compiles the numba kernels
+    try:
         d = dashboard(api_url=server.url, runs_period_s=0.5)
         page = open_page(browser, d.url)
         try:
@@ -170,6 +185,8 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
             assert runs["count"] == 0
         finally:
             page.close()
+    finally:
+        server.stop()
 
 
 class _ForeignPage(BaseHTTPRequestHandler):
@@ -223,9 +240,11 @@ def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
         second.get_by_text("Dashboard full").first.wait_for(timeout=90000)
         assert session.alive
         d.idle_timeout_s = 3.0        # read live: the first tab has been idle longer
+        wait_until(lambda: not session.alive, timeout_s=30, what="idle session ended")
+        d.idle_timeout_s = 3600.0     # so that the admitted tab is not idle at once
         first.get_by_text("Session ended").first.wait_for(timeout=30000)
-        second.get_by_text("in effect:").first.wait_for(timeout=30000)
-        assert not session.alive   # (the second one, idle too, ends 3 s later)
+        second.get_by_text("in effect:").first.wait_for(timeout=60000)
+        assert len(d.sessions) == 1 and session not in d.sessions.values()
     finally:
         first.close()
         second.close()
