@@ -28,7 +28,7 @@ def _sine(amplitude_m: float, frequency_hz: float, cycles: int) -> TrajectoryCon
     return TrajectoryConfig(samples=[(float(a), float(b)) for a, b in zip(t, x, strict=False)])
 
 
-DEFAULT_TRAJECTORY = "GUIDE default (38 s)"
+DEFAULT_TRAJECTORY = "paper test trajectory (38 s)"
 TRAJECTORY_PRESETS: dict[str, TrajectoryConfig] = {
     DEFAULT_TRAJECTORY: TrajectoryConfig(),
     "steps +-50 mm (16 s)": _chain([(1, 0.0), (2, 0.05), (3, 0.05), (2, -0.05), (3, -0.05),

@@ -97,7 +97,8 @@ class ServerProcess:
                 self.kill()
 
     def __enter__(self) -> ServerProcess:
-        return self.start()
+        """Start unless ``start()`` already did (``with ServerProcess(...).start():``)."""
+        return self if self.process is not None else self.start()
 
     def __exit__(self, *exc) -> None:
         self.stop()
