@@ -57,9 +57,10 @@ def _claims(rep: Reproduction) -> list[str]:
         f"{TRACKING_E_MAX_MM:g} mm; the paper's worst Table 3 row reaches 9.3 mm). A trend "
         f"holds when the Spearman rank correlation over those points is at least "
         f"{TREND_THRESHOLD:g} in the claimed direction and stays so with any one point "
-        f"left out. Claim 6: each controller at its least-energy setting that meets the "
-        f"target error, each tuned run within {TUNED_TOLERANCE * 100:.0f} % of the target, "
-        f"and both ratios at least {SEVERAL:g}x.", "",
+        f"left out. Claim 6: each controller at its least-energy setting at the target "
+        f"error (the tuner searches e_mse within {TUNED_TOLERANCE * 100:.0f} % below it), each "
+        f"tuned run within {TUNED_TOLERANCE * 100:.0f} % of the target, and both ratios at "
+        f"least {SEVERAL:g}x.", "",
         "| # | claim | reproduced | evidence |", "|---|---|---|---|"]
     for c in rep.claims:
         lines.append(f"| {c.number} | {c.text} | {_verdict(c)} | {c.evidence} |")
