@@ -19,7 +19,6 @@ if shutil.which("chromium") is None:
 
 from tests.support.dashboard_probe import launch_chromium, wait_until  # noqa: E402
 from tests.support.server_process import ServerProcess  # noqa: E402
-from web.app import Dashboard  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -28,20 +27,6 @@ def browser():
         b = launch_chromium(p)
         yield b
         b.close()
-
-
-@pytest.fixture
-def dashboard():
-    made = []
-
-    def make(**kwargs):
-        d = Dashboard("127.0.0.1", 0, **kwargs)
-        made.append(d)
-        return d
-
-    yield make
-    for d in made:
-        d.stop()
 
 
 def open_page(browser, url, width=1366, height=768):

@@ -8,7 +8,6 @@ import pytest
 
 from ddc_core.controllers import Mpc
 from tests.support.dashboard_probe import ProbeClient, wait_until
-from web.app import Dashboard
 from web.geometry import pressure_rgb, valve_rgb
 
 
@@ -28,20 +27,6 @@ class SceneRecorder:
                 self.position[name] = tuple(message["position"])
             elif kind == "SceneNodeUpdateMessage":
                 self.props.setdefault(name, {}).update(message["updates"])
-
-
-@pytest.fixture
-def dashboard():
-    made = []
-
-    def make(**kwargs):
-        d = Dashboard("127.0.0.1", 0, **kwargs)
-        made.append(d)
-        return d
-
-    yield make
-    for d in made:
-        d.stop()
 
 
 def connect(d, **kwargs):
