@@ -19,8 +19,16 @@ _NEEDS = {
 }
 
 
+# Tests of these markers drive a real browser, cluster or MIQP solver: always slow.
+_SLOW_BY_NATURE = ("browser", "dask", "scip")
+
+
+@pytest.hookimpl(tryfirst=True)  # before ``-m "not slow"`` deselects
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Skip the tests of a marker whose real part this machine lacks."""
+    """Mark browser, dask and scip tests slow; skip those whose real part is missing."""
+    for item in items:
+        if any(marker in item.keywords for marker in _SLOW_BY_NATURE):
+            item.add_marker(pytest.mark.slow)
     for marker, (available, reason) in _NEEDS.items():
         if available():
             continue

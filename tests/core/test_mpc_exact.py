@@ -65,6 +65,7 @@ def test_sixteen_levels_equal_brute_force(config):
     check_against_brute_force(config, SYSTEM_16, (1, 2, 3, 4), 5, 0.01, seed=3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config, spread_m, infeasible", [
     (Mpc1Config(), 0.006, 0), (Mpc1Config(w1=1e-5), 0.006, 0),
     (Mpc2Config(delta_m=1e-3), 0.003, 0), (Mpc2Config(delta_m=1e-3), 0.03, 1)])

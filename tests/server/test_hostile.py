@@ -25,6 +25,8 @@ import pytest
 
 from tests.support.server_process import ServerProcess, wait_run
 
+pytestmark = pytest.mark.slow  # real uvicorn servers with worker processes, probed throughout
+
 HEALTH_MEDIAN_S = 0.100
 HEALTH_MAX_S = 1.5
 KEYS = {"alice": "key-alice-0123", "bob": "key-bob-4567"}

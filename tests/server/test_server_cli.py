@@ -8,6 +8,7 @@ import sys
 import time
 
 import httpx
+import pytest
 
 from tests.support.server_process import ServerProcess, free_port
 
@@ -44,6 +45,7 @@ def test_bad_settings_exit_2_naming_the_field(tmp_path):
     one_line_error(serve(tmp_path, "--executor", "ray://x"), "executor", "tls://")
 
 
+@pytest.mark.slow  # waits out the Dask connect timeout
 def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     port = free_port()
     one_line_error(serve(tmp_path, "--executor", f"dask://127.0.0.1:{port}"),

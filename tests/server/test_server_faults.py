@@ -8,8 +8,11 @@ import time
 
 import httpx
 import psutil
+import pytest
 
 from tests.support.server_process import ServerProcess, wait_run
+
+pytestmark = pytest.mark.slow  # real servers killed and restarted
 
 # About 1.5 s of wall time each (hydraulic plant at a 10 us step).
 RUN = {"duration_s": 30.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},

@@ -13,6 +13,8 @@ from schemathesis.checks import negative_data_rejection, positive_data_acceptanc
 
 from tests.support.server_process import ServerProcess
 
+pytestmark = pytest.mark.slow  # every API operation fuzzed against a real server
+
 # Short runs only: generated configs are queued for real, so cap what each may simulate.
 ENV = {"DDC_MAX_DURATION_S": "1", "DDC_MAX_SWEEP_POINTS": "20"}
 

@@ -14,6 +14,8 @@ from tests.support.dashboard_probe import ProbeClient, wait_until
 from tests.support.server_process import ServerProcess, free_port
 from web.app import Dashboard
 
+pytestmark = pytest.mark.slow  # a real job API with keys beside real dashboards
+
 KEY_A, KEY_B = "key-alpha-0123456789", "key-bravo-9876543210"
 
 
