@@ -59,6 +59,22 @@ def _write_rows(path: Path, header: list[str], columns: list[np.ndarray]) -> Non
         writer.writerows(zip(*(np.asarray(c).tolist() for c in columns), strict=True))
 
 
+def _step_axes(ax, t, y, ylabel: str, title: str) -> None:
+    """A step response on ``ax``."""
+    ax.plot(t, y)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+
+
+def _save(fig, path) -> None:
+    """Write ``fig`` as a PNG and free it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def _bode_axes(fig, grid, row: int, tf, title: str):
     mag, phase = bode(tf)
     ax_m, ax_p = fig.add_subplot(grid[row, 0]), fig.add_subplot(grid[row, 1])
@@ -98,15 +114,9 @@ def write_control_figures(out: Path, system: SystemConfig, pid: PidFsaConfig,
     fig = plt.figure(figsize=(11, 7))
     grid = fig.add_gridspec(2, 2)
     _bode_axes(fig, grid, 0, tfs["G_p"], "Fig. 3: G_p = 1 / (M s^2 + B s + K), Bode")
-    ax = fig.add_subplot(grid[1, :])
-    ax.plot(t_load, y_load * 1e6)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("x per unit force step [um/N]")
-    ax.set_title("Fig. 3: step response of G_p", fontsize=9)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig3.png", dpi=100)
-    plt.close(fig)
+    _step_axes(fig.add_subplot(grid[1, :]), t_load, y_load * 1e6,
+               "x per unit force step [um/N]", "Fig. 3: step response of G_p")
+    _save(fig, out / "fig3.png")
 
     fig = plt.figure(figsize=(11, 13))
     grid = fig.add_gridspec(4, 2)
@@ -118,15 +128,9 @@ def write_control_figures(out: Path, system: SystemConfig, pid: PidFsaConfig,
                f"{margins['gain_margin_db']:.1f} dB at {margins['phase_crossover_rad_s']:.1f} "
                f"rad/s, phase margin {margins['phase_margin_deg']:.1f} deg at "
                f"{margins['gain_crossover_rad_s']:.1f} rad/s")
-    ax = fig.add_subplot(grid[3, :])
-    ax.plot(t_closed, y_closed)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("x / x_ref")
-    ax.set_title("Fig. 4d: closed-loop position step", fontsize=9)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig4.png", dpi=100)
-    plt.close(fig)
+    _step_axes(fig.add_subplot(grid[3, :]), t_closed, y_closed, "x / x_ref",
+               "Fig. 4d: closed-loop position step")
+    _save(fig, out / "fig4.png")
     info_load = control.step_info(tfs["G_p"])
     info_closed = control.step_info(tfs["T"])
     return {"tau_f_s": tau_f_s, "margins": margins,
