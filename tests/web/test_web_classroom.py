@@ -57,10 +57,13 @@ def test_controls_and_readouts_share_one_viewport(browser, dashboard):
                       page.locator('[role="slider"]').first,
                       page.get_by_text("tracking error e = x_ref - x").first):
             assert in_viewport(page, thing, 768), thing
-        # ...and the 3D scene is drawn beside them (not a blank view).
-        time.sleep(3.0)
-        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("L"))
-        assert shot[100:600, 100:900].std() > 10
+        # ...and the 3D scene is drawn beside them (not a blank view). Software GL draws
+        # its first frame late, so wait for it rather than for a fixed time.
+        def scene_drawn() -> bool:
+            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("L"))
+            return bool(shot[100:600, 100:900].std() > 10)
+
+        wait_until(scene_drawn, 60, "3D scene drawn beside the controls")
     finally:
         page.close()
 
@@ -92,7 +95,6 @@ def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, d
         # e(t) in mm with the +-delta band (series of the chart), and the note.
         page.get_by_text("+delta").first.wait_for(timeout=30000)
         page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
-        time.sleep(2.0)
         wait_until(lambda: len(session.live.band.data[0]) > 20, what="e(t) samples")
         t, e, upper, lower, beyond = session.live.band.data
         assert set(upper.tolist()) == {3.0} and set(lower.tolist()) == {-3.0}
