@@ -2,9 +2,9 @@
 
 ``ddc_core`` knows nothing of ``server`` or ``web``; this package is the one place that puts
 them together. Building the parser imports pydantic and the config models only; the heavy
-libraries (numba, scipy, uvicorn, viser) load when a command runs. ``serve`` and
-``dashboard`` first compile the solver kernels when numba's cache lacks them, saying so on
-stderr (``ddc warmup`` does it ahead).
+libraries (numba, scipy, uvicorn, viser) load when a command runs. ``serve`` (once its
+settings and ports are checked) and ``dashboard`` compile the solver kernels when numba's
+cache lacks them, saying so on stderr (``ddc warmup`` does it ahead).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="serve the job API and the live dashboard",
                        formatter_class=formatter)
     serve.add_serve_args(p)
-    p.set_defaults(func=_warm_then(serve.run_serve))
+    p.set_defaults(func=serve.run_serve)   # compiles after its flags and ports are checked
     p = sub.add_parser("dashboard", help="serve the live 3D dashboard alone",
                        formatter_class=formatter)
     add_dashboard_args(p)

@@ -28,6 +28,22 @@ def run_serve(args: argparse.Namespace) -> int:
     return run_api(args, sidecar=lambda settings: _start_dashboard(settings, options))
 
 
+def _check_dashboard_port_then_warm(settings) -> None:
+    """Refuse a busy ``--dashboard-port``, then compile what numba's cache lacks.
+
+    Called once the API's settings are valid and its port is bound, so every bad flag or
+    busy port is reported at once, not after a cold cache's compile.
+    """
+    import sys
+
+    from ddc_core.warmup import TASKS, warm
+    from server.cli import bind_port
+
+    if settings.dashboard_port != 0:
+        bind_port(settings.host, settings.dashboard_port, "--dashboard-port").close()
+    warm(TASKS, sys.stderr)
+
+
 def _start_dashboard(settings, options: dict):
     """Start the dashboard for ``settings``; it talks to the API over HTTP like any client.
 
@@ -35,11 +51,10 @@ def _start_dashboard(settings, options: dict):
     ``--dashboard-port`` is a ValueError naming the flag, never a silent move. The dashboard
     holds no API key: with ``DDC_API_KEYS`` each dashboard user enters their own.
     """
+    _check_dashboard_port_then_warm(settings)
     if settings.dashboard_port == 0:
         return None
-    from server.cli import bind_port
     from web.app import start_dashboard
 
-    bind_port(settings.host, settings.dashboard_port, "--dashboard-port").close()
     api_url = f"http://{settings.host}:{settings.port}"
     return start_dashboard(settings.host, settings.dashboard_port, api_url, **options)
