@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from ddc_core.warmup import NOTICE, TASKS
+from ddc_core.warmup import NOTICE, TASKS, tasks_for
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -54,12 +54,15 @@ def test_first_simulate_says_it_compiles_and_the_second_does_not(tmp_path):
     assert " done in " in line and first.stdout.startswith("completed: simulated 1 s")
     second = run(["-m", "ddc_cli", "simulate", "--duration", "1", "--no-progress"], cache)
     assert second.returncode == 0 and "compiling" not in second.stderr, second.stderr
-    # A hydraulic MPC run then compiles the hydraulic plant and the solver, not the ideal one.
-    mpc = run(["-m", "ddc_cli", "simulate", "--plant", "hydraulic", "--controller", "mpc2",
-               "--duration", "0.5", "--no-progress"], cache)
-    assert mpc.returncode == 0, mpc.stderr
-    line = mpc.stderr.splitlines()[0]
-    assert "[1/2] hydraulic plant + PID+FSA" in line and "[2/2] MPC exact solver" in line
+
+
+def test_a_run_warms_only_the_groups_its_plant_and_controller_use():
+    ideal, hydraulic, solver = TASKS
+    assert tasks_for("ideal", "pid") == (ideal,)
+    assert tasks_for("lag", "pid") == (ideal,)  # the lag plant runs in the ideal kernel
+    assert tasks_for("hydraulic", "pid") == (hydraulic,)
+    assert tasks_for("hydraulic", "mpc2") == (hydraulic, solver)
+    assert tasks_for("lag", "mpc1") == (ideal, solver)
 
 
 @pytest.mark.slow
