@@ -21,9 +21,11 @@ from ddc_core.config import Mpc1Config, Mpc2Config, PlantConfig, SimulationConfi
 from ddc_core.simulation import build_controller
 
 from .defaults import DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_SESSIONS
+from .handshake import install_connect_at_handshake
 from .live import ControllerFactory, LiveSimulation
 from .origins import OriginPolicy, install_origin_check
 from .runs import RunsClient, RunsPoller
+from .scene import configure_lighting
 from .session import CAMERA_LOOK_AT, CAMERA_POSITION, DashboardSession, SessionOptions
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
@@ -94,9 +96,9 @@ class Dashboard:
         self.server = viser.ViserServer(host=host, port=port, label="DDC live dashboard",
                                         verbose=False)
         install_origin_check(self.server, self.origin_policy, self.refused)
+        install_connect_at_handshake(self.server, self.refused)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
-        self.server.scene.add_grid("/grid", width=4.0, height=2.0, cell_size=0.1,
-                                   position=(0.4, 0.0, -0.62))
+        configure_lighting(self.server.scene)
         self.server.initial_camera.position = tuple(CAMERA_POSITION)
         self.server.initial_camera.look_at = tuple(CAMERA_LOOK_AT)
         self.server.on_client_connect(self._connect)

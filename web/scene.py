@@ -3,6 +3,13 @@
 Only what changed is sent: viser skips a property assignment equal to the present
 value, and colours are whole RGB values, so a level held still costs no messages
 beyond the moving parts and the labels.
+
+What the browser draws per frame is kept cheap for software GL (measured in
+SwiftShader, see docs/dashboard.md): :func:`configure_lighting` lights the scene with
+a hemisphere light and the default lights without shadows instead of viser's image
+based environment map and shadow cascades, and the floor grid (a shader over most of
+the view) is drawn only in full graphics, once the browser has said it renders on a
+GPU (:meth:`DdcScene.show_grid`).
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ from ddc_core.config import SystemConfig
 from .geometry import CylinderLayout, pressure_rgb, valve_rgb
 from .live import LiveFrame
 
-__all__ = ["DdcScene"]
+__all__ = ["DdcScene", "configure_lighting"]
 
 _ROOT = "/ddc"
 _LINE_RGB = (120, 120, 130)
@@ -27,6 +34,14 @@ _GHOST_RGB = (255, 80, 60)
 _SCALE_STEPS = 9
 # Shadows cost a second render pass, and software GL (no GPU) pays for it per frame.
 _NO_SHADOW: dict[str, Any] = {"cast_shadow": False, "receive_shadow": False}
+
+
+def configure_lighting(scene: viser.SceneApi) -> None:
+    """Light ``scene`` (the server's, for every tab) without an environment map or
+    shadows: each costs software GL a pass per frame, and no mesh here casts one."""
+    scene.configure_environment_map(hdri=None)
+    scene.configure_default_lights(enabled=True, cast_shadow=False)
+    scene.add_light_hemisphere("/light", intensity=2.0)
 
 
 def _unit_box(direction: float, depth_m: float, height_m: float):
@@ -64,6 +79,8 @@ class DdcScene:
         self.p_max_pa = max(system.line_pressures_pa)
         self.exaggeration = 1.0
         self._sent: dict = {}
+        self.grid = scene.add_grid("/grid", width=4.0, height=2.0, cell_size=0.1,
+                                   position=(0.4, 0.0, -0.62), visible=False)
         self._build()
 
     # -- construction ---------------------------------------------------------------
@@ -237,9 +254,13 @@ class DdcScene:
         self._set(self.level_label, "text", f"level {frame.level}/{self.system.level_count}"
                                             f"   F {frame.force_n / 1e3:+7.1f} kN")
 
+    def show_grid(self, visible: bool) -> None:
+        """Draw the floor grid (full graphics) or not (low graphics)."""
+        self._set(self.grid, "visible", bool(visible))
+
     def set_exaggeration(self, factor: float) -> None:
         """Draw the position ``factor`` times enlarged (clipped to the stroke)."""
         self.layout.display_x(0.0, factor)
         self.exaggeration = float(factor)
-        self.scale_label.text = ("x drawn 1:1" if factor == 1 else
-                                 f"x drawn x{factor:g} (clipped to the stroke)")
+        self._set(self.scale_label, "text", "x drawn 1:1" if factor == 1 else
+                  f"x drawn x{factor:g} (clipped to the stroke)")

@@ -4,8 +4,8 @@ paces them.
 The thread runs at ``frame_rate_hz`` (30 by default): each tick it advances the
 simulation by one frame of wall time x speed (spending at most half a frame on it),
 then sends one batched update (``client.atomic()``) of the readouts and, every
-``scene_every`` ticks (more in low-graphics mode), the scene; the charts are redrawn
-every ``plot_every`` ticks. Paused, "Step" advances one controller sample. A tick
+``scene_every`` ticks (``low_scene_every`` in low-graphics mode), the scene; the
+charts are redrawn every ``plot_every`` ticks. Paused, "Step" advances one controller sample. A tick
 that comes late is made up for (up to three frames), so that the rate holds at 30/s
 on a loaded machine. When the simulation cannot keep up, the debt is capped at
 ``max_lag_s`` of wall time (so it never runs away) and the panel says it is behind.
@@ -48,6 +48,10 @@ CAMERA_POSITION = np.array((0.84, -1.6, 0.55))
 CAMERA_LOOK_AT = np.array((0.84, 0.0, -0.1))
 _FRAMED_WIDTH_PX = 900.0
 _PANEL_WIDTH_PX = 420.0
+# The 3D scene is built once the page has reported its renderer (so that a software
+# renderer's first frame is already a low-graphics one, and the panel, sent first,
+# is not held up by it), or after this long without a report.
+_SCENE_WAIT_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -70,7 +74,7 @@ class SessionOptions:
     plot_every: int = 3
     max_lag_s: float = 0.25
     scene_every: int = 1
-    low_scene_every: int = 10
+    low_scene_every: int = 15
 
     def __post_init__(self):
         if not 0 < self.frame_rate_hz <= 30:
@@ -109,6 +113,9 @@ class DashboardSession:
         self.low_graphics = False
         self.graphics_mode = "auto"
         self.renderer = ""
+        self.exaggeration = 1.0
+        self.scene: DdcScene | None = None     # built once the page says how it draws
+        self._started = time.monotonic()
         self.achieved_speed = 0.0
         self.behind = False
         self.frames_sent = 0
@@ -123,7 +130,6 @@ class DashboardSession:
         self._stop = threading.Event()
         gui = client.gui
         with client.atomic():
-            self.scene = DdcScene(client.scene, self.simulation.config.system)
             self.live = LivePanel(gui)
             tabs = gui.add_tab_group()
             with tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):
@@ -191,7 +197,7 @@ class DashboardSession:
     def _on_view(self, speed: float, exaggeration: float, graphics: str) -> None:
         self.touch()
         self.speed = speed
-        self.scene.set_exaggeration(exaggeration)
+        self.exaggeration = exaggeration
         self.graphics_mode = graphics
         self._choose_graphics()
 
@@ -322,8 +328,15 @@ class DashboardSession:
         plot = self.frames_sent % o.plot_every == 0
         scene_every = o.low_scene_every if self.low_graphics else o.scene_every
         with self.client.atomic():
-            if self.frames_sent % scene_every == 0:
-                self.scene.update(frame)
+            new = self.scene is None and (
+                bool(self.renderer) or time.monotonic() - self._started > _SCENE_WAIT_S)
+            if new:
+                self.scene = DdcScene(self.client.scene, sim.config.system)
+            if self.scene is not None:
+                self.scene.set_exaggeration(self.exaggeration)
+                self.scene.show_grid(not self.low_graphics)
+                if new or self.frames_sent % scene_every == 0:
+                    self.scene.update(frame)
             if plot:
                 history = sim.history()
                 values = self._values_of.get(frame.settings_version, ControlValues())
