@@ -78,6 +78,7 @@ class DdcScene:
         self.p_min_pa = min(system.line_pressures_pa)
         self.p_max_pa = max(system.line_pressures_pa)
         self.exaggeration = 1.0
+        self.updates = 0                 # frames shown (update calls), for the pacing
         self._sent: dict = {}
         self.grid = scene.add_grid("/grid", width=4.0, height=2.0, cell_size=0.1,
                                    position=(0.4, 0.0, -0.62), visible=False)
@@ -230,6 +231,7 @@ class DdcScene:
 
     def update(self, frame: LiveFrame) -> None:
         """Show ``frame``: piston, rod, mass, chambers, valves, ghost and labels."""
+        self.updates += 1
         lay = self.layout
         xd = round(lay.display_x(frame.x_m, self.exaggeration), 5)
         self._set(self.moving, "position", (xd, 0.0, 0.0))

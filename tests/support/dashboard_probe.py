@@ -1,14 +1,16 @@
 """A headless viser client that speaks the websocket protocol: for tests and benchmarks.
 
 It connects like a browser tab (subprotocol ``viser-v<version>``), sends the camera
-message that makes viser count it as connected, decodes every frame the server sends
-(zstd-compressed msgpack plus raw buffers), remembers the GUI elements by label, and
-can move a GUI input as a user would. It renders nothing. :func:`launch_chromium`
+message a browser sends once its 3D view is drawn (unless told not to), decodes every
+frame the server sends (zstd-compressed msgpack plus raw buffers), remembers the GUI
+elements by label, can move a GUI input as a user would and report the page as the
+dashboard's page script does. It renders nothing. :func:`launch_chromium`
 starts the real browser the browser test and the benchmark use.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -43,6 +45,9 @@ class ProbeClient:
         server message, from the receiving thread.
     origin : str, optional
         The ``Origin`` header to send, as a browser page at that origin would.
+    send_camera : bool
+        Send a browser's first camera message at once (False: as a browser whose
+        3D view has not drawn yet).
 
     Attributes
     ----------
@@ -54,7 +59,8 @@ class ProbeClient:
         ``time.perf_counter()`` of each websocket frame received.
     """
 
-    def __init__(self, url: str, on_message=None, origin: str | None = None):
+    def __init__(self, url: str, on_message=None, origin: str | None = None,
+                 send_camera: bool = True):
         self.gui: dict[str, str] = {}
         self.content: dict[str, str] = {}
         self.frames: list[float] = []
@@ -68,7 +74,8 @@ class ProbeClient:
         self._thread = threading.Thread(target=self._receive, daemon=True)
         self._thread.start()
         try:
-            self.send_camera()
+            if send_camera:
+                self.send_camera()
         except ConnectionClosed:  # refused at once (e.g. its Origin): see close_code
             pass
 
@@ -89,6 +96,12 @@ class ProbeClient:
         sent = time.perf_counter()
         self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
         return sent
+
+    def report_page(self, renderer: str, width: int = 1366, height: int = 768,
+                    href: str = "http://127.0.0.1/") -> float:
+        """Report the page as the dashboard's page script does (``web.bridge``)."""
+        payload = {"href": href, "width": width, "height": height, "renderer": renderer}
+        return self.set_value("ddc client", f"{json.dumps(payload)} #{time.time()}")
 
     def wait_for_gui(self, label: str, timeout_s: float = 15.0) -> str:
         """The uuid of the GUI element labelled ``label``, once it has arrived."""

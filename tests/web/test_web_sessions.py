@@ -12,11 +12,13 @@ from web.geometry import pressure_rgb, valve_rgb
 
 
 class SceneRecorder:
-    """Keeps the last position and property values the server sent per scene node."""
+    """Keeps the last position, visibility and property values the server sent per
+    scene node."""
 
     def __init__(self):
         self.lock = threading.Lock()
         self.position = {}
+        self.visible = {}
         self.props = {}
 
     def __call__(self, message, _received):
@@ -27,6 +29,8 @@ class SceneRecorder:
                 self.position[name] = tuple(message["position"])
             elif kind == "SceneNodeUpdateMessage":
                 self.props.setdefault(name, {}).update(message["updates"])
+            elif kind == "SetSceneNodeVisibilityMessage":
+                self.visible[name] = message["visible"]
 
 
 def connect(d, **kwargs):
@@ -111,6 +115,7 @@ def test_scene_shows_the_simulation_state(dashboard):
     try:
         wait_until(lambda: d.sessions, what="session")
         session = next(iter(d.sessions.values()))
+        probe.report_page("ANGLE (NVIDIA GeForce)")   # a browser with a GPU
         wait_until(lambda: session.simulation.t_s > 2.5, what="t > 2.5 s")
         probe.set_value("Run", "Pause")
         wait_until(lambda: not session.playing, what="pause")
@@ -140,6 +145,53 @@ def test_scene_shows_the_simulation_state(dashboard):
         assert "level" in session.scene.level_label.text
     finally:
         probe.close()
+
+
+def test_a_tab_gets_its_panel_at_the_handshake_and_its_scene_after_its_report(dashboard):
+    d = dashboard()
+    recorder = SceneRecorder()
+    # A browser whose 3D view has not drawn yet sends no camera message.
+    probe = ProbeClient(f"ws://127.0.0.1:{d.port}", on_message=recorder, send_camera=False)
+    try:
+        probe.wait_for_gui("Submit run", timeout_s=10)
+        probe.wait_for_markdown("in effect:", timeout_s=10)
+        session = next(iter(d.sessions.values()))
+        assert session.scene is None            # no 3D scene before the page's report
+        probe.report_page("Google SwiftShader")
+        wait_until(lambda: session.scene is not None, 5, "scene built after the report")
+        assert session.low_graphics
+        wait_until(lambda: "/ddc/moving" in recorder.position, 5, "the scene sent")
+    finally:
+        probe.close()
+
+
+def test_low_graphics_sends_the_scene_less_often_and_hides_the_grid(dashboard):
+    d = dashboard()
+    recorders = {"SwiftShader": SceneRecorder(), "ANGLE (NVIDIA GeForce)": SceneRecorder()}
+    probes = {r: connect(d, on_message=rec) for r, rec in recorders.items()}
+    try:
+        wait_until(lambda: len(d.sessions) == 2, what="two sessions")
+        for renderer, probe in probes.items():
+            probe.report_page(renderer)
+        by_renderer = {}
+        wait_until(lambda: all(s.scene is not None for s in d.sessions.values()), 5,
+                   "scenes built")
+        for s in d.sessions.values():
+            by_renderer[s.renderer] = s
+        low, full = by_renderer["SwiftShader"], by_renderer["ANGLE (NVIDIA GeForce)"]
+        assert low.low_graphics and not full.low_graphics
+        before = {k: s.scene.updates for k, s in by_renderer.items()}
+        time.sleep(2.0)
+        low_n = low.scene.updates - before["SwiftShader"]
+        full_n = full.scene.updates - before["ANGLE (NVIDIA GeForce)"]
+        assert 2 <= low_n <= 6          # 2 per second (every 15th of 30 frames)
+        assert full_n >= 40             # every frame
+        with recorders["SwiftShader"].lock, recorders["ANGLE (NVIDIA GeForce)"].lock:
+            assert recorders["SwiftShader"].visible.get("/grid") in (None, False)
+            assert recorders["ANGLE (NVIDIA GeForce)"].visible.get("/grid") is True
+    finally:
+        for probe in probes.values():
+            probe.close()
 
 
 def test_without_an_api_the_runs_panel_says_so(dashboard):
