@@ -16,6 +16,7 @@ import time
 from collections.abc import Iterable
 
 import viser
+from viser._icons import svg_from_icon
 
 from ddc_core.config import Mpc1Config, Mpc2Config, PlantConfig, SimulationConfig
 from ddc_core.simulation import build_controller
@@ -26,7 +27,13 @@ from .live import ControllerFactory, LiveSimulation
 from .origins import OriginPolicy, install_origin_check
 from .runs import RunsClient, RunsPoller
 from .scene import configure_lighting
-from .session import CAMERA_LOOK_AT, CAMERA_POSITION, DashboardSession, SessionOptions
+from .session import (
+    CAMERA_LOOK_AT,
+    CAMERA_POSITION,
+    TAB_ICONS,
+    DashboardSession,
+    SessionOptions,
+)
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
 
@@ -34,8 +41,10 @@ _DEFAULT_OPTIONS = SessionOptions()
 
 
 def warm_up() -> None:
-    """Load the numba kernels of both plants and of the MPC solver now, rather than in
-    the first session that uses them."""
+    """Load the numba kernels of both plants and of the MPC solver, and the panel's tab
+    icons (0.3 s), now rather than in the first sessions that use them."""
+    for _, icon in TAB_ICONS:
+        svg_from_icon(icon)
     for kind in ("ideal", "hydraulic"):
         LiveSimulation(SimulationConfig(plant=PlantConfig(kind=kind))).advance(0.06)
     for controller in (Mpc1Config(), Mpc2Config()):

@@ -38,7 +38,8 @@ from .runs_panel import RunsPanel
 from .scene import DdcScene
 from .trials import TrialTracker
 
-__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT"]
+__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT",
+           "TAB_ICONS"]
 
 log = logging.getLogger(__name__)
 # A late frame is made up for by sending the next ones at once, up to this many.
@@ -46,6 +47,11 @@ _CATCH_UP_FRAMES = 3
 # The default camera, and the scene width (px) it frames; narrower views back off.
 CAMERA_POSITION = np.array((0.84, -1.6, 0.55))
 CAMERA_LOOK_AT = np.array((0.84, 0.0, -0.1))
+# The panel's tabs and their icons (viser reads each icon from a zip file the first
+# time: ``web.app.warm_up`` does that before the first session).
+TAB_ICONS = (("Tune", viser.Icon.ADJUSTMENTS), ("Plots", viser.Icon.CHART_LINE),
+             ("Tries", viser.Icon.LIST), ("Runs", viser.Icon.SEND),
+             ("Lab", viser.Icon.INFO_CIRCLE))
 _FRAMED_WIDTH_PX = 900.0
 _PANEL_WIDTH_PX = 420.0
 # The 3D scene is built once the page has reported its renderer (so that a software
@@ -132,17 +138,18 @@ class DashboardSession:
         with client.atomic():
             self.live = LivePanel(gui)
             tabs = gui.add_tab_group()
-            with tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+            icons = dict(TAB_ICONS)
+            with tabs.add_tab("Tune", icons["Tune"]):
                 self.controls = ControlPanel(gui, self._on_settings, self._on_transport,
                                              self._on_view)
-            with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
+            with tabs.add_tab("Plots", icons["Plots"]):
                 self.plots = PlotsPanel(gui, self.simulation.plant.n_chambers)
-            with tabs.add_tab("Tries", viser.Icon.LIST):
+            with tabs.add_tab("Tries", icons["Tries"]):
                 self.tries = TriesPanel(gui, self._apply_values, self._export_tries)
-            with tabs.add_tab("Runs", viser.Icon.SEND):
+            with tabs.add_tab("Runs", icons["Runs"]):
                 self.runs = RunsPanel(gui, runs_client, runs_poller,
                                       lambda: self.simulation.requested_config, self.touch)
-            with tabs.add_tab("Lab", viser.Icon.INFO_CIRCLE):
+            with tabs.add_tab("Lab", icons["Lab"]):
                 self.lab = LabPanel(gui, self._apply_values, self._export_window)
             self.bridge = ClientBridge(gui, self._on_info, self._on_typed)
         client.camera.on_update(lambda _: self.touch())
