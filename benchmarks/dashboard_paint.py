@@ -8,8 +8,9 @@ page itself (``performance.now()``, a ``MutationObserver`` on the readouts and
   tab in low-graphics mode (``?graphics=low``), over ``seconds``;
 * slider latency: from a W4 slider keydown to the first painted frame whose readout
   shows the new W4 in effect (the server applies it at the next controller step);
-* three tabs opened together: seconds from opening them until each shows a live
-  readout (its clock has advanced).
+* three tabs opened together: seconds from opening them until each paints a live
+  readout (the first animation frame after its clock has advanced), noted by each
+  page itself.
 """
 
 from __future__ import annotations
@@ -61,8 +62,27 @@ async ([target]) => {
 }
 """
 
-_CLOCK_JS = """() => { const m = (document.body.textContent || '').match(/t\\s+([0-9.]+) s/);
-  return m ? parseFloat(m[1]) : -1; }"""
+# Run in every page before its own scripts: notes (epoch ms) the first animation frame
+# after the readout's clock has advanced past the first value the page showed.
+LIVE_JS = """
+window.ddcLiveAt = null;
+document.addEventListener('DOMContentLoaded', () => {
+  let first = null;
+  const obs = new MutationObserver(() => {
+    const m = (document.body.textContent || '').match(/t\\s+([0-9.]+) s/);
+    if (!m) return;
+    const clock = parseFloat(m[1]);
+    if (first === null) { first = clock; return; }
+    if (clock > first) {
+      obs.disconnect();
+      requestAnimationFrame(() => {
+        window.ddcLiveAt = performance.timeOrigin + performance.now();
+      });
+    }
+  });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+});
+"""
 
 
 def _open(browser, url: str, viewport=(1366, 768)):
@@ -105,27 +125,26 @@ def slider_latency(browser, url: str, changes: int) -> list[float]:
 
 
 def tabs_to_live(browser, url: str, tabs: int, timeout_s: float = 120.0) -> list[float]:
-    """Open ``tabs`` tabs together; seconds until each shows an advancing clock."""
-    t0 = time.perf_counter()
-    pages = [browser.new_page(viewport={"width": 1366, "height": 768}) for _ in range(tabs)]
+    """Open ``tabs`` tabs together; seconds until each paints an advancing clock.
+
+    Each page notes the time itself (:data:`LIVE_JS`), so how often this process
+    asks does not enter the figure."""
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    context.add_init_script(LIVE_JS)
+    pages = [context.new_page() for _ in range(tabs)]
+    t0 = time.time()
     for page in pages:
         page.goto(url, wait_until="commit")
-    first_t: list[float | None] = [None] * tabs
     live: list[float | None] = [None] * tabs
     try:
-        while None in live and time.perf_counter() - t0 < timeout_s:
+        while None in live and time.time() - t0 < timeout_s:
+            time.sleep(0.5)
             for i, page in enumerate(pages):
-                if live[i] is not None:
-                    continue
-                clock = page.evaluate(_CLOCK_JS)
-                if clock >= 0 and first_t[i] is None:
-                    first_t[i] = clock
-                elif clock >= 0 and first_t[i] is not None and clock > first_t[i]:
-                    live[i] = time.perf_counter() - t0
-            time.sleep(0.05)
+                if live[i] is None:
+                    at = page.evaluate("window.ddcLiveAt")
+                    live[i] = None if at is None else at / 1e3 - t0
     finally:
-        for page in pages:
-            page.close()
+        context.close()
     return [v if v is not None else float("inf") for v in live]
 
 
