@@ -222,9 +222,10 @@ class DashboardSession:
         width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
         scene_px = max(width - _PANEL_WIDTH_PX, 250.0)
         back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
-        self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
+        # Position first: viser's position setter shifts look_at by the same offset.
         self.client.camera.position = tuple(
             CAMERA_LOOK_AT + back_off * (CAMERA_POSITION - CAMERA_LOOK_AT))
+        self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
         if not first:
             return
         asked = settings_from_url(str(info.get("href", "")))

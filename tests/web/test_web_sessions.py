@@ -9,6 +9,7 @@ import pytest
 from ddc_core.controllers import Mpc
 from tests.support.dashboard_probe import ProbeClient, wait_until
 from web.geometry import pressure_rgb, valve_rgb
+from web.session import CAMERA_LOOK_AT, CAMERA_POSITION
 
 
 class SceneRecorder:
@@ -161,6 +162,33 @@ def test_a_tab_gets_its_panel_at_the_handshake_and_its_scene_after_its_report(da
         wait_until(lambda: session.scene is not None, 5, "scene built after the report")
         assert session.low_graphics
         wait_until(lambda: "/ddc/moving" in recorder.position, 5, "the scene sent")
+    finally:
+        probe.close()
+
+
+def test_a_tab_connected_at_the_handshake_gets_its_camera_on_the_scene(dashboard):
+    # The browser's camera starts at the server's initial camera; the session frames
+    # the scene for the page's width. Both sent values must be the ones asked for,
+    # though viser's camera state is the handshake's stand-in until the browser reports.
+    d = dashboard()
+    sent = {}
+
+    def record(message, _received):
+        if message.get("type") in ("SetCameraPositionMessage", "SetCameraLookAtMessage") \
+                and not message.get("initial"):
+            sent[message["type"]] = message.get("position", message.get("look_at"))
+
+    probe = ProbeClient(f"ws://127.0.0.1:{d.port}", on_message=record, send_camera=False)
+    try:
+        probe.wait_for_gui("Submit run", timeout_s=10)
+        probe.report_page("Google SwiftShader", width=720)   # narrow: the camera backs off
+        wait_until(lambda: len(sent) == 2, 5, "camera position and look-at sent")
+        look_at = np.array(sent["SetCameraLookAtMessage"])
+        position = np.array(sent["SetCameraPositionMessage"])
+        assert look_at == pytest.approx(CAMERA_LOOK_AT)
+        # 900 px framed in 300 px of scene: three times as far back.
+        assert position == pytest.approx(CAMERA_LOOK_AT + 3.0 * (CAMERA_POSITION
+                                                                 - CAMERA_LOOK_AT))
     finally:
         probe.close()
 
