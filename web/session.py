@@ -80,7 +80,7 @@ class SessionOptions:
     plot_every: int = 3
     max_lag_s: float = 0.25
     scene_every: int = 1
-    low_scene_every: int = 15
+    low_scene_every: int = 30
 
     def __post_init__(self):
         if not 0 < self.frame_rate_hz <= 30:

@@ -212,7 +212,7 @@ def test_low_graphics_sends_the_scene_less_often_and_hides_the_grid(dashboard):
         time.sleep(2.0)
         low_n = low.scene.updates - before["SwiftShader"]
         full_n = full.scene.updates - before["ANGLE (NVIDIA GeForce)"]
-        assert 2 <= low_n <= 6          # 2 per second (every 15th of 30 frames)
+        assert 1 <= low_n <= 4          # 1 per second (every 30th of 30 frames)
         assert full_n >= 40             # every frame
         with recorders["SwiftShader"].lock, recorders["ANGLE (NVIDIA GeForce)"].lock:
             assert recorders["SwiftShader"].visible.get("/grid") in (None, False)
