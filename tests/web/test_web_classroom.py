@@ -57,11 +57,14 @@ def test_controls_and_readouts_share_one_viewport(browser, dashboard):
                       page.locator('[role="slider"]').first,
                       page.get_by_text("tracking error e = x_ref - x").first):
             assert in_viewport(page, thing, 768), thing
-        # ...and the 3D scene is drawn beside them (not a blank view). Software GL draws
-        # its first frame late, so wait for it rather than for a fixed time.
+        # ...and the DDC is drawn beside them, in view: its pressure-coloured chambers
+        # and lines are the saturated pixels left of the panel (below viser's toast;
+        # grid, body and labels are grey). Software GL draws late, so wait for it.
         def scene_drawn() -> bool:
-            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("L"))
-            return bool(shot[100:600, 100:900].std() > 10)
+            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"),
+                              dtype=int)[160:700, 60:940]
+            saturated = shot.max(axis=2) - shot.min(axis=2) > 80
+            return int(saturated.sum()) > 2000
 
         wait_until(scene_drawn, 60, "3D scene drawn beside the controls")
     finally:
