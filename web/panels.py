@@ -97,8 +97,8 @@ class ControlPanel:
                                              initial_value="1:1")
         self.graphics = gui.add_dropdown(
             "Graphics", GRAPHICS, initial_value="auto",
-            hint="low: fewer scene updates and simple meshes (auto: low when the "
-            "browser renders WebGL in software)")
+            hint="low: the 3D view updated once a second, without the floor grid "
+            "(auto: low when the browser renders WebGL in software)")
         self.sliders = {s._impl.uuid: s for s in (self.w1, self.delta, self.ts, self.th, self.w4)}
         self._sync_visibility()
         for handle in (self.controller, self.w1, self.delta, self.ts, self.th, self.w4,
