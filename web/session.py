@@ -54,9 +54,11 @@ TAB_ICONS = (("Tune", viser.Icon.ADJUSTMENTS), ("Plots", viser.Icon.CHART_LINE),
              ("Lab", viser.Icon.INFO_CIRCLE))
 _FRAMED_WIDTH_PX = 900.0
 _PANEL_WIDTH_PX = 420.0
-# The 3D scene is built once the page has reported its renderer (so that a software
-# renderer's first frame is already a low-graphics one, and the panel, sent first,
-# is not held up by it), or after this long without a report.
+# The 3D scene is built this long after the page has reported its renderer, or
+# after the longer wait without a report: a software renderer's first frame with the
+# scene is then already a low-graphics one, and the panel's readouts are live before
+# the browser stalls on compiling the scene's shaders (a second or more in software GL).
+_SCENE_AFTER_REPORT_S = 1.0
 _SCENE_WAIT_S = 3.0
 
 
@@ -121,7 +123,7 @@ class DashboardSession:
         self.renderer = ""
         self.exaggeration = 1.0
         self.scene: DdcScene | None = None     # built once the page says how it draws
-        self._started = time.monotonic()
+        self._scene_due = time.monotonic() + _SCENE_WAIT_S
         self.achieved_speed = 0.0
         self.behind = False
         self.frames_sent = 0
@@ -217,6 +219,8 @@ class DashboardSession:
     def _on_info(self, info: dict) -> None:
         """The page's address, size and renderer: URL settings, graphics, framing."""
         first = not self.renderer
+        if first:
+            self._scene_due = min(self._scene_due, time.monotonic() + _SCENE_AFTER_REPORT_S)
         self.renderer = str(info.get("renderer", "")) or "unknown"
         self._choose_graphics()
         width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
@@ -336,8 +340,7 @@ class DashboardSession:
         plot = self.frames_sent % o.plot_every == 0
         scene_every = o.low_scene_every if self.low_graphics else o.scene_every
         with self.client.atomic():
-            new = self.scene is None and (
-                bool(self.renderer) or time.monotonic() - self._started > _SCENE_WAIT_S)
+            new = self.scene is None and time.monotonic() >= self._scene_due
             if new:
                 self.scene = DdcScene(self.client.scene, sim.config.system)
             if self.scene is not None:
