@@ -304,8 +304,10 @@ def main(argv=None) -> int:
         print("browser: paint rate, slider latency, three tabs ...", flush=True)
         proc, port = start_server()
         try:
+            load_browser = _uptime()
             browser = measure_browser(f"http://127.0.0.1:{port}", args.seconds,
                                       args.changes)
+            browser["load_before"] = load_browser
             _print_browser(browser)
             if args.screenshot is not None:
                 take_screenshot(port, args.screenshot)
