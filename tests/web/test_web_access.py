@@ -127,6 +127,7 @@ def test_websockets_from_foreign_origins_are_refused():
                               origin="https://evil.example.com")
         assert foreign.closed.wait(10) and foreign.close_code == 1008
         assert dashboard.origin_policy.refused == 1
+        assert "Submit run" not in foreign.gui      # never connected at its handshake
         for origin in (own, "https://lms.example.edu", None):
             probe = _probe(dashboard.port, origin=origin)
             probe.close()
