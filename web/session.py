@@ -5,10 +5,12 @@ The thread runs at ``frame_rate_hz`` (30 by default): each tick it advances the
 simulation by one frame of wall time x speed (spending at most half a frame on it),
 then sends one batched update (``client.atomic()``) of the readouts and, every
 ``scene_every`` ticks (``low_scene_every`` in low-graphics mode), the scene; the
-charts are redrawn every ``plot_every`` ticks. Paused, "Step" advances one controller sample. A tick
-that comes late is made up for (up to three frames), so that the rate holds at 30/s
-on a loaded machine. When the simulation cannot keep up, the debt is capped at
-``max_lag_s`` of wall time (so it never runs away) and the panel says it is behind.
+charts are redrawn every ``plot_every`` ticks. The 3D scene itself is built once the
+page has reported how it draws (see ``_SCENE_AFTER_REPORT_S``). Paused, "Step"
+advances one controller sample. A tick that comes late is made up for (up to three
+frames), so that the rate holds at 30/s on a loaded machine. When the simulation
+cannot keep up, the debt is capped at ``max_lag_s`` of wall time (so it never runs
+away) and the panel says it is behind.
 """
 
 from __future__ import annotations
