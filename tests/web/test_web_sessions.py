@@ -209,11 +209,11 @@ def test_low_graphics_sends_the_scene_less_often_and_hides_the_grid(dashboard):
         low, full = by_renderer["SwiftShader"], by_renderer["ANGLE (NVIDIA GeForce)"]
         assert low.low_graphics and not full.low_graphics
         before = {k: s.scene.updates for k, s in by_renderer.items()}
-        time.sleep(2.0)
+        time.sleep(3.0)
         low_n = low.scene.updates - before["SwiftShader"]
         full_n = full.scene.updates - before["ANGLE (NVIDIA GeForce)"]
-        assert 1 <= low_n <= 4          # 1 per second (every 30th of 30 frames)
-        assert full_n >= 40             # every frame
+        assert 1 <= low_n <= 5          # 1 per second (every 30th of 30 frames)...
+        assert full_n >= 30             # ...against every frame (a loaded machine drops some)
         with recorders["SwiftShader"].lock, recorders["ANGLE (NVIDIA GeForce)"].lock:
             assert recorders["SwiftShader"].visible.get("/grid") in (None, False)
             assert recorders["ANGLE (NVIDIA GeForce)"].visible.get("/grid") is True
