@@ -99,6 +99,7 @@ class ControlPanel:
             "Graphics", GRAPHICS, initial_value="auto",
             hint="low: the 3D view updated once a second, without the floor grid "
             "(auto: low when the browser renders WebGL in software)")
+        self.graphics_note = gui.add_markdown("")
         self.sliders = {s._impl.uuid: s for s in (self.w1, self.delta, self.ts, self.th, self.w4)}
         self._sync_visibility()
         for handle in (self.controller, self.w1, self.delta, self.ts, self.th, self.w4,
