@@ -16,7 +16,6 @@ away) and the panel says it is behind.
 from __future__ import annotations
 
 import logging
-import re
 import threading
 import time
 from collections import deque
@@ -218,11 +217,10 @@ class DashboardSession:
                                                             "software", "none"))
         self.low_graphics = self.graphics_mode == "low" or (
             self.graphics_mode == "auto" and software)
-        drawn = ("low graphics: the 3D view is updated once a second" if self.low_graphics
-                 else "full graphics")
-        shown = re.sub(r"[^\w .,()/-]", "", self.renderer)[:80]   # the page's text
-        why = f" (WebGL renderer: {shown})" if self.graphics_mode == "auto" and shown else ""
-        self.controls.graphics_note.content = f"_{drawn}{why}_"
+        why = " (software WebGL)" if self.graphics_mode == "auto" and software else ""
+        self.controls.graphics_note.content = (
+            f"_low graphics{why}: the 3D view is updated once a second_"
+            if self.low_graphics else "_full graphics_")
 
     def _on_info(self, info: dict) -> None:
         """The page's address, size and renderer: URL settings, graphics, framing."""

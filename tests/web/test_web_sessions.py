@@ -161,8 +161,8 @@ def test_a_tab_gets_its_panel_at_the_handshake_and_its_scene_after_its_report(da
         probe.report_page("Google SwiftShader")
         wait_until(lambda: session.scene is not None, 5, "scene built after the report")
         assert session.low_graphics
-        probe.wait_for_markdown("low graphics: the 3D view is updated once a second "
-                                "(WebGL renderer: Google SwiftShader)")
+        probe.wait_for_markdown("low graphics (software WebGL): the 3D view is updated "
+                                "once a second")
         wait_until(lambda: "/ddc/moving" in recorder.position, 5, "the scene sent")
     finally:
         probe.close()
