@@ -56,10 +56,11 @@ TAB_ICONS = (("Tune", viser.Icon.ADJUSTMENTS), ("Plots", viser.Icon.CHART_LINE),
              ("Lab", viser.Icon.INFO_CIRCLE))
 _FRAMED_WIDTH_PX = 900.0
 _PANEL_WIDTH_PX = 420.0
-# The 3D scene is built this long after the page has reported its renderer, or
-# after the longer wait without a report: a software renderer's first frame with the
-# scene is then already a low-graphics one, and the panel's readouts are live before
-# the browser stalls on compiling the scene's shaders (a second or more in software GL).
+# The 3D scene is built once the page has reported its renderer (after the longer
+# wait without a report), so that a software renderer's first frame with the scene is
+# already a low-graphics one; in low graphics only this long after the report, so that
+# the readouts are live before the browser stalls on compiling the scene's shaders (a
+# second or more in software GL).
 _SCENE_AFTER_REPORT_S = 1.0
 _SCENE_WAIT_S = 3.0
 
@@ -225,10 +226,11 @@ class DashboardSession:
     def _on_info(self, info: dict) -> None:
         """The page's address, size and renderer: URL settings, graphics, framing."""
         first = not self.renderer
-        if first:
-            self._scene_due = min(self._scene_due, time.monotonic() + _SCENE_AFTER_REPORT_S)
         self.renderer = str(info.get("renderer", "")) or "unknown"
         self._choose_graphics()
+        if first:
+            delay = _SCENE_AFTER_REPORT_S if self.low_graphics else 0.0
+            self._scene_due = min(self._scene_due, time.monotonic() + delay)
         width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
         scene_px = max(width - _PANEL_WIDTH_PX, 250.0)
         back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
