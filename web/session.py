@@ -4,11 +4,13 @@ paces them.
 The thread runs at ``frame_rate_hz`` (30 by default): each tick it advances the
 simulation by one frame of wall time x speed (spending at most half a frame on it),
 then sends one batched update (``client.atomic()``) of the readouts and, every
-``scene_every`` ticks (more in low-graphics mode), the scene; the charts are redrawn
-every ``plot_every`` ticks. Paused, "Step" advances one controller sample. A tick
-that comes late is made up for (up to three frames), so that the rate holds at 30/s
-on a loaded machine. When the simulation cannot keep up, the debt is capped at
-``max_lag_s`` of wall time (so it never runs away) and the panel says it is behind.
+``scene_every`` ticks (``low_scene_every`` in low-graphics mode), the scene; the
+charts are redrawn every ``plot_every`` ticks. The 3D scene itself is built once the
+page has reported how it draws (see ``_SCENE_AFTER_REPORT_S``). Paused, "Step"
+advances one controller sample. A tick that comes late is made up for (up to three
+frames), so that the rate holds at 30/s on a loaded machine. When the simulation
+cannot keep up, the debt is capped at ``max_lag_s`` of wall time (so it never runs
+away) and the panel says it is behind.
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ from .runs_panel import RunsPanel
 from .scene import DdcScene
 from .trials import TrialTracker
 
-__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT"]
+__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT",
+           "TAB_ICONS"]
 
 log = logging.getLogger(__name__)
 # A late frame is made up for by sending the next ones at once, up to this many.
@@ -46,8 +49,20 @@ _CATCH_UP_FRAMES = 3
 # The default camera, and the scene width (px) it frames; narrower views back off.
 CAMERA_POSITION = np.array((0.84, -1.6, 0.55))
 CAMERA_LOOK_AT = np.array((0.84, 0.0, -0.1))
+# The panel's tabs and their icons (viser reads each icon from a zip file the first
+# time: ``web.app.warm_up`` does that before the first session).
+TAB_ICONS = (("Tune", viser.Icon.ADJUSTMENTS), ("Plots", viser.Icon.CHART_LINE),
+             ("Tries", viser.Icon.LIST), ("Runs", viser.Icon.SEND),
+             ("Lab", viser.Icon.INFO_CIRCLE))
 _FRAMED_WIDTH_PX = 900.0
 _PANEL_WIDTH_PX = 420.0
+# The 3D scene is built once the page has reported its renderer (after the longer
+# wait without a report), so that a software renderer's first frame with the scene is
+# already a low-graphics one; in low graphics only this long after the report, so that
+# the readouts are live before the browser stalls on compiling the scene's shaders (a
+# second or more in software GL).
+_SCENE_AFTER_REPORT_S = 1.0
+_SCENE_WAIT_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -70,7 +85,7 @@ class SessionOptions:
     plot_every: int = 3
     max_lag_s: float = 0.25
     scene_every: int = 1
-    low_scene_every: int = 10
+    low_scene_every: int = 30
 
     def __post_init__(self):
         if not 0 < self.frame_rate_hz <= 30:
@@ -109,6 +124,9 @@ class DashboardSession:
         self.low_graphics = False
         self.graphics_mode = "auto"
         self.renderer = ""
+        self.exaggeration = 1.0
+        self.scene: DdcScene | None = None     # built once the page says how it draws
+        self._scene_due = time.monotonic() + _SCENE_WAIT_S
         self.achieved_speed = 0.0
         self.behind = False
         self.frames_sent = 0
@@ -123,20 +141,20 @@ class DashboardSession:
         self._stop = threading.Event()
         gui = client.gui
         with client.atomic():
-            self.scene = DdcScene(client.scene, self.simulation.config.system)
             self.live = LivePanel(gui)
             tabs = gui.add_tab_group()
-            with tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+            icons = dict(TAB_ICONS)
+            with tabs.add_tab("Tune", icons["Tune"]):
                 self.controls = ControlPanel(gui, self._on_settings, self._on_transport,
                                              self._on_view)
-            with tabs.add_tab("Plots", viser.Icon.CHART_LINE):
+            with tabs.add_tab("Plots", icons["Plots"]):
                 self.plots = PlotsPanel(gui, self.simulation.plant.n_chambers)
-            with tabs.add_tab("Tries", viser.Icon.LIST):
+            with tabs.add_tab("Tries", icons["Tries"]):
                 self.tries = TriesPanel(gui, self._apply_values, self._export_tries)
-            with tabs.add_tab("Runs", viser.Icon.SEND):
+            with tabs.add_tab("Runs", icons["Runs"]):
                 self.runs = RunsPanel(gui, runs_client, runs_poller,
                                       lambda: self.simulation.requested_config, self.touch)
-            with tabs.add_tab("Lab", viser.Icon.INFO_CIRCLE):
+            with tabs.add_tab("Lab", icons["Lab"]):
                 self.lab = LabPanel(gui, self._apply_values, self._export_window)
             self.bridge = ClientBridge(gui, self._on_info, self._on_typed)
         client.camera.on_update(lambda _: self.touch())
@@ -191,7 +209,7 @@ class DashboardSession:
     def _on_view(self, speed: float, exaggeration: float, graphics: str) -> None:
         self.touch()
         self.speed = speed
-        self.scene.set_exaggeration(exaggeration)
+        self.exaggeration = exaggeration
         self.graphics_mode = graphics
         self._choose_graphics()
 
@@ -200,18 +218,26 @@ class DashboardSession:
                                                             "software", "none"))
         self.low_graphics = self.graphics_mode == "low" or (
             self.graphics_mode == "auto" and software)
+        why = " (software WebGL)" if self.graphics_mode == "auto" and software else ""
+        self.controls.graphics_note.content = (
+            f"_low graphics{why}: the 3D view is updated once a second_"
+            if self.low_graphics else "_full graphics_")
 
     def _on_info(self, info: dict) -> None:
         """The page's address, size and renderer: URL settings, graphics, framing."""
         first = not self.renderer
         self.renderer = str(info.get("renderer", "")) or "unknown"
         self._choose_graphics()
+        if first:
+            delay = _SCENE_AFTER_REPORT_S if self.low_graphics else 0.0
+            self._scene_due = min(self._scene_due, time.monotonic() + delay)
         width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
         scene_px = max(width - _PANEL_WIDTH_PX, 250.0)
         back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
-        self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
+        # Position first: viser's position setter shifts look_at by the same offset.
         self.client.camera.position = tuple(
             CAMERA_LOOK_AT + back_off * (CAMERA_POSITION - CAMERA_LOOK_AT))
+        self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
         if not first:
             return
         asked = settings_from_url(str(info.get("href", "")))
@@ -322,8 +348,14 @@ class DashboardSession:
         plot = self.frames_sent % o.plot_every == 0
         scene_every = o.low_scene_every if self.low_graphics else o.scene_every
         with self.client.atomic():
-            if self.frames_sent % scene_every == 0:
-                self.scene.update(frame)
+            new = self.scene is None and time.monotonic() >= self._scene_due
+            if new:
+                self.scene = DdcScene(self.client.scene, sim.config.system)
+            if self.scene is not None:
+                self.scene.set_exaggeration(self.exaggeration)
+                self.scene.show_grid(not self.low_graphics)
+                if new or self.frames_sent % scene_every == 0:
+                    self.scene.update(frame)
             if plot:
                 history = sim.history()
                 values = self._values_of.get(frame.settings_version, ControlValues())
