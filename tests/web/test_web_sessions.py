@@ -229,6 +229,8 @@ def test_without_an_api_the_runs_panel_says_so(dashboard):
     probe = connect(d)
     try:
         assert "Job API not connected" in probe.wait_for_markdown("not connected")
+        # The panel reaches the tab while the session is still being registered.
+        wait_until(lambda: d.sessions, what="session")
         session = next(iter(d.sessions.values()))
         assert session.runs.submit.disabled
     finally:
