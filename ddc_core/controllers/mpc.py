@@ -6,10 +6,16 @@ by branch and bound, or by differential evolution as the paper did) and applies 
 first level. The prediction uses the load model alone, whatever the plant; the one-step
 prediction error against the next measurement is reported in :meth:`Mpc.stats`.
 
-With ``time_budget_s`` set, every step (problem build, solve, bookkeeping) ends within
-that wall time: the solver gets the time left minus a reserve (``BUDGET_RESERVE``) and
-returns its best sequence with a proven lower bound. :meth:`Mpc.cancel` (callable from
-any thread) stops a solve in progress within microseconds and every later one at once.
+With ``time_budget_s`` set, every step (problem build, solve, bookkeeping) is meant to
+end within that wall time: the solver gets the time left minus a reserve
+(:meth:`Mpc.budget_reserve_s`) and returns its best sequence with a proven lower bound.
+What follows its deadline is bounded: the kernel reads the clock every few microseconds
+of search, returns in O(N), and the step's bookkeeping takes tens of microseconds, far
+inside the reserve. A step can still overrun when the operating system runs other work
+on its core (or Python collects garbage): :meth:`Mpc.stats` counts the overruns and,
+apart, those whose own CPU time stayed within the budget (the thread was waiting).
+:meth:`Mpc.cancel` (callable from any thread) stops a solve in progress within
+microseconds and every later one at once.
 """
 
 from __future__ import annotations
@@ -23,10 +29,12 @@ from ..mpc import MpcModel, MpcProblem, SolveResult
 from ..plants import PlantState
 from .base import ControlSetup, Reference
 
-__all__ = ["Mpc", "BUDGET_RESERVE"]
+__all__ = ["Mpc", "BUDGET_RESERVE", "BUDGET_RESERVE_MAX_S"]
 
-# Share of the time budget kept back for what follows the solve (at most 1 ms).
+# Share of the time budget kept back for what follows the solver's deadline, at most
+# BUDGET_RESERVE_MAX_S: 1 ms of a 20 ms budget, against 0.02-0.3 ms measured after it.
 BUDGET_RESERVE = 0.05
+BUDGET_RESERVE_MAX_S = 1e-3
 
 
 class Mpc:
@@ -58,6 +66,7 @@ class Mpc:
         self._unproven = 0
         self._worst_gap = 0.0
         self._step_times: list[float] = []
+        self._step_cpu_times: list[float] = []
         self._stop[0] = 0
         if self.config.solver == "exact":  # load the compiled kernel before the first step
             n = self.model.horizon_steps
@@ -100,6 +109,8 @@ class Mpc:
     def step(self, t_s: float, state: PlantState, reference: Reference) -> int:
         """Solve this step's problem and return the first level of the optimum."""
         start = time.perf_counter()
+        timed = self.config.time_budget_s is not None
+        cpu_start = time.thread_time() if timed else 0.0
         model = self.model
         if model is None:
             raise RuntimeError("Mpc.step: call reset() first")
@@ -117,15 +128,21 @@ class Mpc:
         f = model.forces_n[first - 1]
         self._predicted = model.a @ problem.state + model.b * f
         self._step_times.append(time.perf_counter() - start)
+        if timed:
+            self._step_cpu_times.append(time.thread_time() - cpu_start)
         return first
+
+    def budget_reserve_s(self) -> float:
+        """Wall time kept back from each step's budget for what follows the solver."""
+        budget = self.config.time_budget_s
+        return 0.0 if budget is None else min(BUDGET_RESERVE * budget, BUDGET_RESERVE_MAX_S)
 
     def _solve(self, problem: MpcProblem, step_start_s: float) -> SolveResult:
         c = self.config
         time_left = None
         if c.time_budget_s is not None:
-            reserve = min(BUDGET_RESERVE * c.time_budget_s, 1e-3)
-            time_left = max(step_start_s + c.time_budget_s - reserve - time.perf_counter(),
-                            0.0)
+            time_left = max(step_start_s + c.time_budget_s - self.budget_reserve_s()
+                            - time.perf_counter(), 0.0)
         if c.solver == "de":
             return problem.solve_de(c.de_maxiter, c.de_popsize, c.seed + len(self._nodes),
                                     time_budget_s=time_left, stop_flag=self._stop)
@@ -162,7 +179,10 @@ class Mpc:
         cancel) stopped early, and the largest relative gap (cost - lower bound) / cost
         among them; ``proven_optimal_share`` = 1 - unproven / steps (exact solver).
         ``time_budget_s``, ``step_time_max_s`` (whole step, wall) and
-        ``budget_overruns``: steps longer than the budget (0 without one).
+        ``budget_overruns``: steps longer than the budget (0 without one);
+        ``budget_overruns_descheduled``: those of them whose own CPU time
+        (``time.thread_time``) stayed within the budget, i.e. the thread waited for its
+        core.
         ``prediction_error_*``: next measured position minus the model's one-step
         prediction (the load model against the plant actually run).
         """
@@ -170,6 +190,8 @@ class Mpc:
         errors = np.abs(np.asarray(self._prediction_errors))
         step_times = np.asarray(self._step_times)
         budget = self.config.time_budget_s
+        over = step_times > budget if budget else np.zeros(step_times.size, dtype=bool)
+        cpu_times = np.asarray(self._step_cpu_times)
         exact = self.config.solver == "exact" and times.size
         return {
             "kind": self.config.kind,
@@ -186,7 +208,9 @@ class Mpc:
             "proven_optimal_share": 1.0 - self._unproven / times.size if exact else None,
             "time_budget_s": budget,
             "step_time_max_s": float(step_times.max()) if step_times.size else None,
-            "budget_overruns": int((step_times > budget).sum()) if budget else 0,
+            "budget_overruns": int(over.sum()),
+            "budget_overruns_descheduled": int((over & (cpu_times <= budget)).sum())
+            if budget else 0,
             "cancelled": self.cancelled,
             "prediction_error_rms_m": float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
             "prediction_error_max_m": float(errors.max()) if errors.size else 0.0,

@@ -15,20 +15,33 @@ Cost of a sequence ``k_1..k_N`` from state ``s_0``, previous level ``k_0``, posi
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .exact import MODE_ENERGY, MODE_TRACKING, STOP_REASONS, VIOLATION_TIE_M, solve_kernel
+from .exact import (
+    BAD_WARM_START,
+    MODE_ENERGY,
+    MODE_TRACKING,
+    STOP_REASONS,
+    VIOLATION_TIE_M,
+    solve_kernel,
+)
 from .model import MpcModel
 
 __all__ = ["MpcProblem", "SolveResult", "VIOLATION_TIE_M"]
 
+_NO_NODE_BUDGET = 2**62
+# The stop flag of solves that are given none; only ever read.
+_NEVER_STOP = np.zeros(1, dtype=np.int64)
 
-@dataclass(frozen=True)
+
+@dataclass(slots=True)
 class SolveResult:
-    """What a solver found for one step.
+    """What a solver found for one step (a plain record: slots, not frozen, so that
+    building one costs a fraction of a microsecond in the controller's loop).
 
     Attributes
     ----------
@@ -208,40 +221,35 @@ class MpcProblem:
         time_budget_s : float, optional
             Wall time from this call after which the search stops (anytime mode: the
             best sequence so far and a proven lower bound; ``optimal=False`` unless it
-            finished in time). The kernel looks at the clock every
-            ``CHECK_PERIOD_NODES`` nodes, so it overruns by a few microseconds.
+            finished in time). The kernel looks at the clock every few microseconds
+            of search (``CHECK_WORK``), and what follows the search is O(N).
         stop_flag : ndarray of int64, shape (1,), optional
             The search stops soon after another thread sets ``stop_flag[0]`` non-zero
-            (within ``CHECK_PERIOD_NODES`` nodes: microseconds).
+            (microseconds).
         """
         t0 = time.perf_counter()
         m = self.model
         n = m.horizon_steps
         if warm_start is None:
-            warm = np.full(n, self.previous_level - 1, dtype=np.int64)
+            warm = np.full(n, self.previous_level, dtype=np.int64)
         else:
-            warm = np.asarray(warm_start, dtype=np.int64) - 1
-            if warm.shape != (n,) or warm.min() < 0 or warm.max() >= m.level_count:
-                raise ValueError(f"warm_start: needs {n} levels in 1..{m.level_count}")
-        mode = MODE_TRACKING if m.kind == "mpc1" else MODE_ENERGY
-        budget = np.int64(node_budget if node_budget is not None else 2**62)
-        deadline = np.inf if time_budget_s is None else t0 + float(time_budget_s)
-        if stop_flag is None:
-            stop_flag = np.zeros(1, dtype=np.int64)
-        best, value, nodes, lower, reason, infeasible, least = solve_kernel(
-            mode, self.state, self.previous_level - 1, self.x_ref_m, self.v_ref_m_s,
-            m.forces_n, self.shift_table_j, self.parameters(), m.a, m.b, m.powers, m.reach,
-            m.step_response, m.track_pwp, m.track_wp, m.track_w, warm, budget, deadline,
-            stop_flag, cost_to_go_bound)
-        stopped = STOP_REASONS[reason]
-        if not np.isfinite(value):  # stopped MPC2 before any sequence met the band
-            cost, violation = self.evaluate(best + 1)
-            return SolveResult(best + 1, float(cost[0]), float(violation[0]), False, 0.0,
-                               int(nodes), bool(violation[0] > 0), "exact", stopped)
-        complete = stopped is None
-        return SolveResult(best + 1, float(value), float(least), complete,
-                           float(value if complete else min(lower, value)), int(nodes),
-                           bool(infeasible), "exact", stopped)
+            warm = np.asarray(warm_start, dtype=np.int64)
+            if warm.shape != (n,):
+                raise ValueError(f"warm_start: needs {n} levels in 1..{m.level_count}, "
+                                 f"got shape {warm.shape}")
+        deadline = math.inf if time_budget_s is None else t0 + float(time_budget_s)
+        levels, value, violation, nodes, lower, reason, infeasible = solve_kernel(
+            MODE_TRACKING if m.kind == "mpc1" else MODE_ENERGY, self.state,
+            self.previous_level - 1, self.x_ref_m, self.v_ref_m_s, m.forces_n,
+            self.shift_table_j, self.parameters(), m.a, m.b, m.powers, m.reach,
+            m.step_response, m.track_pwp, m.track_wp, m.track_w, warm,
+            _NO_NODE_BUDGET if node_budget is None else node_budget, deadline,
+            _NEVER_STOP if stop_flag is None else stop_flag, cost_to_go_bound)
+        if reason == BAD_WARM_START:
+            raise ValueError(f"warm_start: needs {n} levels in 1..{m.level_count}, "
+                             f"got {warm.min()}..{warm.max()}")
+        return SolveResult(levels, value, violation, reason == 0, lower, nodes, infeasible,
+                           "exact", STOP_REASONS[reason])
 
     def solve_de(self, maxiter: int = 60, popsize: int = 15, seed: int = 0,
                  time_budget_s: float | None = None,

@@ -43,14 +43,15 @@ def test_time_budget_lower_bound_brackets_the_proven_optimum(config):
     for problem in cold_problems(model_for(config, 20), 30, seed=12):
         exact = problem.solve_exact()
         assert exact.optimal and exact.stop_reason is None
-        anytime = problem.solve_exact(time_budget_s=20e-6)
-        if exact.infeasible or anytime.violation_m > exact.violation_m:
-            continue
-        assert anytime.lower_bound <= exact.cost * (1 + 1e-12)
-        assert exact.cost <= anytime.cost * (1 + 1e-12)
-        if not anytime.optimal:
-            unproven += 1
-            assert anytime.stop_reason == "time_budget" and anytime.gap > 0
+        for budget_s in (20e-6, 60e-6):
+            anytime = problem.solve_exact(time_budget_s=budget_s)
+            if exact.infeasible or anytime.violation_m > exact.violation_m:
+                continue
+            assert anytime.lower_bound <= exact.cost * (1 + 1e-12)
+            assert exact.cost <= anytime.cost * (1 + 1e-12)
+            if not anytime.optimal:
+                unproven += 1
+                assert anytime.stop_reason == "time_budget" and anytime.gap > 0
     assert unproven >= 3
 
 
