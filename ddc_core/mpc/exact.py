@@ -141,6 +141,40 @@ def _path_value(mode, s0, prev, seq, xr, vr, forces, shift, prm, a, b):
 
 
 @numba.njit(cache=True, nogil=True)
+def _hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b):
+    """The warm start, or a better sequence: its first j levels, then one level held.
+
+    A primal heuristic (it changes how soon the search meets good sequences, never the
+    answer): every j = 0..N-1 and level, each stopped as soon as its partial cost is
+    not below the best so far; O(K N^2) at worst. Returns (sequence, its value), the
+    value by the search's own arithmetic.
+    """
+    n = warm.shape[0]
+    best = warm.copy()
+    inc = _path_value(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
+    x, v, g, kp = s0[0], s0[1], 0.0, prev
+    for j in range(n):
+        for k in range(forces.shape[0]):
+            xk, vk, gk, kk = x, v, g, kp
+            for t in range(j, n):
+                xk, vk, gk = _stage(mode, xk, vk, forces[k], kk, k, xr[t], vr[t], shift,
+                                    prm, gk, a, b)
+                kk = k
+                if not gk < inc:
+                    break
+            if gk < inc:
+                inc = gk
+                best[:j] = warm[:j]
+                best[j:] = k
+        k = warm[j]
+        x, v, g = _stage(mode, x, v, forces[k], kp, k, xr[j], vr[j], shift, prm, g, a, b)
+        kp = k
+        if not g < inc:  # no longer prefix of the warm start can do better
+            break
+    return best, inc
+
+
+@numba.njit(cache=True, nogil=True)
 def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach,
                       steps, pwp, coef, warm, budget, deadline, stop, use_bound):
     """Depth-first branch and bound; returns (best, value, nodes, lower bound, reason).
@@ -166,8 +200,7 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     seq = np.empty(n, dtype=np.int64)
     # The node being expanded: its state, level and partial cost.
     node_x, node_v, node_level, node_cost = s0[0], s0[1], prev, 0.0
-    best = warm.copy()
-    inc = _path_value(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
+    best, inc = _hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
     d = 0
     expand = True
     nodes = 0

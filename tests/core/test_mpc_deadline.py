@@ -15,25 +15,32 @@ CONFIGS = [Mpc1Config(), Mpc1Config(w1=1e-5), Mpc2Config(delta_m=1e-3),
 
 
 @pytest.mark.parametrize("config", CONFIGS)
-def test_a_passed_deadline_stops_on_the_first_node_with_the_warm_start(config):
+def test_a_passed_deadline_stops_on_the_first_node_with_a_valid_answer(config):
     model = MpcModel(SystemConfig(), config.model_copy(update={"horizon_s": 0.4}))
-    outside_band = 0
-    for problem in cold_problems(model, 8, seed=21):
+    outside_band = improved = 0
+    for problem in cold_problems(model, 12, seed=21):
         brute = problem.brute_force()
         stopped = problem.solve_exact(time_budget_s=0.0)
-        hold = np.full(4, problem.previous_level)
         assert stopped.nodes == 0 and stopped.stop_reason == "time_budget"
         assert not stopped.optimal
-        np.testing.assert_array_equal(stopped.levels, hold)
         # The kernel's own cost and violation of the answer (no Python work after a stop).
-        cost, violation = problem.evaluate(hold)
+        cost, violation = problem.evaluate(stopped.levels)
         assert stopped.cost == pytest.approx(cost[0], rel=1e-12)
         assert stopped.violation_m == pytest.approx(violation[0], rel=1e-12, abs=1e-15)
         assert stopped.infeasible == (violation[0] > 0)
         assert stopped.lower_bound <= brute.cost * (1 + 1e-12)
-        outside_band += bool(violation[0] > 0)
+        # The warm start (hold the applied level) or a better hold-tail sequence: less
+        # violation, or as little and less cost.
+        hold = np.full(4, problem.previous_level)
+        hold_cost, hold_violation = problem.evaluate(hold)
+        if np.array_equal(stopped.levels, hold):
+            outside_band += bool(hold_violation[0] > 0)
+        else:
+            improved += 1
+            assert (violation[0], cost[0]) < (hold_violation[0], hold_cost[0])
+    assert improved >= 2
     if config.kind == "mpc2":
-        assert outside_band >= 2  # the stop before any sequence met the band was seen
+        assert outside_band >= 1  # a stop before any sequence met the band was seen
 
 
 @pytest.mark.parametrize("flag", [0, 1])

@@ -86,11 +86,14 @@ def test_budget_stops_early_with_a_valid_gap():
 
 def test_budget_before_any_feasible_sequence_reports_the_warm_start():
     model = MpcModel(SYSTEM, Mpc2Config(horizon_s=0.4, delta_m=1e-3))
-    problem = MpcProblem(model, 0.0, 0.0, 1, [0.001, 0.003, 0.006, 0.01], np.zeros(4))
+    # Up 5 mm and back: no level held from any point on meets the 1 mm band.
+    problem = MpcProblem(model, 0.0, 0.0, 1, [0.002, 0.005, 0.005, 0.002], np.zeros(4))
     stopped = problem.solve_exact(node_budget=1)
     cost, violation = problem.evaluate(stopped.levels)
     assert not stopped.optimal and stopped.infeasible and stopped.violation_m > 0
-    assert (stopped.cost, stopped.violation_m) == (cost[0], violation[0])
+    np.testing.assert_array_equal(stopped.levels, [1, 1, 1, 1])
+    assert stopped.cost == pytest.approx(cost[0], rel=1e-12)
+    assert stopped.violation_m == pytest.approx(violation[0], rel=1e-12)
     assert not problem.solve_exact().infeasible  # the band can be met
 
 
