@@ -2,17 +2,21 @@
 
 The tree has one level per horizon step; a node at depth d fixes ``k_1..k_d`` and
 carries the predicted state ``s_d`` and the exact partial cost ``g_d`` (the sum of the
-stage costs of samples 1..d, computed by :func:`_stage` like the leaves). Every stage
-cost is non-negative, so ``g_d`` already bounds the subtree; the bound adds an
-admissible cost-to-go (:mod:`ddc_core.mpc.bounds`): for MPC1 (mode 0) the tracking cost
-over unbounded and over boxed continuous forces and, with W1 > 0, hold-or-shift; for
-MPC2 (mode 1) band reachability, a forced shift and the least throttling; for MPC2's
-phase 1 (mode 2, only when no sequence meets the band) the least largest violation.
+stage costs of samples 1..d, computed by :func:`~ddc_core.mpc.primal.stage` like the
+leaves). Every stage cost is non-negative, so ``g_d`` already bounds the subtree; the
+bound adds an admissible cost-to-go (:mod:`ddc_core.mpc.bounds`): for MPC1 (mode 0) the
+tracking cost over unbounded and over boxed continuous forces and, with W1 > 0,
+hold-or-shift; for MPC2 (mode 1) band reachability, a forced shift and the least
+throttling; for MPC2's phase 1 (mode 2, only when no sequence meets the band) the least
+largest violation.
 
 Children are all K levels, bounded, filtered against the incumbent and visited
-best-bound first; the incumbent starts from the warm start (the shifted previous
-solution). A node is pruned when its bound is not below the incumbent; since bounds
-never exceed the true subtree minimum, the search proves optimality when it finishes.
+best-bound first. The incumbent starts from the warm start (the shifted previous
+solution) or a better sequence of :func:`~ddc_core.mpc.primal.hold_tails`; every kept
+child also tries holding its level to the end, and a search not finished after
+``TWO_HOLDS_AFTER_NODES`` nodes tries :func:`~ddc_core.mpc.primal.two_holds` once. A
+node is pruned when its bound is not below the incumbent; since bounds never exceed the
+true subtree minimum, the search proves optimality when it finishes.
 Under a node budget it stops early and reports the least bound of the unexplored nodes;
 so it does at a wall-clock deadline or when a caller sets the shared stop flag (the
 kernels release the GIL, so another thread can set it). Both are checked once the
@@ -38,6 +42,7 @@ from .bounds import (
     tracking_to_go,
 )
 from .clock import monotonic_s
+from .primal import TWO_HOLDS_AFTER_NODES, hold_tails, path_value, stage, two_holds
 
 __all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "solve_kernel",
            "VIOLATION_TIE_M", "STOP_REASONS", "CHECK_WORK", "BAD_WARM_START"]
@@ -54,33 +59,20 @@ CHECK_WORK = 64
 
 
 @numba.njit(cache=True, nogil=True)
-def _stage(mode, x, v, f, kp, k, x_ref, v_ref, shift, prm, g, a, b):
-    """Predicted state after one step with force ``f`` and the new partial cost."""
-    x1 = a[0, 0] * x + a[0, 1] * v + b[0] * f
-    v1 = a[1, 0] * x + a[1, 1] * v + b[1] * f
-    ex = x_ref - x1
-    we, ct, wt, w2, band = prm[0], prm[1], prm[2], prm[3], prm[4]
-    if mode == MODE_VIOLATION:
-        return x1, v1, max(g, abs(ex) - band, 0.0)
-    av = abs(v1)
-    cost = g + (we * shift[kp, k] + ct * av * av * av)
-    if mode == MODE_TRACKING:
-        ev = v_ref - v1
-        cost += wt * (w2 * ex * ex + ev * ev)
-    elif abs(ex) > band:
-        cost = np.inf
-    return x1, v1, cost
-
-
-@numba.njit(cache=True, nogil=True)
 def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm, a, b,
-            powers, reach, steps, pwp, coef, use_bound, cand, bnd, cx, cv, cg):
-    """Bound every child of the node at depth d; keep those below ``inc``, sorted."""
+            powers, reach, steps, pwp, coef, use_bound, cand, bnd, cx, cv, cg, seq, best):
+    """Bound every child of the node at depth d; keep those below ``inc``, sorted.
+
+    Each kept child also tries the sequence that holds its level to the end (the prefix
+    ``seq[:d]``, then the child's level), stopped as soon as its partial cost is not
+    below ``inc``; a better one becomes the incumbent (``best``). Returns the count of
+    kept children and the incumbent's value.
+    """
     count = 0
     last = d + 1 == n
     for k in range(forces.shape[0]):
         f = forces[k]
-        x1, v1, cost = _stage(mode, x, v, f, kp, k, xr[d], vr[d], shift, prm, g, a, b)
+        x1, v1, cost = stage(mode, x, v, f, kp, k, xr[d], vr[d], shift, prm, g, a, b)
         if not cost < inc:
             continue
         bound = cost
@@ -104,6 +96,16 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
                     continue
                 else:
                     bound += extra + (prm[0] * min_shift[k] if must_shift else 0.0)
+        if bound < inc and not last:  # hold the child's level to the end
+            xh, vh, gh = x1, v1, cost
+            for t in range(d + 1, n):
+                xh, vh, gh = stage(mode, xh, vh, f, k, k, xr[t], vr[t], shift, prm, gh, a, b)
+                if not gh < inc:
+                    break
+            if gh < inc:
+                inc = gh
+                best[:d] = seq[:d]
+                best[d:] = k
         if bound < inc:
             cand[d, count] = k
             bnd[d, count] = bound
@@ -126,52 +128,7 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
             cand[d, j + gap] = kb
             bnd[d, j + gap] = bb
         gap //= 3
-    return count
-
-
-@numba.njit(cache=True, nogil=True)
-def _path_value(mode, s0, prev, seq, xr, vr, forces, shift, prm, a, b):
-    """Cost of one sequence (0-based levels) by the same stage arithmetic as the search."""
-    x, v, g, kp = s0[0], s0[1], 0.0, prev
-    for d in range(seq.shape[0]):
-        k = seq[d]
-        x, v, g = _stage(mode, x, v, forces[k], kp, k, xr[d], vr[d], shift, prm, g, a, b)
-        kp = k
-    return g
-
-
-@numba.njit(cache=True, nogil=True)
-def _hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b):
-    """The warm start, or a better sequence: its first j levels, then one level held.
-
-    A primal heuristic (it changes how soon the search meets good sequences, never the
-    answer): every j = 0..N-1 and level, each stopped as soon as its partial cost is
-    not below the best so far; O(K N^2) at worst. Returns (sequence, its value), the
-    value by the search's own arithmetic.
-    """
-    n = warm.shape[0]
-    best = warm.copy()
-    inc = _path_value(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
-    x, v, g, kp = s0[0], s0[1], 0.0, prev
-    for j in range(n):
-        for k in range(forces.shape[0]):
-            xk, vk, gk, kk = x, v, g, kp
-            for t in range(j, n):
-                xk, vk, gk = _stage(mode, xk, vk, forces[k], kk, k, xr[t], vr[t], shift,
-                                    prm, gk, a, b)
-                kk = k
-                if not gk < inc:
-                    break
-            if gk < inc:
-                inc = gk
-                best[:j] = warm[:j]
-                best[j:] = k
-        k = warm[j]
-        x, v, g = _stage(mode, x, v, forces[k], kp, k, xr[j], vr[j], shift, prm, g, a, b)
-        kp = k
-        if not g < inc:  # no longer prefix of the warm start can do better
-            break
-    return best, inc
+    return count, inc
 
 
 @numba.njit(cache=True, nogil=True)
@@ -200,7 +157,7 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     seq = np.empty(n, dtype=np.int64)
     # The node being expanded: its state, level and partial cost.
     node_x, node_v, node_level, node_cost = s0[0], s0[1], prev, 0.0
-    best, inc = _hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
+    best, inc = hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
     d = 0
     expand = True
     nodes = 0
@@ -209,9 +166,10 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     timed = deadline < np.inf
     while d >= 0:
         if expand:  # the only call site, which keeps compile time down
-            ncand[d] = _expand(mode, d, n, node_x, node_v, node_level, node_cost, inc, xr, vr,
-                               forces, shift, min_shift, prm, a, b, powers, reach, steps, pwp,
-                               coef, use_bound, cand, bnd, cx, cv, cg)
+            ncand[d], inc = _expand(mode, d, n, node_x, node_v, node_level, node_cost, inc,
+                                    xr, vr, forces, shift, min_shift, prm, a, b, powers, reach,
+                                    steps, pwp, coef, use_bound, cand, bnd, cx, cv, cg, seq,
+                                    best)
             pos[d] = 0
             expand = False
         if pos[d] >= ncand[d] or not bnd[d, pos[d]] < inc:
@@ -232,6 +190,9 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
                 break
         work -= n - d
         nodes += 1
+        if nodes == TWO_HOLDS_AFTER_NODES:  # not a quick proof: look for a better incumbent
+            inc = two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b,
+                            deadline, stop)
         k = cand[d, pos[d]]
         seq[d] = k
         if d == n - 1:
@@ -315,15 +276,15 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
             if complete:  # then the least energy within the widened band
                 phase, start = MODE_ENERGY, best
                 continue
-            value = _path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
+            value = path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
                                 a, b)
             lower = 0.0
         elif value == np.inf:  # stopped before any sequence met the band
-            least = _path_value(MODE_VIOLATION, s0, prev, best, xr, vr, forces, shift, prm,
+            least = path_value(MODE_VIOLATION, s0, prev, best, xr, vr, forces, shift, prm,
                                 a, b)
             params = prm.copy()
             params[4] = np.inf
-            value = _path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
+            value = path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
                                 a, b)
             lower, infeasible = 0.0, least > 0.0
         return (best + 1, value, least, nodes, value if complete else min(lower, value),
