@@ -12,8 +12,8 @@ largest violation.
 
 Children are all K levels, bounded, filtered against the incumbent and visited
 best-bound first. The incumbent starts from the warm start (the shifted previous
-solution) or a better sequence of :func:`~ddc_core.mpc.primal.hold_tails`; every kept
-child also tries holding its level to the end, and a search not finished after
+solution) or a better sequence of :func:`~ddc_core.mpc.primal.hold_tails`; in MPC2
+every kept child also tries holding its level to the end, and a search not finished after
 ``TWO_HOLDS_AFTER_NODES`` nodes tries :func:`~ddc_core.mpc.primal.two_holds` once. A
 node is pruned when its bound is not below the incumbent; since bounds never exceed the
 true subtree minimum, the search proves optimality when it finishes.
@@ -63,9 +63,10 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
             powers, reach, steps, pwp, coef, use_bound, cand, bnd, cx, cv, cg, seq, best):
     """Bound every child of the node at depth d; keep those below ``inc``, sorted.
 
-    Each kept child also tries the sequence that holds its level to the end (the prefix
-    ``seq[:d]``, then the child's level), stopped as soon as its partial cost is not
-    below ``inc``; a better one becomes the incumbent (``best``). Returns the count of
+    For MPC2, each kept child also tries the sequence that holds its level to the end
+    (the prefix ``seq[:d]``, then the child's level), stopped as soon as its partial
+    cost is not below ``inc``; a better one becomes the incumbent (``best``). (For MPC1
+    it found nothing the search did not, at 6 % more time a node.) Returns the count of
     kept children and the incumbent's value.
     """
     count = 0
@@ -96,7 +97,7 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
                     continue
                 else:
                     bound += extra + (prm[0] * min_shift[k] if must_shift else 0.0)
-        if bound < inc and not last:  # hold the child's level to the end
+        if bound < inc and not last and mode != MODE_TRACKING:  # MPC2: hold it to the end
             xh, vh, gh = x1, v1, cost
             for t in range(d + 1, n):
                 xh, vh, gh = stage(mode, xh, vh, f, k, k, xr[t], vr[t], shift, prm, gh, a, b)
