@@ -10,9 +10,11 @@ issue 13 asks for comes out of one run (about 1-2 min; ``--quick``: seconds):
 * **N = 50 closed loop**: T_s = 0.02 s, T_H = 1 s on the default trajectory, MPC1
   (W1 = 0, 1e-5) and MPC2 (delta = 1, 3 mm), ideal and hydraulic plants, exact and with
   ``time_budget_s = BUDGET_S``: solve and whole-step times, proven share, worst gap,
-  budget overruns. The runs "without a budget" (ideal plant only, to keep the run short)
-  stop a step at ``EXACT_CAP_S`` so that the benchmark ends (MPC1 with W1 = 0 at N = 50
-  is not provable in seconds per step); a step stopped there counts as not proven.
+  budget overruns (and how many of them the thread spent waiting for its core:
+  ``budget_overruns_descheduled``). The runs "without a budget" (ideal plant only, to
+  keep the run short) stop a step at ``EXACT_CAP_S`` so that the benchmark ends (MPC1
+  with W1 = 0 at N = 50 is not provable in seconds per step); a step stopped there
+  counts as not proven.
 * **N = 5 closed loop** (T_s = 0.1 s): the median solve time of the earlier target.
 * **SCIP** side by side on a few cold N = 8 problems, when pyscipopt is installed.
 """
@@ -110,6 +112,8 @@ def _loop_row(name: str, plant: str, budget_s: float | None,
             "nodes_max": c["nodes_max"], "proven_share": c["proven_optimal_share"],
             "worst_gap": c["worst_gap"],
             "budget_overruns": c["budget_overruns"] if budget_s else None,
+            "budget_overruns_descheduled": (c["budget_overruns_descheduled"] if budget_s
+                                            else None),
             "infeasible_steps": c["infeasible_steps"], "e_rms_mm": m.e_rms_mm,
             "p_used_kw": m.p_used_kw}
 
@@ -211,6 +215,12 @@ def _ms(seconds: float | None) -> str:
     return "-" if seconds is None else f"{seconds * 1e3:,.3f}"
 
 
+def _overruns(row: dict) -> str:
+    if row["budget_overruns"] is None:
+        return "-"
+    return f"{row['budget_overruns']} ({row['budget_overruns_descheduled']})"
+
+
 def format_realtime_table(report: dict) -> str:
     """The report as Markdown tables (times in ms)."""
     lines = [f"Cold problems: {report['cold_count']} per case, seed {report['cold_seed']}, "
@@ -225,7 +235,8 @@ def format_realtime_table(report: dict) -> str:
             f"{r['proven']}/{r['problems']} | {r['infeasible']} |")
     lines += ["", "Closed loop, N = 50 (T_s = 0.02 s, T_H = 1 s), default trajectory", "",
               "| case | plant | budget | steps | solve median / max ms | step max ms "
-              "| nodes max | proven | worst gap | over budget | e_rms mm | P_used kW |",
+              "| nodes max | proven | worst gap | over budget (descheduled) | e_rms mm "
+              "| P_used kW |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["n50"]:
         budget = (f"none (cap {report['exact_cap_s'] * 1e3:g} ms)" if r["time_budget_s"] is None
@@ -234,7 +245,7 @@ def format_realtime_table(report: dict) -> str:
             f"| {r['case']} | {r['plant']} | {budget} | {r['steps']} | "
             f"{_ms(r['solve_median_s'])} / {_ms(r['solve_max_s'])} | {_ms(r['step_max_s'])} |"
             f" {r['nodes_max']} | {100 * r['proven_share']:.2f} % | {r['worst_gap']:.2e} | "
-            f"{'-' if r['budget_overruns'] is None else r['budget_overruns']} | "
+            f"{_overruns(r)} | "
             f"{r['e_rms_mm']:.3f} | {r['p_used_kw']:.2f} |")
     lines += ["", "| N = 5 closed loop (T_s = 0.1 s) | solve median us | max us |",
               "|---|---|---|"]
