@@ -83,3 +83,4 @@ def test_the_solver_gets_the_step_budget_less_the_reserve(monkeypatch, budget_s,
     else:  # measured from the step's start, so the problem build is already spent
         assert all(0.0 <= t <= budget_s - reserve_s for t in steps)
         assert 0 <= stats["budget_overruns_descheduled"] <= stats["budget_overruns"]
+
