@@ -42,14 +42,7 @@ from .bounds import (
     tracking_to_go,
 )
 from .clock import monotonic_s
-from .primal import (
-    TWO_HOLDS_AFTER_NODES,
-    hold_tails,
-    hold_value,
-    path_value,
-    stage,
-    two_holds,
-)
+from .primal import TWO_HOLDS_AFTER_NODES, hold_tails, path_value, stage, two_holds
 
 __all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "solve_kernel",
            "VIOLATION_TIE_M", "STOP_REASONS", "CHECK_WORK", "BAD_WARM_START"]
@@ -111,8 +104,11 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
                 else:
                     bound += extra + (prm[0] * min_shift[k] if must_shift else 0.0)
         if bound < inc and not last and mode != MODE_TRACKING:  # MPC2: hold it to the end
-            gh = hold_value(mode, x1, v1, cost, k, k, d + 1, xr, vr, forces, shift, prm, a, b,
-                            inc)
+            xh, vh, gh = x1, v1, cost
+            for t in range(d + 1, n):
+                xh, vh, gh = stage(mode, xh, vh, f, k, k, xr[t], vr[t], shift, prm, gh, a, b)
+                if not gh < inc:
+                    break
             if gh < inc:
                 inc = gh
                 best[:d] = seq[:d]

@@ -6,6 +6,10 @@ so an incumbent's value is exactly what the search would compute for it. The
 heuristics find good sequences early, which is what lets the search prune: they
 change how soon the optimum is met, never the answer (which the search still proves).
 
+The hold-to-the-end loop is written out in each heuristic (and in the search's per-child
+try): as a shared njit helper it was not inlined, and the call's array reference counting
+made the N = 5 kernel 2.4x slower (6.5 to 16 us).
+
 * :func:`hold_tails`: the warm start's first j levels, then one level held to the end.
 * :func:`two_holds`: one level held for m samples, then another to the end (the shape
   of most MPC2 optima after a disturbance; the search runs it once it has not finished
@@ -20,7 +24,7 @@ import numpy as np
 from .bounds import MODE_TRACKING, MODE_VIOLATION
 from .clock import monotonic_s
 
-__all__ = ["stage", "path_value", "hold_value", "hold_tails", "two_holds", "TWO_HOLDS_AFTER_NODES"]
+__all__ = ["stage", "path_value", "hold_tails", "two_holds", "TWO_HOLDS_AFTER_NODES"]
 
 # Nodes after which an unfinished search tries two_holds (once).
 TWO_HOLDS_AFTER_NODES = 512
@@ -57,18 +61,6 @@ def path_value(mode, s0, prev, seq, xr, vr, forces, shift, prm, a, b):
 
 
 @numba.njit(cache=True, nogil=True)
-def hold_value(mode, x, v, g, kp, k, start, xr, vr, forces, shift, prm, a, b, limit):
-    """Cost of holding level k from sample ``start`` to the end, from state (x, v),
-    partial cost g and level kp; stopped (and not below ``limit``) once it reaches it."""
-    for t in range(start, xr.shape[0]):
-        x, v, g = stage(mode, x, v, forces[k], kp, k, xr[t], vr[t], shift, prm, g, a, b)
-        kp = k
-        if not g < limit:
-            break
-    return g
-
-
-@numba.njit(cache=True, nogil=True)
 def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b):
     """The warm start, or a better sequence: its first j levels, then one level held.
 
@@ -83,7 +75,13 @@ def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b):
     x, v, g, kp = s0[0], s0[1], 0.0, prev
     for j in range(n):
         for k in range(forces.shape[0]):
-            gk = hold_value(mode, x, v, g, kp, k, j, xr, vr, forces, shift, prm, a, b, inc)
+            xk, vk, gk, kk = x, v, g, kp
+            for t in range(j, n):
+                xk, vk, gk = stage(mode, xk, vk, forces[k], kk, k, xr[t], vr[t], shift,
+                                    prm, gk, a, b)
+                kk = k
+                if not gk < inc:
+                    break
             if gk < inc:
                 inc = gk
                 best[:j] = warm[:j]
@@ -119,8 +117,13 @@ def two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b, deadl
             for k2 in range(levels):
                 if k2 == k1:
                     continue
-                gk = hold_value(mode, x, v, g, k1, k2, m, xr, vr, forces, shift, prm, a, b,
-                                inc)
+                xk, vk, gk, kk = x, v, g, k1
+                for t in range(m, n):
+                    xk, vk, gk = stage(mode, xk, vk, forces[k2], kk, k2, xr[t], vr[t], shift,
+                                       prm, gk, a, b)
+                    kk = k2
+                    if not gk < inc:
+                        break
                 if gk < inc:
                     inc = gk
                     best[:m] = k1
