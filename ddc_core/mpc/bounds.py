@@ -38,10 +38,18 @@ POSITION_SLACK_M = 1e-9
 
 
 @numba.njit(cache=True, nogil=True)
-def prepare_tracking(xr, vr, track_wp, track_w):
-    """Per depth d: ``b_d = (W P)' r_d``, ``c_d = r_d' W r_d`` and their absolute sums."""
+def prepare_tracking(xr, vr, track_wp, track_w, ct, wt):
+    """Per depth d: ``b_d = (W P)' r_d``, ``c_d = r_d' W r_d``, their absolute sums, and
+    the velocity-and-throttle bound ``sum over samples d+1..N of
+    min_v wt (v_ref - v)^2 + ct abs(v)^3``."""
     n = xr.shape[0]
-    coef = np.zeros((n + 1, 6))  # b0, b1, c, |b0|, |b1|, |c|
+    coef = np.zeros((n + 1, 7))  # b0, b1, c, |b0|, |b1|, |c|, velocity-and-throttle
+    for d in range(n - 1, -1 if wt > 0.0 else n, -1):
+        speed = abs(vr[d])
+        # The minimiser in [0, speed] of wt (speed - v)^2 + ct v^3 (root of its slope).
+        best = 4.0 * wt * speed / (2.0 * wt + np.sqrt(4.0 * wt * wt + 24.0 * ct * wt * speed))
+        least = wt * (speed - best) ** 2 + ct * best ** 3
+        coef[d, 6] = coef[d + 1, 6] + least * (1.0 - BOUND_MARGIN)
     rr = np.empty(2 * n)
     for d in range(n):
         r = n - d
@@ -62,14 +70,16 @@ def prepare_tracking(xr, vr, track_wp, track_w):
 
 @numba.njit(cache=True, nogil=True)
 def tracking_to_go(d, n, x, v, pwp, coef, wt):
-    """Least tracking cost of samples d+1..N from state (x, v) at depth d, minus margin."""
+    """Least tracking cost of samples d+1..N from state (x, v) at depth d, minus margin,
+    or, where larger, the sum over those samples of the least velocity error plus
+    throttling at any speed (``coef[d, 6]``; the throttling has no other bound there)."""
     r = n - d
     q00, q01, q11 = pwp[r, 0, 0], pwp[r, 0, 1], pwp[r, 1, 1]
     val = (q00 * x * x + 2.0 * q01 * x * v + q11 * v * v
            - 2.0 * (x * coef[d, 0] + v * coef[d, 1]) + coef[d, 2])
     mag = (abs(q00) * x * x + 2.0 * abs(q01 * x * v) + abs(q11) * v * v
            + 2.0 * (abs(x) * coef[d, 3] + abs(v) * coef[d, 4]) + coef[d, 5])
-    return max(wt * (val - BOUND_MARGIN * mag), 0.0)
+    return max(wt * (val - BOUND_MARGIN * mag), coef[d, 6])
 
 
 @numba.njit(cache=True, nogil=True)

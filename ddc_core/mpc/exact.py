@@ -261,9 +261,9 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
     for level in start:
         if level < 0 or level >= forces.shape[0]:
             return warm, np.nan, 0.0, 0, np.nan, BAD_WARM_START, False
-    coef = np.zeros((xr.shape[0] + 1, 6))
+    coef = np.zeros((xr.shape[0] + 1, 7))
     if mode == MODE_TRACKING and use_bound:
-        coef = prepare_tracking(xr, vr, track_wp, track_w)
+        coef = prepare_tracking(xr, vr, track_wp, track_w, prm[1], prm[2])
     phase, params = mode, prm
     nodes, infeasible, least = 0, False, 0.0
     while True:

@@ -84,6 +84,28 @@ def test_tracking_bound_is_the_continuous_least_squares_minimum():
         assert z @ w @ z == pytest.approx(least, rel=1e-6, abs=1e-12)
 
 
+def test_velocity_and_throttle_bound_is_the_per_sample_minimum():
+    """coef[d, 6]: sum over samples after d of min_v wt (v_ref - v)^2 + ct abs(v)^3."""
+    from ddc_core.mpc.bounds import prepare_tracking
+
+    model = MpcModel(SYSTEM, Mpc1Config(w1=1e-4, sample_time_s=0.02, horizon_s=0.12))
+    v_ref = np.array([0.05, -0.03, 0.0, 0.12, -0.2, 0.01])
+    problem = MpcProblem(model, 0.0, 0.0, 14, np.zeros(6), v_ref)
+    ct, wt = problem.parameters()[1:3]
+    coef = prepare_tracking(problem.x_ref_m, v_ref, model.track_wp, model.track_w, ct, wt)
+    grid = np.linspace(-0.3, 0.3, 600_001)
+    least = [np.min(wt * (vr - grid) ** 2 + ct * np.abs(grid) ** 3) for vr in v_ref]
+    expected = np.cumsum(least[::-1])[::-1]
+    assert ct > 0 and coef[0, 6] > 0.1 * wt * np.sum(v_ref**2)  # the throttling counts
+    np.testing.assert_allclose(coef[:6, 6], expected, rtol=1e-6)
+    assert np.all(coef[:6, 6] <= expected) and coef[6, 6] == 0.0  # never above the grid's
+    no_energy = MpcProblem(MpcModel(SYSTEM, Mpc1Config(w1=0.0, horizon_s=0.6)), 0.0, 0.0,
+                           14, np.zeros(6), v_ref)
+    ct0, wt0 = no_energy.parameters()[1:3]
+    assert not prepare_tracking(no_energy.x_ref_m, v_ref, model.track_wp, model.track_w,
+                                ct0, wt0)[:, 6].any()
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"previous_level": 0}, "previous_level"),
     ({"x_ref_m": np.zeros(4)}, "x_ref_m"),
