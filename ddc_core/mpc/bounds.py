@@ -26,7 +26,7 @@ import numpy as np
 
 __all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "BOUND_MARGIN",
            "POSITION_SLACK_M", "prepare_tracking", "tracking_to_go", "hold_or_shift",
-           "reach_to_go", "band_to_go"]
+           "reach_to_go", "band_to_go", "hold_or_two_shifts"]
 
 MODE_TRACKING = 0
 MODE_ENERGY = 1
@@ -168,3 +168,53 @@ def band_to_go(mode, d, n, x, v, f, xr, prm, powers, reach, steps):
         return worst, False
     return ct * throttle * (1.0 - 1e-12), must_shift
 
+
+@numba.njit(cache=True, nogil=True)
+def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit, xr, vr,
+                       prm, powers, steps, pwp, coef):
+    """:func:`hold_or_shift` with the remainder after the first shift bounded tighter.
+
+    Level k is held for j = 0..R-1 samples (exact cost) and then left, or held to the
+    end. After it is left, either the new level l is held to the end (its exact cost,
+    shift included, least over l) or a second shift follows (at least ``least_out`` out
+    of k plus ``least_any``, the cheapest shift of all, plus the quadratic bound from
+    the state where k was left). So a remainder that needs two shifts is counted with
+    both. O(K R^2) at worst, most candidates stopped early: the search computes it only
+    for a child it is about to expand.
+    """
+    ct, wt, w2, we = prm[1], prm[2], prm[3], prm[0]
+    keep = 1.0 - BOUND_MARGIN
+    r = n - d
+    best = np.inf
+    held = 0.0
+    for j in range(r):
+        if j > 0:  # one more sample holding k
+            xj = powers[j, 0, 0] * x + powers[j, 0, 1] * v + steps[j, 0] * forces[k]
+            vj = powers[j, 1, 0] * x + powers[j, 1, 1] * v + steps[j, 1] * forces[k]
+            ex, ev, av = xr[d + j - 1] - xj, vr[d + j - 1] - vj, abs(vj)
+            held += ct * av * av * av + wt * (w2 * ex * ex + ev * ev)
+        else:
+            xj, vj = x, v
+        if held * keep >= best or (held * keep >= limit and best >= limit):
+            return best
+        cap = min(we * (least_out + least_any) * keep
+                  + tracking_to_go(d + j, n, xj, vj, pwp, coef, wt), best - held * keep)
+        for level in range(forces.shape[0]):
+            cost = we * shift[k, level] * keep
+            if level == k or not cost < cap:
+                continue
+            for t in range(1, r - j + 1):
+                xt = powers[t, 0, 0] * xj + powers[t, 0, 1] * vj + steps[t, 0] * forces[level]
+                vt = powers[t, 1, 0] * xj + powers[t, 1, 1] * vj + steps[t, 1] * forces[level]
+                ex, ev, av = xr[d + j + t - 1] - xt, vr[d + j + t - 1] - vt, abs(vt)
+                cost += (ct * av * av * av + wt * (w2 * ex * ex + ev * ev)) * keep
+                if not cost < cap:
+                    break
+            cap = min(cap, cost)
+        best = min(best, held * keep + cap)
+    # held to the end
+    xj = powers[r, 0, 0] * x + powers[r, 0, 1] * v + steps[r, 0] * forces[k]
+    vj = powers[r, 1, 0] * x + powers[r, 1, 1] * v + steps[r, 1] * forces[k]
+    ex, ev, av = xr[n - 1] - xj, vr[n - 1] - vj, abs(vj)
+    held += ct * av * av * av + wt * (w2 * ex * ex + ev * ev)
+    return min(best, held * keep)

@@ -37,6 +37,7 @@ from .bounds import (
     MODE_VIOLATION,
     band_to_go,
     hold_or_shift,
+    hold_or_two_shifts,
     prepare_tracking,
     reach_to_go,
     tracking_to_go,
@@ -171,6 +172,8 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     reason = _DONE
     work = 0
     timed = deadline < np.inf
+    two_shifts = use_bound and mode == MODE_TRACKING and prm[0] > 0.0
+    least_shift = min_shift.min()
     while d >= 0:
         if expand:  # the only call site, which keeps compile time down
             ncand[d], inc = _expand(mode, d, n, node_x, node_v, node_level, node_cost, inc,
@@ -201,6 +204,13 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
             inc = two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b,
                             deadline, stop)
         k = cand[d, pos[d]]
+        if two_shifts and d < n - 1:  # the costlier bound, only for a child to expand
+            to_go = hold_or_two_shifts(d + 1, n, cx[d, k], cv[d, k], k, forces, shift,
+                                       min_shift[k], least_shift, inc - cg[d, k], xr, vr,
+                                       prm, powers, steps, pwp, coef)
+            if not cg[d, k] + to_go < inc:
+                pos[d] += 1
+                continue
         seq[d] = k
         if d == n - 1:
             if cg[d, k] < inc:

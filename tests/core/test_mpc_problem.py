@@ -125,3 +125,30 @@ def test_evaluate_rejects_levels_out_of_range():
         problem.evaluate([[0, 3]])
     with pytest.raises(ValueError, match="levels: needs 2 columns"):
         problem.evaluate([[1, 2, 3]])
+
+
+def test_two_shift_bound_never_exceeds_the_optimum_and_beats_one_shift():
+    """hold_or_two_shifts from the start of a problem <= its brute-force optimum."""
+    from ddc_core.mpc.bounds import hold_or_shift, hold_or_two_shifts, prepare_tracking
+    from ddc_core.mpc.cold import cold_problems
+
+    model = MpcModel(SYSTEM, Mpc1Config(w1=1e-4, sample_time_s=0.02, horizon_s=0.06))
+    stronger = 0
+    for problem in cold_problems(model, 16, seed=24):
+        prm = problem.parameters()
+        table = problem.shift_table_j
+        k = problem.previous_level - 1
+        off = table + np.diag(np.full(model.level_count, np.inf))
+        coef = prepare_tracking(problem.x_ref_m, problem.v_ref_m_s, model.track_wp,
+                                model.track_w, prm[1], prm[2])
+        x, v = problem.state
+        args = (problem.x_ref_m, problem.v_ref_m_s, prm, model.powers, model.step_response,
+                model.track_pwp, coef)
+        two = hold_or_two_shifts(0, 3, x, v, k, model.forces_n, table, off[k].min(),
+                                 off.min(), np.inf, *args)
+        one = hold_or_shift(0, 3, x, v, model.forces_n[k], prm[0] * off[k].min(), np.inf,
+                            *args)
+        optimum = problem.brute_force().cost
+        assert 0.0 <= two <= optimum * (1 + 1e-12)
+        stronger += two > one * (1 + 1e-6)
+    assert stronger >= 3
