@@ -7,10 +7,12 @@ the remaining R = N - d samples over every continuation:
 * MPC1 (mode 0): the least tracking cost of the remaining samples over continuous,
   unbounded forces, ``(r - P s_d)' W_R (r - P s_d)``, with
   ``W_R = Q - Q H (H'QH)^+ H'Q`` (:func:`tracking_to_go`, O(1) per node from the
-  per-step coefficients of :func:`prepare_tracking`); the same per sample over the
+  per-step coefficients of :func:`prepare_tracking`), or where larger the least velocity
+  error plus throttling of each remaining sample; the same per sample over the
   positions and velocities reachable with forces in the box [F_min, F_max]
   (:func:`reach_to_go`, O(R)); with W1 > 0, hold the level to the end or hold it j
-  samples and then shift (:func:`hold_or_shift`, O(R)).
+  samples and then shift (:func:`hold_or_shift`, O(R)), or, counting a second shift,
+  :func:`hold_or_two_shifts` (O(K R^2) at worst).
 * MPC2 (modes 1 and 2): reachability of the band, at least one more shift when holding
   cannot stay in it, and the throttling at the least reachable speed
   (:func:`band_to_go`); in phase 1, the least largest distance to the band.

@@ -5,8 +5,9 @@ carries the predicted state ``s_d`` and the exact partial cost ``g_d`` (the sum 
 stage costs of samples 1..d, computed by :func:`~ddc_core.mpc.primal.stage` like the
 leaves). Every stage cost is non-negative, so ``g_d`` already bounds the subtree; the
 bound adds an admissible cost-to-go (:mod:`ddc_core.mpc.bounds`): for MPC1 (mode 0) the
-tracking cost over unbounded and over boxed continuous forces and, with W1 > 0,
-hold-or-shift; for MPC2 (mode 1) band reachability, a forced shift and the least
+tracking cost over unbounded and over boxed continuous forces, the least velocity error
+plus throttling and, with W1 > 0, hold-or-shift (and, for a child about to be expanded,
+hold-or-two-shifts); for MPC2 (mode 1) band reachability, a forced shift and the least
 throttling; for MPC2's phase 1 (mode 2, only when no sequence meets the band) the least
 largest violation.
 
