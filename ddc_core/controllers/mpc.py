@@ -32,7 +32,8 @@ from .base import ControlSetup, Reference
 __all__ = ["Mpc", "BUDGET_RESERVE", "BUDGET_RESERVE_MAX_S"]
 
 # Share of the time budget kept back for what follows the solver's deadline, at most
-# BUDGET_RESERVE_MAX_S: 1 ms of a 20 ms budget, against 0.02-0.3 ms measured after it.
+# BUDGET_RESERVE_MAX_S: 1 ms of a 20 ms budget, against at most 0.5 ms measured past the
+# solver's deadline at N = 50 (its work before the search included).
 BUDGET_RESERVE = 0.05
 BUDGET_RESERVE_MAX_S = 1e-3
 
