@@ -117,24 +117,28 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
     try:
         session = session_of(d)
         page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
+        # Type once the 3D scene is built (software GL stalls the page while it compiles
+        # the scene's shaders, and keystrokes may then queue past the waits below).
+        wait_until(lambda: session.scene is not None, what="scene built")
         box = page.locator('.mantine-NumberInput-input').first
         box.click()
         box.press("End")
         for key in ("Backspace",) * 4 + tuple("1000"):
             box.press(key)
+        assert box.input_value() == "1000"
         time.sleep(1.0)     # keystrokes alone apply nothing
         assert session.simulation.requested_config.controller.delta_m == pytest.approx(3e-3)
         box.press("Enter")
         page.get_by_text("delta: 1000 mm is outside 0.5..20 mm; set to 20 mm").first.wait_for(
-            timeout=10000)
-        page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=10000)
+            timeout=30000)
+        page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=30000)
         # A value applies on blur too.
         box.click()
         box.press("End")
         for key in ("Backspace",) * 4 + tuple("7"):
             box.press(key)
         page.get_by_text("Controller").first.click()
-        page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=10000)
+        page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=30000)
     finally:
         page.close()
 
