@@ -8,7 +8,8 @@ change how soon the optimum is met, never the answer (which the search still pro
 
 The hold-to-the-end loop is written out in each heuristic (and in the search's per-child
 try): as a shared njit helper it was not inlined, and the call's array reference counting
-made the N = 5 kernel 2.4x slower (6.5 to 16 us).
+made the N = 5 kernel 2.4x slower (6.5 to 16 us); with ``inline="always"`` the N = 5
+closed-loop median solve was still 20-21 us against 11-12 us written out (side by side).
 
 * :func:`hold_tails`: the warm start's first j levels, then one level held to the end.
 * :func:`two_holds`: one level held for m samples, then another to the end (the shape
