@@ -1,7 +1,8 @@
 """Compiling ahead: ``ddc warmup``, the first-run notice and the cold-cache test.
 
-Each test runs ``ddc`` in a subprocess whose ``NUMBA_CACHE_DIR`` starts empty, so the
-kernels really compile (10-35 s on a shared machine).
+The slow tests run ``ddc`` in a subprocess whose ``NUMBA_CACHE_DIR`` starts empty, so the
+kernels really compile (10-35 s on a shared machine); which groups a run warms is a pure
+test.
 """
 
 import os

@@ -20,7 +20,7 @@ import zstandard
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-__all__ = ["ProbeClient", "CHROMIUM_ARGS", "launch_chromium", "wait_until"]
+__all__ = ["ProbeClient", "CHROMIUM_ARGS", "launch_chromium", "newest_session", "wait_until"]
 
 
 def wait_until(predicate, timeout_s: float = 30.0, what: str = "condition") -> None:
@@ -31,6 +31,13 @@ def wait_until(predicate, timeout_s: float = 30.0, what: str = "condition") -> N
             return
         time.sleep(0.02)
     raise TimeoutError(f"{what} not reached within {timeout_s} s")
+
+
+def newest_session(dashboard):
+    """The dashboard's newest session, once one is registered (a tab may get its panel
+    first)."""
+    wait_until(lambda: dashboard.sessions, what="session")
+    return dashboard.sessions[max(dashboard.sessions)]
 
 
 class ProbeClient:

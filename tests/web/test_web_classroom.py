@@ -17,7 +17,11 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
-from tests.support.dashboard_probe import launch_chromium, wait_until  # noqa: E402
+from tests.support.dashboard_probe import (  # noqa: E402
+    launch_chromium,
+    newest_session,
+    wait_until,
+)
 from tests.support.server_process import ServerProcess  # noqa: E402
 
 
@@ -35,11 +39,6 @@ def open_page(browser, url, width=1366, height=768):
     page.goto(url)
     page.get_by_text("in effect:").first.wait_for(timeout=60000)
     return page
-
-
-def session_of(d):
-    wait_until(lambda: d.sessions, what="session")
-    return d.sessions[max(d.sessions)]
 
 
 def in_viewport(page, locator, height):
@@ -90,7 +89,7 @@ def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, d
     d = dashboard()
     page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=0.5x")
     try:
-        session = session_of(d)
+        session = newest_session(d)
         page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(
             timeout=30000)
         assert session.simulation.config.controller.delta_m == pytest.approx(3e-3)
@@ -115,7 +114,7 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
     d = dashboard()
     page = open_page(browser, d.url + "/?controller=mpc2")
     try:
-        session = session_of(d)
+        session = newest_session(d)
         page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
         # Type once the 3D scene is built (software GL stalls the page while it compiles
         # the scene's shaders, and keystrokes may then queue past the waits below).
@@ -147,7 +146,7 @@ def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
     d = dashboard()
     page = open_page(browser, d.url)
     try:
-        session = session_of(d)
+        session = newest_session(d)
         wait_until(lambda: session.simulation.t_s > 1.0, what="running")
         page.get_by_role("tab", name="Lab").click()
         with page.expect_download(timeout=20000) as info:
@@ -226,7 +225,7 @@ def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
 def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
     d = dashboard(max_sessions=1, idle_timeout_s=3600.0)
     first = open_page(browser, d.url)
-    session = session_of(d)
+    session = newest_session(d)
     second = browser.new_page()
     try:
         second.goto(d.url)

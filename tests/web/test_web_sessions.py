@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ddc_core.controllers import Mpc
-from tests.support.dashboard_probe import ProbeClient, wait_until
+from tests.support.dashboard_probe import ProbeClient, newest_session, wait_until
 from web.geometry import pressure_rgb, valve_rgb
 from web.session import CAMERA_LOOK_AT, CAMERA_POSITION
 
@@ -114,8 +114,7 @@ def test_scene_shows_the_simulation_state(dashboard):
     recorder = SceneRecorder()
     probe = connect(d, on_message=recorder)
     try:
-        wait_until(lambda: d.sessions, what="session")
-        session = next(iter(d.sessions.values()))
+        session = newest_session(d)
         probe.report_page("ANGLE (NVIDIA GeForce)")   # a browser with a GPU
         wait_until(lambda: session.simulation.t_s > 2.5, what="t > 2.5 s")
         probe.set_value("Run", "Pause")
@@ -156,7 +155,7 @@ def test_a_tab_gets_its_panel_at_the_handshake_and_its_scene_after_its_report(da
     try:
         probe.wait_for_gui("Submit run", timeout_s=10)
         probe.wait_for_markdown("in effect:", timeout_s=10)
-        session = next(iter(d.sessions.values()))
+        session = newest_session(d)
         assert session.scene is None            # no 3D scene before the page's report
         probe.report_page("Google SwiftShader")
         wait_until(lambda: session.scene is not None, 5, "scene built after the report")
@@ -229,9 +228,7 @@ def test_without_an_api_the_runs_panel_says_so(dashboard):
     probe = connect(d)
     try:
         assert "Job API not connected" in probe.wait_for_markdown("not connected")
-        # The panel reaches the tab while the session is still being registered.
-        wait_until(lambda: d.sessions, what="session")
-        session = next(iter(d.sessions.values()))
+        session = newest_session(d)
         assert session.runs.submit.disabled
     finally:
         probe.close()
@@ -241,8 +238,7 @@ def test_settings_reach_the_screen_and_latency_is_recorded(dashboard):
     d = dashboard()
     probe = connect(d)
     try:
-        wait_until(lambda: d.sessions, what="session")
-        session = next(iter(d.sessions.values()))
+        session = newest_session(d)
         probe.set_value("W4 (log10)", 1.0)
         probe.wait_for_markdown("W4 10 N/J")
         wait_until(lambda: len(session.latencies_s) >= 1, what="latency")
@@ -256,8 +252,7 @@ def test_mpc_controls_reach_the_session_controller(dashboard):
     d = dashboard()
     probe = connect(d)
     try:
-        wait_until(lambda: d.sessions, what="session")
-        sim = next(iter(d.sessions.values())).simulation
+        sim = newest_session(d).simulation
         probe.set_value("Controller", "MPC1")
         wait_until(lambda: isinstance(sim.controller, Mpc), what="MPC1 built")
         mpc = sim.controller
