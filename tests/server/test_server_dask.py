@@ -144,7 +144,9 @@ def test_run_completes_after_the_scheduler_is_killed_and_restarted(dask_processe
                  check=lambda r: r["progress"] > 0)
         dask_processes.kill_scheduler()
         wait_health(client, "disconnected", timeout_s=30)
-        assert client.get(f"/v1/runs/{run_id}").json()["status"] == "queued"  # given back
+        # Health turns "disconnected" first (nothing more is dispatched), then the run in
+        # flight is given back: the two are not one transaction, so wait for the second.
+        wait_run(client, run_id, until=("queued",), timeout_s=10)
         dask_processes.start_scheduler()
         # A Dask worker exits once its scheduler is gone (its nanny closes too), so the
         # deployment restarts both, as systemd or a cluster manager would.
