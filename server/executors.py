@@ -222,4 +222,4 @@ def make_executor(settings, store: Store) -> JobExecutor:
 
         return LocalWorkers(store, settings.workers, settings.worker_niceness,
                             settings.worker_memory_bytes, settings.cancel_grace_s)
-    return DaskExecutor(dask_address(settings.executor), store)
+    return DaskExecutor(dask_address(settings.executor), store, settings.dask_connect_timeout_s)

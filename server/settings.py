@@ -60,6 +60,8 @@ class Settings(BaseSettings):
                                      description="address-space limit of a local worker; 0: none")
     cancel_grace_s: float = Field(1.0, gt=0, le=60,
                                   description="after a cancel, kill a worker still running")
+    dask_connect_timeout_s: float = Field(
+        5.0, gt=0, le=300, description="wait for the Dask scheduler at start and per reconnect")
 
     @field_validator("executor")
     @classmethod

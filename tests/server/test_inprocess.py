@@ -7,6 +7,7 @@ import time
 
 import pytest
 from fastapi.testclient import TestClient
+from pydantic import ValidationError
 
 from ddc_core import SimulationConfig, simulate
 from ddc_core.status import RunStatus
@@ -133,3 +134,11 @@ def test_settings_read_the_environment_and_flags_win(monkeypatch):
     assert Settings.from_env().workers == 3
     assert Settings.from_env(workers=1).workers == 1
     assert Settings.from_env().max_solver_work == 12345
+
+
+def test_the_dask_connect_timeout_is_read_and_bounded(monkeypatch):
+    monkeypatch.setenv("DDC_DASK_CONNECT_TIMEOUT_S", "0.5")
+    assert Settings.from_env().dask_connect_timeout_s == 0.5
+    monkeypatch.setenv("DDC_DASK_CONNECT_TIMEOUT_S", "0")
+    with pytest.raises(ValidationError, match="dask_connect_timeout_s"):
+        Settings.from_env()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
@@ -13,14 +14,17 @@ import pytest
 from tests.support.server_process import ServerProcess, free_port
 
 
-def run_cli(*args: str, timeout_s: float = 60) -> subprocess.CompletedProcess:
+def run_cli(*args: str, timeout_s: float = 60,
+            env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], capture_output=True, text=True,
-                          timeout=timeout_s)
+                          timeout=timeout_s, env={**os.environ, **(env or {})})
 
 
-def serve(tmp_path, *flags: str, timeout_s: float = 60) -> subprocess.CompletedProcess:
+def serve(tmp_path, *flags: str, timeout_s: float = 60,
+          env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return run_cli("-m", "ddc_cli", "serve", "--data-dir", str(tmp_path / "data"),
-                   "--workers", "1", "--dashboard-port", "0", *flags, timeout_s=timeout_s)
+                   "--workers", "1", "--dashboard-port", "0", *flags, timeout_s=timeout_s,
+                   env=env)
 
 
 def one_line_error(result: subprocess.CompletedProcess, *words: str) -> None:
@@ -48,7 +52,8 @@ def test_bad_settings_exit_2_naming_the_field(tmp_path):
 @pytest.mark.slow  # waits out the Dask connect timeout
 def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     port = free_port()
-    one_line_error(serve(tmp_path, "--executor", f"dask://127.0.0.1:{port}"),
+    one_line_error(serve(tmp_path, "--executor", f"dask://127.0.0.1:{port}",
+                         env={"DDC_DASK_CONNECT_TIMEOUT_S": "0.5"}),
                    "executor", "cannot reach the Dask scheduler", str(port))
     one_line_error(serve(tmp_path, "--executor", f"tls://127.0.0.1:{port}"),
                    "executor", "TLS settings", "CA_FILE")
