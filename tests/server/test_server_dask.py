@@ -133,8 +133,9 @@ def test_zero_workers_is_reported_and_nothing_sits_running(dask_processes, tmp_p
 def test_run_completes_after_the_scheduler_is_killed_and_restarted(dask_processes, tmp_path):
     dask_processes.start_scheduler()
     dask_processes.start_worker()
-    body = {"duration_s": 120.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
-            "trajectory": {"segments": [{"duration_s": 120.0, "target_m": 0.0}]}}
+    # About 1.5 s of wall time (the first progress comes after 0.2 s; the kill follows it).
+    body = {"duration_s": 30.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
+            "trajectory": {"segments": [{"duration_s": 30.0, "target_m": 0.0}]}}
     flags = ["--executor", f"dask://{dask_processes.address}"]
     with ServerProcess(tmp_path / "data", flags) as server, \
             httpx.Client(base_url=server.url, timeout=30) as client:
@@ -155,4 +156,4 @@ def test_run_completes_after_the_scheduler_is_killed_and_restarted(dask_processe
         wait_health(client, "ok", timeout_s=90)
         done = wait_run(client, run_id, timeout_s=180)
         assert done["status"] == "succeeded" and done["attempt"] >= 2, done
-        assert done["metrics"]["simulated_s"] == pytest.approx(120.0)
+        assert done["metrics"]["simulated_s"] == pytest.approx(30.0)

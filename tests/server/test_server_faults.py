@@ -40,7 +40,9 @@ def test_server_sigkill_loses_nothing(tmp_path):
     server = ServerProcess(data, ["--workers", "1"]).start()
     try:
         with httpx.Client(base_url=server.url, timeout=30) as client:
-            ids = [client.post("/v1/runs", json=RUN).json()["id"] for _ in range(3)]
+            # One run in flight at the kill, two short ones queued behind it.
+            ids = [client.post("/v1/runs", json=body).json()["id"]
+                   for body in (RUN, {"duration_s": 1.0}, {"duration_s": 1.0})]
             running = wait_run(client, ids[0], until=("running",),
                                check=lambda r: r["progress"] > 0.05 and r["worker"])
         server.kill()
