@@ -4,9 +4,16 @@
 where one is missing its tests are skipped with the reason, not failed. The fast edit
 loop runs ``python3 -m pytest -m "not slow"``; CI runs everything.
 
-The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pyproject):
-a module's tests stay on one worker, so its module-scoped servers start once, and every
-browser test shares one worker, so two software-rendered chromiums never compete.
+The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pyproject,
+without xdist's reordering by group size): every browser test shares one worker, so two
+software-rendered chromiums never compete; a module with a module-scoped fixture (a
+server, a cluster) keeps its tests on one worker, so the fixture starts once; every other
+test goes to whichever worker is free. The browser group goes first, then the other slow
+tests, and the fast ones fill in last, so that both workers finish together.
+
+Before the workers start, the numba kernels that the cache lacks are compiled once (as
+``ddc warmup`` does, with its progress line): otherwise, on a fresh clone, each worker and
+each server a test starts would compile them again (about 60 s more on 2 cores).
 """
 
 from __future__ import annotations
@@ -27,15 +34,43 @@ _NEEDS = {
 _SLOW_BY_NATURE = ("browser", "dask", "scip")
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the kernels numba's cache lacks, in the main process only."""
+    config = session.config
+    if hasattr(config, "workerinput") or config.option.collectonly:
+        return
+    from ddc_core.warmup import TASKS, warm
+
+    terminal = config.pluginmanager.get_plugin("terminalreporter")
+    if terminal is not None:
+        warm(TASKS, _TerminalStream(terminal),
+             notice="tests: compiling the numba kernels once, before the workers start...")
+
+
+class _TerminalStream:
+    """The file-like end of pytest's terminal that :func:`ddc_core.warmup.warm` writes to."""
+
+    def __init__(self, terminal) -> None:
+        self.terminal = terminal
+
+    def write(self, text: str) -> None:
+        self.terminal.write(text, flush=True)
+
+    def flush(self) -> None:
+        pass
+
+
 @pytest.hookimpl(tryfirst=True)  # before ``-m "not slow"`` deselects
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Mark browser, dask and scip tests slow, group them for the workers, and skip those
-    whose real part is missing."""
+    """Mark browser, dask and scip tests slow, group and order them for the workers, and
+    skip those whose real part is missing."""
     for item in items:
         if any(marker in item.keywords for marker in _SLOW_BY_NATURE):
             item.add_marker(pytest.mark.slow)
-        group = "browser" if "browser" in item.keywords else item.nodeid.split("::")[0]
-        item.add_marker(pytest.mark.xdist_group(group))
+        group = _worker_group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+    items.sort(key=lambda item: ("browser" not in item.keywords, "slow" not in item.keywords))
     for marker, (available, reason) in _NEEDS.items():
         if available():
             continue
@@ -43,3 +78,16 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         for item in items:
             if marker in item.keywords:
                 item.add_marker(skip)
+
+
+def _worker_group(item: pytest.Item) -> str | None:
+    """"browser", the module's path if the module defines a wider-scoped fixture the test
+    uses, else None (the test alone)."""
+    if "browser" in item.keywords:
+        return "browser"
+    module = item.nodeid.split("::")[0]
+    fixtures = getattr(item, "_fixtureinfo", None)  # pytest's own record of the closure
+    for defs in (fixtures.name2fixturedefs.values() if fixtures else ()):
+        if any(d.scope != "function" and d.baseid == module for d in defs):
+            return module
+    return None
