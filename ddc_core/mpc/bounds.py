@@ -26,6 +26,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .clock import CHECK_WORK, expired
+
 __all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "BOUND_MARGIN",
            "POSITION_SLACK_M", "prepare_tracking", "tracking_to_go", "hold_or_shift",
            "reach_to_go", "band_to_go", "hold_or_two_shifts"]
@@ -40,10 +42,15 @@ POSITION_SLACK_M = 1e-9
 
 
 @numba.njit(cache=True, nogil=True)
-def prepare_tracking(xr, vr, track_wp, track_w, ct, wt):
+def prepare_tracking(xr, vr, track_wp, track_w, ct, wt, deadline, stop):
     """Per depth d: ``b_d = (W P)' r_d``, ``c_d = r_d' W r_d``, their absolute sums, and
     the velocity-and-throttle bound ``sum over samples d+1..N of
-    min_v wt (v_ref - v)^2 + ct abs(v)^3``."""
+    min_v wt (v_ref - v)^2 + ct abs(v)^3``.
+
+    O(N^3) in all, O((N - d)^2) per depth: it stops once
+    :func:`~ddc_core.mpc.clock.expired`, looked at before each depth. Returns
+    (coefficients, complete); incomplete coefficients must not be used.
+    """
     n = xr.shape[0]
     coef = np.zeros((n + 1, 7))  # b0, b1, c, |b0|, |b1|, |c|, velocity-and-throttle
     for d in range(n - 1, -1 if wt > 0.0 else n, -1):
@@ -54,6 +61,8 @@ def prepare_tracking(xr, vr, track_wp, track_w, ct, wt):
         coef[d, 6] = coef[d + 1, 6] + least * (1.0 - BOUND_MARGIN)
     rr = np.empty(2 * n)
     for d in range(n):
+        if expired(deadline, stop):
+            return coef, False
         r = n - d
         for i in range(r):
             rr[2 * i] = xr[d + i]
@@ -67,7 +76,7 @@ def prepare_tracking(xr, vr, track_wp, track_w, ct, wt):
                 t = rr[i] * track_w[r, i, j] * rr[j]
                 coef[d, 2] += t
                 coef[d, 5] += abs(t)
-    return coef
+    return coef, True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -173,7 +182,7 @@ def band_to_go(mode, d, n, x, v, f, xr, prm, powers, reach, steps):
 
 @numba.njit(cache=True, nogil=True)
 def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit, xr, vr,
-                       prm, powers, steps, pwp, coef):
+                       prm, powers, steps, pwp, coef, deadline, stop):
     """:func:`hold_or_shift` with the remainder after the first shift bounded tighter.
 
     Level k is held for j = 0..R-1 samples (exact cost) and then left, or held to the
@@ -182,13 +191,17 @@ def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit
     of k plus ``least_any``, the cheapest shift of all, plus the quadratic bound from
     the state where k was left). So a remainder that needs two shifts is counted with
     both. O(K R^2) at worst, most candidates stopped early: the search computes it only
-    for a child it is about to expand.
+    for a child it is about to expand. Returns (bound, stage evaluations done); once
+    these pass ``CHECK_WORK`` it looks at :func:`~ddc_core.mpc.clock.expired` before
+    each j and, when expired, returns the least of the candidates so far and the cost of
+    holding k for j samples (which every later candidate exceeds): still admissible.
     """
     ct, wt, w2, we = prm[1], prm[2], prm[3], prm[0]
     keep = 1.0 - BOUND_MARGIN
     r = n - d
     best = np.inf
     held = 0.0
+    evals, look = 0, CHECK_WORK
     for j in range(r):
         if j > 0:  # one more sample holding k
             xj = powers[j, 0, 0] * x + powers[j, 0, 1] * v + steps[j, 0] * forces[k]
@@ -198,7 +211,11 @@ def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit
         else:
             xj, vj = x, v
         if held * keep >= best or (held * keep >= limit and best >= limit):
-            return best
+            return best, evals
+        if evals >= look:
+            look = evals + CHECK_WORK
+            if expired(deadline, stop):
+                return min(best, held * keep), evals
         cap = min(we * (least_out + least_any) * keep
                   + tracking_to_go(d + j, n, xj, vj, pwp, coef, wt), best - held * keep)
         for level in range(forces.shape[0]):
@@ -210,6 +227,7 @@ def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit
                 vt = powers[t, 1, 0] * xj + powers[t, 1, 1] * vj + steps[t, 1] * forces[level]
                 ex, ev, av = xr[d + j + t - 1] - xt, vr[d + j + t - 1] - vt, abs(vt)
                 cost += (ct * av * av * av + wt * (w2 * ex * ex + ev * ev)) * keep
+                evals += 1
                 if not cost < cap:
                     break
             cap = min(cap, cost)
@@ -219,4 +237,4 @@ def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit
     vj = powers[r, 1, 0] * x + powers[r, 1, 1] * v + steps[r, 1] * forces[k]
     ex, ev, av = xr[n - 1] - xj, vr[n - 1] - vj, abs(vj)
     held += ct * av * av * av + wt * (w2 * ex * ex + ev * ev)
-    return min(best, held * keep)
+    return min(best, held * keep), evals + r

@@ -3,8 +3,8 @@
 numba's nopython mode has no ``time`` module, so :func:`monotonic_s` calls libc's
 ``clock_gettime(CLOCK_MONOTONIC)`` directly (the clock behind ``time.perf_counter`` and
 ``time.monotonic`` on Linux). The symbol is resolved by name, so kernels that use it
-stay cacheable. It costs about 20-30 ns a call (vDSO); the solver calls it every few
-thousand nodes.
+stay cacheable. It costs about 20-30 ns a call (vDSO). :func:`expired` is the one test
+of a deadline and a stop flag that every loop of the solver makes.
 """
 
 from __future__ import annotations
@@ -15,14 +15,19 @@ from collections.abc import Callable
 from typing import cast
 
 import llvmlite.binding as llvm
+import numba
+import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["monotonic_s", "CLOCK_MONOTONIC"]
+__all__ = ["monotonic_s", "expired", "CLOCK_MONOTONIC", "CHECK_WORK"]
 
 CLOCK_MONOTONIC = 1  # Linux's clock id
+# Stage evaluations (one sample's prediction and cost, or a bound's per-sample term) after
+# which every loop of the solver calls expired(): a few microseconds of work.
+CHECK_WORK = 1024
 
 _libc = ctypes.CDLL(ctypes.util.find_library("c") or None)
 llvm.add_symbol("clock_gettime", ctypes.cast(_libc.clock_gettime, ctypes.c_void_p).value)
@@ -51,3 +56,10 @@ def _monotonic_s(typingctx):
 
 # The intrinsic itself (numba needs the object); typed as what nopython code calls.
 monotonic_s = cast(Callable[[], float], _monotonic_s)
+
+
+@numba.njit(cache=True, nogil=True)
+def expired(deadline, stop):
+    """True once ``stop[0]`` is non-zero or the clock has reached ``deadline`` (a
+    ``time.perf_counter()`` time; ``inf``: never, and the clock is not read)."""
+    return stop[0] != 0 or (deadline < np.inf and monotonic_s() >= deadline)

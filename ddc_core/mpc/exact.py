@@ -20,11 +20,13 @@ node is pruned when its bound is not below the incumbent; since bounds never exc
 true subtree minimum, the search proves optimality when it finishes.
 Under a node budget it stops early and reports the least bound of the unexplored nodes;
 so it does at a wall-clock deadline or when a caller sets the shared stop flag (the
-kernels release the GIL, so another thread can set it). Both are checked once the
-nodes visited since the last check have ``CHECK_WORK`` remaining samples between them:
-a node's expansion costs about K times its remaining samples, so a check comes every
-few microseconds of search at any depth and horizon (and on the first node); without a
-deadline the clock is never read.
+kernels release the GIL, so another thread can set it). Every loop of the solver looks
+at both (:func:`~ddc_core.mpc.clock.expired`) after at most ``CHECK_WORK`` stage
+evaluations of work: the search counts K times a node's remaining samples for its
+expansion plus what the two-shift bound reports; the bound preparation looks before each
+depth, the heuristics between their candidates and the two-shift bound inside itself.
+So the work done after a deadline is bounded by construction, whatever the horizon;
+without a deadline the clock is never read.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from .bounds import (
     reach_to_go,
     tracking_to_go,
 )
-from .clock import monotonic_s
+from .clock import CHECK_WORK, expired
 from .primal import TWO_HOLDS_AFTER_NODES, hold_tails, path_value, stage, two_holds
 
 __all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "solve_kernel",
@@ -56,8 +58,6 @@ STOP_REASONS = (None, "node_budget", "time_budget", "cancelled")
 _DONE, _NODES, _TIME, _CANCELLED = 0, 1, 2, 3
 # The kernel's reason code for a warm start with a level outside 1..K (nothing solved).
 BAD_WARM_START = -1
-# Deadline and stop flag are checked after nodes with this many remaining samples in all.
-CHECK_WORK = 64
 
 
 @numba.njit(cache=True, nogil=True)
@@ -166,13 +166,13 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     seq = np.empty(n, dtype=np.int64)
     # The node being expanded: its state, level and partial cost.
     node_x, node_v, node_level, node_cost = s0[0], s0[1], prev, 0.0
-    best, inc = hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
+    best, inc = hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b,
+                           deadline, stop)
     d = 0
     expand = True
     nodes = 0
     reason = _DONE
     work = 0
-    timed = deadline < np.inf
     two_shifts = use_bound and mode == MODE_TRACKING and prm[0] > 0.0
     least_shift = min_shift.min()
     while d >= 0:
@@ -191,24 +191,23 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
         if nodes >= budget:
             reason = _NODES
             break
-        if work <= 0:  # on the first node, then every CHECK_WORK remaining samples
+        if work <= 0:  # on the first node, then every CHECK_WORK stage evaluations
             work = CHECK_WORK
-            if stop[0] != 0:
-                reason = _CANCELLED
+            if expired(deadline, stop):
+                reason = _CANCELLED if stop[0] != 0 else _TIME
                 break
-            if timed and monotonic_s() >= deadline:
-                reason = _TIME
-                break
-        work -= n - d
+        work -= levels * (n - d)  # the expansion to come bounds K children over n - d
         nodes += 1
         if nodes == TWO_HOLDS_AFTER_NODES:  # not a quick proof: look for a better incumbent
             inc = two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b,
                             deadline, stop)
         k = cand[d, pos[d]]
         if two_shifts and d < n - 1:  # the costlier bound, only for a child to expand
-            to_go = hold_or_two_shifts(d + 1, n, cx[d, k], cv[d, k], k, forces, shift,
-                                       min_shift[k], least_shift, inc - cg[d, k], xr, vr,
-                                       prm, powers, steps, pwp, coef)
+            to_go, evals = hold_or_two_shifts(d + 1, n, cx[d, k], cv[d, k], k, forces, shift,
+                                              min_shift[k], least_shift, inc - cg[d, k], xr,
+                                              vr, prm, powers, steps, pwp, coef, deadline,
+                                              stop)
+            work -= evals
             if not cg[d, k] + to_go < inc:
                 pos[d] += 1
                 continue
@@ -267,6 +266,9 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
     MPC2 runs up to three searches: energy within the band; if none meets it, the least
     largest violation (mode 2); then energy within the band widened by that violation.
     Everything after the search is O(N), so a stop by time returns within microseconds.
+    A deadline reached while the coefficients of the quadratic bound are prepared leaves
+    the search without the cost-to-go bounds (its lower bound is then the least partial
+    cost of the root's children: admissible, and weak).
     """
     start = warm - 1
     for level in start:
@@ -274,7 +276,8 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
             return warm, np.nan, 0.0, 0, np.nan, BAD_WARM_START, False
     coef = np.zeros((xr.shape[0] + 1, 7))
     if mode == MODE_TRACKING and use_bound:
-        coef = prepare_tracking(xr, vr, track_wp, track_w, prm[1], prm[2])
+        coef, use_bound = prepare_tracking(xr, vr, track_wp, track_w, prm[1], prm[2],
+                                           deadline, stop)  # cut: partial costs only
     phase, params = mode, prm
     nodes, infeasible, least = 0, False, 0.0
     while True:

@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from .bounds import MODE_TRACKING, MODE_VIOLATION
-from .clock import monotonic_s
+from .clock import CHECK_WORK, expired
 
 __all__ = ["stage", "path_value", "hold_tails", "two_holds", "TWO_HOLDS_AFTER_NODES"]
 
@@ -62,13 +62,14 @@ def path_value(mode, s0, prev, seq, xr, vr, forces, shift, prm, a, b):
 
 
 @numba.njit(cache=True, nogil=True)
-def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b):
+def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b, deadline, stop):
     """The warm start, or a better sequence: its first j levels, then one level held.
 
     A primal heuristic (it changes how soon the search meets good sequences, never the
     answer): every j = 0..N-1 and level, each stopped as soon as its partial cost is
-    not below the best so far; O(K N^2) at worst. Returns (sequence, its value), the
-    value by the search's own arithmetic.
+    not below the best so far; O(K N^2) at worst. After each j (O(K N)) it stops once
+    :func:`~ddc_core.mpc.clock.expired` (j = 0 always runs). Returns (sequence, its
+    value), the value by the search's own arithmetic.
     """
     n = warm.shape[0]
     best = warm.copy()
@@ -92,6 +93,8 @@ def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b):
         kp = k
         if not g < inc:  # no longer prefix of the warm start can do better
             break
+        if expired(deadline, stop):
+            break
     return best, inc
 
 
@@ -100,16 +103,21 @@ def two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b, deadl
     """Improve on ``inc``: one level held for m = 1..N-1 samples, then another to the end.
 
     Every candidate stops as soon as its partial cost is not below the best so far;
-    O(K^2 N^2) at worst. The clock (when ``deadline`` is finite) and ``stop`` are read
-    once per first level. A better sequence is written into ``best``; returns its value
-    (``inc`` when none was better).
+    O(K^2 N^2) at worst. It stops once :func:`~ddc_core.mpc.clock.expired`, looked at
+    first and then whenever the candidates tried since the last look could have cost
+    ``CHECK_WORK`` stage evaluations. A better sequence is written into ``best``;
+    returns its value (``inc`` when none was better).
     """
     n, levels = xr.shape[0], forces.shape[0]
+    work = 0
     for k1 in range(levels):
-        if stop[0] != 0 or (deadline < np.inf and monotonic_s() >= deadline):
-            break
         x, v, g, kp = s0[0], s0[1], 0.0, prev
         for m in range(1, n):
+            if work <= 0:
+                if expired(deadline, stop):
+                    return inc
+                work = CHECK_WORK
+            work -= levels * (n - m + 1)
             x, v, g = stage(mode, x, v, forces[k1], kp, k1, xr[m - 1], vr[m - 1], shift, prm,
                             g, a, b)
             kp = k1

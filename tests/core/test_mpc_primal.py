@@ -31,7 +31,8 @@ def test_primal_heuristics_return_the_best_of_their_families(config):
         # Hold tails: the warm start's first j levels, then one level to the end.
         tails = [np.r_[warm[:j], np.full(n - j, k)] for j in range(n)
                  for k in range(1, levels + 1)] + [warm]
-        best, value = hold_tails(mode, args[0], args[1], warm - 1, *args[2:])
+        best, value = hold_tails(mode, args[0], args[1], warm - 1, *args[2:], np.inf,
+                                 np.zeros(1, dtype=np.int64))
         assert value == pytest.approx(_family_best(problem, tails), rel=1e-12)
         if np.isfinite(value):  # (MPC2: inf when no sequence of the family meets the band)
             assert problem.evaluate(best + 1)[0][0] == pytest.approx(value, rel=1e-12)

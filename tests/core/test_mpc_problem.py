@@ -10,6 +10,8 @@ from ddc_core.plants import zoh_matrices
 from ddc_core.trajectory import Trajectory
 
 SYSTEM = SystemConfig()
+# No deadline, no stop request (the kernels' arguments).
+NO_DEADLINE = (np.inf, np.zeros(1, dtype=np.int64))
 
 
 def test_cost_terms_match_an_independent_computation():
@@ -92,7 +94,9 @@ def test_velocity_and_throttle_bound_is_the_per_sample_minimum():
     v_ref = np.array([0.05, -0.03, 0.0, 0.12, -0.2, 0.01])
     problem = MpcProblem(model, 0.0, 0.0, 14, np.zeros(6), v_ref)
     ct, wt = problem.parameters()[1:3]
-    coef = prepare_tracking(problem.x_ref_m, v_ref, model.track_wp, model.track_w, ct, wt)
+    coef, complete = prepare_tracking(problem.x_ref_m, v_ref, model.track_wp,
+                                      model.track_w, ct, wt, *NO_DEADLINE)
+    assert complete
     grid = np.linspace(-0.3, 0.3, 600_001)
     least = [np.min(wt * (vr - grid) ** 2 + ct * np.abs(grid) ** 3) for vr in v_ref]
     expected = np.cumsum(least[::-1])[::-1]
@@ -103,7 +107,7 @@ def test_velocity_and_throttle_bound_is_the_per_sample_minimum():
                            14, np.zeros(6), v_ref)
     ct0, wt0 = no_energy.parameters()[1:3]
     assert not prepare_tracking(no_energy.x_ref_m, v_ref, model.track_wp, model.track_w,
-                                ct0, wt0)[:, 6].any()
+                                ct0, wt0, *NO_DEADLINE)[0][:, 6].any()
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -139,13 +143,13 @@ def test_two_shift_bound_never_exceeds_the_optimum_and_beats_one_shift():
         table = problem.shift_table_j
         k = problem.previous_level - 1
         off = table + np.diag(np.full(model.level_count, np.inf))
-        coef = prepare_tracking(problem.x_ref_m, problem.v_ref_m_s, model.track_wp,
-                                model.track_w, prm[1], prm[2])
+        coef, _ = prepare_tracking(problem.x_ref_m, problem.v_ref_m_s, model.track_wp,
+                                   model.track_w, prm[1], prm[2], *NO_DEADLINE)
         x, v = problem.state
         args = (problem.x_ref_m, problem.v_ref_m_s, prm, model.powers, model.step_response,
                 model.track_pwp, coef)
-        two = hold_or_two_shifts(0, 3, x, v, k, model.forces_n, table, off[k].min(),
-                                 off.min(), np.inf, *args)
+        two, _ = hold_or_two_shifts(0, 3, x, v, k, model.forces_n, table, off[k].min(),
+                                    off.min(), np.inf, *args, *NO_DEADLINE)
         one = hold_or_shift(0, 3, x, v, model.forces_n[k], prm[0] * off[k].min(), np.inf,
                             *args)
         optimum = problem.brute_force().cost
