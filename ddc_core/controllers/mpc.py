@@ -11,15 +11,18 @@ end within that wall time: the solver gets the time left minus a reserve
 (:meth:`Mpc.budget_reserve_s`) and returns its best sequence with a proven lower bound.
 What follows its deadline is bounded: the kernel reads the clock every few microseconds
 of search, returns in O(N), and the step's bookkeeping takes tens of microseconds, far
-inside the reserve. A step can still overrun when the operating system runs other work
-on its core (or Python collects garbage): :meth:`Mpc.stats` counts the overruns and,
-apart, those whose own CPU time stayed within the budget (the thread was waiting).
+inside the reserve. Python's garbage collector is held off during a budgeted step (a
+collection it would start there runs at the next allocation after the step: one of all
+objects took 0.1-0.2 s in this process). A step can still overrun when the operating
+system runs other work on its core: :meth:`Mpc.stats` counts the overruns and, apart,
+those whose own CPU time stayed within the budget (the thread was waiting).
 :meth:`Mpc.cancel` (callable from any thread) stops a solve in progress within
 microseconds and every later one at once.
 """
 
 from __future__ import annotations
 
+import gc
 import time
 
 import numpy as np
@@ -108,7 +111,19 @@ class Mpc:
         return bool(self._stop[0])
 
     def step(self, t_s: float, state: PlantState, reference: Reference) -> int:
-        """Solve this step's problem and return the first level of the optimum."""
+        """Solve this step's problem and return the first level of the optimum.
+
+        With a time budget, the garbage collector is held off until the step is done.
+        """
+        if self.config.time_budget_s is None or not gc.isenabled():
+            return self._step(t_s, state, reference)
+        gc.disable()
+        try:
+            return self._step(t_s, state, reference)
+        finally:
+            gc.enable()
+
+    def _step(self, t_s: float, state: PlantState, reference: Reference) -> int:
         start = time.perf_counter()
         timed = self.config.time_budget_s is not None
         cpu_start = time.thread_time() if timed else 0.0
