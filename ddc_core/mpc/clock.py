@@ -58,7 +58,7 @@ def _monotonic_s(typingctx):
 monotonic_s = cast(Callable[[], float], _monotonic_s)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def expired(deadline, stop):
     """True once ``stop[0]`` is non-zero or the clock has reached ``deadline`` (a
     ``time.perf_counter()`` time; ``inf``: never, and the clock is not read)."""
