@@ -9,13 +9,14 @@ prediction error against the next measurement is reported in :meth:`Mpc.stats`.
 With ``time_budget_s`` set, every step (problem build, solve, bookkeeping) is meant to
 end within that wall time: the solver gets the time left minus a reserve
 (:meth:`Mpc.budget_reserve_s`) and returns its best sequence with a proven lower bound.
-What follows its deadline is bounded: the kernel reads the clock every few microseconds
-of search, returns in O(N), and the step's bookkeeping takes tens of microseconds, far
-inside the reserve. Python's garbage collector is held off during a budgeted step (a
-collection it would start there runs at the next allocation after the step: one of all
-objects took 0.1-0.2 s in this process). A step can still overrun when the operating
-system runs other work on its core: :meth:`Mpc.stats` counts the overruns and, apart,
-those whose own CPU time stayed within the budget (the thread was waiting).
+What follows its deadline is bounded: every loop of the kernel looks at the clock after
+at most ``CHECK_WORK`` stage evaluations (microseconds), it returns in O(N), and the
+step's bookkeeping takes tens of microseconds, far inside the reserve. Python's garbage
+collector is held off during a budgeted step (a collection it would start there runs at
+the next allocation after the step: one of all objects took 0.1-0.2 s in this process).
+A step can still overrun when the operating system runs other work on its core:
+:meth:`Mpc.stats` counts the overruns and, apart, those whose own CPU time stayed within
+the budget (the thread was waiting).
 :meth:`Mpc.cancel` (callable from any thread) stops a solve in progress within
 microseconds and every later one at once.
 """
@@ -35,8 +36,8 @@ from .base import ControlSetup, Reference
 __all__ = ["Mpc", "BUDGET_RESERVE", "BUDGET_RESERVE_MAX_S"]
 
 # Share of the time budget kept back for what follows the solver's deadline, at most
-# BUDGET_RESERVE_MAX_S: 1 ms of a 20 ms budget, against at most 0.5 ms measured past the
-# solver's deadline at N = 50 (its work before the search included).
+# BUDGET_RESERVE_MAX_S: 1 ms of a 20 ms budget, against a stop latency of 20-30 us median
+# at N = 50 (every loop of the kernel looks at the clock) and the step's bookkeeping.
 BUDGET_RESERVE = 0.05
 BUDGET_RESERVE_MAX_S = 1e-3
 
@@ -98,10 +99,11 @@ class Mpc:
     def cancel(self) -> None:
         """Stop the solve in progress and make every later step return at once.
 
-        Safe to call from any thread (it sets a flag that the solver reads every few
-        thousand nodes at most; DE reads it once per generation). The steps then apply
-        the best sequence found so far (the shifted previous plan at worst), so the run
-        ends as soon as its own ``should_stop`` is polled. :meth:`reset` clears it.
+        Safe to call from any thread (it sets a flag that every loop of the solver reads
+        after at most ``CHECK_WORK`` stage evaluations; DE reads it once per generation).
+        The steps then apply the best sequence found so far (the shifted previous plan at
+        worst), so the run ends as soon as its own ``should_stop`` is polled.
+        :meth:`reset` clears it.
         """
         self._stop[0] = 1
 

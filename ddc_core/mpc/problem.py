@@ -221,8 +221,9 @@ class MpcProblem:
         time_budget_s : float, optional
             Wall time from this call after which the search stops (anytime mode: the
             best sequence so far and a proven lower bound; ``optimal=False`` unless it
-            finished in time). The kernel looks at the clock every few microseconds
-            of search (``CHECK_WORK``), and what follows the search is O(N).
+            finished in time). Every loop of the kernel looks at the clock after at
+            most ``CHECK_WORK`` stage evaluations (microseconds), and what follows the
+            search is O(N).
         stop_flag : ndarray of int64, shape (1,), optional
             The search stops soon after another thread sets ``stop_flag[0]`` non-zero
             (microseconds).
