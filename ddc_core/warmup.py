@@ -10,6 +10,9 @@ A group is **cold** when one of its kernels has no valid entry in numba's cache 
 (the ``.nbi`` file is missing, was written by another numba version, or belongs to an older
 source file: numba's own test, read through its cache object). ``warm(tasks, stream)``
 runs the cold tasks, with one line of progress on ``stream``; ``ddc warmup`` runs them all.
+With several cores the tasks run in fresh processes, the solver's (by far the longest
+compile) first, so the wait is about the solver's compile alone (each process writes its
+kernels' cache files, which numba replaces atomically).
 When the index file is plainly absent from the folder numba will use (the usual first run),
 the line starts before numba is even imported, so it comes within moments of the start.
 Where numba's cache internals differ from what this module expects, a group counts as
@@ -19,9 +22,12 @@ warm and numba compiles silently, as it would without this module.
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
 import os
 import sys
 import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from functools import cache
 from importlib import import_module
@@ -82,12 +88,20 @@ class WarmupTask:
         tag = f"py{sys.version_info.major}{sys.version_info.minor}"
         return not any(cache.glob(f"{source.stem}.{name}-*.{tag}.nbi"))
 
-    def run(self) -> None:
-        """Run the task's short simulation, compiling or loading its kernels."""
+    def run(self) -> float:
+        """Run the task's short simulation, compiling or loading its kernels.
+
+        Returns
+        -------
+        float
+            Seconds it took.
+        """
         from .config import SimulationConfig
         from .simulation import simulate
 
+        t0 = time.perf_counter()
         simulate(SimulationConfig.model_validate(self.config), fused=self.fused)
+        return time.perf_counter() - t0
 
 
 _PID = ("ddc_core.controllers.pid:pid_update", "ddc_core.controllers.pid:fsa_select")
@@ -136,7 +150,7 @@ def cache_folder() -> str | None:
 
 
 def warm(tasks: tuple[WarmupTask, ...], stream: TextIO, only_cold: bool = True,
-         notice: str = NOTICE) -> float:
+         notice: str = NOTICE, jobs: int | None = None) -> float:
     """Run ``tasks`` (only the cold ones by default) with one line of progress.
 
     Parameters
@@ -150,6 +164,10 @@ def warm(tasks: tuple[WarmupTask, ...], stream: TextIO, only_cold: bool = True,
         Skip the tasks whose kernels are all cached; print nothing when none is cold.
     notice : str
         The line's opening words.
+    jobs : int, optional
+        Processes to compile in (default: the cores, at most 2: the solver's compile
+        and the plants' together take about as long as the solver's alone). With one,
+        or one task, the tasks run in this process, which then holds their kernels.
 
     Returns
     -------
@@ -171,12 +189,26 @@ def warm(tasks: tuple[WarmupTask, ...], stream: TextIO, only_cold: bool = True,
         stream.write(notice)
         stream.flush()
     t0 = time.perf_counter()
-    for number, task in enumerate(todo, start=1):
-        t_task = time.perf_counter()
-        task.run()
-        stream.write(f" [{number}/{len(todo)}] {task.name} {time.perf_counter() - t_task:.1f} s")
+    jobs = jobs or min(2, os.cpu_count() or 1)
+    for number, (task, seconds) in enumerate(_run_all(todo, jobs), start=1):
+        stream.write(f" [{number}/{len(todo)}] {task.name} {seconds:.1f} s")
         stream.flush()
     total = time.perf_counter() - t0
     stream.write(f"; done in {total:.1f} s\n")
     stream.flush()
     return total
+
+
+def _run_all(tasks: list[WarmupTask], jobs: int) -> Iterator[tuple[WarmupTask, float]]:
+    """Each task with its seconds, in the order they finish."""
+    if jobs == 1 or len(tasks) == 1:
+        for task in tasks:
+            yield task, task.run()
+        return
+    # Fresh interpreters ("spawn"): the calling process may hold threads (the API's).
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=context) as pool:
+        # Last first: TASKS ends with the solver; the plants share one process after it.
+        running = {pool.submit(task.run): task for task in reversed(tasks)}
+        for done in as_completed(running):
+            yield running[done], done.result()

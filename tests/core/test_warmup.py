@@ -5,14 +5,16 @@ kernels really compile (10-35 s on a shared machine); which groups a run warms i
 test.
 """
 
+import io
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from ddc_core.warmup import NOTICE, TASKS, tasks_for
+from ddc_core.warmup import NOTICE, TASKS, tasks_for, warm
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -71,8 +73,10 @@ def test_warmup_compiles_every_kernel_that_any_run_uses(tmp_path):
     cache = tmp_path / "numba"
     done = run(["-m", "ddc_cli", "warmup"], cache)
     assert done.returncode == 0, done.stderr
-    for number, task in enumerate(TASKS, start=1):
-        assert f"[{number}/{len(TASKS)}] {task.name}" in done.stderr
+    # Each group once, numbered in the order they finished (in parallel processes).
+    finished = re.findall(r"\[(\d)/(\d)\] ([^\[;]+?) [0-9.]+ s", done.stderr)
+    assert [(int(n), int(of)) for n, of, _ in finished] == [(n, 3) for n in (1, 2, 3)]
+    assert sorted(name for *_, name in finished) == sorted(task.name for task in TASKS)
     assert done.stdout.startswith("kernels ready in ") and str(cache) in done.stdout
     compiled = cache_files(cache)
     assert any(name.endswith(".nbc") for name in compiled)
@@ -95,3 +99,19 @@ def test_an_empty_cache_is_seen_without_importing_numba(tmp_path):
              "print([task.index_missing() for task in TASKS], 'numba' in sys.modules)")
     done = run(["-c", probe], tmp_path / "empty")
     assert done.stdout.strip() == "[True, True, True] False", done.stderr
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_warm_runs_each_task_once_in_this_process_or_in_parallel(jobs):
+    line = io.StringIO()
+    total = warm(TASKS[:2], line, only_cold=False, notice="warming", jobs=jobs)
+    finished = re.findall(r" \[(\d)/2\] ([^\[;]+?) ([0-9.]+) s", line.getvalue())
+    assert line.getvalue().startswith("warming") and line.getvalue().endswith(" s\n")
+    assert [n for n, *_ in finished] == ["1", "2"]
+    names = [name for _, name, _ in finished]
+    expected = [task.name for task in TASKS[:2]]
+    if jobs == 1:  # in this process, in order
+        assert names == expected
+    else:  # in parallel processes, as they finish
+        assert sorted(names) == sorted(expected)
+    assert total >= max(float(s) for *_, s in finished) - 0.05  # printed to 0.1 s
