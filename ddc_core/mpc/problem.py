@@ -15,6 +15,7 @@ Cost of a sequence ``k_1..k_N`` from state ``s_0``, previous level ``k_0``, posi
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -159,47 +160,49 @@ class MpcProblem:
         if seqs.size and (seqs.min() < 1 or seqs.max() > m.level_count):
             raise ValueError(f"levels: must be 1..{m.level_count}")
         idx = seqs.astype(np.int64) - 1
-        forces = m.forces_n[idx]
-        from_levels = np.concatenate(
-            [np.full((len(idx), 1), self.previous_level - 1), idx[:, :-1]], axis=1)
-        shift = self.shift_table_j[from_levels, idx].sum(axis=1)
-        x = np.full(len(idx), self.state[0])
-        v = np.full(len(idx), self.state[1])
-        throttle = np.zeros(len(idx))
-        tracking = np.zeros(len(idx))
-        violation = np.zeros(len(idx))
-        a, b = m.a, m.b
+        sums = _Sums(len(idx), self.state)
+        previous = np.full(len(idx), self.previous_level - 1)
         for step in range(n):
-            x, v = (a[0, 0] * x + a[0, 1] * v + b[0] * forces[:, step],
-                    a[1, 0] * x + a[1, 1] * v + b[1] * forces[:, step])
-            throttle += np.abs(v) ** 3
-            e = self.x_ref_m[step] - x
-            tracking += m.w2 * e**2 + (self.v_ref_m_s[step] - v) ** 2
-            violation = np.maximum(violation, np.abs(e) - m.delta_m)
-        energy = shift + m.throttle_coefficient * m.sample_time_s * throttle
-        cost = m.energy_weight * energy + m.tracking_weight * tracking
-        if m.kind == "mpc1":
-            violation = np.zeros(len(idx))
-        return cost, np.maximum(violation, 0.0)
+            sums.add_stage(self, step, previous, idx[:, step])
+            previous = idx[:, step]
+        return sums.cost_and_violation(m)
 
-    def brute_force(self, chunk: int = 1 << 18) -> SolveResult:
-        """The optimum by evaluating all K^N sequences (small N only)."""
+    def brute_force(self, chunk: int = 1 << 20) -> SolveResult:
+        """The optimum by evaluating all K^N sequences (small N only).
+
+        Sequences sharing their first levels share those stages: for each prefix of the
+        first N - R levels (R the most with K^R <= ``chunk``), the last R stages are
+        expanded level by level, K children per partial sequence, with the stage
+        arithmetic of :meth:`evaluate` (so each sequence gets the same cost and
+        violation, in about K / (K - 1) stage evaluations instead of N).
+        """
         m = self.model
         k, n = m.level_count, m.horizon_steps
         total = k**n
         if total > 5e7:
             raise ValueError(f"brute_force: K^N = {total} sequences is too many (max 5e7)")
-        place = k ** np.arange(n - 1, -1, -1, dtype=np.int64)
+        tail = max((r for r in range(n + 1) if k**r <= chunk), default=0)
         best_viol, best_cost, best = np.inf, np.inf, None
-        for start in range(0, total, chunk):
-            ids = np.arange(start, min(start + chunk, total), dtype=np.int64)
-            block = ids[:, None] // place[None, :] % k + 1
-            cost, viol = self.evaluate(block)
+        for prefix in itertools.product(range(k), repeat=n - tail):
+            sums = _Sums(1, self.state)
+            previous = np.array([self.previous_level - 1])
+            for step in range(n):
+                if step < n - tail:
+                    level = np.array([prefix[step]])
+                else:  # every partial sequence gets each of the K levels next
+                    sums.repeat(k)
+                    previous = np.repeat(previous, k)
+                    level = np.tile(np.arange(k), len(previous) // k)
+                sums.add_stage(self, step, previous, level)
+                previous = level
+            cost, viol = sums.cost_and_violation(m)
             tied = viol <= viol.min() + VIOLATION_TIE_M
             i = int(np.flatnonzero(tied)[np.argmin(cost[tied])])
             if viol[i] < best_viol - VIOLATION_TIE_M or (
                     viol[i] <= best_viol + VIOLATION_TIE_M and cost[i] < best_cost):
-                best_viol, best_cost, best = float(viol[i]), float(cost[i]), block[i]
+                digits = [i // k**r % k for r in range(tail - 1, -1, -1)]
+                best_viol, best_cost = float(viol[i]), float(cost[i])
+                best = np.array([*prefix, *digits], dtype=np.int64) + 1
         assert best is not None
         return SolveResult(best, best_cost, best_viol, True, best_cost, total,
                            best_viol > 0, "brute_force")
@@ -260,3 +263,41 @@ class MpcProblem:
 
         return solve_de(self, maxiter=maxiter, popsize=popsize, seed=seed,
                         time_budget_s=time_budget_s, stop_flag=stop_flag)
+
+
+class _Sums:
+    """Running state and cost sums of a batch of partial sequences (one stage at a time)."""
+
+    def __init__(self, size: int, state: np.ndarray):
+        self.x = np.full(size, state[0])
+        self.v = np.full(size, state[1])
+        self.shift = np.zeros(size)
+        self.throttle = np.zeros(size)
+        self.tracking = np.zeros(size)
+        self.violation = np.zeros(size)
+
+    def repeat(self, k: int) -> None:
+        """Each partial sequence ``k`` times over, for its ``k`` children."""
+        for name, value in vars(self).items():
+            setattr(self, name, np.repeat(value, k))
+
+    def add_stage(self, problem: MpcProblem, step: int, previous: np.ndarray,
+                  level: np.ndarray) -> None:
+        """Apply 0-based ``level`` after ``previous`` at sample ``step``."""
+        m = problem.model
+        a, b, force = m.a, m.b, m.forces_n[level]
+        self.shift = self.shift + problem.shift_table_j[previous, level]
+        self.x, self.v = (a[0, 0] * self.x + a[0, 1] * self.v + b[0] * force,
+                          a[1, 0] * self.x + a[1, 1] * self.v + b[1] * force)
+        self.throttle = self.throttle + np.abs(self.v) ** 3
+        e = problem.x_ref_m[step] - self.x
+        self.tracking = self.tracking + (m.w2 * e**2 + (problem.v_ref_m_s[step] - self.v) ** 2)
+        self.violation = np.maximum(self.violation, np.abs(e) - m.delta_m)
+
+    def cost_and_violation(self, m: MpcModel) -> tuple[np.ndarray, np.ndarray]:
+        """J1 or J2, and the band violation (zeros for MPC1)."""
+        energy = self.shift + m.throttle_coefficient * m.sample_time_s * self.throttle
+        cost = m.energy_weight * energy + m.tracking_weight * self.tracking
+        if m.kind == "mpc1":
+            return cost, np.zeros(len(cost))
+        return cost, np.maximum(self.violation, 0.0)
