@@ -63,14 +63,21 @@ def test_a_stop_flag_set_from_another_thread_ends_a_long_solve():
                          np.zeros(20))
     flag = np.zeros(1, dtype=np.int64)
     problem.solve_exact(node_budget=1, stop_flag=flag)  # load the kernel
-    timer = threading.Timer(0.2, flag.__setitem__, (0, 1))
+    set_at: list[float] = []
+
+    def stop() -> None:
+        set_at.append(time.perf_counter())
+        flag[0] = 1
+
+    timer = threading.Timer(0.2, stop)
     timer.start()
-    t0 = time.perf_counter()
     result = problem.solve_exact(cost_to_go_bound=False, stop_flag=flag)
-    elapsed = time.perf_counter() - t0
+    returned = time.perf_counter()
     timer.join()
     assert result.stop_reason == "cancelled" and not result.optimal
-    assert 0.2 <= elapsed < 1.2
+    # It ran until the flag was set and ended within 1 s of it (counted from the moment
+    # the other thread set it, so a late timer on a loaded machine does not count).
+    assert set_at and 0 <= returned - set_at[0] < 1.0
     assert result.lower_bound <= problem.solve_exact().cost * (1 + 1e-12)
 
 
