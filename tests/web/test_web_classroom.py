@@ -41,6 +41,29 @@ def open_page(browser, url, width=1366, height=768):
     return page
 
 
+def settle(page) -> None:
+    """Let the page run what the last events scheduled: one animation frame, then a
+    timeout (the page's own order of events, not a sleep).
+
+    The number box's formatter moves the caret a moment after a focus or a deletion; keys
+    typed before it has (a loaded machine delays frames) land left of the caret's new
+    place: "1000" typed came out as "0001" once in a suite run beside a busy loop.
+    """
+    page.evaluate("() => new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)))")
+
+
+def clear_and_type(page, box, text: str) -> None:
+    """Focus the number box ``box``, delete its text and type ``text``, key by key."""
+    box.click()
+    settle(page)
+    box.press("End")
+    for _ in range(4):
+        box.press("Backspace")
+    settle(page)
+    for key in text:
+        box.press(key)
+
+
 def in_viewport(page, locator, height):
     box = locator.bounding_box()
     return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height
@@ -120,10 +143,7 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
         # the scene's shaders, and keystrokes may then queue past the waits below).
         wait_until(lambda: session.scene is not None, what="scene built")
         box = page.locator('.mantine-NumberInput-input').first
-        box.click()
-        box.press("End")
-        for key in ("Backspace",) * 4 + tuple("1000"):
-            box.press(key)
+        clear_and_type(page, box, "1000")
         assert box.input_value() == "1000"
         time.sleep(1.0)     # keystrokes alone apply nothing
         assert session.simulation.requested_config.controller.delta_m == pytest.approx(3e-3)
@@ -132,10 +152,7 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
             timeout=30000)
         page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=30000)
         # A value applies on blur too.
-        box.click()
-        box.press("End")
-        for key in ("Backspace",) * 4 + tuple("7"):
-            box.press(key)
+        clear_and_type(page, box, "7")
         page.get_by_text("Controller").first.click()
         page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=30000)
     finally:
