@@ -10,8 +10,8 @@ A group is **cold** when one of its kernels has no valid entry in numba's cache 
 (the ``.nbi`` file is missing, was written by another numba version, or belongs to an older
 source file: numba's own test, read through its cache object). ``warm(tasks, stream)``
 runs the cold tasks, with one line of progress on ``stream``; ``ddc warmup`` runs them all.
-With several cores the tasks run in fresh processes, the solver's (by far the longest
-compile) first, so the wait is about the solver's compile alone (each process writes its
+With two cores or more the tasks run in two fresh processes, the solver's (by far the
+longest compile) first, so the wait is about the solver's compile alone (each process writes its
 kernels' cache files, which numba replaces atomically).
 When the index file is plainly absent from the folder numba will use (the usual first run),
 the line starts before numba is even imported, so it comes within moments of the start.

@@ -13,7 +13,8 @@ tests, and the fast ones fill in last, so that both workers finish together.
 
 Before the workers start, the numba kernels that the cache lacks are compiled once (as
 ``ddc warmup`` does, with its progress line): otherwise, on a fresh clone, each worker and
-each server a test starts would compile them again (about 60 s more on 2 cores).
+each server a test starts would compile them again (CPU spent several times over; on a
+quiet 2-core machine the wall time differs little, since the workers compiled side by side).
 """
 
 from __future__ import annotations
@@ -81,8 +82,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 def _worker_group(item: pytest.Item) -> str | None:
-    """"browser", the module's path if the module defines a wider-scoped fixture the test
-    uses, else None (the test alone)."""
+    """The test's xdist group: ``"browser"``; the module's path if the module defines a
+    wider-scoped fixture the test uses; else None (the test alone)."""
     if "browser" in item.keywords:
         return "browser"
     module = item.nodeid.split("::")[0]

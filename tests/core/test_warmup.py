@@ -42,6 +42,12 @@ def run(args: list[str], cache: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=600)
 
 
+def finished_tasks(line: str) -> list[tuple[int, int, str, float]]:
+    """(number, of, name, seconds) of each ``[n/of] name X s`` in a warm-up line."""
+    return [(int(n), int(of), name, float(s))
+            for n, of, name, s in re.findall(r"\[(\d)/(\d)\] ([^\[;]+?) ([0-9.]+) s", line)]
+
+
 def cache_files(cache: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(cache)): (p.stat().st_size, p.stat().st_mtime_ns)
             for p in cache.rglob("*") if p.is_file()}
@@ -74,9 +80,9 @@ def test_warmup_compiles_every_kernel_that_any_run_uses(tmp_path):
     done = run(["-m", "ddc_cli", "warmup"], cache)
     assert done.returncode == 0, done.stderr
     # Each group once, numbered in the order they finished (in parallel processes).
-    finished = re.findall(r"\[(\d)/(\d)\] ([^\[;]+?) [0-9.]+ s", done.stderr)
-    assert [(int(n), int(of)) for n, of, _ in finished] == [(n, 3) for n in (1, 2, 3)]
-    assert sorted(name for *_, name in finished) == sorted(task.name for task in TASKS)
+    finished = finished_tasks(done.stderr)
+    assert [(n, of) for n, of, *_ in finished] == [(n, 3) for n in (1, 2, 3)]
+    assert sorted(name for _, _, name, _ in finished) == sorted(task.name for task in TASKS)
     assert done.stdout.startswith("kernels ready in ") and str(cache) in done.stdout
     compiled = cache_files(cache)
     assert any(name.endswith(".nbc") for name in compiled)
@@ -105,13 +111,13 @@ def test_an_empty_cache_is_seen_without_importing_numba(tmp_path):
 def test_warm_runs_each_task_once_in_this_process_or_in_parallel(jobs):
     line = io.StringIO()
     total = warm(TASKS[:2], line, only_cold=False, notice="warming", jobs=jobs)
-    finished = re.findall(r" \[(\d)/2\] ([^\[;]+?) ([0-9.]+) s", line.getvalue())
+    finished = finished_tasks(line.getvalue())
     assert line.getvalue().startswith("warming") and line.getvalue().endswith(" s\n")
-    assert [n for n, *_ in finished] == ["1", "2"]
-    names = [name for _, name, _ in finished]
+    assert [(n, of) for n, of, *_ in finished] == [(1, 2), (2, 2)]
+    names = [name for _, _, name, _ in finished]
     expected = [task.name for task in TASKS[:2]]
     if jobs == 1:  # in this process, in order
         assert names == expected
     else:  # in parallel processes, as they finish
         assert sorted(names) == sorted(expected)
-    assert total >= max(float(s) for *_, s in finished) - 0.05  # printed to 0.1 s
+    assert total >= max(s for *_, s in finished) - 0.05  # printed to 0.1 s
