@@ -114,9 +114,16 @@ def local_executor(workers: int | None = None, initializer: Callable | None = No
 
 
 def pool_context():
-    """The multiprocessing context of :func:`local_executor`: forkserver, else spawn."""
-    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-    return multiprocessing.get_context(method)
+    """The multiprocessing context of :func:`local_executor` and the server's workers.
+
+    Forkserver where the platform has it (else spawn), preloading :mod:`ddc_core.pool_preload`
+    (after ``__main__``, Python's own default): its workers fork with the kernels loaded.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["__main__", "ddc_core.pool_preload"])
+    return context
 
 
 def run_many(configs: Sequence[SimulationConfig], executor: Executor | None = None,

@@ -9,7 +9,8 @@ that Python calls directly.
 A group is **cold** when one of its kernels has no valid entry in numba's cache index
 (the ``.nbi`` file is missing, was written by another numba version, or belongs to an older
 source file: numba's own test, read through its cache object). ``warm(tasks, stream)``
-runs the cold tasks, with one line of progress on ``stream``; ``ddc warmup`` runs them all.
+runs the cold tasks, with one line of progress on ``stream``; ``ddc warmup`` runs them all;
+``load_cached()`` runs only the warm ones (the worker pools' preload, see ``pool_preload``).
 With two cores or more the tasks run in two fresh processes, the solver's (by far the
 longest compile) first, so the wait is about the solver's compile alone (each process writes its
 kernels' cache files, which numba replaces atomically).
@@ -34,7 +35,7 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any, TextIO
 
-__all__ = ["NOTICE", "TASKS", "WarmupTask", "cache_folder", "tasks_for", "warm"]
+__all__ = ["NOTICE", "TASKS", "WarmupTask", "cache_folder", "load_cached", "tasks_for", "warm"]
 
 NOTICE = "compiling solver kernels, first run only..."
 
@@ -141,6 +142,20 @@ def _cached(dispatcher: Any) -> bool:
         return True
     except Exception:  # an unreadable index: numba will compile
         return False
+
+
+def load_cached(tasks: tuple[WarmupTask, ...] = TASKS) -> list[str]:
+    """Load the kernels of each task that is not cold into this process; compile nothing.
+
+    Returns
+    -------
+    list of str
+        The names of the tasks loaded.
+    """
+    warm_tasks = [task for task in tasks if not task.is_cold()]
+    for task in warm_tasks:
+        task.run()
+    return [task.name for task in warm_tasks]
 
 
 def cache_folder() -> str | None:

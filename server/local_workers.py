@@ -1,6 +1,7 @@
 """The local executor: one worker process per slot, each isolated from the others.
 
-Each slot owns a process (forkserver, else spawn) and a thread here that hands it jobs
+Each slot owns a process (forked, with the kernels loaded, from the forkserver of
+:func:`ddc_core.sweeps.pool_context`; else spawned) and a thread here that hands it jobs
 over a pipe and writes what it reports (which worker started, progress) to the store, so
 this process stays the store's only writer. A cancel sets the slot's shared cancel token,
 which the worker reads between steps; a run still going ``cancel_grace_s`` later has its

@@ -140,7 +140,9 @@ def local_worker_main(conn, cancel_token, server_pid: int, niceness: int,
     if niceness:  # first: even loading the kernels must not slow the API
         os.nice(niceness)
     _watch_server(server_pid)
-    import ddc_core.simulation  # noqa: F401  (load the kernels before the limit applies)
+    # Forked from the preloaded forkserver, the core is already here; spawned, it loads
+    # now, before the limit applies.
+    import ddc_core.simulation  # noqa: F401
 
     if memory_bytes:
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))

@@ -1,6 +1,7 @@
-"""Compiling ahead: ``ddc warmup``, the first-run notice and the cold-cache test.
+"""Compiling ahead: ``ddc warmup``, the first-run notice, the cold-cache test and the
+worker pools' preload.
 
-The slow tests run ``ddc`` in a subprocess whose ``NUMBA_CACHE_DIR`` starts empty, so the
+The slow test runs ``ddc`` in subprocesses whose ``NUMBA_CACHE_DIR`` starts empty, so the
 kernels really compile (10-35 s on a shared machine); which groups a run warms is a pure
 test.
 """
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from ddc_core.sweeps import local_executor
 from ddc_core.warmup import NOTICE, TASKS, tasks_for, warm
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,6 +38,9 @@ print("index missing:", [task.index_missing() for task in TASKS])
 """
 
 
+LOAD_CACHED = "from ddc_core.warmup import load_cached\nprint(load_cached())"
+
+
 def run(args: list[str], cache: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_CACHE_DIR": str(cache)}
     return subprocess.run([sys.executable, *args], cwd=ROOT, env=env, capture_output=True,
@@ -53,18 +58,6 @@ def cache_files(cache: Path) -> dict[str, tuple[int, int]]:
             for p in cache.rglob("*") if p.is_file()}
 
 
-@pytest.mark.slow
-def test_first_simulate_says_it_compiles_and_the_second_does_not(tmp_path):
-    cache = tmp_path / "numba"
-    first = run(["-m", "ddc_cli", "simulate", "--duration", "1", "--no-progress"], cache)
-    assert first.returncode == 0, first.stderr
-    line = first.stderr.splitlines()[0]
-    assert line.startswith(NOTICE) and " [1/1] ideal plant + PID+FSA " in line, first.stderr
-    assert " done in " in line and first.stdout.startswith("completed: simulated 1 s")
-    second = run(["-m", "ddc_cli", "simulate", "--duration", "1", "--no-progress"], cache)
-    assert second.returncode == 0 and "compiling" not in second.stderr, second.stderr
-
-
 def test_a_run_warms_only_the_groups_its_plant_and_controller_use():
     ideal, hydraulic, solver = TASKS
     assert tasks_for("ideal", "pid") == (ideal,)
@@ -75,11 +68,25 @@ def test_a_run_warms_only_the_groups_its_plant_and_controller_use():
 
 
 @pytest.mark.slow
-def test_warmup_compiles_every_kernel_that_any_run_uses(tmp_path):
+def test_a_cold_cache_compiles_on_first_use_and_ddc_warmup_compiles_every_kernel(tmp_path):
     cache = tmp_path / "numba"
+    # The first run compiles its own group only, and says so; the second says nothing.
+    first = run(["-m", "ddc_cli", "simulate", "--duration", "1", "--no-progress"], cache)
+    assert first.returncode == 0, first.stderr
+    line = first.stderr.splitlines()[0]
+    assert line.startswith(NOTICE) and " [1/1] ideal plant + PID+FSA " in line, first.stderr
+    assert " done in " in line and first.stdout.startswith("completed: simulated 1 s")
+    second = run(["-m", "ddc_cli", "simulate", "--duration", "1", "--no-progress"], cache)
+    assert second.returncode == 0 and "compiling" not in second.stderr, second.stderr
+    # The worker pools' preload loads that group and compiles none of the others.
+    ideal_only = cache_files(cache)
+    preload = run(["-c", LOAD_CACHED], cache)
+    assert preload.stdout.strip() == repr([TASKS[0].name]), preload.stderr
+    assert cache_files(cache) == ideal_only
+
     done = run(["-m", "ddc_cli", "warmup"], cache)
     assert done.returncode == 0, done.stderr
-    # Each group once, numbered in the order they finished (in parallel processes).
+    # Each group once (the cached one loads), numbered in the order they finished.
     finished = finished_tasks(done.stderr)
     assert [(n, of) for n, of, *_ in finished] == [(n, 3) for n in (1, 2, 3)]
     assert sorted(name for _, _, name, _ in finished) == sorted(task.name for task in TASKS)
@@ -100,11 +107,25 @@ def test_warmup_compiles_every_kernel_that_any_run_uses(tmp_path):
     assert again.stdout.split("\n")[:2] == ["[False, True, False]"] * 2, again.stderr
 
 
-def test_an_empty_cache_is_seen_without_importing_numba(tmp_path):
+def test_an_empty_cache_is_seen_without_importing_numba_and_nothing_is_preloaded(tmp_path):
     probe = ("import sys\nfrom ddc_core.warmup import TASKS\n"
-             "print([task.index_missing() for task in TASKS], 'numba' in sys.modules)")
+             "print([task.index_missing() for task in TASKS], 'numba' in sys.modules)\n"
+             + LOAD_CACHED)
     done = run(["-c", probe], tmp_path / "empty")
-    assert done.stdout.strip() == "[True, True, True] False", done.stderr
+    assert done.stdout.splitlines() == ["[True, True, True] False", "[]"], done.stderr
+    assert not [name for name in cache_files(tmp_path / "empty") if name.endswith(".nbc")]
+
+
+def kernels_loaded() -> list[bool]:
+    """Whether the first kernel of each warm-up group (the one a run calls first: the
+    fused loops and the solver) has a compiled overload in this process."""
+    return [bool(task.dispatchers()[0].overloads) for task in TASKS]
+
+
+def test_pool_workers_fork_with_the_cached_kernels_loaded():
+    with local_executor(1) as pool:  # the worker runs nothing before this call
+        loaded = pool.submit(kernels_loaded).result(timeout=120)
+    assert loaded == [True, True, True]
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
