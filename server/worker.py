@@ -137,7 +137,7 @@ def local_worker_main(conn, cancel_token, server_pid: int, niceness: int,
     """
     import resource
 
-    if niceness:  # first: even loading the kernels must not slow the API
+    if niceness:  # first: even a spawned worker's imports must not slow the API
         os.nice(niceness)
     _watch_server(server_pid)
     # Forked from the preloaded forkserver, the core is already here; spawned, it loads
