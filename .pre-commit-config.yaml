@@ -6,6 +6,7 @@ repos:
     rev: v0.17.7
     hooks:
       - id: ruff
+      - id: ruff-format
   - repo: local
     hooks:
       # mypy runs from the environment the package is installed in (it needs numpy,

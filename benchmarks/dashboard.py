@@ -62,7 +62,7 @@ class Watcher:
 
     def __init__(self):
         self.lock = threading.Lock()
-        self.updates: list[tuple[float, float]] = []   # (received, simulated t)
+        self.updates: list[tuple[float, float]] = []  # (received, simulated t)
         self.behind = 0
         self.statuses = 0
         self.tuning_text = None
@@ -92,8 +92,14 @@ class Watcher:
 
 def start_server():
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-c", SERVER_CODE], cwd=ROOT, env=env,
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SERVER_CODE],
+        cwd=ROOT,
+        env=env,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     for line in proc.stdout:
         if line.startswith("PORT"):
             # Keep reading what it prints, so that a full pipe never blocks the server.
@@ -115,17 +121,27 @@ def stop_server(proc):
 # The live knob each controller's latency is measured with: slider label, positions,
 # and the readout text that shows a position in effect.
 KNOBS = {
-    "PID+FSA": ("W4 (log10)", [round(0.1 * k, 1) for k in range(40)],
-                lambda pos: f"W4 {W4_SLIDER.value(pos):.3g} N/J"),
-    "MPC1": ("W1 (log10)", [round(-6.0 + 0.1 * k, 1) for k in range(50)],
-             lambda pos: f"W1 {W1_SLIDER.value(pos):.3g} 1/J"),
-    "MPC2": ("delta (mm)", [0.5 * k for k in range(1, 40)],
-             lambda pos: f"delta {pos * 1e-3 * 1e3:g} mm"),
+    "PID+FSA": (
+        "W4 (log10)",
+        [round(0.1 * k, 1) for k in range(40)],
+        lambda pos: f"W4 {W4_SLIDER.value(pos):.3g} N/J",
+    ),
+    "MPC1": (
+        "W1 (log10)",
+        [round(-6.0 + 0.1 * k, 1) for k in range(50)],
+        lambda pos: f"W1 {W1_SLIDER.value(pos):.3g} 1/J",
+    ),
+    "MPC2": (
+        "delta (mm)",
+        [0.5 * k for k in range(1, 40)],
+        lambda pos: f"delta {pos * 1e-3 * 1e3:g} mm",
+    ),
 }
 
 
-def measure_latency(probe: ProbeClient, watcher: Watcher, knob: str, changes: int,
-                    rng) -> list[float]:
+def measure_latency(
+    probe: ProbeClient, watcher: Watcher, knob: str, changes: int, rng
+) -> list[float]:
     """Move the controller's knob ``changes`` times; each time, wait for the readout to
     show the new value in effect."""
     label, positions, text = KNOBS[knob]
@@ -139,8 +155,11 @@ def measure_latency(probe: ProbeClient, watcher: Watcher, knob: str, changes: in
         end = time.perf_counter() + 5.0
         while time.perf_counter() < end:
             with watcher.lock:
-                if watcher.tuning_text and want in watcher.tuning_text \
-                        and watcher.tuning_seen_at >= sent:
+                if (
+                    watcher.tuning_text
+                    and want in watcher.tuning_text
+                    and watcher.tuning_seen_at >= sent
+                ):
                     out.append(watcher.tuning_seen_at - sent)
                     break
             time.sleep(0.002)
@@ -159,14 +178,21 @@ def take_screenshot(port: int, path: Path) -> None:
         page.wait_for_selector("canvas", timeout=60000)
         page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
         time.sleep(12.0)
-        page.evaluate("document.querySelectorAll('.mantine-Notification-root')"
-                      ".forEach(n => n.remove())")
+        page.evaluate(
+            "document.querySelectorAll('.mantine-Notification-root').forEach(n => n.remove())"
+        )
         page.screenshot(path=str(path))
         browser.close()
 
 
-def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
-                 plant: str = "ideal", controller: str = "PID+FSA") -> dict:
+def run_scenario(
+    n_sessions: int,
+    speed: str,
+    seconds: float,
+    changes: int,
+    plant: str = "ideal",
+    controller: str = "PID+FSA",
+) -> dict:
     proc, port = start_server()
     server = psutil.Process(proc.pid)
     probes, watchers = [], []
@@ -186,7 +212,7 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
                 probe.set_value("Speed", speed)
             if plant != "ideal":
                 probe.set_value("Plant", plant)
-        time.sleep(3.0)                                   # settle
+        time.sleep(3.0)  # settle
         cpu0, wall0 = server.cpu_times(), time.perf_counter()
         marks = [len(w.updates) for w in watchers]
         behind0 = [(w.behind, w.statuses) for w in watchers]
@@ -205,8 +231,9 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
         lat_lists = [None] * n_sessions
 
         def worker(i):
-            lat_lists[i] = measure_latency(probes[i], watchers[i], controller, changes,
-                                           np.random.default_rng(i))
+            lat_lists[i] = measure_latency(
+                probes[i], watchers[i], controller, changes, np.random.default_rng(i)
+            )
 
         threads = [threading.Thread(target=worker, args=(i,)) for i in range(n_sessions)]
         for t in threads:
@@ -216,17 +243,25 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
         latencies = np.array([x for lst in lat_lists for x in lst])
         rss_n = server.memory_info().rss
         result = {
-            "sessions": n_sessions, "speed": speed, "plant": plant, "controller": controller,
+            "sessions": n_sessions,
+            "speed": speed,
+            "plant": plant,
+            "controller": controller,
             "window_s": seconds,
-            "updates_per_s": {"min": float(np.min(rates)), "median": float(np.median(rates)),
-                              "max": float(np.max(rates))},
-            "achieved_speed": {"min": float(np.min(speeds)),
-                               "median": float(np.median(speeds))},
+            "updates_per_s": {
+                "min": float(np.min(rates)),
+                "median": float(np.median(rates)),
+                "max": float(np.max(rates)),
+            },
+            "achieved_speed": {"min": float(np.min(speeds)), "median": float(np.median(speeds))},
             "behind_fraction_max": float(np.max(behind)),
             "latency_ws_s": _stats(latencies),
             "server_cpu_cores": cpu_load,
-            "server_rss_mb": {"idle": rss0 / 2**20, "loaded": rss_n / 2**20,
-                              "per_session": (rss_n - rss0) / 2**20 / n_sessions},
+            "server_rss_mb": {
+                "idle": rss0 / 2**20,
+                "loaded": rss_n / 2**20,
+                "per_session": (rss_n - rss0) / 2**20 / n_sessions,
+            },
         }
     finally:
         for probe in probes:
@@ -238,14 +273,20 @@ def run_scenario(n_sessions: int, speed: str, seconds: float, changes: int,
 def _stats(values: np.ndarray) -> dict:
     if values.size == 0:
         return {"n": 0}
-    return {"n": int(values.size), "median": float(np.median(values)),
-            "p95": float(np.percentile(values, 95)), "max": float(values.max()),
-            "all": [round(float(v), 4) for v in values]}
+    return {
+        "n": int(values.size),
+        "median": float(np.median(values)),
+        "p95": float(np.percentile(values, 95)),
+        "max": float(values.max()),
+        "all": [round(float(v), 4) for v in values],
+    }
 
 
 def print_table(results: list[dict]) -> None:
-    head = (f"{'sessions':>8} {'speed':>5} {'upd/s min':>9} {'med':>5} {'sim x':>6} "
-            f"{'behind':>6} {'ws lat med':>10} {'p95':>6} {'max':>6} {'MB/sess':>7} {'cpu':>5}")
+    head = (
+        f"{'sessions':>8} {'speed':>5} {'upd/s min':>9} {'med':>5} {'sim x':>6} "
+        f"{'behind':>6} {'ws lat med':>10} {'p95':>6} {'max':>6} {'MB/sess':>7} {'cpu':>5}"
+    )
     print(head)
     print("-" * len(head))
     for r in results:
@@ -254,11 +295,13 @@ def print_table(results: list[dict]) -> None:
         def ms(d, k):
             return f"{d[k] * 1e3:.0f}ms" if d.get("n") else "-"
 
-        print(f"{r['sessions']:>8} {r['speed']:>5} {r['updates_per_s']['min']:>9.1f} "
-              f"{r['updates_per_s']['median']:>5.1f} {r['achieved_speed']['min']:>6.2f} "
-              f"{r['behind_fraction_max']:>6.0%} {ms(ws, 'median'):>10} {ms(ws, 'p95'):>6} "
-              f"{ms(ws, 'max'):>6} {r['server_rss_mb']['per_session']:>7.1f} "
-              f"{r['server_cpu_cores']:>5.2f}")
+        print(
+            f"{r['sessions']:>8} {r['speed']:>5} {r['updates_per_s']['min']:>9.1f} "
+            f"{r['updates_per_s']['median']:>5.1f} {r['achieved_speed']['min']:>6.2f} "
+            f"{r['behind_fraction_max']:>6.0%} {ms(ws, 'median'):>10} {ms(ws, 'p95'):>6} "
+            f"{ms(ws, 'max'):>6} {r['server_rss_mb']['per_session']:>7.1f} "
+            f"{r['server_cpu_cores']:>5.2f}"
+        )
 
 
 def _uptime() -> str:
@@ -267,13 +310,20 @@ def _uptime() -> str:
 
 def _print_browser(b: dict) -> None:
     rate, lat, tabs = b["paint_low_graphics"], b["slider_to_paint_s"], b["three_tabs_live_s"]
-    print(f"browser, low graphics: {rate['per_s']:.1f} painted readout updates/s "
-          f"(target >= 20: {'met' if rate['met'] else 'NOT met'})")
-    print(f"browser slider to painted readout: median {lat['median'] * 1e3:.0f} ms over "
-          f"{lat['n']} (target <= 300 ms: {'met' if lat['met'] else 'NOT met'})")
-    print("three tabs opened together, live after: " + ", ".join(
-        f"{v:.1f} s" for v in tabs["each"]) + f" (target <= 5 s: "
-        f"{'met' if tabs['met'] else 'NOT met'})")
+    print(
+        f"browser, low graphics: {rate['per_s']:.1f} painted readout updates/s "
+        f"(target >= 20: {'met' if rate['met'] else 'NOT met'})"
+    )
+    print(
+        f"browser slider to painted readout: median {lat['median'] * 1e3:.0f} ms over "
+        f"{lat['n']} (target <= 300 ms: {'met' if lat['met'] else 'NOT met'})"
+    )
+    print(
+        "three tabs opened together, live after: "
+        + ", ".join(f"{v:.1f} s" for v in tabs["each"])
+        + f" (target <= 5 s: "
+        f"{'met' if tabs['met'] else 'NOT met'})"
+    )
 
 
 def main(argv=None) -> int:
@@ -292,10 +342,13 @@ def main(argv=None) -> int:
     results = []
     for speed in args.speeds.split(","):
         for n in (int(s) for s in args.sessions.split(",")):
-            print(f"scenario: {n} session(s) at {speed}, {args.controller}, {args.plant} "
-                  "plant ...", flush=True)
-            results.append(run_scenario(n, speed, args.seconds, args.changes, args.plant,
-                                        args.controller))
+            print(
+                f"scenario: {n} session(s) at {speed}, {args.controller}, {args.plant} plant ...",
+                flush=True,
+            )
+            results.append(
+                run_scenario(n, speed, args.seconds, args.changes, args.plant, args.controller)
+            )
     print_table(results)
     browser = None
     if not args.no_browser and shutil.which("chromium"):
@@ -305,8 +358,7 @@ def main(argv=None) -> int:
         proc, port = start_server()
         try:
             load_browser = _uptime()
-            browser = measure_browser(f"http://127.0.0.1:{port}", args.seconds,
-                                      args.changes)
+            browser = measure_browser(f"http://127.0.0.1:{port}", args.seconds, args.changes)
             browser["load_before"] = load_browser
             _print_browser(browser)
             if args.screenshot is not None:
@@ -314,13 +366,24 @@ def main(argv=None) -> int:
         finally:
             stop_server(proc)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({
-        "benchmark": "dashboard", "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
-                                                               time.gmtime()),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                    "platform": platform.platform()},
-        "load": {"before": load_before, "after": _uptime()},
-        "method": __doc__, "results": results, "browser": browser}, indent=2))
+    args.out.write_text(
+        json.dumps(
+            {
+                "benchmark": "dashboard",
+                "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "machine": {
+                    "cpus": os.cpu_count(),
+                    "python": platform.python_version(),
+                    "platform": platform.platform(),
+                },
+                "load": {"before": load_before, "after": _uptime()},
+                "method": __doc__,
+                "results": results,
+                "browser": browser,
+            },
+            indent=2,
+        )
+    )
     print(f"wrote {args.out}")
     return 0
 

@@ -100,8 +100,7 @@ def paint_rate(browser, url: str, seconds: float) -> dict:
         painted, elapsed, _ = page.evaluate(PAINT_JS, seconds)
     finally:
         page.close()
-    return {"painted": int(painted), "seconds": float(elapsed),
-            "per_s": float(painted / elapsed)}
+    return {"painted": int(painted), "seconds": float(elapsed), "per_s": float(painted / elapsed)}
 
 
 def slider_latency(browser, url: str, changes: int) -> list[float]:
@@ -163,8 +162,12 @@ def measure_browser(url: str, seconds: float, changes: int) -> dict:
     median = float(np.median(latency)) if latency else float("inf")
     return {
         "paint_low_graphics": {**rate, "target_per_s": 20.0, "met": rate["per_s"] >= 20.0},
-        "slider_to_paint_s": {"n": len(latency), "median": median,
-                              "all": [round(v, 4) for v in latency], "target_median": 0.3,
-                              "met": median <= 0.3},
+        "slider_to_paint_s": {
+            "n": len(latency),
+            "median": median,
+            "all": [round(v, 4) for v in latency],
+            "target_median": 0.3,
+            "met": median <= 0.3,
+        },
         "three_tabs_live_s": {"each": three, "target": 5.0, "met": max(three) <= 5.0},
     }

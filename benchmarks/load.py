@@ -37,11 +37,18 @@ sys.path.insert(0, str(ROOT))
 
 from tests.support.server_process import ServerProcess, wait_run  # noqa: E402
 
-TARGETS = {"closed_submits_per_s": 1000.0, "paced_submit_p99_ms": 20.0,
-           "neighbour_wait_p99_s": 3.0, "rss_server_and_workers_mb": 800.0,
-           "data_dir_mb": 200.0}
-NEIGHBOUR_RUN = {"plant": {"kind": "hydraulic", "step_s": 1e-5}, "duration_s": 10.0,
-                 "trajectory": {"segments": [{"duration_s": 10.0, "target_m": 0.0}]}}
+TARGETS = {
+    "closed_submits_per_s": 1000.0,
+    "paced_submit_p99_ms": 20.0,
+    "neighbour_wait_p99_s": 3.0,
+    "rss_server_and_workers_mb": 800.0,
+    "data_dir_mb": 200.0,
+}
+NEIGHBOUR_RUN = {
+    "plant": {"kind": "hydraulic", "step_s": 1e-5},
+    "duration_s": 10.0,
+    "trajectory": {"segments": [{"duration_s": 10.0, "target_m": 0.0}]},
+}
 
 
 class RssSampler:
@@ -99,10 +106,15 @@ class RawConnection:
     async def open(self) -> None:
         self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
 
-    async def request(self, method: str, path: str, body: bytes = b"",
-                      headers: dict | None = None) -> tuple[int, bytes]:
-        lines = [f"{method} {path} HTTP/1.1", f"Host: {self.host}:{self.port}",
-                 f"Content-Length: {len(body)}", "Content-Type: application/json"]
+    async def request(
+        self, method: str, path: str, body: bytes = b"", headers: dict | None = None
+    ) -> tuple[int, bytes]:
+        lines = [
+            f"{method} {path} HTTP/1.1",
+            f"Host: {self.host}:{self.port}",
+            f"Content-Length: {len(body)}",
+            "Content-Type: application/json",
+        ]
         lines += [f"{k}: {v}" for k, v in (headers or {}).items()]
         self.writer.write(("\r\n".join(lines) + "\r\n\r\n").encode() + body)
         status = int((await self.reader.readline()).split()[1])
@@ -117,8 +129,15 @@ class RawConnection:
         self.writer.close()
 
 
-async def _clients(url: str, numbers: list[int], shares: list[int], clients: int,
-                   rate_per_s: float, barrier, start_at) -> tuple[list[str], list[float], float]:
+async def _clients(
+    url: str,
+    numbers: list[int],
+    shares: list[int],
+    clients: int,
+    rate_per_s: float,
+    barrier,
+    start_at,
+) -> tuple[list[str], list[float], float]:
     """This process's clients: connect, wait for the common start, post their shares."""
     latencies: list[float] = []
     ids: list[str] = []
@@ -130,8 +149,9 @@ async def _clients(url: str, numbers: list[int], shares: list[int], clients: int
                 due = t_start + (i * clients + number) / rate_per_s
                 await asyncio.sleep(max(0.0, due - time.perf_counter()))
             t0 = time.perf_counter()
-            status, body = await conn.request("POST", "/v1/runs", b"{}",
-                                              {"Idempotency-Key": f"load-{number}-{i}"})
+            status, body = await conn.request(
+                "POST", "/v1/runs", b"{}", {"Idempotency-Key": f"load-{number}-{i}"}
+            )
             latencies.append(time.perf_counter() - t0)
             if status != 202:
                 raise RuntimeError(f"submit answered {status}: {body[:200]!r}")
@@ -143,10 +163,11 @@ async def _clients(url: str, numbers: list[int], shares: list[int], clients: int
             await conn.open()
             status, _ = await conn.request("GET", "/v1/health")
             assert status == 200
-        await asyncio.to_thread(barrier.wait)   # every process connected
-        await asyncio.to_thread(barrier.wait)   # the start time is set
-        await asyncio.gather(*(client(n, s, c)
-                               for n, s, c in zip(numbers, shares, conns, strict=True)))
+        await asyncio.to_thread(barrier.wait)  # every process connected
+        await asyncio.to_thread(barrier.wait)  # the start time is set
+        await asyncio.gather(
+            *(client(n, s, c) for n, s, c in zip(numbers, shares, conns, strict=True))
+        )
     finally:
         for conn in conns:
             conn.close()
@@ -154,12 +175,12 @@ async def _clients(url: str, numbers: list[int], shares: list[int], clients: int
 
 
 def _client_process(url, numbers, shares, clients, rate_per_s, barrier, start_at, results):
-    results.put(asyncio.run(_clients(url, numbers, shares, clients, rate_per_s, barrier,
-                                     start_at)))
+    results.put(asyncio.run(_clients(url, numbers, shares, clients, rate_per_s, barrier, start_at)))
 
 
-def submit_all(url: str, runs: int, clients: int, rate_per_s: float,
-               processes: int) -> tuple[list[str], list[float], float]:
+def submit_all(
+    url: str, runs: int, clients: int, rate_per_s: float, processes: int
+) -> tuple[list[str], list[float], float]:
     """Every client posts its share; returns ids, latencies (s) and the wall time.
 
     The clients are spread over ``processes`` load-generator processes, so that the
@@ -172,9 +193,15 @@ def submit_all(url: str, runs: int, clients: int, rate_per_s: float,
     groups = [list(range(clients))[p::processes] for p in range(processes)]
     ctx = multiprocessing.get_context("spawn")
     barrier, start_at, results = ctx.Barrier(processes + 1), ctx.Value("d", 0.0), ctx.Queue()
-    procs = [ctx.Process(target=_client_process, daemon=True,
-                         args=(url, g, [share[c] for c in g], clients, rate_per_s, barrier,
-                               start_at, results)) for g in groups if g]
+    procs = [
+        ctx.Process(
+            target=_client_process,
+            daemon=True,
+            args=(url, g, [share[c] for c in g], clients, rate_per_s, barrier, start_at, results),
+        )
+        for g in groups
+        if g
+    ]
     for proc in procs:
         proc.start()
     barrier.wait()
@@ -197,8 +224,11 @@ def all_runs(http: httpx.Client) -> list[dict]:
     """Every stored run, through the paginated list."""
     runs, cursor = [], None
     while True:
-        page = http.get("/v1/runs", params={"limit": 500, **({"cursor": cursor} if cursor
-                                                             else {})}).raise_for_status().json()
+        page = (
+            http.get("/v1/runs", params={"limit": 500, **({"cursor": cursor} if cursor else {})})
+            .raise_for_status()
+            .json()
+        )
         runs += page["data"]
         cursor = page["next_cursor"]
         if cursor is None:
@@ -223,29 +253,35 @@ def folder_size_bytes(folder: Path) -> int:
 def one_run_bytes(db_path: Path, run_id: str) -> dict:
     """Stored bytes of one run: its row (config, metrics) and its npz time series."""
     with sqlite3.connect(db_path) as conn:
-        row = conn.execute("SELECT length(config_json) + length(metrics_json) FROM runs "
-                           "WHERE id = ?", (run_id,)).fetchone()[0]
-        npz = conn.execute("SELECT length(npz) FROM timeseries WHERE run_id = ?",
-                           (run_id,)).fetchone()[0]
+        row = conn.execute(
+            "SELECT length(config_json) + length(metrics_json) FROM runs WHERE id = ?", (run_id,)
+        ).fetchone()[0]
+        npz = conn.execute(
+            "SELECT length(npz) FROM timeseries WHERE run_id = ?", (run_id,)
+        ).fetchone()[0]
     return {"row_bytes": row, "timeseries_npz_bytes": npz, "total_bytes": row + npz}
 
 
-def measure_submits(runs: int, clients: int, workers: int, rate_per_s: float,
-                    processes: int, timeout_s: float) -> dict:
+def measure_submits(
+    runs: int, clients: int, workers: int, rate_per_s: float, processes: int, timeout_s: float
+) -> dict:
     """Submit ``runs`` default runs from ``clients`` (closed loop, or paced); the figures."""
     with tempfile.TemporaryDirectory(prefix="ddc-load-") as tmp:
         data = Path(tmp) / "data"
         server = ServerProcess(data, ["--workers", str(workers)]).start()
         try:
-            with httpx.Client(base_url=server.url, timeout=60) as http, \
-                    RssSampler(server.pid) as rss:
+            with (
+                httpx.Client(base_url=server.url, timeout=60) as http,
+                RssSampler(server.pid) as rss,
+            ):
                 # Warm both workers (process start, kernel load) before measuring.
                 warm = [http.post("/v1/runs", json={}).json()["id"] for _ in range(workers)]
                 for run_id in warm:
                     wait_run(http, run_id, timeout_s=120)
                 one_run = one_run_bytes(server.data_dir / "ddc.sqlite3", warm[0])
-                ids, latencies, submit_s = submit_all(server.url, runs, clients, rate_per_s,
-                                                      processes)
+                ids, latencies, submit_s = submit_all(
+                    server.url, runs, clients, rate_per_s, processes
+                )
                 finish_s = wait_all_finished(http, runs, timeout_s)
                 stored = [r for r in all_runs(http) if r["id"] not in warm]
         finally:
@@ -258,35 +294,45 @@ def measure_submits(runs: int, clients: int, workers: int, rate_per_s: float,
     stored_ids = [r["id"] for r in stored]
     throughput = len(ids) / submit_s
     return {
-        "runs": runs, "clients": clients, "workers": workers,
+        "runs": runs,
+        "clients": clients,
+        "workers": workers,
         "mode": f"paced at {rate_per_s:g}/s" if rate_per_s > 0 else "closed loop",
-        "submitted": len(ids), "lost": len(set(ids) - set(stored_ids)),
-        "duplicated": len(stored_ids) - len(set(stored_ids)), "statuses": statuses,
+        "submitted": len(ids),
+        "lost": len(set(ids) - set(stored_ids)),
+        "duplicated": len(stored_ids) - len(set(stored_ids)),
+        "statuses": statuses,
         "submit_p50_ms": float(np.percentile(lat_ms, 50)),
         "submit_p99_ms": float(np.percentile(lat_ms, 99)),
         "submit_throughput_per_s": throughput,
         "latency_bound_ms": clients / throughput * 1e3,
         "completion_throughput_per_s": runs / (submit_s + finish_s),
         "rss_server_and_workers_mb": rss.peak_total_mb,
-        "data_dir_mb": size_after / 2**20, "one_default_run": one_run,
+        "data_dir_mb": size_after / 2**20,
+        "one_default_run": one_run,
     }
 
 
-def measure_noisy_neighbour(workers: int, sweeps: int = 4, points: int = 30,
-                            short_runs: int = 30) -> dict:
+def measure_noisy_neighbour(
+    workers: int, sweeps: int = 4, points: int = 30, short_runs: int = 30
+) -> dict:
     """Key A floods with sweeps; key B submits a short run every 0.5 s; B's queue waits."""
     with tempfile.TemporaryDirectory(prefix="ddc-neighbour-") as tmp:
         keys = Path(tmp) / "keys.txt"
         keys.write_text("key-a-flood\nkey-b-short\n")
-        server = ServerProcess(Path(tmp) / "data", ["--workers", str(workers)],
-                               env={"DDC_API_KEYS": str(keys)}).start()
+        server = ServerProcess(
+            Path(tmp) / "data", ["--workers", str(workers)], env={"DDC_API_KEYS": str(keys)}
+        ).start()
         try:
-            a = httpx.Client(base_url=server.url, timeout=60,
-                             headers={"Authorization": "Bearer key-a-flood"})
-            b = httpx.Client(base_url=server.url, timeout=60,
-                             headers={"Authorization": "Bearer key-b-short"})
-            for run_id in [b.post("/v1/runs", json=NEIGHBOUR_RUN).json()["id"]
-                           for _ in range(workers)]:
+            a = httpx.Client(
+                base_url=server.url, timeout=60, headers={"Authorization": "Bearer key-a-flood"}
+            )
+            b = httpx.Client(
+                base_url=server.url, timeout=60, headers={"Authorization": "Bearer key-b-short"}
+            )
+            for run_id in [
+                b.post("/v1/runs", json=NEIGHBOUR_RUN).json()["id"] for _ in range(workers)
+            ]:
                 wait_run(b, run_id, timeout_s=120)  # warm the workers
             grid = {"controller.w4": [float(i) for i in range(points)]}
             for _ in range(sweeps):
@@ -305,13 +351,18 @@ def measure_noisy_neighbour(workers: int, sweeps: int = 4, points: int = 30,
             server.stop()
     waits = np.array([_epoch(r["started_at"]) - _epoch(r["created_at"]) for r in done])
     a_wall = [_epoch(r["finished_at"]) - _epoch(r["started_at"]) for r in a_runs["data"]]
-    return {"workers": workers, "a_sweeps": sweeps, "a_points_each": points,
-            "a_queued_when_b_started": queued_a["count"], "b_runs": short_runs,
-            "b_succeeded": sum(r["status"] == "succeeded" for r in done),
-            "b_wait_p50_s": float(np.percentile(waits, 50)),
-            "b_wait_p99_s": float(np.percentile(waits, 99)),
-            "b_wait_max_s": float(waits.max()),
-            "a_run_wall_median_s": float(np.median(a_wall)) if a_wall else None}
+    return {
+        "workers": workers,
+        "a_sweeps": sweeps,
+        "a_points_each": points,
+        "a_queued_when_b_started": queued_a["count"],
+        "b_runs": short_runs,
+        "b_succeeded": sum(r["status"] == "succeeded" for r in done),
+        "b_wait_p50_s": float(np.percentile(waits, 50)),
+        "b_wait_p99_s": float(np.percentile(waits, 99)),
+        "b_wait_max_s": float(waits.max()),
+        "a_run_wall_median_s": float(np.median(a_wall)) if a_wall else None,
+    }
 
 
 def _epoch(stamp: str) -> float:
@@ -322,28 +373,42 @@ def _epoch(stamp: str) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", choices=["all", "closed", "paced", "neighbour"],
-                        default="all")
+    parser.add_argument(
+        "--scenario", choices=["all", "closed", "paced", "neighbour"], default="all"
+    )
     parser.add_argument("--runs", type=int, default=1000)
     parser.add_argument("--clients", type=int, default=50)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--rate-per-s", type=float, default=200.0,
-                        help="submissions per second of the paced scenario")
+    parser.add_argument(
+        "--rate-per-s",
+        type=float,
+        default=200.0,
+        help="submissions per second of the paced scenario",
+    )
     parser.add_argument("--client-processes", type=int, default=2)
     parser.add_argument("--timeout-s", type=float, default=600.0)
     parser.add_argument("--out", type=Path, default=ROOT / "bench-out" / "load.json")
     args = parser.parse_args(argv)
     if not (1 <= args.runs <= 5000 and 1 <= args.clients <= 200):
         parser.error("--runs must be 1..5000 and --clients 1..200 (bounded load)")
-    result: dict = {"cpu_count": psutil.cpu_count(),
-                    "load_average_1min_before": psutil.getloadavg()[0], "targets": TARGETS}
+    result: dict = {
+        "cpu_count": psutil.cpu_count(),
+        "load_average_1min_before": psutil.getloadavg()[0],
+        "targets": TARGETS,
+    }
     if args.scenario in ("all", "closed"):
-        result["closed"] = measure_submits(args.runs, args.clients, args.workers, 0.0,
-                                           args.client_processes, args.timeout_s)
+        result["closed"] = measure_submits(
+            args.runs, args.clients, args.workers, 0.0, args.client_processes, args.timeout_s
+        )
     if args.scenario in ("all", "paced"):
-        result["paced"] = measure_submits(args.runs, args.clients, args.workers,
-                                          args.rate_per_s, args.client_processes,
-                                          args.timeout_s)
+        result["paced"] = measure_submits(
+            args.runs,
+            args.clients,
+            args.workers,
+            args.rate_per_s,
+            args.client_processes,
+            args.timeout_s,
+        )
     if args.scenario in ("all", "neighbour"):
         result["neighbour"] = measure_noisy_neighbour(args.workers)
     result["load_average_1min_after"] = psutil.getloadavg()[0]
@@ -360,55 +425,75 @@ def verdicts(r: dict) -> dict[str, bool]:
     for name in ("closed", "paced"):
         if name in r:
             found[f"{name}_none_lost_or_duplicated"] = (
-                r[name]["lost"] == 0 and r[name]["duplicated"] == 0
-                and r[name]["statuses"].get("succeeded") == r[name]["runs"])
-            found[f"{name}_rss"] = (r[name]["rss_server_and_workers_mb"]
-                                    <= TARGETS["rss_server_and_workers_mb"])
+                r[name]["lost"] == 0
+                and r[name]["duplicated"] == 0
+                and r[name]["statuses"].get("succeeded") == r[name]["runs"]
+            )
+            found[f"{name}_rss"] = (
+                r[name]["rss_server_and_workers_mb"] <= TARGETS["rss_server_and_workers_mb"]
+            )
     if "closed" in r:
-        found["closed_submits_per_s"] = (r["closed"]["submit_throughput_per_s"]
-                                         >= TARGETS["closed_submits_per_s"])
+        found["closed_submits_per_s"] = (
+            r["closed"]["submit_throughput_per_s"] >= TARGETS["closed_submits_per_s"]
+        )
     if "paced" in r:
-        found["paced_submit_p99_ms"] = (r["paced"]["submit_p99_ms"]
-                                        <= TARGETS["paced_submit_p99_ms"])
+        found["paced_submit_p99_ms"] = r["paced"]["submit_p99_ms"] <= TARGETS["paced_submit_p99_ms"]
     if "neighbour" in r:
         n = r["neighbour"]
-        found["neighbour_wait_p99_s"] = (n["b_wait_p99_s"] <= TARGETS["neighbour_wait_p99_s"]
-                                         and n["b_succeeded"] == n["b_runs"])
+        found["neighbour_wait_p99_s"] = (
+            n["b_wait_p99_s"] <= TARGETS["neighbour_wait_p99_s"] and n["b_succeeded"] == n["b_runs"]
+        )
     return found
 
 
 def print_table(r: dict) -> None:
-    print(f"load average (1 min) before / after: {r['load_average_1min_before']:.2f} / "
-          f"{r['load_average_1min_after']:.2f} on {r['cpu_count']} cores")
+    print(
+        f"load average (1 min) before / after: {r['load_average_1min_before']:.2f} / "
+        f"{r['load_average_1min_after']:.2f} on {r['cpu_count']} cores"
+    )
     print("| figure | measured | target | met |\n|---|---|---|---|")
     met = r["meets_targets"]
     if "closed" in r:
         c = r["closed"]
-        print(f"| closed loop, {c['clients']} clients: submits/s | "
-              f"{c['submit_throughput_per_s']:.0f} | >= 1000 | {met['closed_submits_per_s']} |")
-        print(f"| closed loop: submit p50 / p99 (bound clients/throughput) | "
-              f"{c['submit_p50_ms']:.1f} / {c['submit_p99_ms']:.1f} ms "
-              f"({c['latency_bound_ms']:.1f} ms) | | |")
+        print(
+            f"| closed loop, {c['clients']} clients: submits/s | "
+            f"{c['submit_throughput_per_s']:.0f} | >= 1000 | {met['closed_submits_per_s']} |"
+        )
+        print(
+            f"| closed loop: submit p50 / p99 (bound clients/throughput) | "
+            f"{c['submit_p50_ms']:.1f} / {c['submit_p99_ms']:.1f} ms "
+            f"({c['latency_bound_ms']:.1f} ms) | | |"
+        )
     if "paced" in r:
         p = r["paced"]
-        print(f"| {p['mode']}: submit p50 / p99 | {p['submit_p50_ms']:.1f} / "
-              f"{p['submit_p99_ms']:.1f} ms | p99 <= 20 ms | {met['paced_submit_p99_ms']} |")
+        print(
+            f"| {p['mode']}: submit p50 / p99 | {p['submit_p50_ms']:.1f} / "
+            f"{p['submit_p99_ms']:.1f} ms | p99 <= 20 ms | {met['paced_submit_p99_ms']} |"
+        )
     for name in ("closed", "paced"):
         if name in r:
             x = r[name]
-            print(f"| {name}: lost / duplicated / succeeded | {x['lost']} / {x['duplicated']}"
-                  f" / {x['statuses'].get('succeeded', 0)} | 0 / 0 / {x['runs']} | "
-                  f"{met[f'{name}_none_lost_or_duplicated']} |")
-            print(f"| {name}: peak RSS server + workers | {x['rss_server_and_workers_mb']:.0f} MB"
-                  f" | <= 800 MB | {met[f'{name}_rss']} |")
+            print(
+                f"| {name}: lost / duplicated / succeeded | {x['lost']} / {x['duplicated']}"
+                f" / {x['statuses'].get('succeeded', 0)} | 0 / 0 / {x['runs']} | "
+                f"{met[f'{name}_none_lost_or_duplicated']} |"
+            )
+            print(
+                f"| {name}: peak RSS server + workers | {x['rss_server_and_workers_mb']:.0f} MB"
+                f" | <= 800 MB | {met[f'{name}_rss']} |"
+            )
     if "neighbour" in r:
         n = r["neighbour"]
-        print(f"| noisy neighbour ({n['a_sweeps']}x{n['a_points_each']} A points, "
-              f"{n['workers']} workers): B queue wait p50 / p99 / max | "
-              f"{n['b_wait_p50_s']:.2f} / {n['b_wait_p99_s']:.2f} / {n['b_wait_max_s']:.2f} s"
-              f" | p99 <= 3 s | {met['neighbour_wait_p99_s']} |")
-        print(f"| noisy neighbour: one A run's wall time (median; B waits for at most the "
-              f"rest of one) | {n['a_run_wall_median_s'] or float('nan'):.2f} s | | |")
+        print(
+            f"| noisy neighbour ({n['a_sweeps']}x{n['a_points_each']} A points, "
+            f"{n['workers']} workers): B queue wait p50 / p99 / max | "
+            f"{n['b_wait_p50_s']:.2f} / {n['b_wait_p99_s']:.2f} / {n['b_wait_max_s']:.2f} s"
+            f" | p99 <= 3 s | {met['neighbour_wait_p99_s']} |"
+        )
+        print(
+            f"| noisy neighbour: one A run's wall time (median; B waits for at most the "
+            f"rest of one) | {n['a_run_wall_median_s'] or float('nan'):.2f} s | | |"
+        )
 
 
 if __name__ == "__main__":

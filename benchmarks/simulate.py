@@ -73,19 +73,30 @@ def real_time_factor(kind: str, repeats: int) -> dict:
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         factors.append(result.metrics.simulated_s / wall)
         cpu_factors.append(result.metrics.simulated_s / cpu)
-    return {"median": statistics.median(factors), "min": min(factors), "max": max(factors),
-            "cpu_median": statistics.median(cpu_factors), "repeats": repeats,
-            "step_s": config.plant.resolved_step_s, "simulated_s": result.metrics.simulated_s}
+    return {
+        "median": statistics.median(factors),
+        "min": min(factors),
+        "max": max(factors),
+        "cpu_median": statistics.median(cpu_factors),
+        "repeats": repeats,
+        "step_s": config.plant.resolved_step_s,
+        "simulated_s": result.metrics.simulated_s,
+    }
 
 
 def cli_times_s(args: list[str], cache_dir: str) -> tuple[float, float]:
     """Wall and CPU (user + sys) time of ``python -m ddc_cli`` with ``args``."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT),
-           "PYTHONDONTWRITEBYTECODE": "1"}
+    env = {
+        **os.environ,
+        "NUMBA_CACHE_DIR": cache_dir,
+        "PYTHONPATH": str(ROOT),
+        "PYTHONDONTWRITEBYTECODE": "1",
+    }
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "ddc_cli", *args], cwd=ROOT, env=env,
-                   check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "ddc_cli", *args], cwd=ROOT, env=env, check=True, capture_output=True
+    )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -104,8 +115,14 @@ def first_run(plant: str) -> dict:
 def long_run() -> dict:
     """Peak memory and stored size of a 600 s hydraulic run, in a fresh subprocess."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, "-c", LONG_RUN], cwd=ROOT, env=env, check=True,
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-c", LONG_RUN],
+        cwd=ROOT,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -130,22 +147,33 @@ def main() -> None:
     verdict = {}
     for key, (op, target) in TARGETS.items():
         value = measured[key]
-        verdict[key] = {"value": value, "target": f"{op} {target:g}",
-                        "met": value >= target if op == ">=" else value <= target}
+        verdict[key] = {
+            "value": value,
+            "target": f"{op} {target:g}",
+            "met": value >= target if op == ">=" else value <= target,
+        }
     load = os.getloadavg()
     report = {
-        "machine": {"cpu": platform.processor() or platform.machine(),
-                    "cpus_visible": os.cpu_count(), "python": platform.python_version(),
-                    "numpy": numpy.__version__, "numba": numba.__version__,
-                    "load_average_1_5_15": load},
+        "machine": {
+            "cpu": platform.processor() or platform.machine(),
+            "cpus_visible": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": numpy.__version__,
+            "numba": numba.__version__,
+            "load_average_1_5_15": load,
+        },
         "measured_at_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "real_time_factor": rtf, "first_run": first, "long_run_600s": long,
+        "real_time_factor": rtf,
+        "first_run": first,
+        "long_run_600s": long,
         "targets": verdict,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
-    print(f"load average {load[0]:.2f} on {os.cpu_count()} CPUs; wall-clock figures below, "
-          f"CPU-time figures (less sensitive to other load) after them")
+    print(
+        f"load average {load[0]:.2f} on {os.cpu_count()} CPUs; wall-clock figures below, "
+        f"CPU-time figures (less sensitive to other load) after them"
+    )
     print(f"{'quantity':<44}{'measured':>12}{'target':>12}  met")
     rows = [
         ("real-time factor, hydraulic (PID+FSA)", "rtf_hydraulic", "x"),
@@ -156,13 +184,17 @@ def main() -> None:
     ]
     for label, key, unit in rows:
         v = verdict[key]
-        print(f"{label:<44}{v['value']:>11.1f}{unit or ' '}{v['target']:>12}  "
-              f"{'yes' if v['met'] else 'NO'}")
+        print(
+            f"{label:<44}{v['value']:>11.1f}{unit or ' '}{v['target']:>12}  "
+            f"{'yes' if v['met'] else 'NO'}"
+        )
     for plant in ("ideal", "hydraulic"):
         f = first[plant]
-        print(f"{f'ddc simulate {plant}, cold / warm cache [s]':<44}"
-              f"{f['cold_s']:>6.2f} / {f['warm_s']:.2f}  (CPU {f['cold_cpu_s']:.2f} / "
-              f"{f['warm_cpu_s']:.2f})")
+        print(
+            f"{f'ddc simulate {plant}, cold / warm cache [s]':<44}"
+            f"{f['cold_s']:>6.2f} / {f['warm_s']:.2f}  (CPU {f['cold_cpu_s']:.2f} / "
+            f"{f['warm_cpu_s']:.2f})"
+        )
     for kind in ("ideal", "hydraulic"):
         print(f"{f'real-time factor {kind}, CPU time':<44}{rtf[kind]['cpu_median']:>11.1f}x")
     print(f"{'RSS before the 600 s run [MB]':<44}{long['rss_before_run_kb'] / 1024:>11.1f}")

@@ -78,9 +78,13 @@ def measure(variant: str, restarts: int) -> dict:
     first_s, _, _ = _start(context, 1)
     restarts_run = [_start(context, 1) for _ in range(restarts)]
     four_s, _, four_uss = _start(context, 4)
-    return {"first_s": first_s, "restart_s": [s for s, _, _ in restarts_run],
-            "restart_cpu_s": [cpu[0] for _, cpu, _ in restarts_run],
-            "four_s": four_s, "four_uss_mb": four_uss}
+    return {
+        "first_s": first_s,
+        "restart_s": [s for s, _, _ in restarts_run],
+        "restart_cpu_s": [cpu[0] for _, cpu, _ in restarts_run],
+        "four_s": four_s,
+        "four_uss_mb": four_uss,
+    }
 
 
 def main() -> None:
@@ -98,27 +102,47 @@ def main() -> None:
         for variant in VARIANTS:
             done = subprocess.run(
                 [sys.executable, __file__, "--child", variant, "--restarts", str(args.restarts)],
-                cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True,
-                capture_output=True, text=True)
+                cwd=ROOT,
+                env={**os.environ, "PYTHONPATH": str(ROOT)},
+                check=True,
+                capture_output=True,
+                text=True,
+            )
             runs[variant].append(json.loads(done.stdout))
-    summary = {variant: {
-        "first_s": statistics.median(r["first_s"] for r in rs),
-        "restart_s": statistics.median(s for r in rs for s in r["restart_s"]),
-        "restart_cpu_s": statistics.median(s for r in rs for s in r["restart_cpu_s"]),
-        "four_s": statistics.median(r["four_s"] for r in rs),
-        "four_uss_mb": statistics.median(m for r in rs for m in r["four_uss_mb"]),
-    } for variant, rs in runs.items()}
+    summary = {
+        variant: {
+            "first_s": statistics.median(r["first_s"] for r in rs),
+            "restart_s": statistics.median(s for r in rs for s in r["restart_s"]),
+            "restart_cpu_s": statistics.median(s for r in rs for s in r["restart_cpu_s"]),
+            "four_s": statistics.median(r["four_s"] for r in rs),
+            "four_uss_mb": statistics.median(m for r in rs for m in r["four_uss_mb"]),
+        }
+        for variant, rs in runs.items()
+    }
     print(f"{'medians':<12}" + "".join(f"{k:>15}" for k in summary["plain"]))
     for variant, row in summary.items():
         print(f"{variant:<12}" + "".join(f"{v:>15.3f}" for v in row.values()))
     ratios = {key: summary["plain"][key] / summary["preloaded"][key] for key in summary["plain"]}
     print(f"{'plain/pre':<12}" + "".join(f"{v:>15.1f}" for v in ratios.values()))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({
-        "machine": {"python": platform.python_version(), "cores": os.cpu_count(),
-                    "load_1min": os.getloadavg()[0]},
-        "repeats": args.repeats, "restarts": args.restarts, "summary": summary,
-        "plain_over_preloaded": ratios, "runs": runs}, indent=2) + "\n")
+    args.out.write_text(
+        json.dumps(
+            {
+                "machine": {
+                    "python": platform.python_version(),
+                    "cores": os.cpu_count(),
+                    "load_1min": os.getloadavg()[0],
+                },
+                "repeats": args.repeats,
+                "restarts": args.restarts,
+                "summary": summary,
+                "plain_over_preloaded": ratios,
+                "runs": runs,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     print(f"written: {args.out}")
 
 

@@ -39,16 +39,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     formatter = core_cli.HelpFormatter
     parser = argparse.ArgumentParser(
-        prog="ddc", formatter_class=formatter,
-        description="Energy-optimal control of Discrete Displacement Cylinder drives.")
+        prog="ddc",
+        formatter_class=formatter,
+        description="Energy-optimal control of Discrete Displacement Cylinder drives.",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     core_cli.add_commands(sub, formatter)
-    p = sub.add_parser("serve", help="serve the job API and the live dashboard",
-                       formatter_class=formatter)
+    p = sub.add_parser(
+        "serve", help="serve the job API and the live dashboard", formatter_class=formatter
+    )
     serve.add_serve_args(p)
-    p.set_defaults(func=serve.run_serve)   # compiles after its flags and ports are checked
-    p = sub.add_parser("dashboard", help="serve the live 3D dashboard alone",
-                       formatter_class=formatter)
+    p.set_defaults(func=serve.run_serve)  # compiles after its flags and ports are checked
+    p = sub.add_parser(
+        "dashboard", help="serve the live 3D dashboard alone", formatter_class=formatter
+    )
     add_dashboard_args(p)
     p.set_defaults(func=_warm_then(run_dashboard))
     return parser

@@ -24,7 +24,7 @@ def run_serve(args: argparse.Namespace) -> int:
     from server.cli import run_serve as run_api
     from web.cli import classroom_options
 
-    options = classroom_options(args)   # bad flags are refused before anything starts
+    options = classroom_options(args)  # bad flags are refused before anything starts
     return run_api(args, sidecar=lambda settings: _start_dashboard(settings, options))
 
 

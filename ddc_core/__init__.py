@@ -15,10 +15,28 @@ from importlib import metadata as _metadata
 from typing import TYPE_CHECKING, Any
 
 __all__ = [
-    "ClosedLoop", "Controller", "ForceLevels", "Metrics", "Mpc", "Mpc1Config", "Mpc2Config",
-    "PidFsa", "PidFsaConfig", "Plant", "PlantConfig", "PlantState", "RunStatus",
-    "SimulationConfig", "SimulationResult", "SystemConfig", "TimeSeries", "Trajectory",
-    "TrajectoryConfig", "TrajectorySegment", "build_controller", "simulate",
+    "ClosedLoop",
+    "Controller",
+    "ForceLevels",
+    "Metrics",
+    "Mpc",
+    "Mpc1Config",
+    "Mpc2Config",
+    "PidFsa",
+    "PidFsaConfig",
+    "Plant",
+    "PlantConfig",
+    "PlantState",
+    "RunStatus",
+    "SimulationConfig",
+    "SimulationResult",
+    "SystemConfig",
+    "TimeSeries",
+    "Trajectory",
+    "TrajectoryConfig",
+    "TrajectorySegment",
+    "build_controller",
+    "simulate",
 ]
 try:  # the version is set once, in pyproject.toml
     __version__ = _metadata.version("ddc")
@@ -27,9 +45,19 @@ except _metadata.PackageNotFoundError:  # run from a source tree that is not ins
 
 # Public name -> the submodule that defines it.
 _HOME = {
-    **dict.fromkeys(["Mpc1Config", "Mpc2Config", "PidFsaConfig", "PlantConfig",
-                     "SimulationConfig", "SystemConfig", "TrajectoryConfig",
-                     "TrajectorySegment"], ".config"),
+    **dict.fromkeys(
+        [
+            "Mpc1Config",
+            "Mpc2Config",
+            "PidFsaConfig",
+            "PlantConfig",
+            "SimulationConfig",
+            "SystemConfig",
+            "TrajectoryConfig",
+            "TrajectorySegment",
+        ],
+        ".config",
+    ),
     **dict.fromkeys(["Controller", "Mpc", "PidFsa"], ".controllers"),
     "ForceLevels": ".levels",
     "Metrics": ".metrics",

@@ -28,9 +28,17 @@ from .sweeps import apply_overrides
 if TYPE_CHECKING:
     import numpy as np
 
-__all__ = ["FitParameter", "CalibrationTarget", "CalibrationResult", "calibrate",
-           "read_targets_csv", "parse_fit", "add_calibrate_args", "run_calibrate",
-           "DIFF_STEP"]
+__all__ = [
+    "FitParameter",
+    "CalibrationTarget",
+    "CalibrationResult",
+    "calibrate",
+    "read_targets_csv",
+    "parse_fit",
+    "add_calibrate_args",
+    "run_calibrate",
+    "DIFF_STEP",
+]
 
 DIFF_STEP = 0.05  # finite-difference step, as a share of each parameter's log range
 _FLOOR = 1e-9  # metrics are floored here before the log (a zero count, say)
@@ -47,8 +55,9 @@ class FitParameter:
 
     def __post_init__(self):
         if not (0 < self.low < self.high and math.isfinite(self.high)):
-            raise ValueError(f"{self.path}: bounds need 0 < low < high, got "
-                             f"{self.low:g}:{self.high:g}")
+            raise ValueError(
+                f"{self.path}: bounds need 0 < low < high, got {self.low:g}:{self.high:g}"
+            )
 
     def value(self, u: float) -> float:
         """The value at ``u`` in [0, 1] of the log range."""
@@ -120,13 +129,17 @@ def read_targets_csv(path: Path) -> list[CalibrationTarget]:
             if key.startswith("target.") and text not in ("", None):
                 value = _cell(text)
                 if not isinstance(value, float) or not math.isfinite(value):
-                    raise ValueError(f"--targets {path}: line {number}, {key}: expected a "
-                                     f"number, got {text!r}")
+                    raise ValueError(
+                        f"--targets {path}: line {number}, {key}: expected a number, got {text!r}"
+                    )
                 metrics[key.removeprefix("target.")] = value
         if not metrics:
             raise ValueError(f"--targets {path}: line {number} has no target.<metric> value")
-        overrides = {k: _cell(v) for k, v in row.items()
-                     if not k.startswith("target.") and v not in ("", None)}
+        overrides = {
+            k: _cell(v)
+            for k, v in row.items()
+            if not k.startswith("target.") and v not in ("", None)
+        }
         targets.append(CalibrationTarget(overrides, metrics))
     return targets
 
@@ -135,10 +148,14 @@ class _Budget(Exception):
     """Raised inside the residual when the evaluation budget is spent."""
 
 
-def calibrate(base: SimulationConfig, parameters: Sequence[FitParameter],
-              targets: Sequence[CalibrationTarget], evaluate_many: EvaluateMany,
-              max_evaluations: int = 30,
-              progress: Callable[[int, float], None] | None = None) -> CalibrationResult:
+def calibrate(
+    base: SimulationConfig,
+    parameters: Sequence[FitParameter],
+    targets: Sequence[CalibrationTarget],
+    evaluate_many: EvaluateMany,
+    max_evaluations: int = 30,
+    progress: Callable[[int, float], None] | None = None,
+) -> CalibrationResult:
     """Fit ``parameters`` so that the targets' runs reproduce their metrics.
 
     Parameters
@@ -180,9 +197,13 @@ def calibrate(base: SimulationConfig, parameters: Sequence[FitParameter],
         configs = [apply_overrides(base, t.overrides | fitted) for t in targets]
         summaries = evaluate_many(configs)
         measured = [s["metrics"] for s in summaries]
-        residual = np.array([math.log(max(float(m[k]), _FLOOR) / max(v, _FLOOR))
-                             for t, m in zip(targets, measured, strict=True)
-                             for k, v in t.metrics.items()])
+        residual = np.array(
+            [
+                math.log(max(float(m[k]), _FLOOR) / max(v, _FLOOR))
+                for t, m in zip(targets, measured, strict=True)
+                for k, v in t.metrics.items()
+            ]
+        )
         cache[key] = (residual, measured)
         cost = 0.5 * float(residual @ residual)
         if cost < best["cost"]:
@@ -194,20 +215,39 @@ def calibrate(base: SimulationConfig, parameters: Sequence[FitParameter],
     cost_start = 0.5 * float(run(u0)[0] @ run(u0)[0])
     message = "converged"
     try:
-        found = least_squares(lambda u: run(u)[0], u0, bounds=(0.0, 1.0),
-                              diff_step=DIFF_STEP, x_scale=1.0, method="trf")
+        found = least_squares(
+            lambda u: run(u)[0],
+            u0,
+            bounds=(0.0, 1.0),
+            diff_step=DIFF_STEP,
+            x_scale=1.0,
+            method="trf",
+        )
         message = found.message
     except _Budget:
         message = f"stopped after the budget of {max_evaluations} evaluations"
     u_best = best["u"]
     values = {p.path: p.value(float(x)) for p, x in zip(parameters, u_best, strict=True)}
     measured_start, measured_fit = run(u0)[1], run(u_best)[1]
-    rows = [{"overrides": t.overrides, "target": t.metrics,
-             "start": {k: measured_start[i][k] for k in t.metrics},
-             "fitted": {k: measured_fit[i][k] for k in t.metrics}}
-            for i, t in enumerate(targets)]
-    return CalibrationResult(values, start, cost_start, best["cost"], len(cache),
-                             len(cache) * len(targets), message, rows)
+    rows = [
+        {
+            "overrides": t.overrides,
+            "target": t.metrics,
+            "start": {k: measured_start[i][k] for k in t.metrics},
+            "fitted": {k: measured_fit[i][k] for k in t.metrics},
+        }
+        for i, t in enumerate(targets)
+    ]
+    return CalibrationResult(
+        values,
+        start,
+        cost_start,
+        best["cost"],
+        len(cache),
+        len(cache) * len(targets),
+        message,
+        rows,
+    )
 
 
 def _lookup(data: dict, path: str) -> Any:
@@ -219,15 +259,29 @@ def _lookup(data: dict, path: str) -> Any:
 
 def add_calibrate_args(p: argparse.ArgumentParser) -> None:
     """Register the flags of ``ddc calibrate``."""
-    p.add_argument("--targets", type=Path, required=True,
-                   help="CSV: config-path columns per run, target.<metric> columns measured")
-    p.add_argument("--fit", action="append", required=True, metavar="PATH=LOW:HIGH",
-                   help="a config field to fit within bounds (repeat for several)")
+    p.add_argument(
+        "--targets",
+        type=Path,
+        required=True,
+        help="CSV: config-path columns per run, target.<metric> columns measured",
+    )
+    p.add_argument(
+        "--fit",
+        action="append",
+        required=True,
+        metavar="PATH=LOW:HIGH",
+        help="a config field to fit within bounds (repeat for several)",
+    )
     p.add_argument("--config", type=Path, help="JSON base config (default: the defaults)")
-    p.add_argument("--plant", choices=["ideal", "hydraulic", "lag"],
-                   help="plant of the base config")
-    p.add_argument("--max-evals", type=int, default=30,
-                   help="evaluations (each runs every target once), default 30")
+    p.add_argument(
+        "--plant", choices=["ideal", "hydraulic", "lag"], help="plant of the base config"
+    )
+    p.add_argument(
+        "--max-evals",
+        type=int,
+        default=30,
+        help="evaluations (each runs every target once), default 30",
+    )
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--out", type=Path, help="write the result as JSON here")
     p.set_defaults(func=run_calibrate)
@@ -252,14 +306,20 @@ def run_calibrate(args: argparse.Namespace) -> int:
         base = SimulationConfig.model_validate(data)
         with local_executor(args.workers) as pool:
             result = calibrate(
-                base, parameters, targets, lambda configs: run_many(configs, pool),
+                base,
+                parameters,
+                targets,
+                lambda configs: run_many(configs, pool),
                 args.max_evals,
-                progress=lambda n, c: print(f"evaluation {n}: cost {c:.4g}", file=sys.stderr))
+                progress=lambda n, c: print(f"evaluation {n}: cost {c:.4g}", file=sys.stderr),
+            )
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{result.message}; cost {result.cost_start:.4g} -> {result.cost:.4g} in "
-          f"{result.evaluations} evaluations ({result.runs} runs)")
+    print(
+        f"{result.message}; cost {result.cost_start:.4g} -> {result.cost:.4g} in "
+        f"{result.evaluations} evaluations ({result.runs} runs)"
+    )
     for path, value in result.values.items():
         print(f"{path}: {result.start[path]:.6g} -> {value:.6g}")
     for row in result.rows:

@@ -53,13 +53,16 @@ def reach_warnings(config) -> list[str]:
     end = config.duration_s if config.duration_s is not None else math.inf
     reached = [(t, x) for t, x in points if t <= end]
     warnings = []
-    for (t, x), limit, side in ((max(reached, key=lambda p: p[1]), rest.max(), "largest"),
-                                (min(reached, key=lambda p: p[1]), rest.min(), "least")):
+    for (t, x), limit, side in (
+        (max(reached, key=lambda p: p[1]), rest.max(), "largest"),
+        (min(reached, key=lambda p: p[1]), rest.min(), "least"),
+    ):
         if (x - limit) * (1 if side == "largest" else -1) > 1e-12:
             warnings.append(
                 f"the reference reaches {x * 1e3:+.1f} mm at t = {t:g} s, beyond the "
                 f"{side} force's rest position {limit * 1e3:+.1f} mm (F/K): the drive cannot "
-                f"hold it there, expect a large tracking error")
+                f"hold it there, expect a large tracking error"
+            )
     return warnings
 
 
@@ -72,8 +75,10 @@ def _check_output_file(option: str, path: Path | None, suffixes: set[str]) -> No
     if path.suffix.lower() not in suffixes:
         shown = f"'{path.suffix}'" if path.suffix else "none"
         allowed = ", ".join(sorted(suffixes))
-        raise InputError(f"{option} {path}: unsupported extension ({shown}); use "
-                         f"{'one of ' if len(suffixes) > 1 else ''}{allowed}")
+        raise InputError(
+            f"{option} {path}: unsupported extension ({shown}); use "
+            f"{'one of ' if len(suffixes) > 1 else ''}{allowed}"
+        )
     folder = path.parent
     if not folder.is_dir():
         raise InputError(f"{option} {path}: folder {folder} does not exist")
@@ -126,14 +131,24 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         plot_run(result, args.plot)
     if args.json:
-        print(json.dumps({"config": config.model_dump(mode="json"), **result.summary(),
-                          "warnings": warnings}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "config": config.model_dump(mode="json"),
+                    **result.summary(),
+                    "warnings": warnings,
+                },
+                indent=2,
+            )
+        )
     else:
         m = result.metrics
         print(f"{result.status}: {result.message}")
         print(f"e_mse {m.e_mse_mm2:.3f} mm^2  e_rms {m.e_rms_mm:.3f} mm  e_max {m.e_max_mm:.3f} mm")
-        print(f"P_used {m.p_used_kw:.3f} kW  E_used {m.e_used_kj:.1f} kJ  "
-              f"N_shift {m.n_shift}  valve switchings {m.valve_switchings}")
+        print(
+            f"P_used {m.p_used_kw:.3f} kW  E_used {m.e_used_kj:.1f} kJ  "
+            f"N_shift {m.n_shift}  valve switchings {m.valve_switchings}"
+        )
         print(f"wall {m.wall_time_s:.3f} s  real-time factor {m.real_time_factor:.0f}x")
     return 0 if result.status != "stroke_exceeded" else 1
 
@@ -148,14 +163,20 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
     bar = _ProgressBar(sys.stderr) if sys.stderr.isatty() else None
-    rep = reproduce(args.out, quick=args.quick, workers=args.workers,
-                    progress=(lambda done, total: bar(done / total)) if bar else None)
+    rep = reproduce(
+        args.out,
+        quick=args.quick,
+        workers=args.workers,
+        progress=(lambda done, total: bar(done / total)) if bar else None,
+    )
     print(f"wrote {rep.out_dir / 'report.md'} in {rep.elapsed_s:.1f} s")
     if rep.quick:
         print("smoke test (--quick): the verdicts below are indicative only")
     for claim in rep.claims:
-        print(f"claim {claim.number}: {'reproduced' if claim.reproduced else 'NOT reproduced'}"
-              f"{' (indicative)' if claim.indicative else ''} - {claim.evidence}")
+        print(
+            f"claim {claim.number}: {'reproduced' if claim.reproduced else 'NOT reproduced'}"
+            f"{' (indicative)' if claim.indicative else ''} - {claim.evidence}"
+        )
     return 0
 
 
@@ -179,42 +200,59 @@ def _cmd_warmup(args: argparse.Namespace) -> int:
 
 def add_commands(sub, formatter: type[argparse.HelpFormatter] = HelpFormatter) -> None:
     """Register the core's subcommands on ``sub`` (an argparse subparsers object)."""
-    p = sub.add_parser("simulate", help="run one closed-loop simulation",
-                       formatter_class=formatter)
+    p = sub.add_parser("simulate", help="run one closed-loop simulation", formatter_class=formatter)
     add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
-    p = sub.add_parser("reproduce", help="reproduce the paper's studies and Table 3",
-                       formatter_class=formatter)
-    p.add_argument("--out", type=Path, required=True,
-                   help="output folder for the report (created if missing)")
+    p = sub.add_parser(
+        "reproduce", help="reproduce the paper's studies and Table 3", formatter_class=formatter
+    )
+    p.add_argument(
+        "--out", type=Path, required=True, help="output folder for the report (created if missing)"
+    )
     p.add_argument("--quick", action="store_true", help="small grids on an 8 s trajectory")
-    p.add_argument("--workers", type=int,
-                   help=f"worker processes, 1..{MAX_WORKERS} (default: one per core)")
+    p.add_argument(
+        "--workers", type=int, help=f"worker processes, 1..{MAX_WORKERS} (default: one per core)"
+    )
     p.set_defaults(func=_cmd_reproduce)
-    p = sub.add_parser("calibrate", help="fit config fields to measured metrics (CSV)",
-                       formatter_class=formatter)
+    p = sub.add_parser(
+        "calibrate", help="fit config fields to measured metrics (CSV)", formatter_class=formatter
+    )
     from .calibrate import add_calibrate_args
 
     add_calibrate_args(p)
-    p = sub.add_parser("bench", help="benchmark the exact MPC solver against DE and enumeration",
-                       formatter_class=formatter)
-    p.add_argument("--quick", action="store_true",
-                   help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes); "
-                        "with --cold: 50 problems per case, 10 s runs")
-    p.add_argument("--cold", action="store_true",
-                   help="real-time benchmark: seeded cold problems at N = 10 and 20, the "
-                        "N = 50 closed loop at T_s = 0.02 s with and without a 20 ms budget, "
-                        "the N = 5 median, SCIP side by side if installed")
-    p.add_argument("--out", type=Path, default=None,
-                   help="JSON file, Markdown written beside it (default "
-                        "bench-out/solver[_cold][_quick].json)")
+    p = sub.add_parser(
+        "bench",
+        help="benchmark the exact MPC solver against DE and enumeration",
+        formatter_class=formatter,
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="N in {5, 10}, 10 s runs, one sampled step (seconds, not minutes); "
+        "with --cold: 50 problems per case, 10 s runs",
+    )
+    p.add_argument(
+        "--cold",
+        action="store_true",
+        help="real-time benchmark: seeded cold problems at N = 10 and 20, the "
+        "N = 50 closed loop at T_s = 0.02 s with and without a 20 ms budget, "
+        "the N = 5 median, SCIP side by side if installed",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="JSON file, Markdown written beside it (default bench-out/solver[_cold][_quick].json)",
+    )
     p.set_defaults(func=_cmd_bench)
     from .warmup import TASKS
 
-    p = sub.add_parser("warmup", help="compile every solver kernel now (first runs skip it)",
-                       formatter_class=formatter,
-                       description="Compile every numba kernel that simulate, serve and the "
-                                   "dashboard use into numba's on-disk cache (NUMBA_CACHE_DIR, "
-                                   "or __pycache__ beside the sources): "
-                                   + "; ".join(task.name for task in TASKS) + ".")
+    p = sub.add_parser(
+        "warmup",
+        help="compile every solver kernel now (first runs skip it)",
+        formatter_class=formatter,
+        description="Compile every numba kernel that simulate, serve and the "
+        "dashboard use into numba's on-disk cache (NUMBA_CACHE_DIR, "
+        "or __pycache__ beside the sources): " + "; ".join(task.name for task in TASKS) + ".",
+    )
     p.set_defaults(func=_cmd_warmup)

@@ -66,39 +66,55 @@ class SystemConfig(_Model):
     damping_ns_per_m: float = Field(215e3, ge=0, le=1e10, description="Load damping B.")
     stiffness_n_per_m: float = Field(2513e3, gt=0, le=1e11, description="Load stiffness K.")
     chamber_areas_m2: list[Annotated[float, Field(gt=0, le=10.0)]] = Field(
-        [235e-4, 122e-4, 87e-4], min_length=1, max_length=6,
-        description="Piston area of each chamber.")
+        [235e-4, 122e-4, 87e-4],
+        min_length=1,
+        max_length=6,
+        description="Piston area of each chamber.",
+    )
     chamber_directions: list[Literal[1, -1]] = Field(
-        [1, -1, -1], description="+1 where the chamber pushes +x, -1 where it pushes -x.")
+        [1, -1, -1], description="+1 where the chamber pushes +x, -1 where it pushes -x."
+    )
     line_pressures_pa: list[Annotated[float, Field(ge=0, le=1e8)]] = Field(
-        [20 * _BAR, 100 * _BAR, 180 * _BAR], min_length=2, max_length=6,
-        description="Constant supply line pressures, ascending.")
+        [20 * _BAR, 100 * _BAR, 180 * _BAR],
+        min_length=2,
+        max_length=6,
+        description="Constant supply line pressures, ascending.",
+    )
     bulk_modulus_pa: float = Field(1.0e9, gt=1e6, le=1e11, description="Effective bulk modulus.")
     dead_volume_m3: float = Field(2.0e-3, gt=0, le=10.0, description="Vd in every chamber.")
     half_length_m: float = Field(0.30, gt=0, le=100.0, description="L0: chamber length at x = 0.")
     stroke_limit_m: float = Field(0.25, gt=0, le=100.0, description="Allowed abs(x).")
     valve_kv: float = Field(
-        3.536e-6, gt=0, le=1.0,
-        description="Orifice coefficient in m^3/(s sqrt(Pa)); 150 L/min at 5 bar.")
+        3.536e-6,
+        gt=0,
+        le=1.0,
+        description="Orifice coefficient in m^3/(s sqrt(Pa)); 150 L/min at 5 bar.",
+    )
     laminar_transition_pa: float = Field(
-        1.0 * _BAR, gt=0, le=50 * _BAR,
-        description="Pressure drop below which the orifice law turns laminar.")
+        1.0 * _BAR,
+        gt=0,
+        le=50 * _BAR,
+        description="Pressure drop below which the orifice law turns laminar.",
+    )
     valve_switch_time_s: float = Field(
-        0.0, ge=0, le=0.1, description="Valve opening/closing ramp; 0 is instantaneous.")
+        0.0, ge=0, le=0.1, description="Valve opening/closing ramp; 0 is instantaneous."
+    )
 
     @model_validator(mode="after")
     def _check_shapes(self) -> SystemConfig:
         if len(self.chamber_directions) != len(self.chamber_areas_m2):
             raise ValueError(
                 f"chamber_directions: needs one entry per chamber "
-                f"({len(self.chamber_areas_m2)}), got {len(self.chamber_directions)}")
+                f"({len(self.chamber_areas_m2)}), got {len(self.chamber_directions)}"
+            )
         pressures = self.line_pressures_pa
         if any(b <= a for a, b in zip(pressures, pressures[1:], strict=False)):
             raise ValueError(f"line_pressures_pa: must be strictly ascending, got {pressures}")
         if self.stroke_limit_m >= self.half_length_m:
             raise ValueError(
                 f"stroke_limit_m: must be below half_length_m ({self.half_length_m} m), "
-                f"got {self.stroke_limit_m}")
+                f"got {self.stroke_limit_m}"
+            )
         if len(pressures) ** len(self.chamber_areas_m2) > 4096:
             raise ValueError("chamber_areas_m2: lines ** chambers must be at most 4096 levels")
         return self
@@ -113,14 +129,22 @@ class PlantConfig(_Model):
     """Which plant model the controller drives, and its integration step."""
 
     kind: Literal["ideal", "hydraulic", "lag"] = Field(
-        "ideal", description="ideal: the level's force acts at once; hydraulic: eq. 1-4; "
-        "lag: the level's force through the first-order lag of eq. 20.")
+        "ideal",
+        description="ideal: the level's force acts at once; hydraulic: eq. 1-4; "
+        "lag: the level's force through the first-order lag of eq. 20.",
+    )
     step_s: float | None = Field(
-        None, gt=0, le=0.01,
-        description="Integration step; default 1 ms (ideal, lag) or 0.2 ms (hydraulic).")
+        None,
+        gt=0,
+        le=0.01,
+        description="Integration step; default 1 ms (ideal, lag) or 0.2 ms (hydraulic).",
+    )
     tau_f_s: float = Field(
-        DEFAULT_TAU_F_S, gt=0, le=1.0,
-        description="Force lag time constant tau_f of eq. 20 (lag plant only).")
+        DEFAULT_TAU_F_S,
+        gt=0,
+        le=1.0,
+        description="Force lag time constant tau_f of eq. 20 (lag plant only).",
+    )
 
     @property
     def resolved_step_s(self) -> float:
@@ -150,7 +174,8 @@ class PidFsaConfig(_Model):
         if not _is_multiple(self.fsa_period_s, self.sample_time_s):
             raise ValueError(
                 f"fsa_period_s: must be a whole multiple of sample_time_s "
-                f"({self.sample_time_s} s), got {self.fsa_period_s}")
+                f"({self.sample_time_s} s), got {self.fsa_period_s}"
+            )
         return self
 
 
@@ -159,11 +184,15 @@ class _MpcBase(_Model):
     horizon_s: float = Field(0.5, gt=0, le=30.0, description="Prediction horizon T_H.")
     solver: Literal["exact", "de"] = Field("exact", description="Integer solver.")
     node_budget: int | None = Field(
-        None, ge=1, le=10**9, description="Exact solver: stop after this many nodes.")
+        None, ge=1, le=10**9, description="Exact solver: stop after this many nodes."
+    )
     time_budget_s: float | None = Field(
-        None, gt=0, le=60.0,
+        None,
+        gt=0,
+        le=60.0,
         description="Anytime mode: wall time per controller step in s (None: exact); the "
-                    "solver returns its best sequence and a proven lower bound by then.")
+        "solver returns its best sequence and a proven lower bound by then.",
+    )
     de_maxiter: int = Field(60, ge=1, le=10000, description="DE generations.")
     de_popsize: int = Field(15, ge=2, le=1000, description="DE population factor.")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="DE random seed.")
@@ -174,11 +203,13 @@ class _MpcBase(_Model):
         if not _is_multiple(self.horizon_s, self.sample_time_s):
             raise ValueError(
                 f"horizon_s: must be a whole multiple of sample_time_s "
-                f"({self.sample_time_s} s), got {self.horizon_s}")
+                f"({self.sample_time_s} s), got {self.horizon_s}"
+            )
         if round(steps) > MAX_HORIZON_STEPS:
             raise ValueError(
                 f"horizon_s: horizon_s / sample_time_s must be 1..{MAX_HORIZON_STEPS} steps, "
-                f"got {round(steps)}")
+                f"got {round(steps)}"
+            )
         return self
 
     @property
@@ -194,8 +225,11 @@ class Mpc1Config(_MpcBase):
     live_fields: ClassVar[frozenset[str]] = frozenset({"w1", "w2"})
     w1: float = Field(0.0, ge=0, le=1.0, description="Weight on energy loss (1/J scale).")
     w2: float = Field(
-        1e2, ge=0, le=1e12,
-        description="Weight W2 on e^2 against edot^2 (weight 1), in 1/s^2; see docs/mpc.md.")
+        1e2,
+        ge=0,
+        le=1e12,
+        description="Weight W2 on e^2 against edot^2 (weight 1), in 1/s^2; see docs/mpc.md.",
+    )
 
 
 class Mpc2Config(_MpcBase):
@@ -206,8 +240,7 @@ class Mpc2Config(_MpcBase):
     delta_m: float = Field(3e-3, gt=0, le=0.5, description="Tracking bound delta.")
 
 
-ControllerConfig = Annotated[
-    PidFsaConfig | Mpc1Config | Mpc2Config, Field(discriminator="kind")]
+ControllerConfig = Annotated[PidFsaConfig | Mpc1Config | Mpc2Config, Field(discriminator="kind")]
 
 
 class TrajectorySegment(_Model):
@@ -218,8 +251,18 @@ class TrajectorySegment(_Model):
 
 
 DEFAULT_SEGMENTS = [
-    (2, 0.0), (4, 0.10), (4, 0.10), (5, -0.08), (4, -0.08), (3, 0.03), (4, 0.03),
-    (2, -0.03), (4, -0.03), (3, 0.0), (3, 0.0)]
+    (2, 0.0),
+    (4, 0.10),
+    (4, 0.10),
+    (5, -0.08),
+    (4, -0.08),
+    (3, 0.03),
+    (4, 0.03),
+    (2, -0.03),
+    (4, -0.03),
+    (3, 0.0),
+    (3, 0.0),
+]
 
 
 _DEFAULT_CHAIN = tuple(TrajectorySegment(duration_s=d, target_m=x) for d, x in DEFAULT_SEGMENTS)
@@ -230,10 +273,13 @@ class TrajectoryConfig(_Model):
 
     start_m: float = Field(0.0, ge=-100.0, le=100.0, description="Position at t = 0.")
     segments: list[TrajectorySegment] | None = Field(
-        None, max_length=10000,
-        description="Moves and holds; default the 38 s chain of docs/model.md.")
+        None,
+        max_length=10000,
+        description="Moves and holds; default the 38 s chain of docs/model.md.",
+    )
     samples: list[tuple[float, float]] | None = Field(
-        None, max_length=200000, description="(t_s, x_m) samples, t ascending from 0.")
+        None, max_length=200000, description="(t_s, x_m) samples, t ascending from 0."
+    )
     max_velocity_m_s: float = Field(0.5, gt=0, le=10.0, description="Sanity bound on speed.")
 
     @model_validator(mode="after")
@@ -265,10 +311,12 @@ class SimulationConfig(_Model):
     controller: ControllerConfig = PidFsaConfig()
     trajectory: TrajectoryConfig = TrajectoryConfig()
     duration_s: float | None = Field(
-        None, gt=0, le=MAX_DURATION_S, description="Run length; default the trajectory's.")
+        None, gt=0, le=MAX_DURATION_S, description="Run length; default the trajectory's."
+    )
     output_rate_hz: float = Field(100.0, gt=0, le=1000.0, description="Time series rate.")
     initial_level: int | None = Field(
-        None, ge=1, description="Level at t = 0; default the one of least abs(force).")
+        None, ge=1, description="Level at t = 0; default the one of least abs(force)."
+    )
 
     @field_validator("duration_s")
     @classmethod
@@ -284,19 +332,22 @@ class SimulationConfig(_Model):
         if not _is_multiple(ctrl.sample_time_s, step):
             raise ValueError(
                 f"controller.sample_time_s: must be a whole multiple of the plant step "
-                f"({step} s), got {ctrl.sample_time_s}")
+                f"({step} s), got {ctrl.sample_time_s}"
+            )
         if not _is_multiple(1.0 / self.output_rate_hz, step):
             raise ValueError(
                 f"output_rate_hz: 1/output_rate_hz must be a whole multiple of the plant "
-                f"step ({step} s), got {self.output_rate_hz}")
+                f"step ({step} s), got {self.output_rate_hz}"
+            )
         if self.duration_s is not None and self.duration_s < step:
             raise ValueError(
-                f"duration_s: must be at least one plant step ({step} s), got {self.duration_s}")
+                f"duration_s: must be at least one plant step ({step} s), got {self.duration_s}"
+            )
         self._check_trajectory()
         if self.initial_level is not None and self.initial_level > self.system.level_count:
             raise ValueError(
-                f"initial_level: must be 1..{self.system.level_count}, "
-                f"got {self.initial_level}")
+                f"initial_level: must be 1..{self.system.level_count}, got {self.initial_level}"
+            )
         return self
 
     def _check_trajectory(self) -> None:
@@ -304,25 +355,32 @@ class SimulationConfig(_Model):
         if traj.samples is not None:
             points = traj.samples
             length = points[-1][0]
-            speeds = [abs(x1 - x0) / (t1 - t0)
-                      for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)]
+            speeds = [
+                abs(x1 - x0) / (t1 - t0)
+                for (t0, x0), (t1, x1) in zip(points, points[1:], strict=False)
+            ]
             positions = [x for _, x in points]
         else:
             segments = traj.resolved_segments()
             length = sum(s.duration_s for s in segments)
             positions = [traj.start_m] + [s.target_m for s in segments]
             # A quintic rest-to-rest move peaks at 15/8 of its mean speed.
-            speeds = [1.875 * abs(s.target_m - x0) / s.duration_s
-                      for s, x0 in zip(segments, positions, strict=False)]
+            speeds = [
+                1.875 * abs(s.target_m - x0) / s.duration_s
+                for s, x0 in zip(segments, positions, strict=False)
+            ]
         if length > MAX_DURATION_S:
             raise ValueError(
-                f"trajectory: lasts {length:g} s, more than the allowed {MAX_DURATION_S:g} s")
+                f"trajectory: lasts {length:g} s, more than the allowed {MAX_DURATION_S:g} s"
+            )
         worst = max(positions, key=abs)
         if abs(worst) > limit:
             raise ValueError(
-                f"trajectory: position {worst:g} m leaves the stroke (abs(x) <= {limit:g} m)")
+                f"trajectory: position {worst:g} m leaves the stroke (abs(x) <= {limit:g} m)"
+            )
         fastest = max(speeds, default=0.0)
         if fastest > traj.max_velocity_m_s:
             raise ValueError(
                 f"trajectory: speed {fastest:.3g} m/s exceeds max_velocity_m_s "
-                f"({traj.max_velocity_m_s:g} m/s)")
+                f"({traj.max_velocity_m_s:g} m/s)"
+            )

@@ -36,7 +36,7 @@ RECORD_PERIOD_S = 1e-3
 # Wall time one kernel call aims at, so that a stop or a wall budget lands soon.
 _CALL_WALL_S = 0.02
 _SCRATCH_ROWS = 4096
-_FIRST_CALL_STEPS = 1000     # until a call has been timed
+_FIRST_CALL_STEPS = 1000  # until a call has been timed
 _MAX_CALL_STEPS = 1 << 24
 
 ControllerFactory = Callable[[SimulationConfig], Controller]
@@ -80,12 +80,18 @@ class ClosedLoop:
         Time between recorded samples, rounded to whole plant steps.
     """
 
-    def __init__(self, config: SimulationConfig, controller: Controller | None = None,
-                 reference: Reference | None = None, *,
-                 recorder_factory: RecorderFactory = _full_recorder,
-                 controller_factory: ControllerFactory = build_controller,
-                 fused: bool = True, endless: bool = False,
-                 record_period_s: float = RECORD_PERIOD_S):
+    def __init__(
+        self,
+        config: SimulationConfig,
+        controller: Controller | None = None,
+        reference: Reference | None = None,
+        *,
+        recorder_factory: RecorderFactory = _full_recorder,
+        controller_factory: ControllerFactory = build_controller,
+        fused: bool = True,
+        endless: bool = False,
+        record_period_s: float = RECORD_PERIOD_S,
+    ):
         self.controller_factory = controller_factory
         self.recorder_factory = recorder_factory
         self.fused = fused
@@ -95,14 +101,16 @@ class ClosedLoop:
 
     # -- building -------------------------------------------------------------------
 
-    def _start(self, config: SimulationConfig, reference: Reference | None,
-               controller: Controller | None) -> None:
+    def _start(
+        self, config: SimulationConfig, reference: Reference | None, controller: Controller | None
+    ) -> None:
         """Put the load at rest at the reference start with the start level, t = 0."""
         self.config = config
         self.reference = reference if reference is not None else Trajectory(config.trajectory)
         self._set_end()
-        self.plant = Plant(config.system, config.plant.kind, config.plant.resolved_step_s,
-                           config.plant.tau_f_s)
+        self.plant = Plant(
+            config.system, config.plant.kind, config.plant.resolved_step_s, config.plant.tau_f_s
+        )
         levels = self.plant.levels
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
@@ -117,18 +125,23 @@ class ClosedLoop:
         if math.isfinite(self.end_t_s):
             self.recorder.reserve(1 + self._steps_until(self.end_t_s) // self._stride)
         p = self.plant
-        first = np.concatenate([[self.x0_m, 0.0, levels.force(self.initial_level)],
-                                p.level_p[self.initial_level - 1], np.zeros(p.n_lines)])
-        self.recorder.add(np.zeros(1), np.array([self.x0_m]), first[None, :],
-                          np.array([self.initial_level]))
+        first = np.concatenate(
+            [
+                [self.x0_m, 0.0, levels.force(self.initial_level)],
+                p.level_p[self.initial_level - 1],
+                np.zeros(p.n_lines),
+            ]
+        )
+        self.recorder.add(
+            np.zeros(1), np.array([self.x0_m]), first[None, :], np.array([self.initial_level])
+        )
         self._install(controller if controller is not None else self.controller_factory(config))
 
     def _set_end(self) -> None:
         if self.endless:
             self.end_t_s = math.inf
         else:
-            self.end_t_s = (self.config.duration_s
-                            or Trajectory(self.config.trajectory).duration_s)
+            self.end_t_s = self.config.duration_s or Trajectory(self.config.trajectory).duration_s
 
     def _install(self, controller: Controller) -> None:
         """Hand ``controller`` the loop; it decides at the next plant step."""
@@ -146,10 +159,10 @@ class ClosedLoop:
         self._rec = np.zeros((_SCRATCH_ROWS, cols))
         self._rec_levels = np.zeros(_SCRATCH_ROWS, dtype=np.int64)
         self._rec_x_ref = np.zeros(_SCRATCH_ROWS)
-        self._max_steps = _FIRST_CALL_STEPS   # a new plant: its speed is still to measure
-        self._rec_pos = 0       # the next row the kernels write
-        self._handed = 0        # rows already handed to the recorder
-        self._plant_rows = 0    # rows of this plant before the buffer's first
+        self._max_steps = _FIRST_CALL_STEPS  # a new plant: its speed is still to measure
+        self._rec_pos = 0  # the next row the kernels write
+        self._handed = 0  # rows already handed to the recorder
+        self._plant_rows = 0  # rows of this plant before the buffer's first
 
     def _steps_per(self, period_s: float) -> int:
         return max(1, int(round(period_s / self.plant.step_s)))
@@ -183,8 +196,11 @@ class ClosedLoop:
             return
         changed = _changed_fields(old.controller.model_dump(), new.controller.model_dump())
         with self._controller_errors("retuning"):
-            if (not plant_changed and old.controller.kind == new.controller.kind
-                    and changed <= new.controller.live_fields):
+            if (
+                not plant_changed
+                and old.controller.kind == new.controller.kind
+                and changed <= new.controller.live_fields
+            ):
                 self.controller.update(**{f: getattr(new.controller, f) for f in changed})
             else:
                 self._install(self.controller_factory(new))
@@ -194,8 +210,12 @@ class ClosedLoop:
         old = self.plant
         state = old.state
         self.t_base_s = self.t_s
-        plant = Plant(self.config.system, self.config.plant.kind,
-                      self.config.plant.resolved_step_s, self.config.plant.tau_f_s)
+        plant = Plant(
+            self.config.system,
+            self.config.plant.kind,
+            self.config.plant.resolved_step_s,
+            self.config.plant.tau_f_s,
+        )
         plant.reset(state.level, state.x_m, state.v_m_s)
         plant.take_over_counters(old)
         self.plant = plant
@@ -208,9 +228,13 @@ class ClosedLoop:
         """Simulation time."""
         return self.t_base_s + self.plant.steps * self.plant.step_s
 
-    def advance(self, until_t_s: float, should_stop: Callable[[], bool] | None = None,
-                wall_budget_s: float | None = None,
-                progress: Callable[[float], None] | None = None) -> float:
+    def advance(
+        self,
+        until_t_s: float,
+        should_stop: Callable[[], bool] | None = None,
+        wall_budget_s: float | None = None,
+        progress: Callable[[float], None] | None = None,
+    ) -> float:
         """Step until simulation time ``until_t_s``, the end, or an early stop.
 
         Parameters
@@ -268,8 +292,11 @@ class ClosedLoop:
         return (k if abs(n - k) < 1e-6 else math.ceil(n)) - self.plant.steps
 
     def _fusable(self) -> bool:
-        return (self.fused and is_fusable(self.controller)
-                and self._per_control <= min(self._max_steps, _SCRATCH_ROWS * self._stride // 2))
+        return (
+            self.fused
+            and is_fusable(self.controller)
+            and self._per_control <= min(self._max_steps, _SCRATCH_ROWS * self._stride // 2)
+        )
 
     def _control_step(self) -> None:
         """One call of the controller's ``step``; its level applies until the next."""
@@ -308,8 +335,9 @@ class ClosedLoop:
         """Apply the present level for up to ``n_steps`` plant steps (one kernel call)."""
         n = max(1, min(n_steps, self._max_steps, self._room_steps(self._stride)))
         t0 = time.perf_counter()
-        pos = self.plant.advance(self._level, n, self._rec, self._rec_levels, self._rec_pos,
-                                 self._stride)
+        pos = self.plant.advance(
+            self._level, n, self._rec, self._rec_levels, self._rec_pos, self._stride
+        )
         self._steps_to_control -= n
         self._after_kernel(pos, n, time.perf_counter() - t0)
 
@@ -325,8 +353,9 @@ class ClosedLoop:
         times = self._controller_t0_s + (ctrl.steps + np.arange(samples)) * ctrl.sample_time_s
         x_ref = self.reference.sample(times)[0]
         t0 = time.perf_counter()
-        pos, begun = run_fused_samples(ctrl, self.plant, x_ref, steps, self._stride,
-                                       self._rec, self._rec_levels, self._rec_pos)
+        pos, begun = run_fused_samples(
+            ctrl, self.plant, x_ref, steps, self._stride, self._rec, self._rec_levels, self._rec_pos
+        )
         wall = time.perf_counter() - t0
         self.recorder.add_step_time(wall / samples)
         self.controller_steps += begun
@@ -340,7 +369,7 @@ class ClosedLoop:
             self.status = RunStatus.STROKE_EXCEEDED
         else:
             self._rec_pos = pos
-        if wall_s > 1e-5:   # size the next call to about _CALL_WALL_S of wall time
+        if wall_s > 1e-5:  # size the next call to about _CALL_WALL_S of wall time
             fit = int(steps / wall_s * _CALL_WALL_S)
             self._max_steps = max(1, min(fit, 4 * self._max_steps))
         elif steps >= self._max_steps:
@@ -386,8 +415,10 @@ class ClosedLoop:
         if self.status is RunStatus.CANCELLED:
             return f"cancelled after {t:g} s"
         if self.status is RunStatus.STROKE_EXCEEDED:
-            return (f"left the stroke (abs(x) <= {self.config.system.stroke_limit_m} m) "
-                    f"at t = {t:.3f} s")
+            return (
+                f"left the stroke (abs(x) <= {self.config.system.stroke_limit_m} m) "
+                f"at t = {t:.3f} s"
+            )
         if self.status is RunStatus.ERROR:
             return self._error
         return f"running at t = {t:.3f} s"
@@ -396,9 +427,15 @@ class ClosedLoop:
         """The metrics of the run so far (``wall_time_s``: what it cost, for the rate)."""
         self._hand_over()
         errors = self.errors.plus(self._buffer_errors())
-        return compute_metrics(self.plant, errors, self.t_s, self.controller_steps,
-                               self.recorder.step_times(), wall_time_s,
-                               self.controller.stats())
+        return compute_metrics(
+            self.plant,
+            errors,
+            self.t_s,
+            self.controller_steps,
+            self.recorder.step_times(),
+            wall_time_s,
+            self.controller.stats(),
+        )
 
 
 def _changed_fields(old: dict, new: dict) -> set[str]:

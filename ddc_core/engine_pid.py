@@ -25,52 +25,146 @@ __all__ = ["is_fusable", "run_fused_samples"]
 
 
 @numba.njit(cache=True)
-def _pid_decide(k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs,
-                level_p, forces):
+def _pid_decide(
+    k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs, level_p, forces
+):
     """PID sample ``k`` and, when due, the FSA; the chosen level lands in ``level_box[0]``."""
     f_ref = pid_update(memory, x_ref[k] - s[0], gains, forces[0], forces[-1])
     if k % fsa_every == 0:
-        level_box[0] = fsa_select(f_ref, level_box[0], s[0], w4, forces, level_p, areas, dirs,
-                                  sc[_VD], sc[_L0], sc[_BETA])
+        level_box[0] = fsa_select(
+            f_ref, level_box[0], s[0], w4, forces, level_p, areas, dirs, sc[_VD], sc[_L0], sc[_BETA]
+        )
 
 
 # One fused kernel per plant rather than one taking the plant kernel as an argument:
 # numba cannot cache a kernel with a function argument (it recompiled it, about 1 s, in
 # every new process), and a flag would compile both plants on a cold start.
 @numba.njit(cache=True)
-def _pid_block_ideal(k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref,
-                     gains, w4, fsa_every, plant_steps, stride, rec, rec_levels, rec_pos, sc,
-                     ad, bd, areas, dirs, line_p, level_p, level_lines, forces):
+def _pid_block_ideal(
+    k0,
+    k1,
+    s,
+    u,
+    shifting,
+    current,
+    ledger,
+    memory,
+    level_box,
+    x_ref,
+    gains,
+    w4,
+    fsa_every,
+    plant_steps,
+    stride,
+    rec,
+    rec_levels,
+    rec_pos,
+    sc,
+    ad,
+    bd,
+    areas,
+    dirs,
+    line_p,
+    level_p,
+    level_lines,
+    forces,
+):
     """PID samples ``k0..k1-1`` with FSA and the ideal plant in one kernel."""
     for k in range(k0, k1):
-        _pid_decide(k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs,
-                    level_p, forces)
-        rec_pos = advance_ideal(s, u, shifting, current, ledger, level_box[0], plant_steps,
-                                stride, rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs,
-                                line_p, level_p, level_lines)
+        _pid_decide(
+            k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs, level_p, forces
+        )
+        rec_pos = advance_ideal(
+            s,
+            u,
+            shifting,
+            current,
+            ledger,
+            level_box[0],
+            plant_steps,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            sc,
+            ad,
+            bd,
+            areas,
+            dirs,
+            line_p,
+            level_p,
+            level_lines,
+        )
         if rec_pos < 0:
             return rec_pos
     return rec_pos
 
 
 @numba.njit(cache=True)
-def _pid_block_hydraulic(k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref,
-                         gains, w4, fsa_every, plant_steps, stride, rec, rec_levels, rec_pos,
-                         sc, ad, bd, areas, dirs, line_p, level_p, level_lines, forces):
+def _pid_block_hydraulic(
+    k0,
+    k1,
+    s,
+    u,
+    shifting,
+    current,
+    ledger,
+    memory,
+    level_box,
+    x_ref,
+    gains,
+    w4,
+    fsa_every,
+    plant_steps,
+    stride,
+    rec,
+    rec_levels,
+    rec_pos,
+    sc,
+    ad,
+    bd,
+    areas,
+    dirs,
+    line_p,
+    level_p,
+    level_lines,
+    forces,
+):
     """PID samples ``k0..k1-1`` with FSA and the hydraulic plant in one kernel."""
     for k in range(k0, k1):
-        _pid_decide(k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs,
-                    level_p, forces)
-        rec_pos = advance_hydraulic(s, u, shifting, current, ledger, level_box[0],
-                                    plant_steps, stride, rec, rec_levels, rec_pos, sc, ad, bd,
-                                    areas, dirs, line_p, level_p, level_lines)
+        _pid_decide(
+            k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs, level_p, forces
+        )
+        rec_pos = advance_hydraulic(
+            s,
+            u,
+            shifting,
+            current,
+            ledger,
+            level_box[0],
+            plant_steps,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            sc,
+            ad,
+            bd,
+            areas,
+            dirs,
+            line_p,
+            level_p,
+            level_lines,
+        )
         if rec_pos < 0:
             return rec_pos
     return rec_pos
 
 
-_PID_BLOCKS: dict[Any, Any] = {advance_ideal: _pid_block_ideal,
-                              advance_hydraulic: _pid_block_hydraulic}
+_PID_BLOCKS: dict[Any, Any] = {
+    advance_ideal: _pid_block_ideal,
+    advance_hydraulic: _pid_block_hydraulic,
+}
 
 
 def is_fusable(controller: Controller) -> bool:
@@ -78,9 +172,16 @@ def is_fusable(controller: Controller) -> bool:
     return type(controller) is PidFsa
 
 
-def run_fused_samples(ctrl: PidFsa, plant: Plant, x_ref: np.ndarray, plant_steps: int,
-                      stride: int, rec: np.ndarray, rec_levels: np.ndarray,
-                      rec_pos: int) -> tuple[int, int]:
+def run_fused_samples(
+    ctrl: PidFsa,
+    plant: Plant,
+    x_ref: np.ndarray,
+    plant_steps: int,
+    stride: int,
+    rec: np.ndarray,
+    rec_levels: np.ndarray,
+    rec_pos: int,
+) -> tuple[int, int]:
     """Run ``len(x_ref)`` PID+FSA samples of ``plant_steps`` plant steps in one kernel.
 
     ``x_ref`` holds the reference at each sample; rows are recorded as by
@@ -94,15 +195,33 @@ def run_fused_samples(ctrl: PidFsa, plant: Plant, x_ref: np.ndarray, plant_steps
         and the number of samples begun.
     """
     samples = len(x_ref)
-    k0 = ctrl.steps % ctrl.fsa_every          # keeps the FSA on its period
+    k0 = ctrl.steps % ctrl.fsa_every  # keeps the FSA on its period
     padded = np.empty(k0 + samples)
     padded[k0:] = x_ref
     level_box = np.array([ctrl.level_index], dtype=np.int64)
     steps_before = plant.steps
     pos = _PID_BLOCKS[plant.kernel](
-        k0, k0 + samples, plant.s, plant.u, plant.shifting, plant.current, plant.ledger,
-        ctrl.memory, level_box, padded, ctrl.gains, ctrl.w4, ctrl.fsa_every, plant_steps,
-        stride, rec, rec_levels, rec_pos, *plant.kernel_params(), ctrl.forces)
+        k0,
+        k0 + samples,
+        plant.s,
+        plant.u,
+        plant.shifting,
+        plant.current,
+        plant.ledger,
+        ctrl.memory,
+        level_box,
+        padded,
+        ctrl.gains,
+        ctrl.w4,
+        ctrl.fsa_every,
+        plant_steps,
+        stride,
+        rec,
+        rec_levels,
+        rec_pos,
+        *plant.kernel_params(),
+        ctrl.forces,
+    )
     begun = -(-(plant.steps - steps_before) // plant_steps)
     ctrl.steps += begun
     ctrl.level_index = int(level_box[0])
@@ -129,5 +248,7 @@ def _drop_stale_kernel_cache(kernels, callee_modules) -> None:
 
 _drop_stale_kernel_cache(_PID_BLOCKS.values(), [levels, plant_kernels, pid])
 # The plant and FSA kernels inline levels.chamber_volume.
-_drop_stale_kernel_cache([advance_ideal, advance_lag, advance_hydraulic,
-                          plant_kernels._hydraulic_step, fsa_select], [levels])
+_drop_stale_kernel_cache(
+    [advance_ideal, advance_lag, advance_hydraulic, plant_kernels._hydraulic_step, fsa_select],
+    [levels],
+)

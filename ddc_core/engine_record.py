@@ -24,8 +24,9 @@ class Recorder(Protocol):
         """A hint: about ``rows`` samples will come (a recorder may ignore it)."""
         ...
 
-    def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
-            levels: np.ndarray) -> None:
+    def add(
+        self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray, levels: np.ndarray
+    ) -> None:
         """Take a block of samples (the first block is the state at the start)."""
         ...
 
@@ -51,8 +52,9 @@ class FullRecorder:
         """Make room for ``rows`` samples at once (it grows past them if need be)."""
         self._reserved = max(self._reserved, rows)
 
-    def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
-            levels: np.ndarray) -> None:
+    def add(
+        self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray, levels: np.ndarray
+    ) -> None:
         """Take a block of samples."""
         n0, n1 = self._count, self._count + len(t_s)
         if self._table is None or n1 > len(self._table[0]):
@@ -63,11 +65,15 @@ class FullRecorder:
         self._count = n1
 
     def _grow(self, capacity: int, n_cols: int, level_dtype: np.dtype) -> None:
-        table = (np.empty(capacity), np.empty(capacity), np.empty((capacity, n_cols)),
-                 np.empty(capacity, dtype=level_dtype))
+        table = (
+            np.empty(capacity),
+            np.empty(capacity),
+            np.empty((capacity, n_cols)),
+            np.empty(capacity, dtype=level_dtype),
+        )
         if self._table is not None:
             for new, old in zip(table, self._table, strict=True):
-                new[:self._count] = old[:self._count]
+                new[: self._count] = old[: self._count]
         self._table = table
 
     def add_step_time(self, seconds: float) -> None:
@@ -104,8 +110,7 @@ class WindowRecorder:
         Decision times kept for the mean; the maximum and the last are kept apart.
     """
 
-    def __init__(self, rows: int, n_chambers: int, period_s: float = 0.0,
-                 step_times: int = 64):
+    def __init__(self, rows: int, n_chambers: int, period_s: float = 0.0, step_times: int = 64):
         if rows < 1:
             raise ValueError(f"rows: must be >= 1, got {rows}")
         self.rows = rows
@@ -122,25 +127,26 @@ class WindowRecorder:
     def reserve(self, rows: int) -> None:
         """The window keeps its own size; nothing to reserve."""
 
-    def add(self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray,
-            levels: np.ndarray) -> None:
+    def add(
+        self, t_s: np.ndarray, x_ref_m: np.ndarray, rows: np.ndarray, levels: np.ndarray
+    ) -> None:
         """Take a block of samples; the oldest beyond the window are dropped."""
         keep = self._due(t_s)
         t_s, x_ref_m, rows, levels = t_s[keep], x_ref_m[keep], rows[keep], levels[keep]
         if not len(t_s):
             return
         n = self.n_chambers
-        energy = rows[:, 3 + n:].sum(axis=1)
+        energy = rows[:, 3 + n :].sum(axis=1)
         prev_t = np.concatenate([[t_s[0] if self._last is None else self._last[0]], t_s[:-1]])
-        prev_e = np.concatenate([[energy[0] if self._last is None else self._last[1]],
-                                 energy[:-1]])
+        prev_e = np.concatenate([[energy[0] if self._last is None else self._last[1]], energy[:-1]])
         dt = t_s - prev_t
         power = np.divide(energy - prev_e, dt, out=np.zeros_like(dt), where=dt > 0)
-        block = np.column_stack([t_s, rows[:, 0], x_ref_m, levels, power, energy,
-                                 rows[:, 3:3 + n]])
+        block = np.column_stack(
+            [t_s, rows[:, 0], x_ref_m, levels, power, energy, rows[:, 3 : 3 + n]]
+        )
         if self._data is None:
             self._data = np.zeros((self.rows, block.shape[1]))
-        block = block[-self.rows:]
+        block = block[-self.rows :]
         index = (self.count + np.arange(len(block))) % self.rows
         self._data[index] = block
         self.count += len(block)
@@ -167,7 +173,7 @@ class WindowRecorder:
 
     def step_times(self) -> np.ndarray:
         """The last decision times (order not kept)."""
-        return self._times[:min(self.n_step_times, len(self._times))].copy()
+        return self._times[: min(self.n_step_times, len(self._times))].copy()
 
     def history(self) -> dict[str, np.ndarray]:
         """The window: ``t_s``, ``x_m``, ``x_ref_m``, ``level``, ``power_w``,
@@ -175,7 +181,7 @@ class WindowRecorder:
         if self._data is None:
             data = np.zeros((0, 6 + self.n_chambers))
         elif self.count <= self.rows:
-            data = self._data[:self.count]
+            data = self._data[: self.count]
         else:
             start = self.count % self.rows
             data = np.concatenate([self._data[start:], self._data[:start]])

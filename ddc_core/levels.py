@@ -32,8 +32,9 @@ def chamber_volumes(system: SystemConfig, x_m: float) -> np.ndarray:
     """Volumes of all chambers of ``system`` at piston position ``x_m``."""
     areas = np.asarray(system.chamber_areas_m2, dtype=float)
     directions = np.asarray(system.chamber_directions, dtype=float)
-    return chamber_volume.py_func(system.dead_volume_m3, system.half_length_m, areas,
-                                  directions, float(x_m))
+    return chamber_volume.py_func(
+        system.dead_volume_m3, system.half_length_m, areas, directions, float(x_m)
+    )
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,9 @@ class ForceLevels:
         """Enumerate and sort all line combinations of ``system``."""
         n_chambers = len(system.chamber_areas_m2)
         n_lines = len(system.line_pressures_pa)
-        combos = np.array(list(itertools.product(range(n_lines), repeat=n_chambers)),
-                          dtype=np.int64)
+        combos = np.array(
+            list(itertools.product(range(n_lines), repeat=n_chambers)), dtype=np.int64
+        )
         pressures = np.asarray(system.line_pressures_pa)[combos]
         signed_areas = np.asarray(system.chamber_areas_m2) * np.asarray(system.chamber_directions)
         forces = pressures @ signed_areas

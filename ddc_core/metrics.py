@@ -89,7 +89,10 @@ class ErrorStats:
         """A copy that has taken ``error_m`` too (this one stays as it is)."""
         both = ErrorStats()
         both.count, both.sum_sq_mm2, both.max_abs_mm = (
-            self.count, self.sum_sq_mm2, self.max_abs_mm)
+            self.count,
+            self.sum_sq_mm2,
+            self.max_abs_mm,
+        )
         both.add(error_m)
         return both
 
@@ -99,14 +102,20 @@ class ErrorStats:
         return self.sum_sq_mm2 / self.count if self.count else 0.0
 
 
-def compute_metrics(plant: Plant, errors: ErrorStats, simulated_s: float,
-                    controller_steps: int, step_times_s, wall_time_s: float,
-                    controller_stats: dict) -> Metrics:
+def compute_metrics(
+    plant: Plant,
+    errors: ErrorStats,
+    simulated_s: float,
+    controller_steps: int,
+    step_times_s,
+    wall_time_s: float,
+    controller_stats: dict,
+) -> Metrics:
     """Build :class:`Metrics` from the error sums, the plant ledger and the timings."""
     m = plant.n_lines
     led = plant.ledger
-    drawn = led[LEDGER_LINES:LEDGER_LINES + m]
-    returned = led[LEDGER_LINES + m:LEDGER_LINES + 2 * m]
+    drawn = led[LEDGER_LINES : LEDGER_LINES + m]
+    returned = led[LEDGER_LINES + m : LEDGER_LINES + 2 * m]
     net = float(drawn.sum() - returned.sum())
     valve = led[LEDGER_SHIFT_LOSS] + led[LEDGER_MOTION_LOSS]
     fluid = plant.fluid_energy_j() - plant.initial_fluid_energy_j
@@ -114,25 +123,39 @@ def compute_metrics(plant: Plant, errors: ErrorStats, simulated_s: float,
     residual = net - (led[LEDGER_PISTON_WORK] + valve + fluid)
     kj = 1e-3
     energy = EnergyBreakdown(
-        line_drawn_kj=(drawn * kj).tolist(), line_returned_kj=(returned * kj).tolist(),
-        drawn_kj=float(drawn.sum()) * kj, returned_kj=float(returned.sum()) * kj,
-        net_kj=net * kj, piston_work_kj=led[LEDGER_PISTON_WORK] * kj,
-        damper_loss_kj=led[LEDGER_DAMPER_LOSS] * kj, mechanical_energy_change_kj=mech * kj,
-        valve_loss_kj=valve * kj, shift_loss_kj=led[LEDGER_SHIFT_LOSS] * kj,
-        motion_loss_kj=led[LEDGER_MOTION_LOSS] * kj, fluid_energy_change_kj=fluid * kj,
+        line_drawn_kj=(drawn * kj).tolist(),
+        line_returned_kj=(returned * kj).tolist(),
+        drawn_kj=float(drawn.sum()) * kj,
+        returned_kj=float(returned.sum()) * kj,
+        net_kj=net * kj,
+        piston_work_kj=led[LEDGER_PISTON_WORK] * kj,
+        damper_loss_kj=led[LEDGER_DAMPER_LOSS] * kj,
+        mechanical_energy_change_kj=mech * kj,
+        valve_loss_kj=valve * kj,
+        shift_loss_kj=led[LEDGER_SHIFT_LOSS] * kj,
+        motion_loss_kj=led[LEDGER_MOTION_LOSS] * kj,
+        fluid_energy_change_kj=fluid * kj,
         residual_kj=residual * kj,
-        residual_fraction_of_drawn=float(abs(residual) / max(drawn.sum(), 1e-12)))
+        residual_fraction_of_drawn=float(abs(residual) / max(drawn.sum(), 1e-12)),
+    )
     mse = errors.mse_mm2
     times = np.asarray(step_times_s, dtype=float)
     has_times = times.size > 0
     return Metrics(
-        simulated_s=simulated_s, e_mse_mm2=mse, e_rms_mm=float(np.sqrt(mse)),
+        simulated_s=simulated_s,
+        e_mse_mm2=mse,
+        e_rms_mm=float(np.sqrt(mse)),
         e_max_mm=errors.max_abs_mm,
-        p_used_kw=net / max(simulated_s, 1e-12) * kj, e_used_kj=net * kj,
-        n_shift=plant.shifts, valve_switchings=plant.valve_actions, energy=energy,
+        p_used_kw=net / max(simulated_s, 1e-12) * kj,
+        e_used_kj=net * kj,
+        n_shift=plant.shifts,
+        valve_switchings=plant.valve_actions,
+        energy=energy,
         controller_steps=controller_steps,
         controller_time_median_s=float(np.median(times)) if has_times else None,
         controller_time_p99_s=float(np.percentile(times, 99)) if has_times else None,
         controller_time_max_s=float(times.max()) if has_times else None,
-        wall_time_s=wall_time_s, real_time_factor=simulated_s / max(wall_time_s, 1e-12),
-        controller=controller_stats)
+        wall_time_s=wall_time_s,
+        real_time_factor=simulated_s / max(wall_time_s, 1e-12),
+        controller=controller_stats,
+    )

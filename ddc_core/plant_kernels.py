@@ -164,8 +164,8 @@ def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
         force1 += dirs[i] * areas[i] * p1[i]
     # Trapezoid quadrature of every power in the ledger; r collects each valve's loss.
     r[:] = 0.0
-    drawn = ledger[LEDGER_LINES:LEDGER_LINES + m]
-    returned = ledger[LEDGER_LINES + m:LEDGER_LINES + 2 * m]
+    drawn = ledger[LEDGER_LINES : LEDGER_LINES + m]
+    returned = ledger[LEDGER_LINES + m : LEDGER_LINES + 2 * m]
     _valve_power(p0, u, line_p, sc, drawn, returned, r, 0.5 * h)
     _valve_power(p1, u, line_p, sc, drawn, returned, r, 0.5 * h)
     for i in range(n):
@@ -246,14 +246,14 @@ def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
     for i in range(n):
         rec[rec_pos, 3 + i] = s[2 + i]
     for j in range(n_lines):
-        rec[rec_pos, 3 + n + j] = (ledger[LEDGER_LINES + j]
-                                   - ledger[LEDGER_LINES + n_lines + j])
+        rec[rec_pos, 3 + n + j] = ledger[LEDGER_LINES + j] - ledger[LEDGER_LINES + n_lines + j]
     rec_levels[rec_pos] = level + 1
 
 
 @numba.njit(cache=True, inline="always")
-def _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos, areas, dirs,
-               n_lines, limit):
+def _book_step(
+    s, ledger, level, current, stride, rec, rec_levels, rec_pos, areas, dirs, n_lines, limit
+):
     """Count a step and record a row when due; the next free row, negative past the stroke."""
     current[2] += 1
     if current[2] % stride == 0 and rec_pos < rec.shape[0]:
@@ -275,13 +275,50 @@ def _count_shift(current, level, level_lines):
 
 
 @numba.njit(cache=True)
-def advance_ideal(s, u, shifting, current, ledger, level, n_steps, stride, rec,
-                  rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines):
+def advance_ideal(
+    s,
+    u,
+    shifting,
+    current,
+    ledger,
+    level,
+    n_steps,
+    stride,
+    rec,
+    rec_levels,
+    rec_pos,
+    sc,
+    ad,
+    bd,
+    areas,
+    dirs,
+    line_p,
+    level_p,
+    level_lines,
+):
     """Apply 0-based ``level`` to the ideal plant; see :func:`advance_hydraulic`."""
     if sc[_TAUF] > 0.0:  # the lag plant (and so the fused PID loop) runs through here
-        return advance_lag(s, u, shifting, current, ledger, level, n_steps, stride, rec,
-                           rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
-                           level_lines)
+        return advance_lag(
+            s,
+            u,
+            shifting,
+            current,
+            ledger,
+            level,
+            n_steps,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            sc,
+            ad,
+            bd,
+            areas,
+            dirs,
+            line_p,
+            level_p,
+            level_lines,
+        )
     n = areas.shape[0]
     if level != current[0]:
         _ideal_shift(s, level, ledger, sc, areas, dirs, line_p, level_p, level_lines)
@@ -292,16 +329,47 @@ def advance_ideal(s, u, shifting, current, ledger, level, n_steps, stride, rec,
         force += dirs[i] * areas[i] * level_p[level, i]
     for _ in range(n_steps):
         _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
-        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
-                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        rec_pos = _book_step(
+            s,
+            ledger,
+            level,
+            current,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            areas,
+            dirs,
+            line_p.shape[0],
+            sc[_LIMIT],
+        )
         if rec_pos < 0:
             return rec_pos
     return rec_pos
 
 
 @numba.njit(cache=True)
-def advance_lag(s, u, shifting, current, ledger, level, n_steps, stride, rec,
-                rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines):
+def advance_lag(
+    s,
+    u,
+    shifting,
+    current,
+    ledger,
+    level,
+    n_steps,
+    stride,
+    rec,
+    rec_levels,
+    rec_pos,
+    sc,
+    ad,
+    bd,
+    areas,
+    dirs,
+    line_p,
+    level_p,
+    level_lines,
+):
     """Apply 0-based ``level`` to the lag plant (eq. 20); see :func:`advance_hydraulic`.
 
     A shift books the ideal plant's compression exchange at once (from the pressures
@@ -328,17 +396,47 @@ def advance_lag(s, u, shifting, current, ledger, level, n_steps, stride, rec,
         for i in range(n):
             drop = line_p[target[i]] - p_mean[i]
             ledger[LEDGER_MOTION_LOSS] += dirs[i] * areas[i] * drop * (s[0] - x0)
-        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
-                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        rec_pos = _book_step(
+            s,
+            ledger,
+            level,
+            current,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            areas,
+            dirs,
+            line_p.shape[0],
+            sc[_LIMIT],
+        )
         if rec_pos < 0:
             return rec_pos
     return rec_pos
 
 
 @numba.njit(cache=True)
-def advance_hydraulic(s, u, shifting, current, ledger, level, n_steps, stride, rec,
-                      rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
-                      level_lines):
+def advance_hydraulic(
+    s,
+    u,
+    shifting,
+    current,
+    ledger,
+    level,
+    n_steps,
+    stride,
+    rec,
+    rec_levels,
+    rec_pos,
+    sc,
+    ad,
+    bd,
+    areas,
+    dirs,
+    line_p,
+    level_p,
+    level_lines,
+):
     """Apply 0-based ``level`` for ``n_steps`` steps, recording every ``stride`` steps.
 
     ``current`` holds (level, shifts, steps, valve actions) and is updated in place, as are
@@ -360,8 +458,20 @@ def advance_hydraulic(s, u, shifting, current, ledger, level, n_steps, stride, r
     work = np.empty((9, n))
     for _ in range(n_steps):
         _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, work)
-        rec_pos = _book_step(s, ledger, level, current, stride, rec, rec_levels, rec_pos,
-                             areas, dirs, line_p.shape[0], sc[_LIMIT])
+        rec_pos = _book_step(
+            s,
+            ledger,
+            level,
+            current,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            areas,
+            dirs,
+            line_p.shape[0],
+            sc[_LIMIT],
+        )
         if rec_pos < 0:
             return rec_pos
     return rec_pos

@@ -64,8 +64,9 @@ class Plant:
         Force lag tau_f of eq. 20 (lag plant only).
     """
 
-    def __init__(self, system: SystemConfig, kind: str, step_s: float,
-                 tau_f_s: float = DEFAULT_TAU_F_S):
+    def __init__(
+        self, system: SystemConfig, kind: str, step_s: float, tau_f_s: float = DEFAULT_TAU_F_S
+    ):
         self.system = system
         self.kind = kind
         self.kernel = advance_hydraulic if kind == "hydraulic" else advance_ideal
@@ -78,11 +79,20 @@ class Plant:
         self.level_lines = np.ascontiguousarray(self.levels.lines, dtype=np.int64)
         self.sc = np.zeros(14)
         self.sc[[_M, _B, _K, _BETA, _VD, _L0, _KV, _PT, _TSW, _H, _LIMIT, _KT, _SETTLE]] = [
-            system.mass_kg, system.damping_ns_per_m, system.stiffness_n_per_m,
-            system.bulk_modulus_pa, system.dead_volume_m3, system.half_length_m,
-            system.valve_kv, system.laminar_transition_pa, system.valve_switch_time_s,
-            step_s, system.stroke_limit_m, self.levels.throttle_coefficient(),
-            SHIFT_SETTLE_PA]
+            system.mass_kg,
+            system.damping_ns_per_m,
+            system.stiffness_n_per_m,
+            system.bulk_modulus_pa,
+            system.dead_volume_m3,
+            system.half_length_m,
+            system.valve_kv,
+            system.laminar_transition_pa,
+            system.valve_switch_time_s,
+            step_s,
+            system.stroke_limit_m,
+            self.levels.throttle_coefficient(),
+            SHIFT_SETTLE_PA,
+        ]
         if kind == "lag":  # runs through advance_ideal, which hands over to advance_lag
             self.sc[_TAUF] = tau_f_s
         self.ad, self.bd = zoh_matrices(system, step_s)
@@ -101,12 +111,30 @@ class Plant:
         self.initial_fluid_energy_j = self.fluid_energy_j()
         self.initial_mechanical_energy_j = self.mechanical_energy_j()
 
-    def advance(self, level: int, n_steps: int, rec: np.ndarray, rec_levels: np.ndarray,
-                rec_pos: int, stride: int) -> int:
+    def advance(
+        self,
+        level: int,
+        n_steps: int,
+        rec: np.ndarray,
+        rec_levels: np.ndarray,
+        rec_pos: int,
+        stride: int,
+    ) -> int:
         """Apply 1-based ``level`` for ``n_steps`` steps; see :func:`advance_hydraulic`."""
         return self.kernel(
-            self.s, self.u, self.shifting, self.current, self.ledger,
-            level - 1, n_steps, stride, rec, rec_levels, rec_pos, *self.kernel_params())
+            self.s,
+            self.u,
+            self.shifting,
+            self.current,
+            self.ledger,
+            level - 1,
+            n_steps,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            *self.kernel_params(),
+        )
 
     @property
     def steps(self) -> int:
@@ -131,21 +159,35 @@ class Plant:
 
     def kernel_params(self) -> tuple:
         """The constant arrays the kernels take after the state arguments."""
-        return (self.sc, self.ad, self.bd, self.areas, self.dirs, self.line_p,
-                self.level_p, self.level_lines)
+        return (
+            self.sc,
+            self.ad,
+            self.bd,
+            self.areas,
+            self.dirs,
+            self.line_p,
+            self.level_p,
+            self.level_lines,
+        )
 
     @property
     def state(self) -> PlantState:
         """The present state."""
         n = self.n_chambers
-        return PlantState(float(self.s[0]), float(self.s[1]), self.s[2:2 + n].copy(),
-                          int(self.current[0]) + 1)
+        return PlantState(
+            float(self.s[0]), float(self.s[1]), self.s[2 : 2 + n].copy(), int(self.current[0]) + 1
+        )
 
     def fluid_energy_j(self) -> float:
         """Stored compression energy sum V_i p_i^2 / (2 beta)."""
-        vol = chamber_volume.py_func(self.system.dead_volume_m3, self.system.half_length_m,
-                                     self.areas, self.dirs, float(self.s[0]))
-        p = self.s[2:2 + self.n_chambers]
+        vol = chamber_volume.py_func(
+            self.system.dead_volume_m3,
+            self.system.half_length_m,
+            self.areas,
+            self.dirs,
+            float(self.s[0]),
+        )
+        p = self.s[2 : 2 + self.n_chambers]
         return float(np.sum(vol * p**2) / (2 * self.system.bulk_modulus_pa))
 
     def mechanical_energy_j(self) -> float:
@@ -183,4 +225,3 @@ def _small_expm(a: np.ndarray) -> np.ndarray:
     for _ in range(squarings):
         total = total @ total
     return total
-

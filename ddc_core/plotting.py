@@ -34,8 +34,10 @@ def plot_run(result: SimulationResult, path: str | Path) -> Path:
     axes[3].set_xlabel("t [s]")
     m = result.metrics
     c = result.config
-    axes[0].set_title(f"{c.controller.kind} on {c.plant.kind} plant: e_rms {m.e_rms_mm:.2f} mm, "
-                      f"P_used {m.p_used_kw:.2f} kW, {m.n_shift} shifts")
+    axes[0].set_title(
+        f"{c.controller.kind} on {c.plant.kind} plant: e_rms {m.e_rms_mm:.2f} mm, "
+        f"P_used {m.p_used_kw:.2f} kW, {m.n_shift} shifts"
+    )
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)

@@ -49,7 +49,7 @@ class TimeSeries(Mapping[str, np.ndarray]):
         table = np.column_stack([self._columns[n] for n in names])
         for start in range(0, len(table), 1000):
             out = io.StringIO()
-            np.savetxt(out, table[start:start + 1000], delimiter=",", fmt="%.9g")
+            np.savetxt(out, table[start : start + 1000], delimiter=",", fmt="%.9g")
             yield out.getvalue()
 
     def to_csv(self, stream: TextIO) -> None:
@@ -98,8 +98,11 @@ class SimulationResult:
 
     def summary(self) -> dict:
         """Status, message and metrics as plain JSON-ready data."""
-        return {"status": str(self.status), "message": self.message,
-                "metrics": self.metrics.model_dump(mode="json")}
+        return {
+            "status": str(self.status),
+            "message": self.message,
+            "metrics": self.metrics.model_dump(mode="json"),
+        }
 
     def to_json(self, timeseries: bool = True) -> str:
         """The whole result as JSON (config, summary and, optionally, the time series)."""
@@ -127,7 +130,8 @@ class SimulationResult:
 def _byte_planes(values: np.ndarray) -> np.ndarray:
     """float32 bytes of ``values`` as a (4, n) array, byte ``b`` of every value in row b."""
     return np.ascontiguousarray(
-        np.asarray(values, dtype="<f4").reshape(-1).view(np.uint8).reshape(-1, 4).T)
+        np.asarray(values, dtype="<f4").reshape(-1).view(np.uint8).reshape(-1, 4).T
+    )
 
 
 def _from_byte_planes(planes: np.ndarray) -> np.ndarray:

@@ -47,13 +47,17 @@ _MPC = {
     "th": _Flag("horizon_s", "prediction horizon T_H", "s"),
     "ts": _Flag("sample_time_s", "MPC sample time T_s", "s"),
 }
-_MPC1 = {"w1": _Flag("w1", "MPC1 weight on energy"),
-         "w2": _Flag("w2", "MPC1 weight on squared position error", "1/s^2"), **_MPC}
+_MPC1 = {
+    "w1": _Flag("w1", "MPC1 weight on energy"),
+    "w2": _Flag("w2", "MPC1 weight on squared position error", "1/s^2"),
+    **_MPC,
+}
 _MPC2 = {"delta_mm": _Flag("delta_m", "MPC2 tracking bound delta", "mm", 1e-3), **_MPC}
 _CONTROLLER_FLAGS = {"pid": _PID, "mpc1": _MPC1, "mpc2": _MPC2}
 _RUN_FLAGS = {
-    "plant_step": _Flag("plant.step_s", "integration step (default 1 ms ideal, 0.2 ms "
-                        "hydraulic)", "s"),
+    "plant_step": _Flag(
+        "plant.step_s", "integration step (default 1 ms ideal, 0.2 ms hydraulic)", "s"
+    ),
     "tau_f": _Flag("plant.tau_f_s", "force lag tau_f of --plant lag", "s"),
     "duration": _Flag("duration_s", "simulated time (default the trajectory's)", "s"),
     "output_rate": _Flag("output_rate_hz", "time series rate", "Hz"),
@@ -67,8 +71,13 @@ def _option(name: str) -> str:
 def _models() -> dict[str, Any]:
     from .config import Mpc1Config, Mpc2Config, PidFsaConfig, PlantConfig, SimulationConfig
 
-    return {"pid": PidFsaConfig, "mpc1": Mpc1Config, "mpc2": Mpc2Config,
-            "plant": PlantConfig, "run": SimulationConfig}
+    return {
+        "pid": PidFsaConfig,
+        "mpc1": Mpc1Config,
+        "mpc2": Mpc2Config,
+        "plant": PlantConfig,
+        "run": SimulationConfig,
+    }
 
 
 def _flag_help(flag: _Flag, model: Any) -> str:
@@ -82,17 +91,27 @@ def _flag_help(flag: _Flag, model: Any) -> str:
 def add_simulate_args(p: argparse.ArgumentParser) -> None:
     """The ``simulate`` flags, each with its default and unit from the config models."""
     models = _models()
-    p.add_argument("--config", type=Path,
-                   help="JSON of a run config, or a --json output; the flags below override it")
-    p.add_argument("--controller", choices=["pid", "mpc1", "mpc2"],
-                   help="controller (default pid, or the --config's)")
-    p.add_argument("--plant", choices=["ideal", "hydraulic", "lag"],
-                   help="plant model (default ideal, or the --config's)")
+    p.add_argument(
+        "--config",
+        type=Path,
+        help="JSON of a run config, or a --json output; the flags below override it",
+    )
+    p.add_argument(
+        "--controller",
+        choices=["pid", "mpc1", "mpc2"],
+        help="controller (default pid, or the --config's)",
+    )
+    p.add_argument(
+        "--plant",
+        choices=["ideal", "hydraulic", "lag"],
+        help="plant model (default ideal, or the --config's)",
+    )
     for name, flag in _RUN_FLAGS.items():
         model = models["plant" if flag.field.startswith("plant.") else "run"]
         p.add_argument(_option(name), type=float, help=_flag_help(flag, model))
-    p.add_argument("--trajectory", type=Path,
-                   help="CSV of t_s,x_m rows (optional header and # comments)")
+    p.add_argument(
+        "--trajectory", type=Path, help="CSV of t_s,x_m rows (optional header and # comments)"
+    )
     seen: set[str] = set()
     for title, kinds in (("PID+FSA", ["pid"]), ("MPC", ["mpc1", "mpc2"])):
         group = p.add_argument_group(title)
@@ -100,22 +119,31 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
             for name, flag in _CONTROLLER_FLAGS[kind].items():
                 if name not in seen:
                     seen.add(name)
-                    group.add_argument(_option(name), type=float,
-                                       help=_flag_help(flag, models[kind]))
+                    group.add_argument(
+                        _option(name), type=float, help=_flag_help(flag, models[kind])
+                    )
         if title == "MPC":
-            group.add_argument("--solver", choices=["exact", "de"],
-                               help="integer solver (default exact)")
-    p.add_argument("--json", action="store_true",
-                   help="print the resolved config and the summary as JSON")
+            group.add_argument(
+                "--solver", choices=["exact", "de"], help="integer solver (default exact)"
+            )
+    p.add_argument(
+        "--json", action="store_true", help="print the resolved config and the summary as JSON"
+    )
     p.add_argument("--csv", type=Path, help="write the time series to this .csv file")
-    p.add_argument("--plot", type=Path,
-                   help="write a figure of position, level, pressures and power (.png, .pdf, "
-                        ".svg, ...)")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        help="write a figure of position, level, pressures and power (.png, .pdf, .svg, ...)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-_BOUNDS = {"gt": (">", operator.gt), "ge": (">=", operator.ge), "lt": ("<", operator.lt),
-           "le": ("<=", operator.le)}
+_BOUNDS = {
+    "gt": (">", operator.gt),
+    "ge": (">=", operator.ge),
+    "lt": ("<", operator.lt),
+    "le": ("<=", operator.le),
+}
 
 
 def _check_range(option: str, value: float, flag: _Flag, field: Any) -> None:
@@ -178,8 +206,12 @@ def config_from_args(args: argparse.Namespace):
     controller = dict(base) if base.get("kind", "pid") == kind else {}
     controller["kind"] = kind
     models = _models()
-    foreign = sorted(name for flags in _CONTROLLER_FLAGS.values() for name in flags
-                     if name not in _CONTROLLER_FLAGS[kind] and getattr(args, name) is not None)
+    foreign = sorted(
+        name
+        for flags in _CONTROLLER_FLAGS.values()
+        for name in flags
+        if name not in _CONTROLLER_FLAGS[kind] and getattr(args, name) is not None
+    )
     if kind == "pid" and args.solver is not None:
         foreign.append("solver")
     if foreign:
@@ -203,8 +235,9 @@ def config_from_args(args: argparse.Namespace):
         model = models["plant" if flag.field.startswith("plant.") else "run"]
         _check_range(_option(name), value, flag, flag.model_field(model))
         if name == "tau_f" and plant.get("kind", "ideal") != "lag":
-            raise InputError(f"--tau-f: only for --plant lag (got --plant "
-                             f"{plant.get('kind', 'ideal')})")
+            raise InputError(
+                f"--tau-f: only for --plant lag (got --plant {plant.get('kind', 'ideal')})"
+            )
         if flag.field.startswith("plant."):
             plant = {**plant, flag.field.removeprefix("plant."): value}
         else:

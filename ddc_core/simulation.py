@@ -22,10 +22,13 @@ __all__ = ["simulate", "build_controller", "RECORD_PERIOD_S"]
 ProgressCallback = Callable[[float], None]
 
 
-def simulate(config: SimulationConfig, controller: Controller | None = None,
-             progress: ProgressCallback | None = None,
-             should_stop: Callable[[], bool] | None = None,
-             fused: bool = True) -> SimulationResult:
+def simulate(
+    config: SimulationConfig,
+    controller: Controller | None = None,
+    progress: ProgressCallback | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    fused: bool = True,
+) -> SimulationResult:
     """Run ``config`` closed loop and return its :class:`SimulationResult`.
 
     Parameters
@@ -88,9 +91,14 @@ def _output_series(loop: ClosedLoop, recorder: FullRecorder) -> TimeSeries:
     every = max(1, int(round(1.0 / loop.config.output_rate_hz / loop.record_interval_s)))
     pick = np.concatenate([[0], np.arange(every, len(t_all), every)])
     table, t_out = rows[pick], t_all[pick]
-    series = {"t_s": t_out, "x_ref_m": x_ref_all[pick], "x_m": table[:, 0],
-              "v_m_s": table[:, 1], "level": levels_all[pick].astype(float),
-              "force_n": table[:, 2]}
+    series = {
+        "t_s": t_out,
+        "x_ref_m": x_ref_all[pick],
+        "x_m": table[:, 0],
+        "v_m_s": table[:, 1],
+        "level": levels_all[pick].astype(float),
+        "force_n": table[:, 2],
+    }
     for i in range(n):
         series[f"p{i + 1}_pa"] = table[:, 3 + i]
     dt_out = np.diff(t_out, prepend=0.0)

@@ -19,8 +19,18 @@ from pydantic import ValidationError
 
 from .config import SimulationConfig
 
-__all__ = ["MAX_SWEEP_POINTS", "apply_overrides", "expand_grid", "pareto_front", "run_point",
-           "run_many", "sweep", "SweepPoint", "local_executor", "pool_context"]
+__all__ = [
+    "MAX_SWEEP_POINTS",
+    "apply_overrides",
+    "expand_grid",
+    "pareto_front",
+    "run_point",
+    "run_many",
+    "sweep",
+    "SweepPoint",
+    "local_executor",
+    "pool_context",
+]
 
 MAX_SWEEP_POINTS = 2000
 
@@ -50,8 +60,9 @@ def apply_overrides(base: SimulationConfig, overrides: dict[str, Any]) -> Simula
     return SimulationConfig.model_validate(data)
 
 
-def expand_grid(base: SimulationConfig, grid: dict[str, Sequence[Any]],
-                max_points: int = MAX_SWEEP_POINTS) -> list[tuple[dict, SimulationConfig]]:
+def expand_grid(
+    base: SimulationConfig, grid: dict[str, Sequence[Any]], max_points: int = MAX_SWEEP_POINTS
+) -> list[tuple[dict, SimulationConfig]]:
     """All (overrides, config) pairs of the cartesian product of ``grid`` over ``base``."""
     if not grid:
         raise ValueError("grid: give at least one parameter with a list of values")
@@ -102,15 +113,17 @@ class SweepPoint:
     summary: dict
 
 
-def local_executor(workers: int | None = None, initializer: Callable | None = None,
-                   initargs: tuple = ()) -> ProcessPoolExecutor:
+def local_executor(
+    workers: int | None = None, initializer: Callable | None = None, initargs: tuple = ()
+) -> ProcessPoolExecutor:
     """A process pool with the forkserver start method (safe beside threads).
 
     ``initializer(*initargs)`` runs once in each worker; ``initargs`` may hold queues
     made by :func:`pool_context`, since they reach the workers as they start.
     """
-    return ProcessPoolExecutor(max_workers=workers, mp_context=pool_context(),
-                               initializer=initializer, initargs=initargs)
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=pool_context(), initializer=initializer, initargs=initargs
+    )
 
 
 def pool_context():
@@ -126,8 +139,11 @@ def pool_context():
     return context
 
 
-def run_many(configs: Sequence[SimulationConfig], executor: Executor | None = None,
-             progress: Callable[[int, int], None] | None = None) -> list[dict]:
+def run_many(
+    configs: Sequence[SimulationConfig],
+    executor: Executor | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict]:
     """Simulate ``configs`` on ``executor`` (default: a local process pool); summaries in order.
 
     ``progress(done, total)`` is called as runs finish.
@@ -135,8 +151,9 @@ def run_many(configs: Sequence[SimulationConfig], executor: Executor | None = No
     own = executor is None
     executor = executor or local_executor()
     try:
-        futures = {executor.submit(run_point, cfg.model_dump_json()): i
-                   for i, cfg in enumerate(configs)}
+        futures = {
+            executor.submit(run_point, cfg.model_dump_json()): i for i, cfg in enumerate(configs)
+        }
         summaries: list[dict] = [{}] * len(configs)
         for done, future in enumerate(as_completed(futures), start=1):
             summaries[futures[future]] = future.result()
@@ -148,9 +165,12 @@ def run_many(configs: Sequence[SimulationConfig], executor: Executor | None = No
     return summaries
 
 
-def sweep(base: SimulationConfig, grid: dict[str, Sequence[Any]],
-          executor: Executor | None = None,
-          progress: Callable[[int, int], None] | None = None) -> list[SweepPoint]:
+def sweep(
+    base: SimulationConfig,
+    grid: dict[str, Sequence[Any]],
+    executor: Executor | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[SweepPoint]:
     """Run every point of ``grid`` over ``base``; see :func:`run_many`."""
     points = expand_grid(base, grid)
     summaries = run_many([cfg for _, cfg in points], executor, progress)

@@ -67,8 +67,9 @@ class Trajectory:
 _MAX_SAMPLES = TrajectoryConfig.model_fields["samples"].metadata[0].max_length
 
 
-def read_trajectory_csv(path: str | Path, max_velocity_m_s: float = 0.5,
-                        stroke_limit_m: float | None = None) -> TrajectoryConfig:
+def read_trajectory_csv(
+    path: str | Path, max_velocity_m_s: float = 0.5, stroke_limit_m: float | None = None
+) -> TrajectoryConfig:
     """Read a CSV of ``t_s,x_m`` rows as a trajectory config.
 
     Blank lines and lines starting with ``#`` are skipped anywhere. The first other line
@@ -126,8 +127,9 @@ def _is_number(cell: str) -> bool:
 
 def _check_width(where: str, cells: list[str], what: str) -> None:
     if len(cells) != 2:
-        raise ValueError(f"{where}: expected 2 columns (t_s,x_m), the {what} has "
-                         f"{len(cells)}: {','.join(cells)}")
+        raise ValueError(
+            f"{where}: expected 2 columns (t_s,x_m), the {what} has {len(cells)}: {','.join(cells)}"
+        )
 
 
 def _number(where: str, name: str, cell: str) -> float:
@@ -140,19 +142,26 @@ def _number(where: str, name: str, cell: str) -> float:
     return value
 
 
-def _check_sample(where: str, rows: list[tuple[float, float]], t: float, x: float,
-                  max_velocity_m_s: float, stroke_limit_m: float | None) -> None:
+def _check_sample(
+    where: str,
+    rows: list[tuple[float, float]],
+    t: float,
+    x: float,
+    max_velocity_m_s: float,
+    stroke_limit_m: float | None,
+) -> None:
     """Refuse sample ``(t, x)`` after ``rows``, naming what is wrong with it."""
     if not rows and t != 0.0:
         raise ValueError(f"{where}: the first t_s must be 0, got {t:g}")
     if stroke_limit_m is not None and abs(x) > stroke_limit_m:
-        raise ValueError(f"{where}: x_m {x:g} leaves the stroke (abs(x_m) <= "
-                         f"{stroke_limit_m:g} m)")
+        raise ValueError(f"{where}: x_m {x:g} leaves the stroke (abs(x_m) <= {stroke_limit_m:g} m)")
     if rows:
         t0, x0 = rows[-1]
         if not t > t0:
             raise ValueError(f"{where}: t_s must increase, got {t:g} after {t0:g}")
         speed = abs(x - x0) / (t - t0)
         if speed > max_velocity_m_s:
-            raise ValueError(f"{where}: speed {speed:.3g} m/s from the row before exceeds "
-                             f"max_velocity_m_s ({max_velocity_m_s:g} m/s)")
+            raise ValueError(
+                f"{where}: speed {speed:.3g} m/s from the row before exceeds "
+                f"max_velocity_m_s ({max_velocity_m_s:g} m/s)"
+            )

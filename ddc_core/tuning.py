@@ -55,20 +55,31 @@ def _between(a: float, b: float, log_scale: bool) -> float:
     return math.sqrt(a * b) if log_scale and a > 0 and b > 0 else 0.5 * (a + b)
 
 
-def _closest_crossing(values: list[float], error: Callable[[float], float],
-                      target: float) -> tuple[float, float] | None:
+def _closest_crossing(
+    values: list[float], error: Callable[[float], float], target: float
+) -> tuple[float, float] | None:
     """The neighbouring pair (one meeting the target, one not) whose feasible member
     comes closest to the target: bisecting it puts runs at the common error."""
-    pairs = [(a, b) for a, b in zip(values, values[1:], strict=False)
-             if (error(a) <= target) != (error(b) <= target)]
+    pairs = [
+        (a, b)
+        for a, b in zip(values, values[1:], strict=False)
+        if (error(a) <= target) != (error(b) <= target)
+    ]
     if not pairs:
         return None
     return max(pairs, key=lambda ab: max(e for e in map(error, ab) if e <= target))
 
 
-def tune_for_error(base: SimulationConfig, path: str, target_e_mse_mm2: float,
-                   grid: Sequence[float], evaluate: Evaluate, refinements: int = 4,
-                   log_scale: bool = True, tolerance: float = 0.1) -> TuningResult:
+def tune_for_error(
+    base: SimulationConfig,
+    path: str,
+    target_e_mse_mm2: float,
+    grid: Sequence[float],
+    evaluate: Evaluate,
+    refinements: int = 4,
+    log_scale: bool = True,
+    tolerance: float = 0.1,
+) -> TuningResult:
     """The least-energy value of ``path`` whose run has e_mse in the target band.
 
     Parameters

@@ -107,14 +107,25 @@ class WarmupTask:
 
 _PID = ("ddc_core.controllers.pid:pid_update", "ddc_core.controllers.pid:fsa_select")
 TASKS = (
-    WarmupTask("ideal plant + PID+FSA", {"plant": {"kind": "ideal"}, "duration_s": 0.1},
-               ("ddc_core.engine_pid:_pid_block_ideal", "ddc_core.plant_kernels:advance_ideal",
-                *_PID)),
-    WarmupTask("hydraulic plant + PID+FSA", {"plant": {"kind": "hydraulic"}, "duration_s": 0.1},
-               ("ddc_core.engine_pid:_pid_block_hydraulic",
-                "ddc_core.plant_kernels:advance_hydraulic", *_PID)),
-    WarmupTask("MPC exact solver", {"controller": {"kind": "mpc1"}, "duration_s": 0.2},
-               ("ddc_core.mpc.exact:solve_kernel", "ddc_core.plant_kernels:advance_ideal")),
+    WarmupTask(
+        "ideal plant + PID+FSA",
+        {"plant": {"kind": "ideal"}, "duration_s": 0.1},
+        ("ddc_core.engine_pid:_pid_block_ideal", "ddc_core.plant_kernels:advance_ideal", *_PID),
+    ),
+    WarmupTask(
+        "hydraulic plant + PID+FSA",
+        {"plant": {"kind": "hydraulic"}, "duration_s": 0.1},
+        (
+            "ddc_core.engine_pid:_pid_block_hydraulic",
+            "ddc_core.plant_kernels:advance_hydraulic",
+            *_PID,
+        ),
+    ),
+    WarmupTask(
+        "MPC exact solver",
+        {"controller": {"kind": "mpc1"}, "duration_s": 0.2},
+        ("ddc_core.mpc.exact:solve_kernel", "ddc_core.plant_kernels:advance_ideal"),
+    ),
 )
 
 
@@ -164,8 +175,13 @@ def cache_folder() -> str | None:
     return getattr(getattr(kernel, "_cache", None), "_cache_path", None)
 
 
-def warm(tasks: tuple[WarmupTask, ...], stream: TextIO, only_cold: bool = True,
-         notice: str = NOTICE, jobs: int | None = None) -> float:
+def warm(
+    tasks: tuple[WarmupTask, ...],
+    stream: TextIO,
+    only_cold: bool = True,
+    notice: str = NOTICE,
+    jobs: int | None = None,
+) -> float:
     """Run ``tasks`` (only the cold ones by default) with one line of progress.
 
     Parameters

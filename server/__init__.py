@@ -5,6 +5,28 @@ store is the source of truth: executors only compute. Importing this package imp
 nothing from the web stack, so ``ddc_core.cli`` can register ``serve`` cheaply.
 """
 
-__all__ = ["allow", "app", "auth", "cli", "cost", "deps", "dispatcher", "docs", "executors",
-           "fair_queue", "limits", "local_workers", "metrics", "models", "routes", "rows",
-           "settings", "status", "store", "strict_json", "timeseries", "views", "worker"]
+__all__ = [
+    "allow",
+    "app",
+    "auth",
+    "cli",
+    "cost",
+    "deps",
+    "dispatcher",
+    "docs",
+    "executors",
+    "fair_queue",
+    "limits",
+    "local_workers",
+    "metrics",
+    "models",
+    "routes",
+    "rows",
+    "settings",
+    "status",
+    "store",
+    "strict_json",
+    "timeseries",
+    "views",
+    "worker",
+]

@@ -30,15 +30,19 @@ class AllowAllMethods:
                 headers.append((b"allow", ", ".join(self.methods(scope["path"])).encode()))
                 message = {**message, "headers": headers}
             await send(message)
+
         await self.app(scope, receive, fixed_send)
 
     def methods(self, path: str) -> list[str]:
         """The documented methods of ``path``, sorted."""
         if self._paths is None:
             self._paths = [
-                (re.compile("^" + re.sub(r"\\{[^/]+?\\}", "[^/]+", re.escape(template)) + "$"),
-                 sorted(m.upper() for m in item))
-                for template, item in self.routes_app.openapi()["paths"].items()]
+                (
+                    re.compile("^" + re.sub(r"\\{[^/]+?\\}", "[^/]+", re.escape(template)) + "$"),
+                    sorted(m.upper() for m in item),
+                )
+                for template, item in self.routes_app.openapi()["paths"].items()
+            ]
         found: set[str] = set()
         for pattern, methods in self._paths:
             if pattern.match(path):

@@ -46,8 +46,7 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def create_app(settings: Settings | None = None,
-               executor: JobExecutor | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, executor: JobExecutor | None = None) -> FastAPI:
     """The ASGI app for ``settings`` (default: from the environment).
 
     Parameters
@@ -64,13 +63,21 @@ def create_app(settings: Settings | None = None,
     settings = settings or Settings.from_env()
     keys = load_keys(settings.api_keys)
     if keys is None and not is_loopback(settings.host):
-        log.warning("serving on %s without API keys: anyone who can reach it can submit "
-                    "and read every run; set DDC_API_KEYS", settings.host)
+        log.warning(
+            "serving on %s without API keys: anyone who can reach it can submit "
+            "and read every run; set DDC_API_KEYS",
+            settings.host,
+        )
     store = Store(settings.db_path)
     executor = executor or make_executor(settings, store)
     metrics = ServerMetrics(store, executor)
-    dispatcher = Dispatcher(store, executor, settings.max_attempts,
-                            on_claim=metrics.dispatched, on_finish=metrics.finished)
+    dispatcher = Dispatcher(
+        store,
+        executor,
+        settings.max_attempts,
+        on_claim=metrics.dispatched,
+        on_finish=metrics.finished,
+    )
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -87,10 +94,15 @@ def create_app(settings: Settings | None = None,
             executor.shutdown()
             store.checkpoint()
 
-    app = FastAPI(title="ddc job API", version=ddc_core.__version__, lifespan=lifespan,
-                  docs_url=None, redoc_url=None,
-                  description="Submit DDC simulations and sweeps, follow them, fetch results. "
-                              "Request bodies are ddc_core's config models.")
+    app = FastAPI(
+        title="ddc job API",
+        version=ddc_core.__version__,
+        lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+        description="Submit DDC simulations and sweeps, follow them, fetch results. "
+        "Request bodies are ddc_core's config models.",
+    )
     app.state.settings, app.state.keys = settings, keys
     app.state.store, app.state.executor = store, executor
     app.state.dispatcher, app.state.metrics = dispatcher, metrics

@@ -48,5 +48,8 @@ async def owner_of(request: Request) -> str:
     owner = known_owner(request)
     if owner is not None:
         return owner
-    raise HTTPException(401, "missing or unknown API key: send 'Authorization: Bearer KEY'",
-                        headers={"WWW-Authenticate": "Bearer"})
+    raise HTTPException(
+        401,
+        "missing or unknown API key: send 'Authorization: Bearer KEY'",
+        headers={"WWW-Authenticate": "Bearer"},
+    )

@@ -25,19 +25,27 @@ log = logging.getLogger("ddc.server")
 def add_serve_args(p: argparse.ArgumentParser) -> None:
     """The ``serve`` flags; each falls back to its ``DDC_*`` variable, then the default."""
     p.add_argument("--host", help="listen address (DDC_HOST, default 127.0.0.1)")
-    p.add_argument("--port", type=int,
-                   help="API port, 0 for any free one (DDC_PORT, default 8000)")
-    p.add_argument("--data-dir", type=Path,
-                   help="folder of the SQLite store (DDC_DATA_DIR, default ./ddc-data)")
-    p.add_argument("--workers", type=int,
-                   help="local simulation processes (DDC_WORKERS, default min(2, cores))")
-    p.add_argument("--executor",
-                   help="'local', 'dask://HOST:PORT' or 'tls://HOST:PORT' "
-                        "(DDC_EXECUTOR, default local)")
-    p.add_argument("--dashboard-port", type=int,
-                   help="viser dashboard port, 0 disables it (DDC_DASHBOARD_PORT, default 8080)")
-    p.add_argument("--log-level", default="info",
-                   choices=["debug", "info", "warning", "error"])
+    p.add_argument("--port", type=int, help="API port, 0 for any free one (DDC_PORT, default 8000)")
+    p.add_argument(
+        "--data-dir",
+        type=Path,
+        help="folder of the SQLite store (DDC_DATA_DIR, default ./ddc-data)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="local simulation processes (DDC_WORKERS, default min(2, cores))",
+    )
+    p.add_argument(
+        "--executor",
+        help="'local', 'dask://HOST:PORT' or 'tls://HOST:PORT' (DDC_EXECUTOR, default local)",
+    )
+    p.add_argument(
+        "--dashboard-port",
+        type=int,
+        help="viser dashboard port, 0 disables it (DDC_DASHBOARD_PORT, default 8080)",
+    )
+    p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
 
 
 Sidecar = Callable[[Settings], Any]
@@ -52,8 +60,9 @@ def bind_port(host: str, port: int, flag: str) -> socket.socket:
         sock.bind((host, port))
     except OSError as exc:
         sock.close()
-        raise ValueError(f"{flag} {port}: cannot listen on {host}:{port} "
-                         f"({exc.strerror or exc})") from None
+        raise ValueError(
+            f"{flag} {port}: cannot listen on {host}:{port} ({exc.strerror or exc})"
+        ) from None
     sock.listen(2048)
     sock.set_inheritable(True)
     return sock
@@ -84,13 +93,17 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
 
     from .app import create_app
 
-    logging.basicConfig(level=args.log_level.upper(),
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("httpx").setLevel(logging.WARNING)  # the dashboard's API polling
     try:
-        settings = Settings.from_env(host=args.host, port=args.port, data_dir=args.data_dir,
-                                     workers=args.workers, executor=args.executor,
-                                     dashboard_port=args.dashboard_port)
+        settings = Settings.from_env(
+            host=args.host,
+            port=args.port,
+            data_dir=args.data_dir,
+            workers=args.workers,
+            executor=args.executor,
+            dashboard_port=args.dashboard_port,
+        )
         sock = bind_port(settings.host, settings.port, "--port")
         settings = settings.model_copy(update={"port": sock.getsockname()[1]})
         app = create_app(settings)

@@ -24,8 +24,8 @@ EXACT_NODES_PER_STEP_POWER = 3
 """The exact solver's typical nodes per sample, N ** 3 (measured medians and maxima are
 below it up to N = 15, see docs/mpc.md); a ``node_budget`` replaces the guess by a bound."""
 
-_BYTES_PER_CONTROLLER_STEP = 48   # reference samples and per-step timing
-_BYTES_PER_OUTPUT_VALUE = 8 * 3   # the series, its float32 planes and the npz buffer
+_BYTES_PER_CONTROLLER_STEP = 48  # reference samples and per-step timing
+_BYTES_PER_OUTPUT_VALUE = 8 * 3  # the series, its float32 planes and the npz buffer
 _BYTES_PER_TRAJECTORY_SAMPLE = 200  # the validated (t, x) tuples and their spline
 
 
@@ -63,17 +63,23 @@ def estimate_cost(config: SimulationConfig) -> RunCost:
         if ctrl.solver == "de":
             per_step = (ctrl.de_maxiter + 1.0) * ctrl.de_popsize * n * n
         else:
-            nodes = (float(ctrl.node_budget) if ctrl.node_budget is not None
-                     else n ** EXACT_NODES_PER_STEP_POWER)
+            nodes = (
+                float(ctrl.node_budget)
+                if ctrl.node_budget is not None
+                else n**EXACT_NODES_PER_STEP_POWER
+            )
             per_step = nodes * n
         solver_work = controller_steps * per_step
     columns = 6 + 2 * len(config.system.chamber_areas_m2) + len(config.system.line_pressures_pa)
     recorded_rows = duration / max(RECORD_PERIOD_S, step)
     output_rows = duration * config.output_rate_hz
     samples = len(config.trajectory.samples or ())
-    memory = (controller_steps * _BYTES_PER_CONTROLLER_STEP + recorded_rows * columns * 8
-              + output_rows * columns * _BYTES_PER_OUTPUT_VALUE
-              + samples * _BYTES_PER_TRAJECTORY_SAMPLE)
+    memory = (
+        controller_steps * _BYTES_PER_CONTROLLER_STEP
+        + recorded_rows * columns * 8
+        + output_rows * columns * _BYTES_PER_OUTPUT_VALUE
+        + samples * _BYTES_PER_TRAJECTORY_SAMPLE
+    )
     return RunCost(duration, plant_steps, controller_steps, solver_work, memory)
 
 
@@ -97,38 +103,68 @@ def check_cost(config: SimulationConfig, settings: Settings, loc: list) -> RunCo
     """
     traj = config.trajectory
     if traj.segments is not None and not traj.segments:
-        raise limit_error([*loc, "trajectory", "segments"],
-                          "trajectory.segments: needs at least one segment (or leave it out "
-                          "for the default trajectory)", [], 1)
+        raise limit_error(
+            [*loc, "trajectory", "segments"],
+            "trajectory.segments: needs at least one segment (or leave it out "
+            "for the default trajectory)",
+            [],
+            1,
+        )
     if traj.samples is not None and len(traj.samples) > settings.max_trajectory_samples:
-        raise limit_error([*loc, "trajectory", "samples"],
-                          f"trajectory.samples: {len(traj.samples)} samples, more than this "
-                          f"server's limit of {settings.max_trajectory_samples}",
-                          len(traj.samples), settings.max_trajectory_samples)
+        raise limit_error(
+            [*loc, "trajectory", "samples"],
+            f"trajectory.samples: {len(traj.samples)} samples, more than this "
+            f"server's limit of {settings.max_trajectory_samples}",
+            len(traj.samples),
+            settings.max_trajectory_samples,
+        )
     cost = estimate_cost(config)
     step = config.plant.resolved_step_s
     if cost.duration_s < step:
-        raise limit_error([*loc, "duration_s"],
-                          f"duration_s: the run lasts {cost.duration_s:g} s, less than one "
-                          f"plant step ({step:g} s)", cost.duration_s, step)
+        raise limit_error(
+            [*loc, "duration_s"],
+            f"duration_s: the run lasts {cost.duration_s:g} s, less than one "
+            f"plant step ({step:g} s)",
+            cost.duration_s,
+            step,
+        )
     if cost.duration_s > settings.max_duration_s:
-        raise limit_error([*loc, "duration_s"],
-                          f"duration_s: simulated duration {cost.duration_s:g} s is above "
-                          f"this server's limit of {settings.max_duration_s:g} s",
-                          cost.duration_s, settings.max_duration_s)
+        raise limit_error(
+            [*loc, "duration_s"],
+            f"duration_s: simulated duration {cost.duration_s:g} s is above "
+            f"this server's limit of {settings.max_duration_s:g} s",
+            cost.duration_s,
+            settings.max_duration_s,
+        )
     checks = (
         ("plant.step_s", "plant steps", cost.plant_steps, settings.max_plant_steps),
-        ("controller.sample_time_s", "controller steps", cost.controller_steps,
-         settings.max_controller_steps),
-        (_solver_field(config), "solver work (horizon-step evaluations)", cost.solver_work,
-         settings.max_solver_work),
-        ("duration_s", "estimated memory in bytes", cost.memory_bytes,
-         settings.max_run_memory_bytes),
+        (
+            "controller.sample_time_s",
+            "controller steps",
+            cost.controller_steps,
+            settings.max_controller_steps,
+        ),
+        (
+            _solver_field(config),
+            "solver work (horizon-step evaluations)",
+            cost.solver_work,
+            settings.max_solver_work,
+        ),
+        (
+            "duration_s",
+            "estimated memory in bytes",
+            cost.memory_bytes,
+            settings.max_run_memory_bytes,
+        ),
     )
     for field, what, estimate, limit in checks:
         if estimate > limit:
             path = field.split(".")
-            raise limit_error([*loc, *path],
-                              f"{field}: this run needs about {estimate:.3g} {what}, more "
-                              f"than this server's budget of {limit:.3g}", estimate, limit)
+            raise limit_error(
+                [*loc, *path],
+                f"{field}: this run needs about {estimate:.3g} {what}, more "
+                f"than this server's budget of {limit:.3g}",
+                estimate,
+                limit,
+            )
     return cost

@@ -43,18 +43,23 @@ def finish_state(outcome: RunOutcome) -> FinishState:
     """The stored state of ``outcome``: a stroke_exceeded run is failed with its message
     as error (metrics and series kept); see :func:`server.status.from_core_status`."""
     status = from_core_status(outcome.core_status)
-    return FinishState(status, outcome.message,
-                       outcome.message if status is ApiStatus.FAILED else None,
-                       outcome.core_status is RunStatus.STROKE_EXCEEDED, outcome.metrics_json,
-                       outcome.npz)
+    return FinishState(
+        status,
+        outcome.message,
+        outcome.message if status is ApiStatus.FAILED else None,
+        outcome.core_status is RunStatus.STROKE_EXCEEDED,
+        outcome.metrics_json,
+        outcome.npz,
+    )
 
 
 def job_of(run: RunRow, base_json: Callable[[str], str]) -> Job:
     """The worker's job for a claimed run; ``base_json(sweep_id)`` reads a sweep's base."""
     if run.config_json is not None:
         return Job(run.id, run.attempt, config_json=run.config_json)
-    return Job(run.id, run.attempt, base_json=base_json(run.sweep_id or ""),
-               overrides=run.overrides)
+    return Job(
+        run.id, run.attempt, base_json=base_json(run.sweep_id or ""), overrides=run.overrides
+    )
 
 
 class Dispatcher:
@@ -73,9 +78,14 @@ class Dispatcher:
         outcome (the metrics' run durations).
     """
 
-    def __init__(self, store: Store, executor: JobExecutor, max_attempts: int,
-                 on_claim: Callable[[RunRow], None] | None = None,
-                 on_finish: Callable[[RunRow, ApiStatus, float], None] | None = None):
+    def __init__(
+        self,
+        store: Store,
+        executor: JobExecutor,
+        max_attempts: int,
+        on_claim: Callable[[RunRow], None] | None = None,
+        on_finish: Callable[[RunRow, ApiStatus, float], None] | None = None,
+    ):
         self.store = store
         self.executor = executor
         self.max_attempts = max_attempts
@@ -153,20 +163,32 @@ class Dispatcher:
     def _done(self, run: RunRow, future: Future) -> None:
         try:
             state = finish_state(future.result())
-            self.store.finish_run(run.id, run.attempt, state.status, error=state.error,
-                                  message=state.message, stroke_exceeded=state.stroke_exceeded,
-                                  metrics_json=state.metrics_json, npz=state.npz)
+            self.store.finish_run(
+                run.id,
+                run.attempt,
+                state.status,
+                error=state.error,
+                message=state.message,
+                stroke_exceeded=state.stroke_exceeded,
+                metrics_json=state.metrics_json,
+                npz=state.npz,
+            )
             self._finished(run, state.status)
         except self.executor.lost_errors as exc:
             if self._stopping.is_set():
                 pass  # still 'running': queued again at the next start
             elif run.attempt < self.max_attempts or not getattr(exc, "counts_as_attempt", True):
-                log.warning("run %s lost its worker (attempt %d); queued again", run.id,
-                            run.attempt)
+                log.warning(
+                    "run %s lost its worker (attempt %d); queued again", run.id, run.attempt
+                )
                 self.store.requeue_run(run.id, run.attempt)
             else:
-                self.store.finish_run(run.id, run.attempt, ApiStatus.FAILED, error=(
-                    f"worker process died on each of {run.attempt} attempts ({exc})"))
+                self.store.finish_run(
+                    run.id,
+                    run.attempt,
+                    ApiStatus.FAILED,
+                    error=(f"worker process died on each of {run.attempt} attempts ({exc})"),
+                )
                 self._finished(run, ApiStatus.FAILED)
         except BaseException as exc:
             self._finish_error(run, exc)
@@ -180,8 +202,9 @@ class Dispatcher:
             self.on_finish(run, status, time.time() - (run.started_at or time.time()))
 
     def _finish_error(self, run: RunRow, exc: BaseException) -> None:
-        self.store.finish_run(run.id, run.attempt, ApiStatus.FAILED,
-                              error=f"{type(exc).__name__}: {exc}")
+        self.store.finish_run(
+            run.id, run.attempt, ApiStatus.FAILED, error=f"{type(exc).__name__}: {exc}"
+        )
         self._finished(run, ApiStatus.FAILED)
         with self._lock:
             self._inflight.pop(run.id, None)

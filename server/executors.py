@@ -70,8 +70,10 @@ def dask_address(spec: str) -> str:
 def _tls_configured() -> bool:
     import dask
 
-    return bool(dask.config.get("distributed.comm.tls.ca-file", None)
-                and dask.config.get("distributed.comm.tls.client.cert", None))
+    return bool(
+        dask.config.get("distributed.comm.tls.ca-file", None)
+        and dask.config.get("distributed.comm.tls.client.cert", None)
+    )
 
 
 class DaskExecutor(JobExecutor):
@@ -102,14 +104,18 @@ class DaskExecutor(JobExecutor):
         self._no_workers_since: float | None = None
         self._closed = threading.Event()
         if address.startswith("tls://") and not _tls_configured():
-            raise ValueError(f"executor: {address} needs Dask's TLS settings (the CA file, "
-                             f"this client's certificate and key: DASK_DISTRIBUTED__COMM__TLS"
-                             f"__CA_FILE, __CLIENT__CERT, __CLIENT__KEY); see docs/api.md")
+            raise ValueError(
+                f"executor: {address} needs Dask's TLS settings (the CA file, "
+                f"this client's certificate and key: DASK_DISTRIBUTED__COMM__TLS"
+                f"__CA_FILE, __CLIENT__CERT, __CLIENT__KEY); see docs/api.md"
+            )
         try:
             self.client = self._connect()
         except Exception as exc:
-            raise ValueError(f"executor: cannot reach the Dask scheduler at {address} "
-                             f"({type(exc).__name__}: {exc})") from None
+            raise ValueError(
+                f"executor: cannot reach the Dask scheduler at {address} "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
         self._refresh()
         threading.Thread(target=self._monitor, name="ddc-dask-monitor", daemon=True).start()
 
@@ -118,8 +124,12 @@ class DaskExecutor(JobExecutor):
         from distributed.security import Security
 
         security = Security() if self.address.startswith("tls://") else None
-        client = Client(self.address, timeout=f"{self.connect_timeout_s}s",
-                        set_as_default=False, security=security)
+        client = Client(
+            self.address,
+            timeout=f"{self.connect_timeout_s}s",
+            set_as_default=False,
+            security=security,
+        )
         client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
         return client
 
@@ -202,6 +212,7 @@ class DaskExecutor(JobExecutor):
                 future.set_exception(DaskLost(f"{type(exc).__name__}: {exc}"))
             except BaseException as exc:  # the worker's own error, passed on as is
                 future.set_exception(exc)
+
         dask_future.add_done_callback(transfer)
         return future
 
@@ -220,6 +231,11 @@ def make_executor(settings, store: Store) -> JobExecutor:
     if settings.executor == "local":
         from .local_workers import LocalWorkers
 
-        return LocalWorkers(store, settings.workers, settings.worker_niceness,
-                            settings.worker_memory_bytes, settings.cancel_grace_s)
+        return LocalWorkers(
+            store,
+            settings.workers,
+            settings.worker_niceness,
+            settings.worker_memory_bytes,
+            settings.cancel_grace_s,
+        )
     return DaskExecutor(dask_address(settings.executor), store, settings.dask_connect_timeout_s)

@@ -19,16 +19,31 @@ RETRY_AFTER_S = 5
 
 def limit_error(loc: list, message: str, value, limit) -> HTTPException:
     """A 422 naming the field, the value and the limit."""
-    return HTTPException(422, json_safe([{"type": "limit", "loc": ["body", *loc], "msg": message,
-                                          "input": value, "ctx": {"limit": limit}}]))
+    return HTTPException(
+        422,
+        json_safe(
+            [
+                {
+                    "type": "limit",
+                    "loc": ["body", *loc],
+                    "msg": message,
+                    "input": value,
+                    "ctx": {"limit": limit},
+                }
+            ]
+        ),
+    )
 
 
 def check_queue(active: int, new: int, limit: int) -> None:
     """429 (with Retry-After) when ``new`` more runs would pass the per-key limit."""
     if active + new > limit:
         raise HTTPException(
-            429, f"queued work limit: {active} runs queued or running, {new} more would pass "
-                 f"this key's limit of {limit}", headers={"Retry-After": str(RETRY_AFTER_S)})
+            429,
+            f"queued work limit: {active} runs queued or running, {new} more would pass "
+            f"this key's limit of {limit}",
+            headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
 
 
 class BodySizeLimit:
@@ -63,17 +78,26 @@ class BodySizeLimit:
         async def guarded_send(message):
             if not rejected:
                 await send(message)
+
         try:
             await self.app(scope, counted_receive, guarded_send)
         except _TooLarge:
             pass
 
     async def _reject(self, send) -> None:
-        body = json.dumps({"detail": f"request body above the limit of {self.max_bytes} "
-                                     f"bytes"}).encode()
-        await send({"type": "http.response.start", "status": 413,
-                    "headers": [(b"content-type", b"application/json"),
-                                (b"content-length", str(len(body)).encode())]})
+        body = json.dumps(
+            {"detail": f"request body above the limit of {self.max_bytes} bytes"}
+        ).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(body)).encode()),
+                ],
+            }
+        )
         await send({"type": "http.response.body", "body": body})
 
 

@@ -47,16 +47,18 @@ class _Slot:
         self.killed_for_cancel = False
         self.process: Any = None
         self._lock = threading.Lock()
-        self.thread = threading.Thread(target=self._serve, name=f"ddc-slot-{index}",
-                                       daemon=True)
+        self.thread = threading.Thread(target=self._serve, name=f"ddc-slot-{index}", daemon=True)
 
     def _spawn(self) -> None:
         ctx = pool_context()
         parent, child = ctx.Pipe()
         o = self.owner
         process = ctx.Process(
-            target=local_worker_main, name=f"ddc-worker-{self.index}", daemon=True,
-            args=(child, self.cancel_token, os.getpid(), o.niceness, o.memory_bytes))
+            target=local_worker_main,
+            name=f"ddc-worker-{self.index}",
+            daemon=True,
+            args=(child, self.cancel_token, os.getpid(), o.niceness, o.memory_bytes),
+        )
         process.start()
         self.process = process
         child.close()
@@ -102,12 +104,20 @@ class _Slot:
             return WorkerLost("the server is stopping")
         if self.killed_for_cancel:
             outcome: RunOutcome | BaseException = RunOutcome(
-                RunStatus.CANCELLED, f"cancelled; the worker did not stop within "
-                             f"{self.owner.cancel_grace_s:g} s and was restarted", None, None)
+                RunStatus.CANCELLED,
+                f"cancelled; the worker did not stop within "
+                f"{self.owner.cancel_grace_s:g} s and was restarted",
+                None,
+                None,
+            )
         else:
             self.owner.deaths += 1
-            log.warning("worker %s died (exit code %s) running %s; starting a fresh one",
-                        process.pid, code, job.run_id)
+            log.warning(
+                "worker %s died (exit code %s) running %s; starting a fresh one",
+                process.pid,
+                code,
+                job.run_id,
+            )
             outcome = WorkerLost(f"its worker process {process.pid} died (exit code {code})")
         self._spawn()
         return outcome
@@ -138,8 +148,12 @@ class _Slot:
             self.killed_for_cancel = True
             process = self.process
             run_id = self.busy.run_id
-        log.warning("run %s did not stop within %g s of its cancel; killing worker %s",
-                    run_id, self.owner.cancel_grace_s, process.pid)
+        log.warning(
+            "run %s did not stop within %g s of its cancel; killing worker %s",
+            run_id,
+            self.owner.cancel_grace_s,
+            process.pid,
+        )
         process.kill()
 
     def stop(self) -> None:
@@ -167,8 +181,14 @@ class LocalWorkers(JobExecutor):
 
     lost_errors = (WorkerLost,)
 
-    def __init__(self, store: Store, workers: int, niceness: int = 0, memory_bytes: int = 0,
-                 cancel_grace_s: float = 1.0):
+    def __init__(
+        self,
+        store: Store,
+        workers: int,
+        niceness: int = 0,
+        memory_bytes: int = 0,
+        cancel_grace_s: float = 1.0,
+    ):
         self.store = store
         self.niceness = niceness
         self.memory_bytes = memory_bytes

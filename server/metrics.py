@@ -27,12 +27,19 @@ class ServerMetrics:
     def __init__(self, store: Store, executor: JobExecutor):
         self.registry = CollectorRegistry()
         self.store, self.executor = store, executor
-        self.run_seconds = Histogram("ddc_run_duration_seconds",
-                                     "Wall time of finished runs, by final status",
-                                     ["status"], buckets=_RUN_BUCKETS, registry=self.registry)
-        self.wait_seconds = Histogram("ddc_queue_wait_seconds",
-                                      "Time from submission to dispatch of each attempt",
-                                      buckets=_WAIT_BUCKETS, registry=self.registry)
+        self.run_seconds = Histogram(
+            "ddc_run_duration_seconds",
+            "Wall time of finished runs, by final status",
+            ["status"],
+            buckets=_RUN_BUCKETS,
+            registry=self.registry,
+        )
+        self.wait_seconds = Histogram(
+            "ddc_queue_wait_seconds",
+            "Time from submission to dispatch of each attempt",
+            buckets=_WAIT_BUCKETS,
+            registry=self.registry,
+        )
         self.registry.register(self)
 
     def dispatched(self, run: RunRow) -> None:
@@ -46,23 +53,30 @@ class ServerMetrics:
 
     def collect(self):
         """The gauges read at scrape time (the prometheus-client collector protocol)."""
-        by_status = GaugeMetricFamily("ddc_runs", "Runs in the store, by status",
-                                      labels=["status"])
+        by_status = GaugeMetricFamily("ddc_runs", "Runs in the store, by status", labels=["status"])
         for status, count in self.store.status_counts().items():
             by_status.add_metric([status], count)
         yield by_status
-        queued = GaugeMetricFamily("ddc_queue_depth", "Queued runs per API key (owner id)",
-                                   labels=["owner"])
+        queued = GaugeMetricFamily(
+            "ddc_queue_depth", "Queued runs per API key (owner id)", labels=["owner"]
+        )
         for owner, count in self.store.queued_by_owner().items():
             queued.add_metric([owner], count)
         yield queued
-        state = GaugeMetricFamily("ddc_executor_state", "1 for the executor's current state",
-                                  labels=["state"])
+        state = GaugeMetricFamily(
+            "ddc_executor_state", "1 for the executor's current state", labels=["state"]
+        )
         now = self.executor.state()
         for name in _STATES:
             state.add_metric([name], 1.0 if name == now else 0.0)
         yield state
-        yield GaugeMetricFamily("ddc_executor_capacity", "Runs the executor can hold now",
-                                value=self.executor.capacity())
-        yield CounterMetricFamily("ddc_worker_deaths", "Local worker processes that died "
-                                  "while running a run", value=self.executor.deaths)
+        yield GaugeMetricFamily(
+            "ddc_executor_capacity",
+            "Runs the executor can hold now",
+            value=self.executor.capacity(),
+        )
+        yield CounterMetricFamily(
+            "ddc_worker_deaths",
+            "Local worker processes that died while running a run",
+            value=self.executor.deaths,
+        )

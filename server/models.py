@@ -15,9 +15,21 @@ from ddc_core import Metrics, SimulationConfig
 
 from .status import ApiStatus
 
-__all__ = ["SimulationRequest", "RunLinks", "RunSummary", "RunPublic", "RunsPublic",
-           "SweepCreate", "SweepPoint", "SweepPublic", "ForceLevelPublic", "LimitsPublic",
-           "SystemPublic", "HealthPublic", "TimeseriesPublic"]
+__all__ = [
+    "SimulationRequest",
+    "RunLinks",
+    "RunSummary",
+    "RunPublic",
+    "RunsPublic",
+    "SweepCreate",
+    "SweepPoint",
+    "SweepPublic",
+    "ForceLevelPublic",
+    "LimitsPublic",
+    "SystemPublic",
+    "HealthPublic",
+    "TimeseriesPublic",
+]
 
 
 def _arithmetic_as_value_error(data, handler):
@@ -31,6 +43,7 @@ def _arithmetic_as_value_error(data, handler):
 
 SimulationRequest = Annotated[SimulationConfig, WrapValidator(_arithmetic_as_value_error)]
 """The run request body: :class:`ddc_core.SimulationConfig`."""
+
 
 class RunLinks(BaseModel):
     """Where to go next for a run."""
@@ -49,7 +62,8 @@ class RunSummary(BaseModel):
     progress: float = Field(ge=0, le=1, description="Finished fraction of the simulated time.")
     created_at: datetime
     started_at: datetime | None = Field(
-        description="When a worker started the latest attempt (until then: its dispatch).")
+        description="When a worker started the latest attempt (until then: its dispatch)."
+    )
     finished_at: datetime | None
     error: str | None = Field(description="Why the run failed (null unless failed).")
     message: str | None = Field(description="simulate()'s message once finished.")
@@ -96,10 +110,13 @@ class SweepCreate(BaseModel):
 
     base: SimulationRequest = Field(default_factory=SimulationConfig)
     grid: dict[str, list[Any]] | None = Field(
-        None, description="path -> values; every combination becomes a point.",
-        examples=[{"controller.w4": [0.0, 10.0, 100.0]}])
+        None,
+        description="path -> values; every combination becomes a point.",
+        examples=[{"controller.w4": [0.0, 10.0, 100.0]}],
+    )
     points: list[dict[str, Any]] | None = Field(
-        None, description="Explicit list of {path: value} overrides, one per point.")
+        None, description="Explicit list of {path: value} overrides, one per point."
+    )
 
     @model_validator(mode="after")
     def _one_source(self) -> SweepCreate:
@@ -138,7 +155,8 @@ class SweepPublic(BaseModel):
     points: list[SweepPoint]
     pareto_front: list[int] = Field(
         description="Indices of succeeded points no other beats in both e_used_kj and "
-                    "e_mse_mm2, by ascending energy.")
+        "e_mse_mm2, by ascending energy."
+    )
 
 
 class ForceLevelPublic(BaseModel):
@@ -181,7 +199,8 @@ class HealthPublic(BaseModel):
     version: str | None = None
     executor: str | None = None
     executor_state: Literal["ok", "no_workers", "disconnected"] | None = Field(
-        None, description="ok; no_workers (nothing is dispatched); disconnected.")
+        None, description="ok; no_workers (nothing is dispatched); disconnected."
+    )
     workers: int | None = Field(None, description="Runs the executor can hold now.")
     queued: int | None = Field(None, description="Queued runs, all keys.")
     running: int | None = Field(None, description="Running runs, all keys.")

@@ -29,14 +29,19 @@ class Settings(BaseSettings):
     submitted run and sweep point before it is stored; see ``server.cost``.
     """
 
-    model_config = SettingsConfigDict(env_prefix="DDC_", frozen=True, extra="ignore",
-                                      env_ignore_empty=True)
+    model_config = SettingsConfigDict(
+        env_prefix="DDC_", frozen=True, extra="ignore", env_ignore_empty=True
+    )
 
     host: str = Field("127.0.0.1", description="listen address")
     port: int = Field(8000, ge=0, le=65535, description="API port (0: any free port)")
     data_dir: Path = Field(DEFAULT_DATA_DIR, description="folder of the SQLite store")
-    workers: int = Field(default_factory=_default_workers, ge=1, le=256,
-                         description="local worker processes, one run each")
+    workers: int = Field(
+        default_factory=_default_workers,
+        ge=1,
+        le=256,
+        description="local worker processes, one run each",
+    )
     executor: str = Field("local", description="'local', 'dask://HOST:PORT' or 'tls://HOST:PORT'")
     api_keys: Path | None = Field(None, description="file with one API key per line")
     max_queued_per_key: int = Field(5000, ge=1, le=10**7)
@@ -46,22 +51,30 @@ class Settings(BaseSettings):
     max_attempts: int = Field(2, ge=1, le=100)
     worker_niceness: int = Field(10, ge=0, le=19)
     dashboard_port: int = Field(8080, ge=0, le=65535)
-    max_plant_steps: int = Field(100_000_000, ge=1, le=10**12,
-                                 description="plant integration steps of one run")
-    max_controller_steps: int = Field(10_000_000, ge=1, le=10**12,
-                                      description="controller samples of one run")
-    max_solver_work: int = Field(200_000_000, ge=1, le=10**15,
-                                 description="MPC horizon-step evaluations of one run")
-    max_trajectory_samples: int = Field(50_000, ge=2, le=200_000,
-                                        description="(t, x) samples of one trajectory")
-    max_run_memory_bytes: int = Field(1 << 30, ge=1 << 20, le=1 << 40,
-                                      description="estimated memory of one run's result")
-    worker_memory_bytes: int = Field(4 << 30, ge=0, le=1 << 44,
-                                     description="address-space limit of a local worker; 0: none")
-    cancel_grace_s: float = Field(1.0, gt=0, le=60,
-                                  description="after a cancel, kill a worker still running")
+    max_plant_steps: int = Field(
+        100_000_000, ge=1, le=10**12, description="plant integration steps of one run"
+    )
+    max_controller_steps: int = Field(
+        10_000_000, ge=1, le=10**12, description="controller samples of one run"
+    )
+    max_solver_work: int = Field(
+        200_000_000, ge=1, le=10**15, description="MPC horizon-step evaluations of one run"
+    )
+    max_trajectory_samples: int = Field(
+        50_000, ge=2, le=200_000, description="(t, x) samples of one trajectory"
+    )
+    max_run_memory_bytes: int = Field(
+        1 << 30, ge=1 << 20, le=1 << 40, description="estimated memory of one run's result"
+    )
+    worker_memory_bytes: int = Field(
+        4 << 30, ge=0, le=1 << 44, description="address-space limit of a local worker; 0: none"
+    )
+    cancel_grace_s: float = Field(
+        1.0, gt=0, le=60, description="after a cancel, kill a worker still running"
+    )
     dask_connect_timeout_s: float = Field(
-        5.0, gt=0, le=300, description="wait for the Dask scheduler at start and per reconnect")
+        5.0, gt=0, le=300, description="wait for the Dask scheduler at start and per reconnect"
+    )
 
     @field_validator("executor")
     @classmethod

@@ -22,10 +22,12 @@ class ApiStatus(StrEnum):
 ACTIVE = (ApiStatus.QUEUED, ApiStatus.RUNNING)
 FINAL = (ApiStatus.SUCCEEDED, ApiStatus.FAILED, ApiStatus.CANCELLED)
 
-_FROM_CORE = {RunStatus.COMPLETED: ApiStatus.SUCCEEDED,
-              RunStatus.STROKE_EXCEEDED: ApiStatus.FAILED,
-              RunStatus.CANCELLED: ApiStatus.CANCELLED,
-              RunStatus.ERROR: ApiStatus.FAILED}
+_FROM_CORE = {
+    RunStatus.COMPLETED: ApiStatus.SUCCEEDED,
+    RunStatus.STROKE_EXCEEDED: ApiStatus.FAILED,
+    RunStatus.CANCELLED: ApiStatus.CANCELLED,
+    RunStatus.ERROR: ApiStatus.FAILED,
+}
 
 
 def from_core_status(core_status: RunStatus) -> ApiStatus:

@@ -135,8 +135,10 @@ class Store:
                 conn.executescript(_SCHEMA)
         except sqlite3.DatabaseError as exc:
             self.close()
-            raise StoreError(f"data_dir: {self.path} is not a usable SQLite database "
-                             f"({exc}); move it away or restore a backup") from None
+            raise StoreError(
+                f"data_dir: {self.path} is not a usable SQLite database "
+                f"({exc}); move it away or restore a backup"
+            ) from None
         for suffix in ("", "-wal", "-shm"):
             sibling = Path(f"{self.path}{suffix}")
             if sibling.exists():
@@ -145,8 +147,9 @@ class Store:
     def _conn(self) -> sqlite3.Connection:
         conn = getattr(self._local, "conn", None)
         if conn is None:
-            conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None,
-                                   check_same_thread=False)
+            conn = sqlite3.connect(
+                self.path, timeout=30.0, isolation_level=None, check_same_thread=False
+            )
             conn.row_factory = sqlite3.Row
             conn.execute("PRAGMA journal_mode=WAL")
             conn.execute("PRAGMA synchronous=NORMAL")
@@ -184,8 +187,9 @@ class Store:
 
     # --- runs -------------------------------------------------------------------------
 
-    def create_run(self, owner: str, config_json: str,
-                   idempotency_key: str | None = None) -> tuple[RunRow, bool]:
+    def create_run(
+        self, owner: str, config_json: str, idempotency_key: str | None = None
+    ) -> tuple[RunRow, bool]:
         """Insert a queued run; with a known ``idempotency_key``, return that run instead.
 
         Returns
@@ -197,7 +201,8 @@ class Store:
             self._write(
                 "INSERT INTO runs (id, owner, status, config_json, created_at, idempotency_key)"
                 " VALUES (?, ?, ?, ?, ?, ?)",
-                (run_id, owner, Q, config_json, time.time(), idempotency_key))
+                (run_id, owner, Q, config_json, time.time(), idempotency_key),
+            )
         except sqlite3.IntegrityError:
             found = self.find_idempotent(owner, idempotency_key or "")
             assert found is not None
@@ -208,9 +213,14 @@ class Store:
 
     def find_idempotent(self, owner: str, idempotency_key: str) -> RunRow | None:
         """The run ``owner`` submitted with ``idempotency_key``, if any."""
-        return _run(self._conn().execute(
-            f"SELECT {_FULL} FROM runs WHERE owner = ? AND idempotency_key = ?",
-            (owner, idempotency_key)).fetchone())
+        return _run(
+            self._conn()
+            .execute(
+                f"SELECT {_FULL} FROM runs WHERE owner = ? AND idempotency_key = ?",
+                (owner, idempotency_key),
+            )
+            .fetchone()
+        )
 
     def get_run(self, run_id: str, owner: str | None = None) -> RunRow | None:
         """The run ``run_id`` with its config (only if ``owner`` owns it, when given)."""
@@ -221,9 +231,14 @@ class Store:
             args.append(owner)
         return _run(self._conn().execute(sql, args).fetchone())
 
-    def list_runs(self, owner: str | None, status: str | None = None, limit: int = 50,
-                  before_seq: int | None = None,
-                  sweep_id: str | None = None) -> tuple[list[RunRow], int]:
+    def list_runs(
+        self,
+        owner: str | None,
+        status: str | None = None,
+        limit: int = 50,
+        before_seq: int | None = None,
+        sweep_id: str | None = None,
+    ) -> tuple[list[RunRow], int]:
         """Newest first: a page of at most ``limit`` run summaries older than ``before_seq``.
 
         Returns
@@ -243,14 +258,19 @@ class Store:
         page_clause = (" WHERE " + " AND ".join(page_where)) if page_where else ""
         rows = conn.execute(
             f"SELECT {_SUMMARY} FROM runs{page_clause} ORDER BY seq DESC LIMIT ?",
-            page_args + [limit]).fetchall()
+            page_args + [limit],
+        ).fetchall()
         return [RunRow(**dict(r)) for r in rows], count
 
     def count_active(self, owner: str) -> int:
         """Queued plus running runs of ``owner``."""
-        return self._conn().execute(
-            "SELECT COUNT(*) FROM runs WHERE owner = ? AND status IN (?, ?)",
-            (owner, Q, R)).fetchone()[0]
+        return (
+            self._conn()
+            .execute(
+                "SELECT COUNT(*) FROM runs WHERE owner = ? AND status IN (?, ?)", (owner, Q, R)
+            )
+            .fetchone()[0]
+        )
 
     def status_counts(self, owner: str | None = None) -> dict[str, int]:
         """Runs per status (of ``owner``, when given)."""
@@ -262,17 +282,20 @@ class Store:
 
     def queued_by_owner(self) -> dict[str, int]:
         """Queued runs per owner."""
-        return dict(self._conn().execute(
-            "SELECT owner, COUNT(*) FROM runs WHERE status = ? GROUP BY owner",
-            (Q,)).fetchall())
+        return dict(
+            self._conn()
+            .execute("SELECT owner, COUNT(*) FROM runs WHERE status = ? GROUP BY owner", (Q,))
+            .fetchall()
+        )
 
     def request_cancel(self, run_id: str) -> RunRow | None:
         """Cancel a queued run at once; flag a running one for its worker to stop."""
-        self._write("UPDATE runs SET status = ?, finished_at = ?, "
-                    "message = 'cancelled before it started' WHERE id = ? AND status = ?",
-                    (C, time.time(), run_id, Q))
-        self._write("UPDATE runs SET cancel_requested = 1 WHERE id = ? AND status = ?",
-                    (run_id, R))
+        self._write(
+            "UPDATE runs SET status = ?, finished_at = ?, "
+            "message = 'cancelled before it started' WHERE id = ? AND status = ?",
+            (C, time.time(), run_id, Q),
+        )
+        self._write("UPDATE runs SET cancel_requested = 1 WHERE id = ? AND status = ?", (run_id, R))
         return self.get_run(run_id)
 
     def claim_next(self) -> RunRow | None:
@@ -281,49 +304,84 @@ class Store:
         The next run is chosen fairly between owners (:class:`server.fair_queue.FairQueue`).
         """
         with self._transaction() as conn:
-            heads = conn.execute("SELECT owner, MIN(seq) FROM runs WHERE status = ? "
-                                 "GROUP BY owner", (Q,)).fetchall()
+            heads = conn.execute(
+                "SELECT owner, MIN(seq) FROM runs WHERE status = ? GROUP BY owner", (Q,)
+            ).fetchall()
             if not heads:
                 return None
-            running = dict(conn.execute("SELECT owner, COUNT(*) FROM runs WHERE status = ? "
-                                        "GROUP BY owner", (R,)).fetchall())
+            running = dict(
+                conn.execute(
+                    "SELECT owner, COUNT(*) FROM runs WHERE status = ? GROUP BY owner", (R,)
+                ).fetchall()
+            )
             owner, seq = self._fair.pick({o: s for o, s in heads}, running)
-            conn.execute("UPDATE runs SET status = ?, attempt = attempt + 1, started_at = ?, "
-                         "progress = 0, worker = NULL WHERE seq = ?", (R, time.time(), seq))
+            conn.execute(
+                "UPDATE runs SET status = ?, attempt = attempt + 1, started_at = ?, "
+                "progress = 0, worker = NULL WHERE seq = ?",
+                (R, time.time(), seq),
+            )
             row = conn.execute(f"SELECT {_FULL} FROM runs WHERE seq = ?", (seq,)).fetchone()
         return _run(row)
 
     def set_progress(self, run_id: str, attempt: int, progress: float) -> None:
         """Record a running attempt's progress (ignored for any other attempt)."""
-        self._write("UPDATE runs SET progress = ? WHERE id = ? AND attempt = ? AND status = ?",
-                    (progress, run_id, attempt, R))
+        self._write(
+            "UPDATE runs SET progress = ? WHERE id = ? AND attempt = ? AND status = ?",
+            (progress, run_id, attempt, R),
+        )
 
     def mark_worker(self, run_id: str, attempt: int, worker: str) -> None:
         """Record which worker (host:pid or Dask address) started ``attempt``, and when."""
-        self._write("UPDATE runs SET worker = ?, started_at = ? WHERE id = ? AND attempt = ? "
-                    "AND status = ?", (worker, time.time(), run_id, attempt, R))
+        self._write(
+            "UPDATE runs SET worker = ?, started_at = ? WHERE id = ? AND attempt = ? "
+            "AND status = ?",
+            (worker, time.time(), run_id, attempt, R),
+        )
 
-    def finish_run(self, run_id: str, attempt: int, status: ApiStatus, *,
-                   error: str | None = None, message: str | None = None,
-                   stroke_exceeded: bool = False, metrics_json: str | None = None,
-                   npz: bytes | None = None) -> bool:
+    def finish_run(
+        self,
+        run_id: str,
+        attempt: int,
+        status: ApiStatus,
+        *,
+        error: str | None = None,
+        message: str | None = None,
+        stroke_exceeded: bool = False,
+        metrics_json: str | None = None,
+        npz: bytes | None = None,
+    ) -> bool:
         """Store the outcome of ``attempt``; False when that attempt is no longer current."""
         with self._transaction() as conn:
             cur = conn.execute(
                 "UPDATE runs SET status = ?, error = ?, message = ?, stroke_exceeded = ?, "
                 "metrics_json = ?, finished_at = ?, progress = CASE WHEN ? = ? "
                 "THEN 1.0 ELSE progress END WHERE id = ? AND attempt = ? AND status = ?",
-                (status.value, error, message, int(stroke_exceeded), metrics_json, time.time(),
-                 status.value, S, run_id, attempt, R))
+                (
+                    status.value,
+                    error,
+                    message,
+                    int(stroke_exceeded),
+                    metrics_json,
+                    time.time(),
+                    status.value,
+                    S,
+                    run_id,
+                    attempt,
+                    R,
+                ),
+            )
             if cur.rowcount and npz is not None:
-                conn.execute("INSERT OR REPLACE INTO timeseries (run_id, npz) VALUES (?, ?)",
-                             (run_id, npz))
+                conn.execute(
+                    "INSERT OR REPLACE INTO timeseries (run_id, npz) VALUES (?, ?)", (run_id, npz)
+                )
         return bool(cur.rowcount)
 
     def requeue_run(self, run_id: str, attempt: int) -> bool:
         """Put a running ``attempt`` back in the queue (its worker died)."""
-        cur = self._write("UPDATE runs SET status = ?, progress = 0 WHERE id = ? "
-                          "AND attempt = ? AND status = ?", (Q, run_id, attempt, R))
+        cur = self._write(
+            "UPDATE runs SET status = ?, progress = 0 WHERE id = ? AND attempt = ? AND status = ?",
+            (Q, run_id, attempt, R),
+        )
         return bool(cur.rowcount)
 
     def recover(self) -> int:
@@ -333,34 +391,47 @@ class Store:
         -------
         int : the number of runs put back in the queue.
         """
-        self._write("UPDATE runs SET status = ?, finished_at = ?, "
-                    "message = 'cancelled while the server was down' "
-                    "WHERE status = ? AND cancel_requested = 1", (C, time.time(), R))
-        return self._write("UPDATE runs SET status = ?, progress = 0 WHERE status = ?",
-                           (Q, R)).rowcount
+        self._write(
+            "UPDATE runs SET status = ?, finished_at = ?, "
+            "message = 'cancelled while the server was down' "
+            "WHERE status = ? AND cancel_requested = 1",
+            (C, time.time(), R),
+        )
+        return self._write(
+            "UPDATE runs SET status = ?, progress = 0 WHERE status = ?", (Q, R)
+        ).rowcount
 
     def timeseries_npz(self, run_id: str) -> bytes | None:
         """The stored npz bytes of a run's time series, if any."""
-        row = self._conn().execute("SELECT npz FROM timeseries WHERE run_id = ?",
-                                   (run_id,)).fetchone()
+        row = (
+            self._conn()
+            .execute("SELECT npz FROM timeseries WHERE run_id = ?", (run_id,))
+            .fetchone()
+        )
         return bytes(row[0]) if row else None
 
     # --- sweeps -----------------------------------------------------------------------
 
-    def create_sweep(self, owner: str, base_json: str, grid: dict | list,
-                     overrides: list[dict]) -> str:
+    def create_sweep(
+        self, owner: str, base_json: str, grid: dict | list, overrides: list[dict]
+    ) -> str:
         """Insert a sweep (its base once) and one queued run per point's ``overrides``."""
         sweep_id = "swp_" + uuid.uuid4().hex
         now = time.time()
         with self._transaction() as conn:
-            conn.execute("INSERT INTO sweeps (id, owner, created_at, base_json, grid_json, total)"
-                         " VALUES (?, ?, ?, ?, ?, ?)",
-                         (sweep_id, owner, now, base_json, json.dumps(grid), len(overrides)))
+            conn.execute(
+                "INSERT INTO sweeps (id, owner, created_at, base_json, grid_json, total)"
+                " VALUES (?, ?, ?, ?, ?, ?)",
+                (sweep_id, owner, now, base_json, json.dumps(grid), len(overrides)),
+            )
             conn.executemany(
                 "INSERT INTO runs (id, owner, status, created_at, sweep_id, sweep_index, "
                 "overrides_json) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                [("run_" + uuid.uuid4().hex, owner, Q, now, sweep_id, i, json.dumps(ov))
-                 for i, ov in enumerate(overrides)])
+                [
+                    ("run_" + uuid.uuid4().hex, owner, Q, now, sweep_id, i, json.dumps(ov))
+                    for i, ov in enumerate(overrides)
+                ],
+            )
         return sweep_id
 
     def get_sweep(self, sweep_id: str, owner: str | None = None) -> SweepRow | None:
@@ -375,7 +446,11 @@ class Store:
 
     def sweep_points(self, sweep_id: str) -> list[RunRow]:
         """The run summaries of a sweep in grid order."""
-        rows = self._conn().execute(
-            f"SELECT {_SUMMARY} FROM runs WHERE sweep_id = ? ORDER BY sweep_index",
-            (sweep_id,)).fetchall()
+        rows = (
+            self._conn()
+            .execute(
+                f"SELECT {_SUMMARY} FROM runs WHERE sweep_id = ? ORDER BY sweep_index", (sweep_id,)
+            )
+            .fetchall()
+        )
         return [RunRow(**dict(r)) for r in rows]

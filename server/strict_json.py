@@ -34,8 +34,11 @@ def _number(text: str) -> float | _NonFinite:
 def _find(value: Any, path: list) -> tuple[list, str] | None:
     if isinstance(value, _NonFinite):
         return path, value.text
-    items = value.items() if isinstance(value, dict) else (
-        enumerate(value) if isinstance(value, list) else ())
+    items = (
+        value.items()
+        if isinstance(value, dict)
+        else (enumerate(value) if isinstance(value, list) else ())
+    )
     for key, item in items:
         found = _find(item, [*path, key])
         if found is not None:
@@ -56,19 +59,26 @@ def parse_strict_json(body: bytes) -> Any:
         if isinstance(value, _NonFinite):
             seen.append(True)
         return value
+
     try:
         text = body.decode("utf-8") if isinstance(body, bytes) else body
     except UnicodeDecodeError as exc:
-        raise json.JSONDecodeError(f"the body is not UTF-8 ({exc.reason})", "", exc.start) \
-            from None
+        raise json.JSONDecodeError(f"the body is not UTF-8 ({exc.reason})", "", exc.start) from None
     data = json.loads(text, parse_constant=constant, parse_float=number)
     if seen:
         path, text = _find(data, []) or ([], "?")
         where = ".".join(str(p) for p in path)
-        raise HTTPException(422, [{
-            "type": "finite_number", "loc": ["body", *path],
-            "msg": f"{where}: {text} is not a finite number (JSON has no NaN or Infinity)",
-            "input": text}])
+        raise HTTPException(
+            422,
+            [
+                {
+                    "type": "finite_number",
+                    "loc": ["body", *path],
+                    "msg": f"{where}: {text} is not a finite number (JSON has no NaN or Infinity)",
+                    "input": text,
+                }
+            ],
+        )
     return data
 
 
@@ -87,6 +97,7 @@ class StrictJsonRoute(APIRoute):
 
         async def strict_handler(request: Request) -> Response:
             return await handler(_StrictJsonRequest(request.scope, request.receive))
+
         return strict_handler
 
 

@@ -47,6 +47,6 @@ def json_chunks(series: TimeSeries, run_id: str) -> Iterator[str]:
         yield ("" if n == 0 else ", ") + json.dumps(column) + ": ["
         values = series[column]
         for start in range(0, len(values), CHUNK_ROWS):
-            yield ("" if start == 0 else ", ") + _numbers(values[start:start + CHUNK_ROWS])
+            yield ("" if start == 0 else ", ") + _numbers(values[start : start + CHUNK_ROWS])
         yield "]"
     yield "}}"

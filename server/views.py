@@ -24,15 +24,25 @@ def timestamp(epoch_s: float | None) -> datetime | None:
 def _fields(row: RunRow) -> dict[str, Any]:
     base = f"/v1/runs/{row.id}"
     return dict(
-        id=row.id, status=row.status, progress=min(max(row.progress, 0.0), 1.0),
-        created_at=timestamp(row.created_at), started_at=timestamp(row.started_at),
-        finished_at=timestamp(row.finished_at), error=row.error, message=row.message,
-        stroke_exceeded=bool(row.stroke_exceeded), cancel_requested=bool(row.cancel_requested),
-        attempt=row.attempt, worker=row.worker, sweep_id=row.sweep_id,
+        id=row.id,
+        status=row.status,
+        progress=min(max(row.progress, 0.0), 1.0),
+        created_at=timestamp(row.created_at),
+        started_at=timestamp(row.started_at),
+        finished_at=timestamp(row.finished_at),
+        error=row.error,
+        message=row.message,
+        stroke_exceeded=bool(row.stroke_exceeded),
+        cancel_requested=bool(row.cancel_requested),
+        attempt=row.attempt,
+        worker=row.worker,
+        sweep_id=row.sweep_id,
         sweep_index=row.sweep_index,
         metrics=Metrics.model_validate_json(row.metrics_json) if row.metrics_json else None,
-        links=RunLinks(self=base, events=f"{base}/events", timeseries=f"{base}/timeseries",
-                       cancel=base))
+        links=RunLinks(
+            self=base, events=f"{base}/events", timeseries=f"{base}/timeseries", cancel=base
+        ),
+    )
 
 
 def run_summary(row: RunRow) -> RunSummary:
@@ -64,8 +74,13 @@ def _point_config_json(store: Store, sweep_id: str, overrides_json: str) -> str:
     return apply_overrides(base, json.loads(overrides_json)).model_dump_json()
 
 
-def run_response(store: Store, row: RunRow, config_json: str | None = None,
-                 status_code: int = 200, headers: dict[str, str] | None = None) -> Response:
+def run_response(
+    store: Store,
+    row: RunRow,
+    config_json: str | None = None,
+    status_code: int = 200,
+    headers: dict[str, str] | None = None,
+) -> Response:
     """A :class:`RunPublic` answer spliced from the summary and the stored config JSON.
 
     The config was validated when it was stored: parsing and re-serialising it for
@@ -73,8 +88,12 @@ def run_response(store: Store, row: RunRow, config_json: str | None = None,
     """
     summary = run_summary(row).model_dump_json()
     config = config_json if config_json is not None else config_json_of(store, row)
-    return Response(f'{summary[:-1]}, "config": {config}}}', status_code=status_code,
-                    media_type="application/json", headers=headers)
+    return Response(
+        f'{summary[:-1]}, "config": {config}}}',
+        status_code=status_code,
+        media_type="application/json",
+        headers=headers,
+    )
 
 
 def run_public(row: RunRow, config: SimulationConfig) -> RunPublic:

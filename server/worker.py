@@ -19,8 +19,15 @@ from typing import Any
 
 from ddc_core.status import RunStatus
 
-__all__ = ["Job", "RunOutcome", "execute", "local_worker_main", "run_in_dask_worker",
-           "PROGRESS_TOPIC", "cancel_event_name"]
+__all__ = [
+    "Job",
+    "RunOutcome",
+    "execute",
+    "local_worker_main",
+    "run_in_dask_worker",
+    "PROGRESS_TOPIC",
+    "cancel_event_name",
+]
 
 PROGRESS_TOPIC = "ddc-progress"
 PROGRESS_PERIOD_S = 0.2
@@ -66,15 +73,20 @@ def _config(job: Job):
     return apply_overrides(base, job.overrides)
 
 
-def execute(job: Job, progress: Callable[[float], None],
-            should_stop: Callable[[], bool]) -> RunOutcome:
+def execute(
+    job: Job, progress: Callable[[float], None], should_stop: Callable[[], bool]
+) -> RunOutcome:
     """Simulate ``job``'s config; its outcome with metrics JSON and npz bytes."""
     from ddc_core import simulate
 
     stop = _throttled(should_stop, CANCEL_POLL_PERIOD_S)
     result = simulate(_config(job), progress=_progress_writer(progress), should_stop=stop)
-    return RunOutcome(RunStatus(result.status), result.message,
-                      result.metrics.model_dump_json(), result.to_npz_bytes())
+    return RunOutcome(
+        RunStatus(result.status),
+        result.message,
+        result.metrics.model_dump_json(),
+        result.to_npz_bytes(),
+    )
 
 
 def _throttled(check: Callable[[], bool], period_s: float) -> Callable[[], bool]:
@@ -86,6 +98,7 @@ def _throttled(check: Callable[[], bool], period_s: float) -> Callable[[], bool]
             return False
         last[0] = now
         return check()
+
     return throttled
 
 
@@ -98,6 +111,7 @@ def _progress_writer(send: Callable[[float], None]) -> Callable[[float], None]:
         if now - last[0] >= PROGRESS_PERIOD_S and fraction < 1.0:
             last[0] = now
             send(fraction)
+
     return write
 
 
@@ -114,11 +128,13 @@ def _watch_server(server_pid: int) -> None:
             if not alive:
                 os._exit(1)
             time.sleep(0.5)
+
     threading.Thread(target=watch, name="ddc-server-watchdog", daemon=True).start()
 
 
-def local_worker_main(conn, cancel_token, server_pid: int, niceness: int,
-                      memory_bytes: int) -> None:
+def local_worker_main(
+    conn, cancel_token, server_pid: int, niceness: int, memory_bytes: int
+) -> None:
     """A local worker process: run jobs from ``conn`` one at a time until it closes.
 
     Parameters
@@ -153,16 +169,23 @@ def local_worker_main(conn, cancel_token, server_pid: int, niceness: int,
         except (EOFError, OSError):
             return
         conn.send(("started", worker))
+
         def send_progress(fraction: float) -> None:
             conn.send(("progress", fraction))
 
         def stop_asked(mine: int = token) -> bool:
             return bool(cancel_token.value == mine)
+
         try:
             conn.send(("done", execute(job, send_progress, stop_asked)))
         except MemoryError:
-            conn.send(("error", f"MemoryError: the run needed more than this worker's "
-                                f"memory limit of {memory_bytes / 2**20:.0f} MiB"))
+            conn.send(
+                (
+                    "error",
+                    f"MemoryError: the run needed more than this worker's "
+                    f"memory limit of {memory_bytes / 2**20:.0f} MiB",
+                )
+            )
         except Exception as exc:
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
@@ -177,11 +200,14 @@ def run_in_dask_worker(job: Job) -> RunOutcome:
     from distributed import Event, get_worker
 
     worker = get_worker()
-    worker.log_event(PROGRESS_TOPIC, {"run_id": job.run_id, "attempt": job.attempt,
-                                      "started_on": worker.address})
+    worker.log_event(
+        PROGRESS_TOPIC, {"run_id": job.run_id, "attempt": job.attempt, "started_on": worker.address}
+    )
     cancel = Event(cancel_event_name(job.run_id))
 
     def send(fraction: float) -> None:
-        worker.log_event(PROGRESS_TOPIC, {"run_id": job.run_id, "attempt": job.attempt,
-                                          "progress": fraction})
+        worker.log_event(
+            PROGRESS_TOPIC, {"run_id": job.run_id, "attempt": job.attempt, "progress": fraction}
+        )
+
     return execute(job, send, cancel.is_set)

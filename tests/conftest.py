@@ -26,8 +26,10 @@ import pytest
 
 _NEEDS = {
     "browser": (lambda: shutil.which("chromium") is not None, "chromium is not installed"),
-    "dask": (lambda: importlib.util.find_spec("distributed") is not None,
-             "dask distributed is not installed"),
+    "dask": (
+        lambda: importlib.util.find_spec("distributed") is not None,
+        "dask distributed is not installed",
+    ),
 }
 
 
@@ -44,8 +46,11 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
     terminal = config.pluginmanager.get_plugin("terminalreporter")
     if terminal is not None:
-        warm(TASKS, _TerminalStream(terminal),
-             notice="tests: compiling the numba kernels once, before the workers start...")
+        warm(
+            TASKS,
+            _TerminalStream(terminal),
+            notice="tests: compiling the numba kernels once, before the workers start...",
+        )
 
 
 class _TerminalStream:
@@ -88,7 +93,7 @@ def _worker_group(item: pytest.Item) -> str | None:
         return "browser"
     module = item.nodeid.split("::")[0]
     fixtures = getattr(item, "_fixtureinfo", None)  # pytest's own record of the closure
-    for defs in (fixtures.name2fixturedefs.values() if fixtures else ()):
+    for defs in fixtures.name2fixturedefs.values() if fixtures else ():
         if any(d.scope != "function" and d.baseid == module for d in defs):
             return module
     return None

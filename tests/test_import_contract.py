@@ -25,8 +25,17 @@ FORBIDDEN = {
     "server": {"web", "ddc_cli"},
     "web": {"server", "ddc_cli"},
 }
-HEAVY = ["numba", "scipy", "viser", "dask", "distributed", "fastapi", "uvicorn",
-         "matplotlib", "numpy"]
+HEAVY = [
+    "numba",
+    "scipy",
+    "viser",
+    "dask",
+    "distributed",
+    "fastapi",
+    "uvicorn",
+    "matplotlib",
+    "numpy",
+]
 
 
 def imported_modules(source: str, module: str, is_package: bool = False) -> set[str]:
@@ -39,7 +48,7 @@ def imported_modules(source: str, module: str, is_package: bool = False) -> set[
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")
-                base = base[:len(base) - node.level + 1]
+                base = base[: len(base) - node.level + 1]
                 stem = ".".join(base + ([node.module] if node.module else []))
             else:
                 stem = node.module or ""
@@ -66,7 +75,9 @@ def test_the_scan_resolves_relative_imports_and_sees_function_bodies():
     names = imported_modules(source, "server.routes")
     assert {"web", "web.app", "ddc_cli.serve", "server", "server.store"} <= names
     assert imported_modules("from .config import X", "ddc_core", is_package=True) >= {
-        "ddc_core.config", "ddc_core.config.X"}
+        "ddc_core.config",
+        "ddc_core.config.X",
+    }
 
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
@@ -76,19 +87,29 @@ def test_no_import_points_upwards(package):
 
 def _loaded_after(code: str) -> dict:
     """Run ``code`` in a fresh interpreter; the heavy and upward modules it loaded."""
-    probe = (f"{code}\nimport json, sys\n"
-             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))")
+    probe = (
+        f"{code}\nimport json, sys\n"
+        "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
+    )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", probe],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     return set(json.loads(done.stdout.splitlines()[-1]))
 
 
 def test_importing_every_core_module_loads_no_server_web_or_cli():
-    code = ("import pkgutil, importlib, ddc_core\n"
-            "for m in pkgutil.walk_packages(ddc_core.__path__, 'ddc_core.'):\n"
-            "    importlib.import_module(m.name)")
+    code = (
+        "import pkgutil, importlib, ddc_core\n"
+        "for m in pkgutil.walk_packages(ddc_core.__path__, 'ddc_core.'):\n"
+        "    importlib.import_module(m.name)"
+    )
     loaded = _loaded_after(code)
     assert "numba" in loaded  # the walk really imported the kernels
     assert loaded & {"server", "web", "ddc_cli"} == set()
@@ -100,17 +121,29 @@ def test_importing_the_config_loads_nothing_heavy():
     assert loaded & set(HEAVY) == set()
 
 
-@pytest.mark.parametrize("argv", [[], ["simulate"], ["reproduce"], ["calibrate"], ["bench"],
-                                  ["warmup"],
-                                  ["serve"], ["dashboard"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [],
+        ["simulate"],
+        ["reproduce"],
+        ["calibrate"],
+        ["bench"],
+        ["warmup"],
+        ["serve"],
+        ["dashboard"],
+    ],
+)
 def test_help_loads_nothing_heavy(argv):
-    code = ("import contextlib, io, ddc_cli\n"
-            "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
-            "    try:\n"
-            f"        ddc_cli.main({argv + ['--help']!r})\n"
-            "    except SystemExit as exit:\n"
-            "        assert exit.code == 0, exit.code\n"
-            "assert 'usage: ddc' in out.getvalue()")
+    code = (
+        "import contextlib, io, ddc_cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+        "    try:\n"
+        f"        ddc_cli.main({argv + ['--help']!r})\n"
+        "    except SystemExit as exit:\n"
+        "        assert exit.code == 0, exit.code\n"
+        "assert 'usage: ddc' in out.getvalue()"
+    )
     loaded = _loaded_after(code)
     assert "ddc_cli" in loaded
     assert loaded & set(HEAVY) == set()

@@ -74,12 +74,18 @@ class Dashboard:
         A session without user input this long ends and frees its slot.
     """
 
-    def __init__(self, host: str, port: int, api_url: str | None = None,
-                 max_sessions: int = DEFAULT_MAX_SESSIONS,
-                 controller_factory: ControllerFactory = build_controller,
-                 options: SessionOptions = _DEFAULT_OPTIONS, runs_period_s: float = 3.0,
-                 allow_origins: Iterable[str] = (),
-                 idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S):
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        api_url: str | None = None,
+        max_sessions: int = DEFAULT_MAX_SESSIONS,
+        controller_factory: ControllerFactory = build_controller,
+        options: SessionOptions = _DEFAULT_OPTIONS,
+        runs_period_s: float = 3.0,
+        allow_origins: Iterable[str] = (),
+        idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
+    ):
         if not 1 <= max_sessions <= 1000:
             raise ValueError(f"max_sessions: must be 1..1000, got {max_sessions}")
         if not 0 <= port <= 65535:
@@ -99,11 +105,11 @@ class Dashboard:
         self._gone: set[int] = set()
         self._lock = threading.Lock()
         self.runs_client = RunsClient(api_url) if api_url else None
-        self.runs_poller = (RunsPoller(self.runs_client, runs_period_s)
-                            if self.runs_client else None)
+        self.runs_poller = RunsPoller(self.runs_client, runs_period_s) if self.runs_client else None
         warm_up()
-        self.server = viser.ViserServer(host=host, port=port, label="DDC live dashboard",
-                                        verbose=False)
+        self.server = viser.ViserServer(
+            host=host, port=port, label="DDC live dashboard", verbose=False
+        )
         install_origin_check(self.server, self.origin_policy, self.refused)
         install_connect_at_handshake(self.server, self.refused)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
@@ -113,8 +119,7 @@ class Dashboard:
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._stop = threading.Event()
-        self._reaper = threading.Thread(target=self._reap_idle, name="ddc-idle-reaper",
-                                        daemon=True)
+        self._reaper = threading.Thread(target=self._reap_idle, name="ddc-idle-reaper", daemon=True)
         self._reaper.start()
 
     @property
@@ -145,14 +150,17 @@ class Dashboard:
             self._start_session(client)
 
     def _full_text(self) -> str:
-        return (f"### Dashboard full\nAll {self.max_sessions} live sessions are in use. "
-                f"This page joins by itself as soon as one frees ({len(self.waiting) + 1} "
-                "waiting); sessions without input end after "
-                f"{self.idle_timeout_s / 60:g} min.")
+        return (
+            f"### Dashboard full\nAll {self.max_sessions} live sessions are in use. "
+            f"This page joins by itself as soon as one frees ({len(self.waiting) + 1} "
+            "waiting); sessions without input end after "
+            f"{self.idle_timeout_s / 60:g} min."
+        )
 
     def _start_session(self, client: viser.ClientHandle) -> None:
-        session = DashboardSession(client, self.runs_client, self.runs_poller,
-                                   self.controller_factory, self.options)
+        session = DashboardSession(
+            client, self.runs_client, self.runs_poller, self.controller_factory, self.options
+        )
         with self._lock:
             gone = client.client_id in self._gone
             self._gone.discard(client.client_id)
@@ -175,8 +183,11 @@ class Dashboard:
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             session = self.sessions.pop(client.client_id, None)
-            known = (self.waiting.pop(client.client_id, None) is not None
-                     or client.client_id in self.idle or client.client_id in self.refused)
+            known = (
+                self.waiting.pop(client.client_id, None) is not None
+                or client.client_id in self.idle
+                or client.client_id in self.refused
+            )
             self.idle.discard(client.client_id)
             self.refused.discard(client.client_id)
             if session is None and not known:  # left while its session was being built
@@ -190,8 +201,11 @@ class Dashboard:
         while not self._stop.wait(min(1.0, self.idle_timeout_s / 4)):
             now = time.monotonic()
             with self._lock:
-                idle = [(cid, s) for cid, s in self.sessions.items()
-                        if now - s.last_input > self.idle_timeout_s]
+                idle = [
+                    (cid, s)
+                    for cid, s in self.sessions.items()
+                    if now - s.last_input > self.idle_timeout_s
+                ]
                 for cid, _ in idle:
                     del self.sessions[cid]
                     self.idle.add(cid)
@@ -214,10 +228,14 @@ class Dashboard:
         self.server.stop()
 
 
-def start_dashboard(host: str, port: int, api_url: str | None = None,
-                    max_sessions: int = DEFAULT_MAX_SESSIONS,
-                    allow_origins: Iterable[str] = (),
-                    idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S) -> Dashboard:
+def start_dashboard(
+    host: str,
+    port: int,
+    api_url: str | None = None,
+    max_sessions: int = DEFAULT_MAX_SESSIONS,
+    allow_origins: Iterable[str] = (),
+    idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
+) -> Dashboard:
     """Start the dashboard in the background and return its handle (``.stop()``).
 
     Parameters
@@ -234,5 +252,11 @@ def start_dashboard(host: str, port: int, api_url: str | None = None,
     idle_timeout_s : float
         Idle time after which a session ends.
     """
-    return Dashboard(host, port, api_url, max_sessions=max_sessions,
-                     allow_origins=allow_origins, idle_timeout_s=idle_timeout_s)
+    return Dashboard(
+        host,
+        port,
+        api_url,
+        max_sessions=max_sessions,
+        allow_origins=allow_origins,
+        idle_timeout_s=idle_timeout_s,
+    )

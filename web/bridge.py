@@ -117,8 +117,12 @@ class ClientBridge:
         Called with (slider uuid, typed text) when a number box is committed.
     """
 
-    def __init__(self, gui: viser.GuiApi, on_info: Callable[[dict], None],
-                 on_typed: Callable[[str, str], None]):
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        on_info: Callable[[dict], None],
+        on_typed: Callable[[str, str], None],
+    ):
         self._on_info = on_info
         self._on_typed = on_typed
         self.info: dict = {}
@@ -126,7 +130,8 @@ class ClientBridge:
         script = escape(_SCRIPT % {"uuid": self.box._impl.uuid}, quote=True)
         self.html = gui.add_html(
             f"<style>{PANEL_CSS}</style>"
-            f'<img alt="" src="data:," style="display:none" onerror="{script}">')
+            f'<img alt="" src="data:," style="display:none" onerror="{script}">'
+        )
         self.box.on_update(lambda _: self._received(self.box.value))
 
     def _received(self, raw: str) -> None:

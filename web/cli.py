@@ -12,14 +12,24 @@ __all__ = ["add_dashboard_args", "add_classroom_args", "classroom_options", "run
 
 def add_classroom_args(parser: argparse.ArgumentParser) -> None:
     """The flags ``ddc dashboard`` and ``ddc serve`` share: embedding and idle sessions."""
-    parser.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
-                        help="a web page origin (https://host[:port]) besides the "
-                        "dashboard's own that may embed it and open its websocket; "
-                        "repeat for several")
-    parser.add_argument("--idle-timeout", type=float, default=DEFAULT_IDLE_TIMEOUT_S / 60,
-                        metavar="MIN", help="minutes without input after which a live "
-                        "session ends and frees its slot "
-                        f"(default {DEFAULT_IDLE_TIMEOUT_S / 60:g})")
+    parser.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="a web page origin (https://host[:port]) besides the "
+        "dashboard's own that may embed it and open its websocket; "
+        "repeat for several",
+    )
+    parser.add_argument(
+        "--idle-timeout",
+        type=float,
+        default=DEFAULT_IDLE_TIMEOUT_S / 60,
+        metavar="MIN",
+        help="minutes without input after which a live "
+        "session ends and frees its slot "
+        f"(default {DEFAULT_IDLE_TIMEOUT_S / 60:g})",
+    )
 
 
 def classroom_options(args: argparse.Namespace) -> dict:
@@ -40,13 +50,21 @@ def classroom_options(args: argparse.Namespace) -> dict:
 def add_dashboard_args(parser: argparse.ArgumentParser) -> None:
     """The ``dashboard`` subcommand's flags."""
     parser.add_argument("--host", default=DEFAULT_HOST, help="address to listen on")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
-                        help=f"port (default {DEFAULT_PORT})")
-    parser.add_argument("--api-url", help="job API base URL, e.g. http://127.0.0.1:8000; "
-                        "without it the runs panel says the API is not connected. With API "
-                        "keys, each user enters their own key in the dashboard")
-    parser.add_argument("--max-sessions", type=int, default=DEFAULT_MAX_SESSIONS,
-                        help=f"live sessions at once (default {DEFAULT_MAX_SESSIONS})")
+    parser.add_argument(
+        "--port", type=int, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT})"
+    )
+    parser.add_argument(
+        "--api-url",
+        help="job API base URL, e.g. http://127.0.0.1:8000; "
+        "without it the runs panel says the API is not connected. With API "
+        "keys, each user enters their own key in the dashboard",
+    )
+    parser.add_argument(
+        "--max-sessions",
+        type=int,
+        default=DEFAULT_MAX_SESSIONS,
+        help=f"live sessions at once (default {DEFAULT_MAX_SESSIONS})",
+    )
     add_classroom_args(parser)
 
 
@@ -58,8 +76,9 @@ def run_dashboard(args: argparse.Namespace, stop: threading.Event | None = None)
 
     options = classroom_options(args)
     try:
-        dashboard = start_dashboard(args.host, args.port, args.api_url,
-                                    max_sessions=args.max_sessions, **options)
+        dashboard = start_dashboard(
+            args.host, args.port, args.api_url, max_sessions=args.max_sessions, **options
+        )
     except ValueError as exc:
         raise InputError(f"--{str(exc).replace('_', '-')}") from exc
     except OSError as exc:

@@ -23,9 +23,16 @@ from ddc_core.config import (
 
 from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
 
-__all__ = ["CONTROLLER_LABELS", "PLANT_KINDS", "LogSlider", "W1_SLIDER", "W4_SLIDER",
-           "ControlValues",
-           "config_from_controls", "snap_horizon_s"]
+__all__ = [
+    "CONTROLLER_LABELS",
+    "PLANT_KINDS",
+    "LogSlider",
+    "W1_SLIDER",
+    "W4_SLIDER",
+    "ControlValues",
+    "config_from_controls",
+    "snap_horizon_s",
+]
 
 CONTROLLER_LABELS = {label: kind for kind, label in CORE_LABELS.items()}  # label -> kind
 # Every plant model the config allows, in its order.
@@ -91,11 +98,13 @@ def config_from_controls(values: ControlValues, base: SimulationConfig) -> Simul
     combination is not allowed.
     """
     if values.controller not in CONTROLLER_LABELS:
-        raise ValueError(f"controller: must be one of {list(CONTROLLER_LABELS)}, "
-                         f"got {values.controller!r}")
+        raise ValueError(
+            f"controller: must be one of {list(CONTROLLER_LABELS)}, got {values.controller!r}"
+        )
     if values.trajectory not in TRAJECTORY_PRESETS:
-        raise ValueError(f"trajectory: must be one of {list(TRAJECTORY_PRESETS)}, "
-                         f"got {values.trajectory!r}")
+        raise ValueError(
+            f"trajectory: must be one of {list(TRAJECTORY_PRESETS)}, got {values.trajectory!r}"
+        )
     kind = CONTROLLER_LABELS[values.controller]
     keep = base.controller.model_dump() if base.controller.kind == kind else {}
     keep.pop("kind", None)
@@ -104,18 +113,27 @@ def config_from_controls(values: ControlValues, base: SimulationConfig) -> Simul
         controller = PidFsaConfig(**{**keep, "w4": values.w4})
     else:
         # Live, a decision must come within its step: the solver gets T_s as its budget.
-        mpc = {**keep, "sample_time_s": values.sample_time_s,
-               "horizon_s": snap_horizon_s(values.horizon_s, values.sample_time_s),
-               "time_budget_s": values.sample_time_s}
+        mpc = {
+            **keep,
+            "sample_time_s": values.sample_time_s,
+            "horizon_s": snap_horizon_s(values.horizon_s, values.sample_time_s),
+            "time_budget_s": values.sample_time_s,
+        }
         if kind == "mpc1":
             controller = Mpc1Config(**{**mpc, "w1": values.w1})
         else:
             controller = Mpc2Config(**{**mpc, "delta_m": values.delta_mm * 1e-3})
     plant = PlantConfig.model_validate(
-        {"kind": values.plant,
-         "step_s": base.plant.step_s if base.plant.kind == values.plant else None})
-    return SimulationConfig.model_validate({
-        **base.model_dump(exclude={"controller", "plant", "trajectory"}),
-        "controller": controller.model_dump(), "plant": plant.model_dump(),
-        "trajectory": TRAJECTORY_PRESETS[values.trajectory].model_dump()})
-
+        {
+            "kind": values.plant,
+            "step_s": base.plant.step_s if base.plant.kind == values.plant else None,
+        }
+    )
+    return SimulationConfig.model_validate(
+        {
+            **base.model_dump(exclude={"controller", "plant", "trajectory"}),
+            "controller": controller.model_dump(),
+            "plant": plant.model_dump(),
+            "trajectory": TRAJECTORY_PRESETS[values.trajectory].model_dump(),
+        }
+    )

@@ -20,11 +20,15 @@ __all__ = ["window_columns", "window_csv", "window_json", "trials_csv", "trials_
 
 def window_columns(history: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The live window's columns with their units, e(t) in mm included."""
-    out = {"t_s": history["t_s"], "x_mm": history["x_m"] * 1e3,
-           "x_ref_mm": history["x_ref_m"] * 1e3,
-           "e_mm": (history["x_ref_m"] - history["x_m"]) * 1e3,
-           "level": history["level"], "power_w": history["power_w"],
-           "energy_j": history["energy_j"]}
+    out = {
+        "t_s": history["t_s"],
+        "x_mm": history["x_m"] * 1e3,
+        "x_ref_mm": history["x_ref_m"] * 1e3,
+        "e_mm": (history["x_ref_m"] - history["x_m"]) * 1e3,
+        "level": history["level"],
+        "power_w": history["power_w"],
+        "energy_j": history["energy_j"],
+    }
     out.update({k: v for k, v in history.items() if k.startswith("p") and k.endswith("_pa")})
     return out
 
@@ -40,15 +44,20 @@ def _csv(header: list[str], rows) -> bytes:
 def window_csv(history: dict[str, np.ndarray]) -> bytes:
     """The live window as CSV: one header row, one row per 20 ms sample."""
     columns = window_columns(history)
-    return _csv(list(columns), zip(*(np.round(c, 9).tolist() for c in columns.values()),
-                                   strict=True))
+    return _csv(
+        list(columns), zip(*(np.round(c, 9).tolist() for c in columns.values()), strict=True)
+    )
 
 
 def window_json(history: dict[str, np.ndarray], config: SimulationConfig) -> bytes:
     """The live window as JSON columns, with the settings in effect."""
     columns = window_columns(history)
-    return json.dumps({"config": config.model_dump(mode="json"),
-                       "columns": {k: v.tolist() for k, v in columns.items()}}).encode()
+    return json.dumps(
+        {
+            "config": config.model_dump(mode="json"),
+            "columns": {k: v.tolist() for k, v in columns.items()},
+        }
+    ).encode()
 
 
 def trials_csv(trials: list[Trial]) -> bytes:

@@ -41,8 +41,8 @@ __all__ = [
 # Viridis sampled at 0, 0.25, 0.5, 0.75, 1: perceptually ordered, readable for the
 # colour-blind, dark for low and bright for high pressure.
 PRESSURE_COLOR_STOPS = np.array(
-    [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]],
-    dtype=float)
+    [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float
+)
 VALVE_OPEN_RGB = (40, 200, 80)
 VALVE_CLOSED_RGB = (90, 90, 90)
 VALVE_OPEN_THRESHOLD = 0.5
@@ -68,8 +68,7 @@ def pressure_rgb(pressure_pa, p_min_pa: float, p_max_pa: float) -> np.ndarray:
     p = np.asarray(pressure_pa, dtype=float)
     frac = np.clip((p - p_min_pa) / (p_max_pa - p_min_pa), 0.0, 1.0)
     knots = np.linspace(0.0, 1.0, len(PRESSURE_COLOR_STOPS))
-    rgb = np.stack([np.interp(frac, knots, PRESSURE_COLOR_STOPS[:, c]) for c in range(3)],
-                   axis=-1)
+    rgb = np.stack([np.interp(frac, knots, PRESSURE_COLOR_STOPS[:, c]) for c in range(3)], axis=-1)
     return np.rint(rgb).astype(np.uint8)
 
 
@@ -155,13 +154,21 @@ class CylinderLayout:
         rod_length = l0 + system.stroke_limit_m + 2 * thickness + 0.02
         mass = 0.8 * depth
         return cls(
-            half_length_m=l0, stroke_limit_m=system.stroke_limit_m,
-            piston_thickness_m=thickness, depth_m=depth, lane_heights_m=heights,
-            lane_z_m=lane_z, directions=directions, port_x_m=port_x, line_y_m=line_y,
-            manifold_z_m=float(manifold_z), rod_length_m=rod_length,
-            rod_radius_m=0.12 * depth, mass_size_m=mass,
-            wall_x_m=right_cap + rod_length + mass + max(1.2 * l0,
-                                                          1.5 * system.stroke_limit_m))
+            half_length_m=l0,
+            stroke_limit_m=system.stroke_limit_m,
+            piston_thickness_m=thickness,
+            depth_m=depth,
+            lane_heights_m=heights,
+            lane_z_m=lane_z,
+            directions=directions,
+            port_x_m=port_x,
+            line_y_m=line_y,
+            manifold_z_m=float(manifold_z),
+            rod_length_m=rod_length,
+            rod_radius_m=0.12 * depth,
+            mass_size_m=mass,
+            wall_x_m=right_cap + rod_length + mass + max(1.2 * l0, 1.5 * system.stroke_limit_m),
+        )
 
     @property
     def n_chambers(self) -> int:
@@ -209,8 +216,7 @@ class CylinderLayout:
 
     def mass_centre_x(self, x_display_m: float) -> float:
         """Centre of the load mass, at the rod's end."""
-        return (x_display_m + self.piston_thickness_m / 2 + self.rod_length_m
-                + self.mass_size_m / 2)
+        return x_display_m + self.piston_thickness_m / 2 + self.rod_length_m + self.mass_size_m / 2
 
     def valve_positions(self) -> np.ndarray:
         """Centre of valve (chamber i, line j), shape (n_chambers, n_lines, 3)."""

@@ -27,6 +27,7 @@ from viser._messages import ViewerCameraMessage
 
 __all__ = ["install_connect_at_handshake", "stand_in_camera"]
 
+
 def stand_in_camera(server: viser.ViserServer) -> ViewerCameraMessage:
     """The camera message of a browser whose camera is still at ``server``'s initial
     camera (the browser's 3D view has not reported yet)."""
@@ -41,9 +42,16 @@ def stand_in_camera(server: viser.ViserServer) -> ViewerCameraMessage:
     wxyz = tf.SO3.from_matrix(rotation).wxyz
     w, x, y, z = (float(v) for v in wxyz)
     return ViewerCameraMessage(
-        wxyz=(w, x, y, z), position=_vec3(position), fov=float(initial.fov),
-        near=float(initial.near), far=float(initial.far), image_height=768,
-        image_width=1366, look_at=_vec3(look_at), up_direction=_vec3(up))
+        wxyz=(w, x, y, z),
+        position=_vec3(position),
+        fov=float(initial.fov),
+        near=float(initial.near),
+        far=float(initial.far),
+        image_height=768,
+        image_width=1366,
+        look_at=_vec3(look_at),
+        up_direction=_vec3(up),
+    )
 
 
 def _vec3(v: np.ndarray) -> tuple[float, float, float]:

@@ -44,20 +44,27 @@ class LabPreset:
 # The starred rows of Table 3 of "Energy Optimal Tracking Control with Discrete Fluid
 # Power Systems using Model Predictive Control" (the settings of its Fig. 9).
 LAB_PRESETS: dict[str, LabPreset] = {
-    "paper-pid": LabPreset("PID+FSA, W4 = 75 N/J (paper, starred)",
-                           ControlValues(controller="PID+FSA", w4=75.0)),
-    "paper-mpc1": LabPreset("MPC1, W1 = 1e-5 1/J (paper, starred)",
-                            ControlValues(controller="MPC1", w1=1e-5)),
-    "paper-mpc2": LabPreset("MPC2, delta = 3 mm (paper, starred)",
-                            ControlValues(controller="MPC2", delta_mm=3.0)),
+    "paper-pid": LabPreset(
+        "PID+FSA, W4 = 75 N/J (paper, starred)", ControlValues(controller="PID+FSA", w4=75.0)
+    ),
+    "paper-mpc1": LabPreset(
+        "MPC1, W1 = 1e-5 1/J (paper, starred)", ControlValues(controller="MPC1", w1=1e-5)
+    ),
+    "paper-mpc2": LabPreset(
+        "MPC2, delta = 3 mm (paper, starred)", ControlValues(controller="MPC2", delta_mm=3.0)
+    ),
 }
 
 _SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 _GRAPHICS = ("auto", "full", "low")
 # parameter -> (ControlValues field, low, high, unit); 0 is allowed for the weights.
-_NUMBERS = {"w1": ("w1", 1e-8, 1e-2, " 1/J"), "w4": ("w4", 0.1, 1e4, " N/J"),
-            "delta": ("delta_mm", 0.5, 20.0, " mm"), "ts": ("sample_time_s", 0.02, 0.5, " s"),
-            "th": ("horizon_s", 0.02, 3.0, " s")}
+_NUMBERS = {
+    "w1": ("w1", 1e-8, 1e-2, " 1/J"),
+    "w4": ("w4", 0.1, 1e4, " N/J"),
+    "delta": ("delta_mm", 0.5, 20.0, " mm"),
+    "ts": ("sample_time_s", 0.02, 0.5, " s"),
+    "th": ("horizon_s", 0.02, 3.0, " s"),
+}
 
 
 @dataclass(frozen=True)
@@ -81,8 +88,9 @@ def _number(name: str, text: str, notes: list[str]) -> float | None:
         return 0.0
     clamped = min(max(value, low), high)
     if clamped != value:
-        notes.append(f"{name}={value:g}{unit} is outside {low:g}..{high:g}{unit}: "
-                     f"set to {clamped:g}{unit}")
+        notes.append(
+            f"{name}={value:g}{unit} is outside {low:g}..{high:g}{unit}: set to {clamped:g}{unit}"
+        )
     return clamped
 
 
@@ -105,8 +113,9 @@ def settings_from_url(href: str) -> UrlSettings:
         if label in CONTROLLER_LABELS:
             values, asked = replace(values, controller=label), True
         else:
-            notes.append(f"controller={query['controller'][:20]!r} is not one of "
-                         f"{list(CONTROLLER_LABELS)}")
+            notes.append(
+                f"controller={query['controller'][:20]!r} is not one of {list(CONTROLLER_LABELS)}"
+            )
     for name, (field, *_rest) in _NUMBERS.items():
         if name in query and (number := _number(name, query[name], notes)) is not None:
             changes: dict[str, Any] = {field: number}
@@ -119,8 +128,11 @@ def settings_from_url(href: str) -> UrlSettings:
     if "trajectory" in query:
         names = list(TRAJECTORY_PRESETS)
         wanted = query["trajectory"]
-        name = names[int(wanted) - 1] if wanted.isdigit() and 1 <= int(wanted) <= len(
-            names) else wanted
+        name = (
+            names[int(wanted) - 1]
+            if wanted.isdigit() and 1 <= int(wanted) <= len(names)
+            else wanted
+        )
         if name in TRAJECTORY_PRESETS:
             values, asked = replace(values, trajectory=name), True
         else:

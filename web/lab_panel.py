@@ -16,8 +16,11 @@ __all__ = ["TriesPanel", "LabPanel"]
 
 def _try_label(trial: Trial) -> str:
     v = trial.values
-    tuning = {"PID+FSA": f"W4 {v.w4:.3g}", "MPC1": f"W1 {v.w1:.3g}, T_s {v.sample_time_s:g}",
-              "MPC2": f"delta {v.delta_mm:g} mm, T_s {v.sample_time_s:g}"}[v.controller]
+    tuning = {
+        "PID+FSA": f"W4 {v.w4:.3g}",
+        "MPC1": f"W1 {v.w1:.3g}, T_s {v.sample_time_s:g}",
+        "MPC2": f"delta {v.delta_mm:g} mm, T_s {v.sample_time_s:g}",
+    }[v.controller]
     return f"#{trial.number} {v.controller} {tuning}"
 
 
@@ -34,19 +37,32 @@ class TriesPanel:
         Called with "csv" or "json".
     """
 
-    def __init__(self, gui: viser.GuiApi, on_back: Callable[[ControlValues], None],
-                 on_export: Callable[[str], None]):
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        on_back: Callable[[ControlValues], None],
+        on_export: Callable[[str], None],
+    ):
         empty = np.zeros(1)
         self.trials: list[Trial] = []
         self.chart = gui.add_uplot(
             (empty, empty),
-            ({"label": "e_rms (mm)"},
-             {"label": "P_used (kW)", "stroke": "#9467bd", "width": 0,
-              "points": {"show": True, "size": 8, "fill": "#9467bd"}}),
-            title="tries: energy against error", scales={"x": {"time": False}},
-            aspect=2.2)
-        self.table = gui.add_markdown("_each change of settings that runs 2 s or more "
-                                      "is kept here_")
+            (
+                {"label": "e_rms (mm)"},
+                {
+                    "label": "P_used (kW)",
+                    "stroke": "#9467bd",
+                    "width": 0,
+                    "points": {"show": True, "size": 8, "fill": "#9467bd"},
+                },
+            ),
+            title="tries: energy against error",
+            scales={"x": {"time": False}},
+            aspect=2.2,
+        )
+        self.table = gui.add_markdown(
+            "_each change of settings that runs 2 s or more is kept here_"
+        )
         self.back = gui.add_dropdown("Back to try", ("-",), initial_value="-")
         self.export = gui.add_button_group("Export tries", ("CSV", "JSON"))
         self.back.on_update(lambda _: self._back(on_back))
@@ -64,13 +80,19 @@ class TriesPanel:
         if not trials:
             return
         ordered = sorted(trials, key=lambda t: t.e_rms_mm)
-        self.chart.data = (np.array([t.e_rms_mm for t in ordered]),
-                           np.array([t.p_used_kw for t in ordered]))
-        lines = ["| # | settings | e_rms mm | e_max mm | P_used kW | N_shift |",
-                 "|---|---|---|---|---|---|"]
-        lines += [f"| {t.number} | {_try_label(t).split(' ', 1)[1]} | {t.e_rms_mm:.2f} | "
-                  f"{t.e_max_mm:.2f} | {t.p_used_kw:.2f} | {t.n_shift} |"
-                  for t in trials[::-1][:12]]
+        self.chart.data = (
+            np.array([t.e_rms_mm for t in ordered]),
+            np.array([t.p_used_kw for t in ordered]),
+        )
+        lines = [
+            "| # | settings | e_rms mm | e_max mm | P_used kW | N_shift |",
+            "|---|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {t.number} | {_try_label(t).split(' ', 1)[1]} | {t.e_rms_mm:.2f} | "
+            f"{t.e_max_mm:.2f} | {t.p_used_kw:.2f} | {t.n_shift} |"
+            for t in trials[::-1][:12]
+        ]
         self.table.content = "\n".join(lines)
         self.back.options = ("-",) + tuple(_try_label(t) for t in trials[::-1])
 
@@ -78,15 +100,25 @@ class TriesPanel:
 class LabPanel:
     """Presets (the paper's starred settings), the legend and the live-window export."""
 
-    def __init__(self, gui: viser.GuiApi, on_preset: Callable[[ControlValues], None],
-                 on_export: Callable[[str], None]):
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        on_preset: Callable[[ControlValues], None],
+        on_export: Callable[[str], None],
+    ):
         titles = {p.title: p for p in LAB_PRESETS.values()}
-        self.preset = gui.add_dropdown("Preset", ("-",) + tuple(titles), initial_value="-",
-                                       hint="the starred settings of the paper's Table 3")
-        self.export = gui.add_button_group("Export window", ("CSV", "JSON"),
-                                           hint="the last 10 s of samples, with e(t)")
+        self.preset = gui.add_dropdown(
+            "Preset",
+            ("-",) + tuple(titles),
+            initial_value="-",
+            hint="the starred settings of the paper's Table 3",
+        )
+        self.export = gui.add_button_group(
+            "Export window", ("CSV", "JSON"), hint="the last 10 s of samples, with e(t)"
+        )
         self.notes = gui.add_markdown("")
         gui.add_markdown(LEGEND)
+
         def chosen(_: object) -> None:
             if self.preset.value in titles:
                 on_preset(titles[self.preset.value].values)

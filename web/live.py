@@ -26,8 +26,7 @@ from ddc_core.plants import Plant
 from ddc_core.status import RunStatus
 from ddc_core.trajectory import Trajectory
 
-__all__ = ["LiveSimulation", "LiveFrame", "LiveMetrics", "LoopingReference",
-           "ControllerFactory"]
+__all__ = ["LiveSimulation", "LiveFrame", "LiveMetrics", "LoopingReference", "ControllerFactory"]
 
 
 class LoopingReference:
@@ -110,9 +109,14 @@ class LiveSimulation:
         does (same numbers); every other controller is always called through ``step``.
     """
 
-    def __init__(self, config: SimulationConfig,
-                 controller_factory: ControllerFactory = build_controller,
-                 sample_period_s: float = 0.02, window_s: float = 10.0, fused: bool = True):
+    def __init__(
+        self,
+        config: SimulationConfig,
+        controller_factory: ControllerFactory = build_controller,
+        sample_period_s: float = 0.02,
+        window_s: float = 10.0,
+        fused: bool = True,
+    ):
         self.factory = controller_factory
         self.fused = fused
         self.sample_period_s = sample_period_s
@@ -171,10 +175,15 @@ class LiveSimulation:
         window = max(1, int(round(self.window_s / self.sample_period_s)))
         n_chambers = len(config.system.chamber_areas_m2)
         return ClosedLoop(
-            config, reference=LoopingReference(Trajectory(config.trajectory), 0.0),
-            recorder_factory=lambda c: WindowRecorder(window, n_chambers,
-                                                      period_s=self.sample_period_s),
-            controller_factory=self.factory, fused=self.fused, endless=True)
+            config,
+            reference=LoopingReference(Trajectory(config.trajectory), 0.0),
+            recorder_factory=lambda c: WindowRecorder(
+                window, n_chambers, period_s=self.sample_period_s
+            ),
+            controller_factory=self.factory,
+            fused=self.fused,
+            endless=True,
+        )
 
     def _apply_pending(self) -> None:
         with self._lock:
@@ -269,23 +278,35 @@ class LiveSimulation:
         window = self.window
         times = window.step_times()
         return LiveMetrics(
-            e_rms_mm=m.e_rms_mm, e_max_mm=m.e_max_mm, p_used_kw=m.p_used_kw,
-            e_used_kj=m.e_used_kj, n_shift=m.n_shift,
+            e_rms_mm=m.e_rms_mm,
+            e_max_mm=m.e_max_mm,
+            p_used_kw=m.p_used_kw,
+            e_used_kj=m.e_used_kj,
+            n_shift=m.n_shift,
             solve_time_last_s=window.last_step_time_s,
             solve_time_mean_s=float(times.mean()) if times.size else 0.0,
-            solve_time_max_s=window.max_step_time_s)
+            solve_time_max_s=window.max_step_time_s,
+        )
 
     def frame(self) -> LiveFrame:
         """A snapshot of the present state for the scene and panels."""
         plant = self.plant
         s = plant.state
         return LiveFrame(
-            t_s=self.t_s, x_m=s.x_m, x_ref_m=float(self.reference.sample(self.t_s)[0][0]),
-            v_m_s=s.v_m_s, level=s.level,
+            t_s=self.t_s,
+            x_m=s.x_m,
+            x_ref_m=float(self.reference.sample(self.t_s)[0][0]),
+            v_m_s=s.v_m_s,
+            level=s.level,
             force_n=float(np.dot(plant.dirs * plant.areas, s.pressures_pa)),
-            pressures_pa=s.pressures_pa, valve_openings=plant.u.copy(),
-            metrics=self.metrics(), config=self.config, status=self.status,
-            message=self.message, settings_version=self.applied_version)
+            pressures_pa=s.pressures_pa,
+            valve_openings=plant.u.copy(),
+            metrics=self.metrics(),
+            config=self.config,
+            status=self.status,
+            message=self.message,
+            settings_version=self.applied_version,
+        )
 
     def history(self) -> dict[str, np.ndarray]:
         """The sliding window: ``t_s``, ``x_m``, ``x_ref_m``, ``level``, ``power_w``,

@@ -58,8 +58,9 @@ class OriginPolicy:
         return f"{parts.scheme}://{parts.netloc}" in self.allowed
 
 
-def install_origin_check(server: viser.ViserServer, policy: OriginPolicy,
-                         refused: set[int]) -> None:
+def install_origin_check(
+    server: viser.ViserServer, policy: OriginPolicy, refused: set[int]
+) -> None:
     """Close websocket connections of ``server`` whose Origin ``policy`` refuses.
 
     The ids of refused clients are added to ``refused`` (so that a session is never

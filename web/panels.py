@@ -29,8 +29,7 @@ from .controls import (
 from .live import LiveFrame
 from .presets import TRAJECTORY_PRESETS
 
-__all__ = ["ControlPanel", "LivePanel", "PlotsPanel", "SPEEDS", "EXAGGERATIONS",
-           "GRAPHICS"]
+__all__ = ["ControlPanel", "LivePanel", "PlotsPanel", "SPEEDS", "EXAGGERATIONS", "GRAPHICS"]
 
 SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
@@ -54,70 +53,119 @@ class ControlPanel:
         Called with (speed factor, position exaggeration, graphics mode) on a change.
     """
 
-    def __init__(self, gui: viser.GuiApi, on_settings: Callable[[ControlValues], None],
-                 on_transport: Callable[[str], None],
-                 on_view: Callable[[float, float, str], None]):
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        on_settings: Callable[[ControlValues], None],
+        on_transport: Callable[[str], None],
+        on_view: Callable[[float, float, str], None],
+    ):
         self.gui = gui
         self._on_settings = on_settings
         self._on_view = on_view
         self._quiet = False
         v = ControlValues()
-        self.transport = gui.add_button_group("Run", ("Pause", "Step", "Reset", "Defaults"),
-                                              hint="Step: one controller sample (paused); "
-                                              "Defaults: every setting back to its default")
-        self.controller = gui.add_dropdown("Controller", tuple(CONTROLLER_LABELS),
-                                           initial_value=v.controller)
+        self.transport = gui.add_button_group(
+            "Run",
+            ("Pause", "Step", "Reset", "Defaults"),
+            hint="Step: one controller sample (paused); "
+            "Defaults: every setting back to its default",
+        )
+        self.controller = gui.add_dropdown(
+            "Controller", tuple(CONTROLLER_LABELS), initial_value=v.controller
+        )
         self.w1 = gui.add_slider(
-            "W1 (log10)", min=W1_SLIDER.off_exponent, max=W1_SLIDER.max_exponent,
-            step=W1_SLIDER.step, initial_value=W1_SLIDER.position(v.w1),
-            marks=((W1_SLIDER.off_exponent, "0"), (-6.0, "1e-6"), (-4.0, "1e-4"),
-                   (W1_SLIDER.max_exponent, "1e-2")),
-            hint="MPC1 weight on energy (1/J), as log10; the leftmost position is W1 = 0")
-        self.delta = gui.add_slider("delta (mm)", min=0.5, max=20.0, step=0.5,
-                                    initial_value=v.delta_mm,
-                                    hint="MPC2 tracking bound abs(e) < delta")
-        self.ts = gui.add_slider("T_s (s)", min=0.02, max=0.5, step=0.01,
-                                 initial_value=v.sample_time_s, hint="MPC step")
-        self.th = gui.add_slider("T_H (s)", min=0.02, max=3.0, step=0.01,
-                                 initial_value=v.horizon_s,
-                                 hint="MPC horizon, snapped to whole steps of T_s")
+            "W1 (log10)",
+            min=W1_SLIDER.off_exponent,
+            max=W1_SLIDER.max_exponent,
+            step=W1_SLIDER.step,
+            initial_value=W1_SLIDER.position(v.w1),
+            marks=(
+                (W1_SLIDER.off_exponent, "0"),
+                (-6.0, "1e-6"),
+                (-4.0, "1e-4"),
+                (W1_SLIDER.max_exponent, "1e-2"),
+            ),
+            hint="MPC1 weight on energy (1/J), as log10; the leftmost position is W1 = 0",
+        )
+        self.delta = gui.add_slider(
+            "delta (mm)",
+            min=0.5,
+            max=20.0,
+            step=0.5,
+            initial_value=v.delta_mm,
+            hint="MPC2 tracking bound abs(e) < delta",
+        )
+        self.ts = gui.add_slider(
+            "T_s (s)", min=0.02, max=0.5, step=0.01, initial_value=v.sample_time_s, hint="MPC step"
+        )
+        self.th = gui.add_slider(
+            "T_H (s)",
+            min=0.02,
+            max=3.0,
+            step=0.01,
+            initial_value=v.horizon_s,
+            hint="MPC horizon, snapped to whole steps of T_s",
+        )
         self.w4 = gui.add_slider(
-            "W4 (log10)", min=W4_SLIDER.off_exponent, max=W4_SLIDER.max_exponent,
-            step=W4_SLIDER.step, initial_value=W4_SLIDER.position(v.w4),
-            marks=((W4_SLIDER.off_exponent, "0"), (1.0, "10"), (2.0, "100"),
-                   (4.0, "1e4")),
-            hint="PID+FSA weight on shift loss (N/J), as log10; the leftmost position is 0")
+            "W4 (log10)",
+            min=W4_SLIDER.off_exponent,
+            max=W4_SLIDER.max_exponent,
+            step=W4_SLIDER.step,
+            initial_value=W4_SLIDER.position(v.w4),
+            marks=((W4_SLIDER.off_exponent, "0"), (1.0, "10"), (2.0, "100"), (4.0, "1e4")),
+            hint="PID+FSA weight on shift loss (N/J), as log10; the leftmost position is 0",
+        )
         self.message = gui.add_markdown("")
         self.plant = gui.add_dropdown("Plant", PLANT_KINDS, initial_value=v.plant)
-        self.trajectory = gui.add_dropdown("Trajectory", tuple(TRAJECTORY_PRESETS),
-                                           initial_value=v.trajectory)
-        self.speed = gui.add_dropdown("Speed", SPEEDS, initial_value="1x",
-                                      hint="below 1x: slow motion")
-        self.exaggeration = gui.add_dropdown("Position drawn", EXAGGERATIONS,
-                                             initial_value="1:1")
+        self.trajectory = gui.add_dropdown(
+            "Trajectory", tuple(TRAJECTORY_PRESETS), initial_value=v.trajectory
+        )
+        self.speed = gui.add_dropdown(
+            "Speed", SPEEDS, initial_value="1x", hint="below 1x: slow motion"
+        )
+        self.exaggeration = gui.add_dropdown("Position drawn", EXAGGERATIONS, initial_value="1:1")
         self.graphics = gui.add_dropdown(
-            "Graphics", GRAPHICS, initial_value="auto",
+            "Graphics",
+            GRAPHICS,
+            initial_value="auto",
             hint="low: the 3D view updated once a second, without the floor grid "
-            "(auto: low when the browser renders WebGL in software)")
+            "(auto: low when the browser renders WebGL in software)",
+        )
         self.graphics_note = gui.add_markdown("")
         self.sliders = {s._impl.uuid: s for s in (self.w1, self.delta, self.ts, self.th, self.w4)}
         self._sync_visibility()
-        for handle in (self.controller, self.w1, self.delta, self.ts, self.th, self.w4,
-                       self.plant, self.trajectory):
+        for handle in (
+            self.controller,
+            self.w1,
+            self.delta,
+            self.ts,
+            self.th,
+            self.w4,
+            self.plant,
+            self.trajectory,
+        ):
             handle.on_update(lambda _: self._settings_changed())
-        self.transport.on_click(lambda e: on_transport(
-            {"Pause": "pause", "Play": "play"}.get(e.target.value, e.target.value.lower())))
+        self.transport.on_click(
+            lambda e: on_transport(
+                {"Pause": "pause", "Play": "play"}.get(e.target.value, e.target.value.lower())
+            )
+        )
         for handle in (self.speed, self.exaggeration, self.graphics):
             handle.on_update(lambda _: self._view_changed())
 
     def values(self) -> ControlValues:
         """The settings the controls show now."""
         return ControlValues(
-            controller=self.controller.value, w1=W1_SLIDER.value(self.w1.value),
-            delta_mm=float(self.delta.value), sample_time_s=float(self.ts.value),
+            controller=self.controller.value,
+            w1=W1_SLIDER.value(self.w1.value),
+            delta_mm=float(self.delta.value),
+            sample_time_s=float(self.ts.value),
             horizon_s=snap_horizon_s(self.th.value, self.ts.value),
-            w4=W4_SLIDER.value(self.w4.value), plant=self.plant.value,
-            trajectory=self.trajectory.value)
+            w4=W4_SLIDER.value(self.w4.value),
+            plant=self.plant.value,
+            trajectory=self.trajectory.value,
+        )
 
     def set_values(self, values: ControlValues) -> None:
         """Move every control to ``values`` and apply them once."""
@@ -154,14 +202,16 @@ class ControlPanel:
         except ValueError:
             typed = math.nan
         if not math.isfinite(typed):
-            self.message.content = (f"**{label}:** {text.strip()[:20]!r} is not a number; "
-                                    f"kept {slider.value:g}{unit}")
+            self.message.content = (
+                f"**{label}:** {text.strip()[:20]!r} is not a number; kept {slider.value:g}{unit}"
+            )
             return
         value = min(max(typed, slider.min), slider.max)
         if value != typed:
             self.message.content = (
                 f"**{label}:** {typed:g}{unit} is outside {slider.min:g}..{slider.max:g}"
-                f"{unit}; set to {value:g}{unit}")
+                f"{unit}; set to {value:g}{unit}"
+            )
         else:
             self.message.content = ""
         _assign(slider, value)
@@ -177,7 +227,7 @@ class ControlPanel:
             return
         self._sync_visibility()
         values = self.values()
-        if abs(self.th.value - values.horizon_s) > 1e-9:   # show the horizon that applies
+        if abs(self.th.value - values.horizon_s) > 1e-9:  # show the horizon that applies
             self._quiet = True
             try:
                 _assign(self.th, values.horizon_s)
@@ -187,8 +237,9 @@ class ControlPanel:
 
     def _view_changed(self) -> None:
         speed = float(self.speed.value.rstrip("x"))
-        exaggeration = 1.0 if self.exaggeration.value == "1:1" else float(
-            self.exaggeration.value.lstrip("x"))
+        exaggeration = (
+            1.0 if self.exaggeration.value == "1:1" else float(self.exaggeration.value.lstrip("x"))
+        )
         self._on_view(speed, exaggeration, self.graphics.value)
 
     def _sync_visibility(self) -> None:
@@ -238,19 +289,36 @@ class LivePanel:
         self.error = gui.add_uplot(
             (empty, empty),
             ({"label": "t (s)"}, {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5}),
-            title="tracking error e = x_ref - x", scales=_X_AXIS, aspect=3.2)
+            title="tracking error e = x_ref - x",
+            scales=_X_AXIS,
+            aspect=3.2,
+        )
         self.band = gui.add_uplot(
             (empty,) * 5,
-            ({"label": "t (s)"}, {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5},
-             {"label": "+delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-             {"label": "-delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-             {"label": "beyond band", "stroke": _COLORS[4], "width": 2.0}),
-            title="tracking error e = x_ref - x, band +-delta", scales=_X_AXIS, aspect=3.2,
-            visible=False)
+            (
+                {"label": "t (s)"},
+                {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5},
+                {"label": "+delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
+                {"label": "-delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
+                {"label": "beyond band", "stroke": _COLORS[4], "width": 2.0},
+            ),
+            title="tracking error e = x_ref - x, band +-delta",
+            scales=_X_AXIS,
+            aspect=3.2,
+            visible=False,
+        )
         self.band_note = gui.add_markdown("")
 
-    def update_readouts(self, frame: LiveFrame, figures, since: str, achieved_speed: float,
-                        speed: float, behind: bool, playing: bool) -> None:
+    def update_readouts(
+        self,
+        frame: LiveFrame,
+        figures,
+        since: str,
+        achieved_speed: float,
+        speed: float,
+        behind: bool,
+        playing: bool,
+    ) -> None:
         """Show the figures since the last change, the settings in effect and the state.
 
         ``figures`` is the :class:`~web.trials.Trial` under way; ``since`` says since when.
@@ -263,14 +331,16 @@ class LivePanel:
             f"_{since}_ &nbsp; **E** {m.e_used_kj:.1f} kJ &nbsp; **solve/step** "
             f"{_duration(m.solve_time_last_s)} (max {_duration(m.solve_time_max_s)})  \n"
             f"**in effect:** {frame.config.controller.kind.upper()} {_tuning(frame)}, "
-            f"{frame.config.plant.kind} plant")
+            f"{frame.config.plant.kind} plant"
+        )
         if frame.status != "running":
             state = f"**stopped:** {frame.message}"
         elif not playing:
             state = "paused"
         elif behind:
-            state = (f"**BEHIND REAL TIME:** running at {achieved_speed:.2f}x of the "
-                     f"{speed:g}x asked")
+            state = (
+                f"**BEHIND REAL TIME:** running at {achieved_speed:.2f}x of the {speed:g}x asked"
+            )
         else:
             state = f"real time {speed:g}x (achieved {achieved_speed:.2f}x)"
         self.status.content = state
@@ -288,9 +358,11 @@ class LivePanel:
             band = np.full_like(t, delta)
             beyond = np.sign(e_mm) * np.maximum(np.abs(e_mm) - delta, 0.0)
             self.band.data = (t, e_mm, band, -band, beyond)
-            note = (f"MPC2 keeps abs(e) < {delta:g} mm at its samples, every T_s = "
-                    f"{c.sample_time_s:g} s; between samples e can leave the band (the "
-                    "orange line shows by how much).")
+            note = (
+                f"MPC2 keeps abs(e) < {delta:g} mm at its samples, every T_s = "
+                f"{c.sample_time_s:g} s; between samples e can leave the band (the "
+                "orange line shows by how much)."
+            )
         else:
             self.error.data = (t, e_mm)
             note = ""
@@ -305,29 +377,51 @@ class PlotsPanel:
         empty = np.zeros(1)
         self.position = gui.add_uplot(
             (empty, empty, empty),
-            ({"label": "t (s)"}, {"label": "x (mm)", "stroke": _COLORS[0], "width": 1.5},
-             {"label": "x_ref (mm)", "stroke": _COLORS[1], "dash": (4.0, 3.0)}),
-            title="position vs reference", scales=_X_AXIS, aspect=2.5)
+            (
+                {"label": "t (s)"},
+                {"label": "x (mm)", "stroke": _COLORS[0], "width": 1.5},
+                {"label": "x_ref (mm)", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
+            ),
+            title="position vs reference",
+            scales=_X_AXIS,
+            aspect=2.5,
+        )
         self.level = gui.add_uplot(
-            (empty, empty), ({"label": "t (s)"},
-                             {"label": "level", "stroke": _COLORS[2], "width": 1.5}),
-            title="force level", scales=_X_AXIS, aspect=3.0)
+            (empty, empty),
+            ({"label": "t (s)"}, {"label": "level", "stroke": _COLORS[2], "width": 1.5}),
+            title="force level",
+            scales=_X_AXIS,
+            aspect=3.0,
+        )
         self.pressures = gui.add_uplot(
             (empty,) * (n_chambers + 1),
-            _series(({"label": "t (s)"},) + tuple(
-                {"label": f"p{i + 1} (bar)", "stroke": _COLORS[i % len(_COLORS)]}
-                for i in range(n_chambers))),
-            title="chamber pressures", scales=_X_AXIS, aspect=2.5)
+            _series(
+                ({"label": "t (s)"},)
+                + tuple(
+                    {"label": f"p{i + 1} (bar)", "stroke": _COLORS[i % len(_COLORS)]}
+                    for i in range(n_chambers)
+                )
+            ),
+            title="chamber pressures",
+            scales=_X_AXIS,
+            aspect=2.5,
+        )
         self.power = gui.add_uplot(
             (empty, empty, empty),
-            ({"label": "t (s)"},
-             {"label": "power (kW)", "stroke": _COLORS[4], "scale": "kW"},
-             {"label": "energy (kJ)", "stroke": _COLORS[3], "scale": "kJ"}),
+            (
+                {"label": "t (s)"},
+                {"label": "power (kW)", "stroke": _COLORS[4], "scale": "kW"},
+                {"label": "energy (kJ)", "stroke": _COLORS[3], "scale": "kJ"},
+            ),
             title="line power and cumulative energy",
             scales={**_X_AXIS, "kW": {"auto": True}, "kJ": {"auto": True}},
-            axes=({}, {"scale": "kW", "label": "kW"},
-                  {"scale": "kJ", "side": 1, "label": "kJ", "grid": {"show": False}}),
-            aspect=2.5)
+            axes=(
+                {},
+                {"scale": "kW", "label": "kW"},
+                {"scale": "kJ", "side": 1, "label": "kJ", "grid": {"show": False}},
+            ),
+            aspect=2.5,
+        )
 
     def update(self, history: dict[str, np.ndarray]) -> None:
         """Redraw the charts from the sliding window."""

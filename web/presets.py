@@ -13,7 +13,8 @@ __all__ = ["TRAJECTORY_PRESETS", "DEFAULT_TRAJECTORY"]
 
 def _chain(moves: list[tuple[float, float]]) -> TrajectoryConfig:
     return TrajectoryConfig(
-        segments=[TrajectorySegment(duration_s=d, target_m=x) for d, x in moves])
+        segments=[TrajectorySegment(duration_s=d, target_m=x) for d, x in moves]
+    )
 
 
 def _sine(amplitude_m: float, frequency_hz: float, cycles: int) -> TrajectoryConfig:
@@ -31,9 +32,11 @@ def _sine(amplitude_m: float, frequency_hz: float, cycles: int) -> TrajectoryCon
 DEFAULT_TRAJECTORY = "paper test trajectory (38 s)"
 TRAJECTORY_PRESETS: dict[str, TrajectoryConfig] = {
     DEFAULT_TRAJECTORY: TrajectoryConfig(),
-    "steps +-50 mm (16 s)": _chain([(1, 0.0), (2, 0.05), (3, 0.05), (2, -0.05), (3, -0.05),
-                                    (2, 0.0), (3, 0.0)]),
+    "steps +-50 mm (16 s)": _chain(
+        [(1, 0.0), (2, 0.05), (3, 0.05), (2, -0.05), (3, -0.05), (2, 0.0), (3, 0.0)]
+    ),
     "sine 50 mm, 0.25 Hz (20 s)": _sine(0.05, 0.25, 5),
-    "fine steps +-5 mm (12 s)": _chain([(1, 0.0), (1, 0.005), (2, 0.005), (1, -0.005),
-                                        (2, -0.005), (1, 0.0), (4, 0.0)]),
+    "fine steps +-5 mm (12 s)": _chain(
+        [(1, 0.0), (1, 0.005), (2, 0.005), (1, -0.005), (2, -0.005), (1, 0.0), (4, 0.0)]
+    ),
 }

@@ -53,26 +53,36 @@ class RunsClient:
     @staticmethod
     def _check(response: httpx.Response, what: str) -> None:
         if response.status_code == 401:
-            raise KeyRefused("key refused" if "authorization" in {
-                k.lower() for k in response.request.headers} else "an API key is needed")
+            raise KeyRefused(
+                "key refused"
+                if "authorization" in {k.lower() for k in response.request.headers}
+                else "an API key is needed"
+            )
         if response.status_code >= 400:
-            raise RuntimeError(f"{what} answered {response.status_code}: "
-                               f"{response.text[:300]}")
+            raise RuntimeError(f"{what} answered {response.status_code}: {response.text[:300]}")
 
     def submit(self, config: SimulationConfig, key: str | None = None) -> dict:
         """POST ``config`` as a new run with ``key``; returns the API's answer (id, status...).
 
         Raises :class:`KeyRefused` on 401, RuntimeError on another error answer.
         """
-        response = httpx.post(f"{self.api_url}/v1/runs", json=config.model_dump(mode="json"),
-                              headers=self._headers(key), timeout=self.timeout_s)
+        response = httpx.post(
+            f"{self.api_url}/v1/runs",
+            json=config.model_dump(mode="json"),
+            headers=self._headers(key),
+            timeout=self.timeout_s,
+        )
         self._check(response, "POST /v1/runs")
         return response.json()
 
     def recent(self, limit: int = 10, key: str | None = None) -> list[dict]:
         """The ``limit`` most recent runs of ``key``, newest first as the API orders them."""
-        response = httpx.get(f"{self.api_url}/v1/runs", params={"limit": limit},
-                             headers=self._headers(key), timeout=self.timeout_s)
+        response = httpx.get(
+            f"{self.api_url}/v1/runs",
+            params={"limit": limit},
+            headers=self._headers(key),
+            timeout=self.timeout_s,
+        )
         self._check(response, "GET /v1/runs")
         return list(response.json().get("data", []))
 
@@ -174,14 +184,15 @@ class RunsPoller:
             with self._lock:
                 keys = list(self._users)
             if self.keys_required is None and None not in keys:
-                keys.append(None)   # learn whether the API wants keys
+                keys.append(None)  # learn whether the API wants keys
             for key in keys:
                 runs, error = self._fetch(key)
                 with self._lock:
                     old = self._views.get(key, RunsView())
                     runs = old.runs if runs is None else runs
                     if (runs, error) != (old.runs, old.error) and (
-                            key in self._users or key is None):
+                        key in self._users or key is None
+                    ):
                         self._views[key] = RunsView(runs, error, old.version + 1)
             self._wake.wait(self.period_s)
             self._wake.clear()
@@ -198,17 +209,23 @@ def format_runs_markdown(runs: list[dict] | tuple[dict, ...], api_url: str = "")
     links to each run (status and metrics, JSON) and its time series (CSV)."""
     if not runs:
         return "_no runs yet_"
-    lines = ["| run | status | % | e_rms mm | e_max mm | P_used kW | N_shift | results |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| run | status | % | e_rms mm | e_max mm | P_used kW | N_shift | results |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for run in runs:
         progress = run.get("progress")
         pct = f"{100 * progress:.0f}" if isinstance(progress, (int, float)) else "-"
         run_id = str(run.get("id", "?"))
         base = f"{api_url}/v1/runs/{run_id}"
-        links = (f"[metrics]({base}) [CSV]({base}/timeseries?format=csv)"
-                 if run.get("status") == "succeeded" else f"[status]({base})")
+        links = (
+            f"[metrics]({base}) [CSV]({base}/timeseries?format=csv)"
+            if run.get("status") == "succeeded"
+            else f"[status]({base})"
+        )
         lines.append(
             f"| `{run_id}` | {run.get('status', '?')} | {pct} | "
             f"{_metric(run, 'e_rms_mm', '.2f')} | {_metric(run, 'e_max_mm', '.2f')} | "
-            f"{_metric(run, 'p_used_kw', '.2f')} | {_metric(run, 'n_shift', 'd')} | {links} |")
+            f"{_metric(run, 'p_used_kw', '.2f')} | {_metric(run, 'n_shift', 'd')} | {links} |"
+        )
     return "\n".join(lines)

@@ -34,10 +34,14 @@ class RunsPanel:
         Called on every user action here (keeps the session from idling out).
     """
 
-    def __init__(self, gui: viser.GuiApi, client: RunsClient | None,
-                 poller: RunsPoller | None,
-                 current_config: Callable[[], SimulationConfig],
-                 on_input: Callable[[], None] = lambda: None):
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        client: RunsClient | None,
+        poller: RunsPoller | None,
+        current_config: Callable[[], SimulationConfig],
+        on_input: Callable[[], None] = lambda: None,
+    ):
         self.client = client
         self.poller = poller
         self.key: str | None = None
@@ -46,14 +50,17 @@ class RunsPanel:
         connected = client is not None
         with gui.add_folder("Runs (job API)"):
             with gui.add_form(None) as self.key_form:
-                self.key_box = gui.add_text("API key", "", visible=False,
-                                            hint="your job API key; Enter or 'Use key'")
+                self.key_box = gui.add_text(
+                    "API key", "", visible=False, hint="your job API key; Enter or 'Use key'"
+                )
                 self.use_key = gui.add_button("Use key", visible=False)
-            self.submit = gui.add_button("Submit run", icon=viser.Icon.SEND,
-                                         disabled=not connected)
+            self.submit = gui.add_button("Submit run", icon=viser.Icon.SEND, disabled=not connected)
             self.status = gui.add_markdown(
-                "" if connected else "**Job API not connected**: start the dashboard "
-                "with `ddc serve` or `ddc dashboard --api-url URL` to submit runs.")
+                ""
+                if connected
+                else "**Job API not connected**: start the dashboard "
+                "with `ddc serve` or `ddc dashboard --api-url URL` to submit runs."
+            )
             self.table = gui.add_markdown("" if not connected else "_loading..._")
         self.submit.on_click(lambda _: self.submit_run())
         self.use_key.on_click(lambda _: self.enter_key(self.key_box.value))
@@ -87,8 +94,11 @@ class RunsPanel:
         self.key = key
         self.key_box.value = ""  # type: ignore[misc]  # viser's stubs: read-only
         self.shown_version = -1
-        self.status.content = (f"key accepted (ending `{key[-4:]}`): runs are listed and "
-                               "submitted with it" if key else "no key in use")
+        self.status.content = (
+            f"key accepted (ending `{key[-4:]}`): runs are listed and submitted with it"
+            if key
+            else "no key in use"
+        )
 
     def submit_run(self) -> None:
         """POST the session's settings as a run with this session's key."""
@@ -96,8 +106,9 @@ class RunsPanel:
         if self.client is None:
             return
         if self.keys_required and self.key is None:
-            self.status.content = ("**not submitted:** the job API needs a key; enter "
-                                   "yours under 'API key'")
+            self.status.content = (
+                "**not submitted:** the job API needs a key; enter yours under 'API key'"
+            )
             return
         config = self._current_config()
         try:
@@ -108,10 +119,12 @@ class RunsPanel:
         except Exception as exc:  # network and API errors alike are shown, not raised
             self.status.content = f"**submit failed:** {exc}"
             return
-        self.status.content = (f"submitted run `{answer.get('id', '?')}` "
-                               f"({answer.get('status', '?')}): "
-                               f"{config.controller.kind.upper()}, "
-                               f"{config.plant.kind} plant")
+        self.status.content = (
+            f"submitted run `{answer.get('id', '?')}` "
+            f"({answer.get('status', '?')}): "
+            f"{config.controller.kind.upper()}, "
+            f"{config.plant.kind} plant"
+        )
         if self.poller is not None:
             self.poller.refresh_soon()
 
@@ -129,8 +142,9 @@ class RunsPanel:
         if self.keys_required and self.key is None:
             self.table.content = "_enter your API key to list and submit runs_"
             return
-        self.table.content = (format_runs_markdown(view.runs, self.client.api_url)
-                              + (f"\n\n_{view.error}_" if view.error else ""))
+        self.table.content = format_runs_markdown(view.runs, self.client.api_url) + (
+            f"\n\n_{view.error}_" if view.error else ""
+        )
 
     def close(self) -> None:
         """Stop listing for this session."""

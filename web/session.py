@@ -40,8 +40,7 @@ from .runs_panel import RunsPanel
 from .scene import DdcScene
 from .trials import TrialTracker
 
-__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT",
-           "TAB_ICONS"]
+__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT", "TAB_ICONS"]
 
 log = logging.getLogger(__name__)
 # A late frame is made up for by sending the next ones at once, up to this many.
@@ -51,9 +50,13 @@ CAMERA_POSITION = np.array((0.84, -1.6, 0.55))
 CAMERA_LOOK_AT = np.array((0.84, 0.0, -0.1))
 # The panel's tabs and their icons (viser reads each icon from a zip file the first
 # time: ``web.app.warm_up`` does that before the first session).
-TAB_ICONS = (("Tune", viser.Icon.ADJUSTMENTS), ("Plots", viser.Icon.CHART_LINE),
-             ("Tries", viser.Icon.LIST), ("Runs", viser.Icon.SEND),
-             ("Lab", viser.Icon.INFO_CIRCLE))
+TAB_ICONS = (
+    ("Tune", viser.Icon.ADJUSTMENTS),
+    ("Plots", viser.Icon.CHART_LINE),
+    ("Tries", viser.Icon.LIST),
+    ("Runs", viser.Icon.SEND),
+    ("Lab", viser.Icon.INFO_CIRCLE),
+)
 _FRAMED_WIDTH_PX = 900.0
 _PANEL_WIDTH_PX = 420.0
 # The 3D scene is built once the page has reported its renderer (after the longer
@@ -110,22 +113,28 @@ class DashboardSession:
         Pacing.
     """
 
-    def __init__(self, client: viser.ClientHandle, runs_client: RunsClient | None,
-                 runs_poller: RunsPoller | None, controller_factory: ControllerFactory,
-                 options: SessionOptions = SessionOptions()):
+    def __init__(
+        self,
+        client: viser.ClientHandle,
+        runs_client: RunsClient | None,
+        runs_poller: RunsPoller | None,
+        controller_factory: ControllerFactory,
+        options: SessionOptions = SessionOptions(),
+    ):
         self.client = client
         self.options = options
         self.last_input = time.monotonic()
         base = SimulationConfig()
-        self.simulation = LiveSimulation(config_from_controls(ControlValues(), base),
-                                         controller_factory)
+        self.simulation = LiveSimulation(
+            config_from_controls(ControlValues(), base), controller_factory
+        )
         self.playing = True
         self.speed = 1.0
         self.low_graphics = False
         self.graphics_mode = "auto"
         self.renderer = ""
         self.exaggeration = 1.0
-        self.scene: DdcScene | None = None     # built once the page says how it draws
+        self.scene: DdcScene | None = None  # built once the page says how it draws
         self._scene_due = time.monotonic() + _SCENE_WAIT_S
         self.achieved_speed = 0.0
         self.behind = False
@@ -145,21 +154,28 @@ class DashboardSession:
             tabs = gui.add_tab_group()
             icons = dict(TAB_ICONS)
             with tabs.add_tab("Tune", icons["Tune"]):
-                self.controls = ControlPanel(gui, self._on_settings, self._on_transport,
-                                             self._on_view)
+                self.controls = ControlPanel(
+                    gui, self._on_settings, self._on_transport, self._on_view
+                )
             with tabs.add_tab("Plots", icons["Plots"]):
                 self.plots = PlotsPanel(gui, self.simulation.plant.n_chambers)
             with tabs.add_tab("Tries", icons["Tries"]):
                 self.tries = TriesPanel(gui, self._apply_values, self._export_tries)
             with tabs.add_tab("Runs", icons["Runs"]):
-                self.runs = RunsPanel(gui, runs_client, runs_poller,
-                                      lambda: self.simulation.requested_config, self.touch)
+                self.runs = RunsPanel(
+                    gui,
+                    runs_client,
+                    runs_poller,
+                    lambda: self.simulation.requested_config,
+                    self.touch,
+                )
             with tabs.add_tab("Lab", icons["Lab"]):
                 self.lab = LabPanel(gui, self._apply_values, self._export_window)
             self.bridge = ClientBridge(gui, self._on_info, self._on_typed)
         client.camera.on_update(lambda _: self.touch())
-        self._thread = threading.Thread(target=self._loop, daemon=True,
-                                        name=f"ddc-session-{client.client_id}")
+        self._thread = threading.Thread(
+            target=self._loop, daemon=True, name=f"ddc-session-{client.client_id}"
+        )
         self._thread.start()
 
     # -- callbacks (viser's threads) -------------------------------------------------
@@ -214,14 +230,18 @@ class DashboardSession:
         self._choose_graphics()
 
     def _choose_graphics(self) -> None:
-        software = any(s in self.renderer.lower() for s in ("swiftshader", "llvmpipe",
-                                                            "software", "none"))
+        software = any(
+            s in self.renderer.lower() for s in ("swiftshader", "llvmpipe", "software", "none")
+        )
         self.low_graphics = self.graphics_mode == "low" or (
-            self.graphics_mode == "auto" and software)
+            self.graphics_mode == "auto" and software
+        )
         why = " (software WebGL)" if self.graphics_mode == "auto" and software else ""
         self.controls.graphics_note.content = (
             f"_low graphics{why}: the 3D view is updated once a second_"
-            if self.low_graphics else "_full graphics_")
+            if self.low_graphics
+            else "_full graphics_"
+        )
 
     def _on_info(self, info: dict) -> None:
         """The page's address, size and renderer: URL settings, graphics, framing."""
@@ -236,7 +256,8 @@ class DashboardSession:
         back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
         # Position first: viser's position setter shifts look_at by the same offset.
         self.client.camera.position = tuple(
-            CAMERA_LOOK_AT + back_off * (CAMERA_POSITION - CAMERA_LOOK_AT))
+            CAMERA_LOOK_AT + back_off * (CAMERA_POSITION - CAMERA_LOOK_AT)
+        )
         self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
         if not first:
             return
@@ -251,8 +272,7 @@ class DashboardSession:
         self.touch()
         history, config = self.simulation.history(), self.simulation.config
         content = window_csv(history) if fmt == "csv" else window_json(history, config)
-        self.client.send_file_download(f"ddc-live-window.{fmt}", content,
-                                       save_immediately=True)
+        self.client.send_file_download(f"ddc-live-window.{fmt}", content, save_immediately=True)
 
     def _export_tries(self, fmt: str) -> None:
         self.touch()
@@ -276,7 +296,8 @@ class DashboardSession:
         self.client.gui.add_markdown(
             f"### Session ended\nNo input for {idle_timeout_s / 60:g} min, so this tab's "
             "live session ended and its slot went to others. Reload the page to start "
-            "a new one.")
+            "a new one."
+        )
 
     @property
     def alive(self) -> bool:
@@ -300,14 +321,15 @@ class DashboardSession:
                 target = sim.t_s
             t_before = sim.t_s
             if self.playing and sim.status == "running":
-                target += (period + dropped_s) * self.speed    # one frame of wall time
+                target += (period + dropped_s) * self.speed  # one frame of wall time
                 lag_cap = t_before + self.options.max_lag_s * self.speed
                 capped = target > lag_cap
                 target = min(target, lag_cap)
                 self._advance(target, 0.5 * period)
                 self._measure_speed(time.perf_counter(), sim.t_s)
-                self.behind = capped or (len(self._recent) > 10
-                                         and self.achieved_speed < 0.9 * self.speed)
+                self.behind = capped or (
+                    len(self._recent) > 10 and self.achieved_speed < 0.9 * self.speed
+                )
             else:
                 if self._step_pending and sim.status == "running":
                     self._step_pending = False
@@ -325,7 +347,7 @@ class DashboardSession:
             next_tick += period
             pause = next_tick - time.perf_counter()
             dropped_s = 0.0
-            if pause < -_CATCH_UP_FRAMES * period:   # too far behind: drop those frames
+            if pause < -_CATCH_UP_FRAMES * period:  # too far behind: drop those frames
                 dropped_s = -pause
                 next_tick = time.perf_counter()
             self._stop.wait(max(pause, 0.0))
@@ -367,8 +389,9 @@ class DashboardSession:
                     self.tries.show(self.trials.trials)
             current = self.trials.current()
             since = f"since t = {self.trials.since_s:.1f} s ({self.trials.reason})"
-            self.live.update_readouts(frame, current, since, self.achieved_speed,
-                                      self.speed, self.behind, self.playing)
+            self.live.update_readouts(
+                frame, current, since, self.achieved_speed, self.speed, self.behind, self.playing
+            )
             self.runs.refresh()
         sent = time.perf_counter()
         self.frames_sent += 1

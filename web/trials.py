@@ -42,9 +42,16 @@ class Trial:
 
     def row(self) -> dict:
         """The try as one flat record (export)."""
-        return {"try": self.number, **asdict(self.values), "start_s": self.start_s,
-                "end_s": self.end_s, "e_rms_mm": self.e_rms_mm, "e_max_mm": self.e_max_mm,
-                "p_used_kw": self.p_used_kw, "n_shift": self.n_shift}
+        return {
+            "try": self.number,
+            **asdict(self.values),
+            "start_s": self.start_s,
+            "end_s": self.end_s,
+            "e_rms_mm": self.e_rms_mm,
+            "e_max_mm": self.e_max_mm,
+            "p_used_kw": self.p_used_kw,
+            "n_shift": self.n_shift,
+        }
 
 
 def describe_change(old: SimulationConfig, new: SimulationConfig) -> str:
@@ -77,8 +84,9 @@ class TrialTracker:
         self._energy_kj = 0.0
         self._shifts = 0
 
-    def observe(self, frame: LiveFrame, history: dict[str, np.ndarray],
-                values: ControlValues) -> None:
+    def observe(
+        self, frame: LiveFrame, history: dict[str, np.ndarray], values: ControlValues
+    ) -> None:
         """Take in a frame and the sample window; restart when the settings changed.
 
         ``values`` are the controls that produced the settings in effect.
@@ -88,8 +96,13 @@ class TrialTracker:
         if restarted or changed:
             self._finish()
             old = self._config
-            self.reason = ("reset" if restarted else "start" if old is None
-                           else describe_change(old, frame.config))
+            self.reason = (
+                "reset"
+                if restarted
+                else "start"
+                if old is None
+                else describe_change(old, frame.config)
+            )
             self._version = frame.settings_version
             self._config = frame.config
             self._values = values
@@ -102,7 +115,7 @@ class TrialTracker:
         new = t > self._last_t
         if new.any():
             err = np.abs(history["x_ref_m"][new] - history["x_m"][new])
-            self._sum_e2 += float(np.sum(err ** 2))
+            self._sum_e2 += float(np.sum(err**2))
             self._n += int(err.size)
             self._e_max = max(self._e_max, float(err.max()))
             self._last_t = float(t[new][-1])
@@ -119,12 +132,15 @@ class TrialTracker:
         """The figures of the try under way."""
         span = self.duration_s
         return Trial(
-            number=len(self.trials) + 1, values=self._values, start_s=self.since_s,
+            number=len(self.trials) + 1,
+            values=self._values,
+            start_s=self.since_s,
             end_s=self._now_s,
             e_rms_mm=1e3 * math.sqrt(self._sum_e2 / self._n) if self._n else 0.0,
             e_max_mm=1e3 * self._e_max,
             p_used_kw=(self._energy_kj - self._start_energy_kj) / span if span > 0 else 0.0,
-            n_shift=self._shifts - self._start_shifts)
+            n_shift=self._shifts - self._start_shifts,
+        )
 
     def _finish(self) -> None:
         if self._config is not None and self.duration_s >= MIN_TRIAL_S and self._n:

@@ -75,8 +75,7 @@ class Mpc:
         self._stop[0] = 0
         if self.config.solver == "exact":  # load the compiled kernel before the first step
             n = self.model.horizon_steps
-            MpcProblem(self.model, 0.0, 0.0, 1, np.zeros(n), np.zeros(n)).solve_exact(
-                node_budget=1)
+            MpcProblem(self.model, 0.0, 0.0, 1, np.zeros(n), np.zeros(n)).solve_exact(node_budget=1)
 
     def update(self, **params) -> None:
         """Change W1, W2 (MPC1) or delta_m (MPC2) live, from the next step on.
@@ -89,8 +88,10 @@ class Mpc:
         allowed = sorted(self.config.live_fields)
         unknown = sorted(set(params) - set(allowed))
         if unknown:
-            raise ValueError(f"{', '.join(unknown)}: not live-tunable for {self.config.kind} "
-                             f"(allowed: {', '.join(allowed)}; T_s or T_H need a new Mpc)")
+            raise ValueError(
+                f"{', '.join(unknown)}: not live-tunable for {self.config.kind} "
+                f"(allowed: {', '.join(allowed)}; T_s or T_H need a new Mpc)"
+            )
         model_cls = Mpc1Config if self.config.kind == "mpc1" else Mpc2Config
         self.config = model_cls.model_validate({**self.config.model_dump(), **params})
         if self.model is not None:
@@ -134,8 +135,9 @@ class Mpc:
             raise RuntimeError("Mpc.step: call reset() first")
         if self._predicted is not None:
             self._prediction_errors.append(state.x_m - self._predicted[0])
-        problem = MpcProblem.from_reference(model, t_s, state.x_m, state.v_m_s, state.level,
-                                            reference)
+        problem = MpcProblem.from_reference(
+            model, t_s, state.x_m, state.v_m_s, state.level, reference
+        )
         t0 = time.perf_counter()
         result = self._solve(problem, start)
         self._solve_times.append(time.perf_counter() - t0)
@@ -159,16 +161,23 @@ class Mpc:
         c = self.config
         time_left = None
         if c.time_budget_s is not None:
-            time_left = max(step_start_s + c.time_budget_s - self.budget_reserve_s()
-                            - time.perf_counter(), 0.0)
+            time_left = max(
+                step_start_s + c.time_budget_s - self.budget_reserve_s() - time.perf_counter(), 0.0
+            )
         if c.solver == "de":
-            return problem.solve_de(c.de_maxiter, c.de_popsize, c.seed + len(self._nodes),
-                                    time_budget_s=time_left, stop_flag=self._stop)
+            return problem.solve_de(
+                c.de_maxiter,
+                c.de_popsize,
+                c.seed + len(self._nodes),
+                time_budget_s=time_left,
+                stop_flag=self._stop,
+            )
         warm = None
         if self._plan is not None:
             warm = np.concatenate([self._plan[1:], self._plan[-1:]])
-        return problem.solve_exact(warm, c.node_budget, time_budget_s=time_left,
-                                   stop_flag=self._stop)
+        return problem.solve_exact(
+            warm, c.node_budget, time_budget_s=time_left, stop_flag=self._stop
+        )
 
     def _record(self, result: SolveResult) -> None:
         self.last_result = result
@@ -228,7 +237,8 @@ class Mpc:
             "step_time_max_s": float(step_times.max()) if step_times.size else None,
             "budget_overruns": int(over.sum()),
             "budget_overruns_descheduled": int((over & (cpu_times <= budget)).sum())
-            if budget else 0,
+            if budget
+            else 0,
             "cancelled": self.cancelled,
             "prediction_error_rms_m": float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
             "prediction_error_max_m": float(errors.max()) if errors.size else 0.0,

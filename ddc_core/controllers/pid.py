@@ -97,8 +97,10 @@ class PidFsa:
         """
         unknown = sorted(set(fields) - PidFsaConfig.live_fields)
         if unknown:
-            raise ValueError(f"{', '.join(unknown)}: not live-tunable for pid "
-                             f"(allowed: {', '.join(sorted(PidFsaConfig.live_fields))})")
+            raise ValueError(
+                f"{', '.join(unknown)}: not live-tunable for pid "
+                f"(allowed: {', '.join(sorted(PidFsaConfig.live_fields))})"
+            )
         self.config = PidFsaConfig.model_validate({**self.config.model_dump(), **fields})
         self.w4 = self.config.w4
 
@@ -107,12 +109,23 @@ class PidFsa:
         x_ref, _ = reference.sample(t_s)
         forces = self.forces
         self.force_ref_n = pid_update(
-            self.memory, float(x_ref[0]) - state.x_m, self.gains, forces[0], forces[-1])
+            self.memory, float(x_ref[0]) - state.x_m, self.gains, forces[0], forces[-1]
+        )
         if self.steps % self.fsa_every == 0:
             s = self.system
             self.level_index = fsa_select(
-                self.force_ref_n, self.level_index, state.x_m, self.w4, forces, self.level_p,
-                self.areas, self.dirs, s.dead_volume_m3, s.half_length_m, s.bulk_modulus_pa)
+                self.force_ref_n,
+                self.level_index,
+                state.x_m,
+                self.w4,
+                forces,
+                self.level_p,
+                self.areas,
+                self.dirs,
+                s.dead_volume_m3,
+                s.half_length_m,
+                s.bulk_modulus_pa,
+            )
         self.steps += 1
         return self.level_index + 1
 

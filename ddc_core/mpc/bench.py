@@ -26,8 +26,7 @@ from ..simulation import simulate
 from .exact import VIOLATION_TIE_M
 from .problem import MpcProblem
 
-__all__ = ["CASES", "TARGETS", "run_benchmark", "format_table", "run_and_write",
-           "default_out"]
+__all__ = ["CASES", "TARGETS", "run_benchmark", "format_table", "run_and_write", "default_out"]
 
 CASES = {
     "MPC1 W1=0": {"kind": "mpc1", "w1": 0.0},
@@ -70,9 +69,13 @@ class _RecordingMpc(Mpc):
 
 
 def _closed_loop(controller: dict, n: int, duration_s: float | None):
-    config = SimulationConfig.model_validate({
-        "controller": controller | {"horizon_s": round(0.1 * n, 10), "sample_time_s": 0.1},
-        "plant": {"kind": "ideal"}, "duration_s": duration_s})
+    config = SimulationConfig.model_validate(
+        {
+            "controller": controller | {"horizon_s": round(0.1 * n, 10), "sample_time_s": 0.1},
+            "plant": {"kind": "ideal"},
+            "duration_s": duration_s,
+        }
+    )
     assert not isinstance(config.controller, PidFsaConfig)
     mpc = _RecordingMpc(config.controller)
     result = simulate(config, controller=mpc)
@@ -88,25 +91,28 @@ def _sample_steps(nodes: np.ndarray, count: int) -> list[int]:
 def _enumeration(problem: MpcProblem, measure: bool) -> tuple[float, bool, bool]:
     """Time of enumerating all K^N sequences: (seconds, measured, agrees-with-exact)."""
     model = problem.model
-    total = model.level_count ** model.horizon_steps
+    total = model.level_count**model.horizon_steps
     if measure and total <= _ENUMERATE_MAX:
         t0 = time.perf_counter()
         brute = problem.brute_force()
         elapsed = time.perf_counter() - t0
         exact = problem.solve_exact()
-        agrees = (abs(brute.violation_m - exact.violation_m) <= VIOLATION_TIE_M
-                  and abs(brute.cost - exact.cost) <= 1e-9 * abs(brute.cost))
+        agrees = abs(brute.violation_m - exact.violation_m) <= VIOLATION_TIE_M and abs(
+            brute.cost - exact.cost
+        ) <= 1e-9 * abs(brute.cost)
         return elapsed, True, agrees
     block = np.random.default_rng(0).integers(
-        1, model.level_count + 1, size=(_ESTIMATE_BLOCK, model.horizon_steps))
+        1, model.level_count + 1, size=(_ESTIMATE_BLOCK, model.horizon_steps)
+    )
     t0 = time.perf_counter()
     problem.evaluate(block)
     per_sequence = (time.perf_counter() - t0) / _ESTIMATE_BLOCK
     return per_sequence * total, False, True
 
 
-def _compare_on_samples(mpc: _RecordingMpc, samples: int, de_options: dict,
-                        measure_enumeration: bool) -> dict:
+def _compare_on_samples(
+    mpc: _RecordingMpc, samples: int, de_options: dict, measure_enumeration: bool
+) -> dict:
     steps = _sample_steps(mpc.nodes_per_step, samples)
     times = mpc.solve_times_s
     de_time, de_excess, de_optimal, enum_time, enum_measured, agree = [], [], 0, [], [], True
@@ -124,8 +130,10 @@ def _compare_on_samples(mpc: _RecordingMpc, samples: int, de_options: dict,
             de_excess.append((de.cost - exact.cost) / max(abs(exact.cost), 1e-300))
         if same_band and de.cost <= exact.cost * (1 + 1e-9):
             de_optimal += 1
-        agree &= bool(exact.violation_m <= de.violation_m + VIOLATION_TIE_M
-                      and (worse_violation or exact.cost <= de.cost * (1 + 1e-12)))
+        agree &= bool(
+            exact.violation_m <= de.violation_m + VIOLATION_TIE_M
+            and (worse_violation or exact.cost <= de.cost * (1 + 1e-12))
+        )
         seconds, measured, same = _enumeration(problem, measure_enumeration)
         enum_time.append(seconds)
         enum_measured.append(measured)
@@ -140,24 +148,33 @@ def _compare_on_samples(mpc: _RecordingMpc, samples: int, de_options: dict,
         "de_relative_excess_median": float(np.median(de_excess)) if de_excess else None,
         "enumeration_time_median_s": float(np.median(enum_time)),
         "enumeration_measured": bool(all(enum_measured)),
-        "enumeration_over_exact_time_median": float(np.median(np.array(enum_time)
-                                                              / exact_time)),
+        "enumeration_over_exact_time_median": float(np.median(np.array(enum_time) / exact_time)),
         "exact_never_worse": bool(agree),
     }
 
 
 def _hydraulic_run(duration_s: float | None) -> dict:
-    config = SimulationConfig.model_validate({
-        "controller": CASES["MPC2 delta=3mm"], "plant": {"kind": "hydraulic"},
-        "duration_s": duration_s})
+    config = SimulationConfig.model_validate(
+        {
+            "controller": CASES["MPC2 delta=3mm"],
+            "plant": {"kind": "hydraulic"},
+            "duration_s": duration_s,
+        }
+    )
     simulate(config.model_copy(update={"duration_s": 0.5}))  # load compiled kernels
     result = simulate(config)
     m = result.metrics
-    return {"status": result.status, "simulated_s": m.simulated_s, "wall_s": m.wall_time_s,
-            "real_time_factor": m.real_time_factor, "e_rms_mm": m.e_rms_mm,
-            "e_max_mm": m.e_max_mm, "p_used_kw": m.p_used_kw,
-            "infeasible_steps": m.controller["infeasible_steps"],
-            "prediction_error_rms_mm": m.controller["prediction_error_rms_m"] * 1e3}
+    return {
+        "status": result.status,
+        "simulated_s": m.simulated_s,
+        "wall_s": m.wall_time_s,
+        "real_time_factor": m.real_time_factor,
+        "e_rms_mm": m.e_rms_mm,
+        "e_max_mm": m.e_max_mm,
+        "p_used_kw": m.p_used_kw,
+        "infeasible_steps": m.controller["infeasible_steps"],
+        "prediction_error_rms_mm": m.controller["prediction_error_rms_m"] * 1e3,
+    }
 
 
 def run_benchmark(quick: bool = False, progress=None) -> dict:
@@ -176,7 +193,9 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
             quiet = mpc.retime()
             stats = result.metrics.controller
             row = {
-                "case": name, "horizon_steps": n, "steps": int(len(times)),
+                "case": name,
+                "horizon_steps": n,
+                "steps": int(len(times)),
                 "status": result.status,
                 "solve_median_s": float(np.median(times)),
                 "solve_p99_s": float(np.percentile(times, 99)),
@@ -185,18 +204,26 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
                 "retimed_p99_s": float(np.percentile(quiet, 99)),
                 "retimed_max_s": float(quiet.max()),
                 "step_median_s": result.metrics.controller_time_median_s,
-                "nodes_median": float(np.median(nodes)), "nodes_max": int(nodes.max()),
+                "nodes_median": float(np.median(nodes)),
+                "nodes_max": int(nodes.max()),
                 "all_steps_proven_optimal": stats["unproven_steps"] == 0,
                 "infeasible_steps": stats["infeasible_steps"],
-                "e_rms_mm": result.metrics.e_rms_mm, "p_used_kw": result.metrics.p_used_kw,
+                "e_rms_mm": result.metrics.e_rms_mm,
+                "p_used_kw": result.metrics.p_used_kw,
             }
             row |= _compare_on_samples(mpc, samples, de_options, measure_enumeration=not quick)
             rows.append(row)
     if progress:
         progress("hydraulic MPC2 run")
     hydraulic = _hydraulic_run(duration)
-    report = {"quick": quick, "sample_time_s": 0.1, "de_options": de_options, "rows": rows,
-              "hydraulic_mpc2": hydraulic, "targets": _check_targets(rows, hydraulic)}
+    report = {
+        "quick": quick,
+        "sample_time_s": 0.1,
+        "de_options": de_options,
+        "rows": rows,
+        "hydraulic_mpc2": hydraulic,
+        "targets": _check_targets(rows, hydraulic),
+    }
     return report
 
 
@@ -210,15 +237,30 @@ def _check_targets(rows: list[dict], hydraulic: dict) -> list[dict]:
             for timing in ("solve", "retimed"):
                 key = f"{timing}_{stat}"
                 if limit is not None:
-                    checks.append({"what": f"N={row['horizon_steps']} {row['case']} {key}",
-                                   "value": row[key], "limit": limit,
-                                   "met": row[key] <= limit})
-        checks.append({"what": f"N={row['horizon_steps']} {row['case']} every step exact",
-                       "value": row["all_steps_proven_optimal"], "limit": True,
-                       "met": row["all_steps_proven_optimal"]})
-    checks.append({"what": "hydraulic MPC2 real-time factor", "value":
-                   hydraulic["real_time_factor"], "limit": 100.0,
-                   "met": hydraulic["real_time_factor"] >= 100.0})
+                    checks.append(
+                        {
+                            "what": f"N={row['horizon_steps']} {row['case']} {key}",
+                            "value": row[key],
+                            "limit": limit,
+                            "met": row[key] <= limit,
+                        }
+                    )
+        checks.append(
+            {
+                "what": f"N={row['horizon_steps']} {row['case']} every step exact",
+                "value": row["all_steps_proven_optimal"],
+                "limit": True,
+                "met": row["all_steps_proven_optimal"],
+            }
+        )
+    checks.append(
+        {
+            "what": "hydraulic MPC2 real-time factor",
+            "value": hydraulic["real_time_factor"],
+            "limit": 100.0,
+            "met": hydraulic["real_time_factor"] >= 100.0,
+        }
+    )
     return checks
 
 
@@ -232,7 +274,8 @@ def format_table(report: dict) -> str:
         "| N | case | in-loop median / p99 / max us | re-timed median / p99 / max us "
         "| nodes med/max | exact | DE/exact time | DE optimal | DE worse band "
         "| DE excess med | enum/exact time | e_rms mm | P_used kW |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in report["rows"]:
         enum = f"{r['enumeration_over_exact_time_median']:.2g}"
         enum += "" if r["enumeration_measured"] else " (est.)"
@@ -246,23 +289,38 @@ def format_table(report: dict) -> str:
             f"{r['de_over_exact_time_median']:.3g} | {r['de_found_optimum']} | "
             f"{r['de_worse_violation']} | {'-' if excess is None else f'{excess:.3g}'} | "
             f"{enum} | "
-            f"{r['e_rms_mm']:.3f} | {r['p_used_kw']:.2f} |")
+            f"{r['e_rms_mm']:.3f} | {r['p_used_kw']:.2f} |"
+        )
     h = report["hydraulic_mpc2"]
-    lines += ["", f"Hydraulic plant, MPC2 delta = 3 mm, N = 5: {h['status']}, "
-              f"{h['simulated_s']:g} s simulated in {h['wall_s']:.3f} s = "
-              f"{h['real_time_factor']:.0f}x real time, e_rms {h['e_rms_mm']:.3f} mm, "
-              f"e_max {h['e_max_mm']:.2f} mm, {h['infeasible_steps']} infeasible steps, "
-              f"prediction error rms {h['prediction_error_rms_mm']:.3f} mm", "",
-              "| target | value | limit | met |", "|---|---|---|---|"]
+    lines += [
+        "",
+        f"Hydraulic plant, MPC2 delta = 3 mm, N = 5: {h['status']}, "
+        f"{h['simulated_s']:g} s simulated in {h['wall_s']:.3f} s = "
+        f"{h['real_time_factor']:.0f}x real time, e_rms {h['e_rms_mm']:.3f} mm, "
+        f"e_max {h['e_max_mm']:.2f} mm, {h['infeasible_steps']} infeasible steps, "
+        f"prediction error rms {h['prediction_error_rms_mm']:.3f} mm",
+        "",
+        "| target | value | limit | met |",
+        "|---|---|---|---|",
+    ]
     for c in report["targets"]:
         value = c["value"]
-        shown = (f"{value * 1e6:,.0f} us" if isinstance(value, float) and c["limit"] < 1
-                 else f"{value:.0f}x" if isinstance(value, float) else str(value))
+        shown = (
+            f"{value * 1e6:,.0f} us"
+            if isinstance(value, float) and c["limit"] < 1
+            else f"{value:.0f}x"
+            if isinstance(value, float)
+            else str(value)
+        )
         limit = c["limit"]
-        limit_shown = (f"{limit * 1e6:,.0f} us" if isinstance(limit, float) and limit < 1
-                       else f"{limit:g}x" if isinstance(limit, float) else str(limit))
-        lines.append(f"| {c['what']} | {shown} | {limit_shown} | "
-                     f"{'yes' if c['met'] else 'NO'} |")
+        limit_shown = (
+            f"{limit * 1e6:,.0f} us"
+            if isinstance(limit, float) and limit < 1
+            else f"{limit:g}x"
+            if isinstance(limit, float)
+            else str(limit)
+        )
+        lines.append(f"| {c['what']} | {shown} | {limit_shown} | {'yes' if c['met'] else 'NO'} |")
     return "\n".join(lines)
 
 
@@ -291,8 +349,10 @@ def run_and_write(out: Path | None = None, quick: bool = False, cold: bool = Fal
         report = run_benchmark(quick=quick, progress=say)
         table = format_table(report)
     report["load_average"] = {"before": load_before, "after": os.getloadavg()}
-    report |= {"machine": platform.processor() or platform.machine(),
-               "python": platform.python_version()}
+    report |= {
+        "machine": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+    }
     print(table)
     print(f"load average (1, 5, 15 min) before {load_before}, after {os.getloadavg()}")
     out = Path(out) if out is not None else default_out(quick, cold)

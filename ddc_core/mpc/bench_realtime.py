@@ -31,8 +31,15 @@ from .cold import cold_problems
 from .model import MpcModel
 from .scip import scip_available, solve_scip
 
-__all__ = ["COLD_CASES", "LOOP_CASES", "COLD_SEED", "COLD_COUNT", "BUDGET_S",
-           "run_realtime_benchmark", "format_realtime_table"]
+__all__ = [
+    "COLD_CASES",
+    "LOOP_CASES",
+    "COLD_SEED",
+    "COLD_COUNT",
+    "BUDGET_S",
+    "run_realtime_benchmark",
+    "format_realtime_table",
+]
 
 COLD_CASES = {
     "MPC1 W1=0": {"kind": "mpc1", "w1": 0.0},
@@ -42,8 +49,10 @@ COLD_CASES = {
     "MPC2 delta=3mm": {"kind": "mpc2", "delta_m": 3e-3},
     "MPC2 delta=5mm": {"kind": "mpc2", "delta_m": 5e-3},
 }
-LOOP_CASES = {name: COLD_CASES[name] for name in
-              ("MPC1 W1=0", "MPC1 W1=1e-5", "MPC2 delta=1mm", "MPC2 delta=3mm")}
+LOOP_CASES = {
+    name: COLD_CASES[name]
+    for name in ("MPC1 W1=0", "MPC1 W1=1e-5", "MPC2 delta=1mm", "MPC2 delta=3mm")
+}
 COLD_SEED = 0
 COLD_COUNT = 200
 RETIME = 3
@@ -59,8 +68,9 @@ SCIP_HORIZON = 8
 
 def _config(controller: dict, n: int, sample_time_s: float = 0.1):
     cls = Mpc1Config if controller["kind"] == "mpc1" else Mpc2Config
-    return cls.model_validate(controller | {"sample_time_s": sample_time_s,
-                                            "horizon_s": round(sample_time_s * n, 10)})
+    return cls.model_validate(
+        controller | {"sample_time_s": sample_time_s, "horizon_s": round(sample_time_s * n, 10)}
+    )
 
 
 def _timed(problem, repeats: int = 1):
@@ -85,37 +95,57 @@ def _cold_row(name: str, n: int, count: int) -> dict:
         proven += result.optimal
         infeasible += result.infeasible
     first_a, best_a = np.array(first), np.array(best)
-    return {"case": name, "horizon_steps": n, "problems": count, "proven": proven,
-            "infeasible": infeasible, "median_s": float(np.median(first_a)),
-            "p99_s": float(np.percentile(first_a, 99)), "max_s": float(first_a.max()),
-            "retimed_median_s": float(np.median(best_a)),
-            "retimed_max_s": float(best_a.max()), "nodes_median": float(np.median(nodes)),
-            "nodes_max": int(max(nodes)), "worst_problem": int(np.argmax(best_a))}
+    return {
+        "case": name,
+        "horizon_steps": n,
+        "problems": count,
+        "proven": proven,
+        "infeasible": infeasible,
+        "median_s": float(np.median(first_a)),
+        "p99_s": float(np.percentile(first_a, 99)),
+        "max_s": float(first_a.max()),
+        "retimed_median_s": float(np.median(best_a)),
+        "retimed_max_s": float(best_a.max()),
+        "nodes_median": float(np.median(nodes)),
+        "nodes_max": int(max(nodes)),
+        "worst_problem": int(np.argmax(best_a)),
+    }
 
 
-def _loop(controller: dict, n: int, sample_time_s: float, plant: str,
-          duration_s: float | None):
-    config = SimulationConfig.model_validate({
-        "controller": _config(controller, n, sample_time_s).model_dump(),
-        "plant": {"kind": plant}, "duration_s": duration_s})
+def _loop(controller: dict, n: int, sample_time_s: float, plant: str, duration_s: float | None):
+    config = SimulationConfig.model_validate(
+        {
+            "controller": _config(controller, n, sample_time_s).model_dump(),
+            "plant": {"kind": plant},
+            "duration_s": duration_s,
+        }
+    )
     return simulate(config)
 
 
-def _loop_row(name: str, plant: str, budget_s: float | None,
-              duration_s: float | None) -> dict:
-    result = _loop(LOOP_CASES[name] | {"time_budget_s": budget_s or EXACT_CAP_S}, 50, 0.02,
-                   plant, duration_s)
+def _loop_row(name: str, plant: str, budget_s: float | None, duration_s: float | None) -> dict:
+    result = _loop(
+        LOOP_CASES[name] | {"time_budget_s": budget_s or EXACT_CAP_S}, 50, 0.02, plant, duration_s
+    )
     c, m = result.metrics.controller, result.metrics
-    return {"case": name, "plant": plant, "time_budget_s": budget_s, "status": result.status,
-            "steps": c["steps"], "solve_median_s": c["solve_time_median_s"],
-            "solve_max_s": c["solve_time_max_s"], "step_max_s": c["step_time_max_s"],
-            "nodes_max": c["nodes_max"], "proven_share": c["proven_optimal_share"],
-            "worst_gap": c["worst_gap"],
-            "budget_overruns": c["budget_overruns"] if budget_s else None,
-            "budget_overruns_descheduled": (c["budget_overruns_descheduled"] if budget_s
-                                            else None),
-            "infeasible_steps": c["infeasible_steps"], "e_rms_mm": m.e_rms_mm,
-            "p_used_kw": m.p_used_kw}
+    return {
+        "case": name,
+        "plant": plant,
+        "time_budget_s": budget_s,
+        "status": result.status,
+        "steps": c["steps"],
+        "solve_median_s": c["solve_time_median_s"],
+        "solve_max_s": c["solve_time_max_s"],
+        "step_max_s": c["step_time_max_s"],
+        "nodes_max": c["nodes_max"],
+        "proven_share": c["proven_optimal_share"],
+        "worst_gap": c["worst_gap"],
+        "budget_overruns": c["budget_overruns"] if budget_s else None,
+        "budget_overruns_descheduled": (c["budget_overruns_descheduled"] if budget_s else None),
+        "infeasible_steps": c["infeasible_steps"],
+        "e_rms_mm": m.e_rms_mm,
+        "p_used_kw": m.p_used_kw,
+    }
 
 
 def _scip_rows(count: int) -> list[dict]:
@@ -130,14 +160,24 @@ def _scip_rows(count: int) -> list[dict]:
             if exact.infeasible:  # SCIP must not find a sequence inside the band
                 consistent = scip.infeasible or scip.violation_m > 0
             else:  # SCIP's sequence is never better, its dual bound never above
-                consistent = (exact.cost <= scip.cost * (1 + 1e-12)
-                              and not scip.lower_bound > exact.cost * (1 + 1e-6))
-            rows.append({"case": name, "problem": i, "horizon_steps": SCIP_HORIZON,
-                         "exact_s": exact_s, "scip_s": scip_s,
-                         "scip_proven": scip.optimal or scip.infeasible,
-                         "infeasible": exact.infeasible, "consistent": bool(consistent),
-                         "same_optimum": bool(scip.optimal and abs(scip.cost - exact.cost)
-                                              <= 1e-6 * abs(exact.cost))})
+                consistent = exact.cost <= scip.cost * (
+                    1 + 1e-12
+                ) and not scip.lower_bound > exact.cost * (1 + 1e-6)
+            rows.append(
+                {
+                    "case": name,
+                    "problem": i,
+                    "horizon_steps": SCIP_HORIZON,
+                    "exact_s": exact_s,
+                    "scip_s": scip_s,
+                    "scip_proven": scip.optimal or scip.infeasible,
+                    "infeasible": exact.infeasible,
+                    "consistent": bool(consistent),
+                    "same_optimum": bool(
+                        scip.optimal and abs(scip.cost - exact.cost) <= 1e-6 * abs(exact.cost)
+                    ),
+                }
+            )
     return rows
 
 
@@ -161,15 +201,29 @@ def run_realtime_benchmark(quick: bool = False, progress=None) -> dict:
     for name, controller in LOOP_CASES.items():
         say(f"N=5 closed loop {name}")
         c = _loop(controller, 5, 0.1, "ideal", duration).metrics.controller
-        warm.append({"case": name, "solve_median_s": c["solve_time_median_s"],
-                     "solve_max_s": c["solve_time_max_s"], "steps": c["steps"]})
+        warm.append(
+            {
+                "case": name,
+                "solve_median_s": c["solve_time_median_s"],
+                "solve_max_s": c["solve_time_max_s"],
+                "steps": c["steps"],
+            }
+        )
     scip = []
     if scip_available():
         say("SCIP side by side")
         scip = _scip_rows(1)
-    report = {"quick": quick, "cold_seed": COLD_SEED, "cold_count": count,
-              "budget_s": BUDGET_S, "exact_cap_s": EXACT_CAP_S, "cold": cold, "n50": loop,
-              "n5": warm, "scip": scip}
+    report = {
+        "quick": quick,
+        "cold_seed": COLD_SEED,
+        "cold_count": count,
+        "budget_s": BUDGET_S,
+        "exact_cap_s": EXACT_CAP_S,
+        "cold": cold,
+        "n50": loop,
+        "n5": warm,
+        "scip": scip,
+    }
     report["targets"] = _targets(report)
     return report
 
@@ -185,29 +239,50 @@ def _targets(report: dict) -> list[dict]:
         worst = max(r["max_s"] for r in rows)
         retimed = max(r["retimed_max_s"] for r in rows)
         checks.append(_check(f"cold N={n} max solve (first)", worst, limit, worst <= limit))
-        checks.append(_check(f"cold N={n} max solve (best of {RETIME})", retimed, limit,
-                             retimed <= limit))
+        checks.append(
+            _check(f"cold N={n} max solve (best of {RETIME})", retimed, limit, retimed <= limit)
+        )
         unproven = sum(r["problems"] - r["proven"] for r in rows)
         checks.append(_check(f"cold N={n} every problem proven", unproven, 0, unproven == 0))
     budgeted = [r for r in report["n50"] if r["time_budget_s"] is not None]
     overruns = sum(r["budget_overruns"] for r in budgeted)
-    checks.append(_check("N=50 with budget: steps over the budget", overruns, 0,
-                         overruns == 0))
+    checks.append(_check("N=50 with budget: steps over the budget", overruns, 0, overruns == 0))
     share = min(r["proven_share"] for r in budgeted)
-    checks.append(_check("N=50 with budget: least proven share", share,
-                         PROVEN_SHARE_TARGET, share >= PROVEN_SHARE_TARGET))
+    checks.append(
+        _check(
+            "N=50 with budget: least proven share",
+            share,
+            PROVEN_SHARE_TARGET,
+            share >= PROVEN_SHARE_TARGET,
+        )
+    )
     median = max(r["solve_median_s"] for r in report["n5"])
-    checks.append(_check("N=5 closed loop: largest median solve", median,
-                         LOOP_MEDIAN_TARGET_S, median <= LOOP_MEDIAN_TARGET_S))
+    checks.append(
+        _check(
+            "N=5 closed loop: largest median solve",
+            median,
+            LOOP_MEDIAN_TARGET_S,
+            median <= LOOP_MEDIAN_TARGET_S,
+        )
+    )
     if report["scip"]:
         rows = report["scip"]
         consistent = sum(r["consistent"] for r in rows)
-        checks.append(_check("SCIP: no better sequence, no higher bound", consistent,
-                             len(rows), consistent == len(rows)))
+        checks.append(
+            _check(
+                "SCIP: no better sequence, no higher bound",
+                consistent,
+                len(rows),
+                consistent == len(rows),
+            )
+        )
         proven = [r for r in rows if r["scip_proven"] and not r["infeasible"]]
         same = sum(r["same_optimum"] for r in proven)
-        checks.append(_check("SCIP: same optimum where SCIP proved one", same, len(proven),
-                             same == len(proven)))
+        checks.append(
+            _check(
+                "SCIP: same optimum where SCIP proved one", same, len(proven), same == len(proven)
+            )
+        )
     return checks
 
 
@@ -223,48 +298,72 @@ def _overruns(row: dict) -> str:
 
 def format_realtime_table(report: dict) -> str:
     """The report as Markdown tables (times in ms)."""
-    lines = [f"Cold problems: {report['cold_count']} per case, seed {report['cold_seed']}, "
-             "T_s = 0.1 s, exact (no budget)", "",
-             "| N | case | median / p99 / max ms | best-of-3 median / max ms | nodes med/max "
-             "| proven | infeasible |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Cold problems: {report['cold_count']} per case, seed {report['cold_seed']}, "
+        "T_s = 0.1 s, exact (no budget)",
+        "",
+        "| N | case | median / p99 / max ms | best-of-3 median / max ms | nodes med/max "
+        "| proven | infeasible |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in report["cold"]:
         lines.append(
             f"| {r['horizon_steps']} | {r['case']} | {_ms(r['median_s'])} / {_ms(r['p99_s'])}"
             f" / {_ms(r['max_s'])} | {_ms(r['retimed_median_s'])} / "
             f"{_ms(r['retimed_max_s'])} | {r['nodes_median']:.0f}/{r['nodes_max']} | "
-            f"{r['proven']}/{r['problems']} | {r['infeasible']} |")
-    lines += ["", "Closed loop, N = 50 (T_s = 0.02 s, T_H = 1 s), default trajectory", "",
-              "| case | plant | budget | steps | solve median / max ms | step max ms "
-              "| nodes max | proven | worst gap | over budget (descheduled) | e_rms mm "
-              "| P_used kW |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            f"{r['proven']}/{r['problems']} | {r['infeasible']} |"
+        )
+    lines += [
+        "",
+        "Closed loop, N = 50 (T_s = 0.02 s, T_H = 1 s), default trajectory",
+        "",
+        "| case | plant | budget | steps | solve median / max ms | step max ms "
+        "| nodes max | proven | worst gap | over budget (descheduled) | e_rms mm "
+        "| P_used kW |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in report["n50"]:
-        budget = (f"none (cap {report['exact_cap_s'] * 1e3:g} ms)" if r["time_budget_s"] is None
-                  else f"{r['time_budget_s'] * 1e3:g} ms")
+        budget = (
+            f"none (cap {report['exact_cap_s'] * 1e3:g} ms)"
+            if r["time_budget_s"] is None
+            else f"{r['time_budget_s'] * 1e3:g} ms"
+        )
         lines.append(
             f"| {r['case']} | {r['plant']} | {budget} | {r['steps']} | "
             f"{_ms(r['solve_median_s'])} / {_ms(r['solve_max_s'])} | {_ms(r['step_max_s'])} |"
             f" {r['nodes_max']} | {100 * r['proven_share']:.2f} % | {r['worst_gap']:.2e} | "
             f"{_overruns(r)} | "
-            f"{r['e_rms_mm']:.3f} | {r['p_used_kw']:.2f} |")
-    lines += ["", "| N = 5 closed loop (T_s = 0.1 s) | solve median us | max us |",
-              "|---|---|---|"]
-    lines += [f"| {r['case']} | {r['solve_median_s'] * 1e6:.1f} | "
-              f"{r['solve_max_s'] * 1e6:.0f} |" for r in report["n5"]]
+            f"{r['e_rms_mm']:.3f} | {r['p_used_kw']:.2f} |"
+        )
+    lines += ["", "| N = 5 closed loop (T_s = 0.1 s) | solve median us | max us |", "|---|---|---|"]
+    lines += [
+        f"| {r['case']} | {r['solve_median_s'] * 1e6:.1f} | {r['solve_max_s'] * 1e6:.0f} |"
+        for r in report["n5"]
+    ]
     if report["scip"]:
-        lines += ["", "| SCIP, cold N = 8 | problem | exact ms | SCIP s | SCIP proved "
-                  "| same optimum | consistent |", "|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['case']} | {r['problem']} | {_ms(r['exact_s'])} | "
-                  f"{r['scip_s']:.2f} | {'yes' if r['scip_proven'] else 'no (time limit)'} | "
-                  f"{'infeasible' if r['infeasible'] else 'yes' if r['same_optimum'] else '-'}"
-                  f" | {'yes' if r['consistent'] else 'NO'} |" for r in report["scip"]]
+        lines += [
+            "",
+            "| SCIP, cold N = 8 | problem | exact ms | SCIP s | SCIP proved "
+            "| same optimum | consistent |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['case']} | {r['problem']} | {_ms(r['exact_s'])} | "
+            f"{r['scip_s']:.2f} | {'yes' if r['scip_proven'] else 'no (time limit)'} | "
+            f"{'infeasible' if r['infeasible'] else 'yes' if r['same_optimum'] else '-'}"
+            f" | {'yes' if r['consistent'] else 'NO'} |"
+            for r in report["scip"]
+        ]
     lines += ["", "| target | value | limit | met |", "|---|---|---|---|"]
     for c in report["targets"]:
         value, limit = c["value"], c["limit"]
-        shown = (f"{value * 1e3:,.3f} ms" if isinstance(value, float) and isinstance(
-            limit, float) and limit < 0.5 else f"{value:g}")
-        limit_shown = (f"{limit * 1e3:g} ms" if isinstance(limit, float) and limit < 0.5
-                       else f"{limit:g}")
-        lines.append(f"| {c['what']} | {shown} | {limit_shown} | "
-                     f"{'yes' if c['met'] else 'NO'} |")
+        shown = (
+            f"{value * 1e3:,.3f} ms"
+            if isinstance(value, float) and isinstance(limit, float) and limit < 0.5
+            else f"{value:g}"
+        )
+        limit_shown = (
+            f"{limit * 1e3:g} ms" if isinstance(limit, float) and limit < 0.5 else f"{limit:g}"
+        )
+        lines.append(f"| {c['what']} | {shown} | {limit_shown} | {'yes' if c['met'] else 'NO'} |")
     return "\n".join(lines)

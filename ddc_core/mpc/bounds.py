@@ -28,9 +28,19 @@ import numpy as np
 
 from .clock import CHECK_WORK, expired
 
-__all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "BOUND_MARGIN",
-           "POSITION_SLACK_M", "prepare_tracking", "tracking_to_go", "hold_or_shift",
-           "reach_to_go", "band_to_go", "hold_or_two_shifts"]
+__all__ = [
+    "MODE_TRACKING",
+    "MODE_ENERGY",
+    "MODE_VIOLATION",
+    "BOUND_MARGIN",
+    "POSITION_SLACK_M",
+    "prepare_tracking",
+    "tracking_to_go",
+    "hold_or_shift",
+    "reach_to_go",
+    "band_to_go",
+    "hold_or_two_shifts",
+]
 
 MODE_TRACKING = 0
 MODE_ENERGY = 1
@@ -57,7 +67,7 @@ def prepare_tracking(xr, vr, track_wp, track_w, ct, wt, deadline, stop):
         speed = abs(vr[d])
         # The minimiser in [0, speed] of wt (speed - v)^2 + ct v^3 (root of its slope).
         best = 4.0 * wt * speed / (2.0 * wt + np.sqrt(4.0 * wt * wt + 24.0 * ct * wt * speed))
-        least = wt * (speed - best) ** 2 + ct * best ** 3
+        least = wt * (speed - best) ** 2 + ct * best**3
         coef[d, 6] = coef[d + 1, 6] + least * (1.0 - BOUND_MARGIN)
     rr = np.empty(2 * n)
     for d in range(n):
@@ -86,16 +96,25 @@ def tracking_to_go(d, n, x, v, pwp, coef, wt):
     throttling at any speed (``coef[d, 6]``; the throttling has no other bound there)."""
     r = n - d
     q00, q01, q11 = pwp[r, 0, 0], pwp[r, 0, 1], pwp[r, 1, 1]
-    val = (q00 * x * x + 2.0 * q01 * x * v + q11 * v * v
-           - 2.0 * (x * coef[d, 0] + v * coef[d, 1]) + coef[d, 2])
-    mag = (abs(q00) * x * x + 2.0 * abs(q01 * x * v) + abs(q11) * v * v
-           + 2.0 * (abs(x) * coef[d, 3] + abs(v) * coef[d, 4]) + coef[d, 5])
+    val = (
+        q00 * x * x
+        + 2.0 * q01 * x * v
+        + q11 * v * v
+        - 2.0 * (x * coef[d, 0] + v * coef[d, 1])
+        + coef[d, 2]
+    )
+    mag = (
+        abs(q00) * x * x
+        + 2.0 * abs(q01 * x * v)
+        + abs(q11) * v * v
+        + 2.0 * (abs(x) * coef[d, 3] + abs(v) * coef[d, 4])
+        + coef[d, 5]
+    )
     return max(wt * (val - BOUND_MARGIN * mag), coef[d, 6])
 
 
 @numba.njit(cache=True, nogil=True)
-def hold_or_shift(d, n, x, v, f, shift_cost, limit, xr, vr, prm, powers, steps, pwp,
-                   coef):
+def hold_or_shift(d, n, x, v, f, shift_cost, limit, xr, vr, prm, powers, steps, pwp, coef):
     """MPC1 cost-to-go bound from depth d for W1 > 0.
 
     Either the level (force f) is held to the end, at its exact cost, or it is held for
@@ -117,8 +136,9 @@ def hold_or_shift(d, n, x, v, f, shift_cost, limit, xr, vr, prm, powers, steps, 
         if held * keep >= least or (held * keep >= limit and least >= limit):
             return least
         if d + j < n:
-            least = min(least, held * keep + shift_cost
-                        + tracking_to_go(d + j, n, xj, vj, pwp, coef, wt))
+            least = min(
+                least, held * keep + shift_cost + tracking_to_go(d + j, n, xj, vj, pwp, coef, wt)
+            )
     return min(least, held * keep)
 
 
@@ -136,8 +156,7 @@ def reach_to_go(d, n, x, v, xr, vr, prm, powers, reach):
     for j in range(1, n - d + 1):
         xf = powers[j, 0, 0] * x + powers[j, 0, 1] * v
         vf = powers[j, 1, 0] * x + powers[j, 1, 1] * v
-        ex = max(xr[d + j - 1] - (xf + reach[j, 1]), (xf + reach[j, 0]) - xr[d + j - 1],
-                 0.0)
+        ex = max(xr[d + j - 1] - (xf + reach[j, 1]), (xf + reach[j, 0]) - xr[d + j - 1], 0.0)
         vlo, vhi = vf + reach[j, 2], vf + reach[j, 3]
         ev = max(vr[d + j - 1] - vhi, vlo - vr[d + j - 1], 0.0)
         slow = vlo if vlo > 0.0 else (-vhi if vhi < 0.0 else 0.0)
@@ -181,8 +200,27 @@ def band_to_go(mode, d, n, x, v, f, xr, prm, powers, reach, steps):
 
 
 @numba.njit(cache=True, nogil=True)
-def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit, xr, vr,
-                       prm, powers, steps, pwp, coef, deadline, stop):
+def hold_or_two_shifts(
+    d,
+    n,
+    x,
+    v,
+    k,
+    forces,
+    shift,
+    least_out,
+    least_any,
+    limit,
+    xr,
+    vr,
+    prm,
+    powers,
+    steps,
+    pwp,
+    coef,
+    deadline,
+    stop,
+):
     """:func:`hold_or_shift` with the remainder after the first shift bounded tighter.
 
     Level k is held for j = 0..R-1 samples (exact cost) and then left, or held to the
@@ -216,8 +254,10 @@ def hold_or_two_shifts(d, n, x, v, k, forces, shift, least_out, least_any, limit
             look = evals + CHECK_WORK
             if expired(deadline, stop):
                 return min(best, held * keep), evals
-        cap = min(we * (least_out + least_any) * keep
-                  + tracking_to_go(d + j, n, xj, vj, pwp, coef, wt), best - held * keep)
+        cap = min(
+            we * (least_out + least_any) * keep + tracking_to_go(d + j, n, xj, vj, pwp, coef, wt),
+            best - held * keep,
+        )
         for level in range(forces.shape[0]):
             cost = we * shift[k, level] * keep
             if level == k or not cost < cap:

@@ -48,8 +48,10 @@ def _monotonic_s(typingctx):
         sec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 0))
         nsec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 1))
         f64 = ir.DoubleType()
-        return builder.fadd(builder.sitofp(sec, f64),
-                            builder.fmul(builder.sitofp(nsec, f64), ir.Constant(f64, 1e-9)))
+        return builder.fadd(
+            builder.sitofp(sec, f64),
+            builder.fmul(builder.sitofp(nsec, f64), ir.Constant(f64, 1e-9)),
+        )
 
     return types.float64(), codegen
 

@@ -29,8 +29,9 @@ from .problem import MpcProblem
 __all__ = ["cold_problems", "quintic_reference"]
 
 
-def quintic_reference(times_s: np.ndarray, start_m: float, amplitude_m: float,
-                      t0_s: float, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+def quintic_reference(
+    times_s: np.ndarray, start_m: float, amplitude_m: float, t0_s: float, duration_s: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity of a rest-to-rest quintic move at ``times_s``."""
     tau = np.clip((times_s - t0_s) / duration_s, 0.0, 1.0)
     x = start_m + amplitude_m * tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)

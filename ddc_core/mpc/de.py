@@ -21,9 +21,14 @@ __all__ = ["solve_de", "DE_VIOLATION_PENALTY"]
 DE_VIOLATION_PENALTY = 1e12  # per metre of violation
 
 
-def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15, seed: int = 0,
-             time_budget_s: float | None = None,
-             stop_flag: np.ndarray | None = None) -> SolveResult:
+def solve_de(
+    problem: MpcProblem,
+    maxiter: int = 60,
+    popsize: int = 15,
+    seed: int = 0,
+    time_budget_s: float | None = None,
+    stop_flag: np.ndarray | None = None,
+) -> SolveResult:
     """Minimise one step's cost by differential evolution.
 
     Parameters
@@ -65,10 +70,28 @@ def solve_de(problem: MpcProblem, maxiter: int = 60, popsize: int = 15, seed: in
         return stopped[0] is not None
 
     found = differential_evolution(
-        merit, bounds=[(1, k)] * n, integrality=np.ones(n, dtype=bool), maxiter=maxiter,
-        popsize=popsize, seed=seed, polish=False, vectorized=True, updating="deferred",
-        tol=0.0, callback=should_stop)
+        merit,
+        bounds=[(1, k)] * n,
+        integrality=np.ones(n, dtype=bool),
+        maxiter=maxiter,
+        popsize=popsize,
+        seed=seed,
+        polish=False,
+        vectorized=True,
+        updating="deferred",
+        tol=0.0,
+        callback=should_stop,
+    )
     levels = np.clip(np.rint(found.x), 1, k).astype(np.int64)
     cost, violation = problem.evaluate(levels)
-    return SolveResult(levels, float(cost[0]), float(violation[0]), False, float("nan"),
-                       evaluations[0], bool(violation[0] > 0), "de", stopped[0])
+    return SolveResult(
+        levels,
+        float(cost[0]),
+        float(violation[0]),
+        False,
+        float("nan"),
+        evaluations[0],
+        bool(violation[0] > 0),
+        "de",
+        stopped[0],
+    )

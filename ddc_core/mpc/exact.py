@@ -48,8 +48,16 @@ from .bounds import (
 from .clock import CHECK_WORK, expired
 from .primal import TWO_HOLDS_AFTER_NODES, hold_tails, path_value, stage, two_holds
 
-__all__ = ["MODE_TRACKING", "MODE_ENERGY", "MODE_VIOLATION", "solve_kernel",
-           "VIOLATION_TIE_M", "STOP_REASONS", "CHECK_WORK", "BAD_WARM_START"]
+__all__ = [
+    "MODE_TRACKING",
+    "MODE_ENERGY",
+    "MODE_VIOLATION",
+    "solve_kernel",
+    "VIOLATION_TIE_M",
+    "STOP_REASONS",
+    "CHECK_WORK",
+    "BAD_WARM_START",
+]
 
 # Sequences whose largest violation is within this of the least are tied (MPC2 phase 2).
 VIOLATION_TIE_M = 1e-9
@@ -61,8 +69,37 @@ BAD_WARM_START = -1
 
 
 @numba.njit(cache=True, nogil=True)
-def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm, a, b,
-            powers, reach, steps, pwp, coef, use_bound, cand, bnd, cx, cv, cg, seq, best):
+def _expand(
+    mode,
+    d,
+    n,
+    x,
+    v,
+    kp,
+    g,
+    inc,
+    xr,
+    vr,
+    forces,
+    shift,
+    min_shift,
+    prm,
+    a,
+    b,
+    powers,
+    reach,
+    steps,
+    pwp,
+    coef,
+    use_bound,
+    cand,
+    bnd,
+    cx,
+    cv,
+    cg,
+    seq,
+    best,
+):
     """Bound every child of the node at depth d; keep those below ``inc``, sorted.
 
     For MPC2, each kept child also tries the sequence that holds its level to the end
@@ -76,9 +113,13 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
     # MPC1's box bound costs O(R) a child and seldom prunes unless the reference leaves
     # what the drive can reach: computed for the children only when, from this node, it
     # beats the quadratic bound (20 % less time a node on N = 50 closed-loop steps).
-    box = (use_bound and mode == MODE_TRACKING and not last
-           and reach_to_go(d, n, x, v, xr, vr, prm, powers, reach)
-           > tracking_to_go(d, n, x, v, pwp, coef, prm[2]))
+    box = (
+        use_bound
+        and mode == MODE_TRACKING
+        and not last
+        and reach_to_go(d, n, x, v, xr, vr, prm, powers, reach)
+        > tracking_to_go(d, n, x, v, pwp, coef, prm[2])
+    )
     for k in range(forces.shape[0]):
         f = forces[k]
         x1, v1, cost = stage(mode, x, v, f, kp, k, xr[d], vr[d], shift, prm, g, a, b)
@@ -89,16 +130,32 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
             if mode == MODE_TRACKING:
                 to_go = tracking_to_go(d + 1, n, x1, v1, pwp, coef, prm[2])
                 if box and cost + to_go < inc:
-                    to_go = max(to_go, reach_to_go(d + 1, n, x1, v1, xr, vr, prm, powers,
-                                                    reach))
+                    to_go = max(to_go, reach_to_go(d + 1, n, x1, v1, xr, vr, prm, powers, reach))
                 if prm[0] > 0.0 and cost + to_go < inc:
-                    to_go = max(to_go, hold_or_shift(d + 1, n, x1, v1, f,
-                                                      prm[0] * min_shift[k], inc - cost, xr,
-                                                      vr, prm, powers, steps, pwp, coef))
+                    to_go = max(
+                        to_go,
+                        hold_or_shift(
+                            d + 1,
+                            n,
+                            x1,
+                            v1,
+                            f,
+                            prm[0] * min_shift[k],
+                            inc - cost,
+                            xr,
+                            vr,
+                            prm,
+                            powers,
+                            steps,
+                            pwp,
+                            coef,
+                        ),
+                    )
                 bound += to_go
             else:
-                extra, must_shift = band_to_go(mode, d + 1, n, x1, v1, f, xr, prm, powers,
-                                                reach, steps)
+                extra, must_shift = band_to_go(
+                    mode, d + 1, n, x1, v1, f, xr, prm, powers, reach, steps
+                )
                 if mode == MODE_VIOLATION:
                     bound = max(bound, extra)
                 elif extra < 0.0:
@@ -141,8 +198,28 @@ def _expand(mode, d, n, x, v, kp, g, inc, xr, vr, forces, shift, min_shift, prm,
 
 
 @numba.njit(cache=True, nogil=True)
-def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach,
-                      steps, pwp, coef, warm, budget, deadline, stop, use_bound):
+def _branch_and_bound(
+    mode,
+    s0,
+    prev,
+    xr,
+    vr,
+    forces,
+    shift,
+    prm,
+    a,
+    b,
+    powers,
+    reach,
+    steps,
+    pwp,
+    coef,
+    warm,
+    budget,
+    deadline,
+    stop,
+    use_bound,
+):
     """Depth-first branch and bound; returns (best, value, nodes, lower bound, reason).
 
     ``reason`` is ``_DONE`` (proven) or why it stopped early: ``budget`` nodes visited,
@@ -166,8 +243,7 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     seq = np.empty(n, dtype=np.int64)
     # The node being expanded: its state, level and partial cost.
     node_x, node_v, node_level, node_cost = s0[0], s0[1], prev, 0.0
-    best, inc = hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b,
-                           deadline, stop)
+    best, inc = hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b, deadline, stop)
     d = 0
     expand = True
     nodes = 0
@@ -177,10 +253,37 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
     least_shift = min_shift.min()
     while d >= 0:
         if expand:  # the only call site, which keeps compile time down
-            ncand[d], inc = _expand(mode, d, n, node_x, node_v, node_level, node_cost, inc,
-                                    xr, vr, forces, shift, min_shift, prm, a, b, powers, reach,
-                                    steps, pwp, coef, use_bound, cand, bnd, cx, cv, cg, seq,
-                                    best)
+            ncand[d], inc = _expand(
+                mode,
+                d,
+                n,
+                node_x,
+                node_v,
+                node_level,
+                node_cost,
+                inc,
+                xr,
+                vr,
+                forces,
+                shift,
+                min_shift,
+                prm,
+                a,
+                b,
+                powers,
+                reach,
+                steps,
+                pwp,
+                coef,
+                use_bound,
+                cand,
+                bnd,
+                cx,
+                cv,
+                cg,
+                seq,
+                best,
+            )
             pos[d] = 0
             expand = False
         if pos[d] >= ncand[d] or not bnd[d, pos[d]] < inc:
@@ -199,14 +302,32 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
         work -= levels * (n - d)  # the expansion to come bounds K children over n - d
         nodes += 1
         if nodes == TWO_HOLDS_AFTER_NODES:  # not a quick proof: look for a better incumbent
-            inc = two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b,
-                            deadline, stop)
+            inc = two_holds(
+                mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b, deadline, stop
+            )
         k = cand[d, pos[d]]
         if two_shifts and d < n - 1:  # the costlier bound, only for a child to expand
-            to_go, evals = hold_or_two_shifts(d + 1, n, cx[d, k], cv[d, k], k, forces, shift,
-                                              min_shift[k], least_shift, inc - cg[d, k], xr,
-                                              vr, prm, powers, steps, pwp, coef, deadline,
-                                              stop)
+            to_go, evals = hold_or_two_shifts(
+                d + 1,
+                n,
+                cx[d, k],
+                cv[d, k],
+                k,
+                forces,
+                shift,
+                min_shift[k],
+                least_shift,
+                inc - cg[d, k],
+                xr,
+                vr,
+                prm,
+                powers,
+                steps,
+                pwp,
+                coef,
+                deadline,
+                stop,
+            )
             work -= evals
             if not cg[d, k] + to_go < inc:
                 pos[d] += 1
@@ -230,8 +351,29 @@ def _branch_and_bound(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, 
 
 
 @numba.njit(cache=True, nogil=True)
-def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach, steps,
-                 pwp, track_wp, track_w, warm, budget, deadline, stop, use_bound):
+def solve_kernel(
+    mode,
+    s0,
+    prev,
+    xr,
+    vr,
+    forces,
+    shift,
+    prm,
+    a,
+    b,
+    powers,
+    reach,
+    steps,
+    pwp,
+    track_wp,
+    track_w,
+    warm,
+    budget,
+    deadline,
+    stop,
+    use_bound,
+):
     """Solve one MPC step exactly.
 
     Parameters
@@ -276,14 +418,34 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
             return warm, np.nan, 0.0, 0, np.nan, BAD_WARM_START, False
     coef = np.zeros((xr.shape[0] + 1, 7))
     if mode == MODE_TRACKING and use_bound:
-        coef, use_bound = prepare_tracking(xr, vr, track_wp, track_w, prm[1], prm[2],
-                                           deadline, stop)  # cut: partial costs only
+        coef, use_bound = prepare_tracking(
+            xr, vr, track_wp, track_w, prm[1], prm[2], deadline, stop
+        )  # cut: partial costs only
     phase, params = mode, prm
     nodes, infeasible, least = 0, False, 0.0
     while True:
         best, value, used, lower, reason = _branch_and_bound(
-            phase, s0, prev, xr, vr, forces, shift, params, a, b, powers, reach, steps, pwp,
-            coef, start, budget - nodes, deadline, stop, use_bound)
+            phase,
+            s0,
+            prev,
+            xr,
+            vr,
+            forces,
+            shift,
+            params,
+            a,
+            b,
+            powers,
+            reach,
+            steps,
+            pwp,
+            coef,
+            start,
+            budget - nodes,
+            deadline,
+            stop,
+            use_bound,
+        )
         complete = reason == _DONE
         nodes += used
         if phase == MODE_ENERGY and value == np.inf and complete and not infeasible:
@@ -297,16 +459,20 @@ def solve_kernel(mode, s0, prev, xr, vr, forces, shift, prm, a, b, powers, reach
             if complete:  # then the least energy within the widened band
                 phase, start = MODE_ENERGY, best
                 continue
-            value = path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
-                                a, b)
+            value = path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params, a, b)
             lower = 0.0
         elif value == np.inf:  # stopped before any sequence met the band
-            least = path_value(MODE_VIOLATION, s0, prev, best, xr, vr, forces, shift, prm,
-                                a, b)
+            least = path_value(MODE_VIOLATION, s0, prev, best, xr, vr, forces, shift, prm, a, b)
             params = prm.copy()
             params[4] = np.inf
-            value = path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params,
-                                a, b)
+            value = path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params, a, b)
             lower, infeasible = 0.0, least > 0.0
-        return (best + 1, value, least, nodes, value if complete else min(lower, value),
-                reason, infeasible)
+        return (
+            best + 1,
+            value,
+            least,
+            nodes,
+            value if complete else min(lower, value),
+            reason,
+            infeasible,
+        )

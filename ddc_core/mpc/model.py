@@ -95,8 +95,9 @@ class MpcModel:
         """Shift losses (K, K) in J at position ``x_m``; equals ``shift_loss_table(x_m)``."""
         return self.shift_table_at_zero + x_m * self.shift_table_slope
 
-    def set_weights(self, w1: float | None = None, w2: float | None = None,
-                    delta_m: float | None = None) -> None:
+    def set_weights(
+        self, w1: float | None = None, w2: float | None = None, delta_m: float | None = None
+    ) -> None:
         """Set W1, W2 (MPC1) or delta (MPC2), keeping the others, and rebuild what
         depends on them. Values are not range-checked here (the config models do that)."""
         th = self.horizon_s
@@ -141,14 +142,14 @@ class MpcModel:
             h = np.zeros((2 * r, r))
             for row in range(r):
                 for col in range(row + 1):
-                    h[2 * row:2 * row + 2, col] = imp[row - col]
-            p = self.powers[1:r + 1].reshape(2 * r, 2)
+                    h[2 * row : 2 * row + 2, col] = imp[row - col]
+            p = self.powers[1 : r + 1].reshape(2 * r, 2)
             q_sqrt = np.tile([np.sqrt(self.w2), 1.0], r)
             basis, tri = np.linalg.qr(q_sqrt[:, None] * h)
             keep = np.abs(np.diag(tri)) > 1e-12 * np.abs(tri).max()
             basis = basis[:, keep]
             w = np.diag(q_sqrt**2) - (q_sqrt[:, None] * basis) @ (basis.T * q_sqrt[None, :])
             w = 0.5 * (w + w.T)
-            self.track_w[r, :2 * r, :2 * r] = w
-            self.track_wp[r, :2 * r] = w @ p
+            self.track_w[r, : 2 * r, : 2 * r] = w
+            self.track_wp[r, : 2 * r] = w @ p
             self.track_pwp[r] = p.T @ w @ p

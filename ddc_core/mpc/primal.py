@@ -79,8 +79,9 @@ def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b, deadline,
         for k in range(forces.shape[0]):
             xk, vk, gk, kk = x, v, g, kp
             for t in range(j, n):
-                xk, vk, gk = stage(mode, xk, vk, forces[k], kk, k, xr[t], vr[t], shift,
-                                    prm, gk, a, b)
+                xk, vk, gk = stage(
+                    mode, xk, vk, forces[k], kk, k, xr[t], vr[t], shift, prm, gk, a, b
+                )
                 kk = k
                 if not gk < inc:
                     break
@@ -118,8 +119,9 @@ def two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b, deadl
                     return inc
                 work = CHECK_WORK
             work -= levels * (n - m + 1)
-            x, v, g = stage(mode, x, v, forces[k1], kp, k1, xr[m - 1], vr[m - 1], shift, prm,
-                            g, a, b)
+            x, v, g = stage(
+                mode, x, v, forces[k1], kp, k1, xr[m - 1], vr[m - 1], shift, prm, g, a, b
+            )
             kp = k1
             if not g < inc:
                 break
@@ -128,8 +130,9 @@ def two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b, deadl
                     continue
                 xk, vk, gk, kk = x, v, g, k1
                 for t in range(m, n):
-                    xk, vk, gk = stage(mode, xk, vk, forces[k2], kk, k2, xr[t], vr[t], shift,
-                                       prm, gk, a, b)
+                    xk, vk, gk = stage(
+                        mode, xk, vk, forces[k2], kk, k2, xr[t], vr[t], shift, prm, gk, a, b
+                    )
                     kk = k2
                     if not gk < inc:
                         break

@@ -103,8 +103,9 @@ class MpcProblem:
         Reference positions and velocities at ``t + n T_s``, n = 1..N.
     """
 
-    def __init__(self, model: MpcModel, x_m: float, v_m_s: float, previous_level: int,
-                 x_ref_m, v_ref_m_s):
+    def __init__(
+        self, model: MpcModel, x_m: float, v_m_s: float, previous_level: int, x_ref_m, v_ref_m_s
+    ):
         n, levels = model.horizon_steps, model.level_count
         if not 1 <= int(previous_level) <= levels:
             raise ValueError(f"previous_level: must be 1..{levels}, got {previous_level}")
@@ -119,8 +120,9 @@ class MpcProblem:
         self.shift_table_j = model.shift_table(float(x_m))
 
     @classmethod
-    def from_reference(cls, model: MpcModel, t_s: float, x_m: float, v_m_s: float,
-                       previous_level: int, reference) -> MpcProblem:
+    def from_reference(
+        cls, model: MpcModel, t_s: float, x_m: float, v_m_s: float, previous_level: int, reference
+    ) -> MpcProblem:
         """Build with the preview ``reference.sample(t_s + n T_s)``, n = 1..N."""
         times = t_s + model.sample_time_s * np.arange(1, model.horizon_steps + 1)
         x_ref, v_ref = reference.sample(times)
@@ -134,8 +136,15 @@ class MpcProblem:
     def parameters(self) -> np.ndarray:
         """(energy weight, throttle weight, tracking weight, W2, delta) for the kernels."""
         m = self.model
-        return np.array([m.energy_weight, m.energy_weight * m.throttle_coefficient
-                         * m.sample_time_s, m.tracking_weight, m.w2, m.delta_m])
+        return np.array(
+            [
+                m.energy_weight,
+                m.energy_weight * m.throttle_coefficient * m.sample_time_s,
+                m.tracking_weight,
+                m.w2,
+                m.delta_m,
+            ]
+        )
 
     def evaluate(self, levels) -> tuple[np.ndarray, np.ndarray]:
         """Cost and band violation of a batch of sequences, vectorised.
@@ -199,17 +208,24 @@ class MpcProblem:
             tied = viol <= viol.min() + VIOLATION_TIE_M
             i = int(np.flatnonzero(tied)[np.argmin(cost[tied])])
             if viol[i] < best_viol - VIOLATION_TIE_M or (
-                    viol[i] <= best_viol + VIOLATION_TIE_M and cost[i] < best_cost):
+                viol[i] <= best_viol + VIOLATION_TIE_M and cost[i] < best_cost
+            ):
                 digits = [i // k**r % k for r in range(tail - 1, -1, -1)]
                 best_viol, best_cost = float(viol[i]), float(cost[i])
                 best = np.array([*prefix, *digits], dtype=np.int64) + 1
         assert best is not None
-        return SolveResult(best, best_cost, best_viol, True, best_cost, total,
-                           best_viol > 0, "brute_force")
+        return SolveResult(
+            best, best_cost, best_viol, True, best_cost, total, best_viol > 0, "brute_force"
+        )
 
-    def solve_exact(self, warm_start=None, node_budget: int | None = None,
-                    cost_to_go_bound: bool = True, time_budget_s: float | None = None,
-                    stop_flag: np.ndarray | None = None) -> SolveResult:
+    def solve_exact(
+        self,
+        warm_start=None,
+        node_budget: int | None = None,
+        cost_to_go_bound: bool = True,
+        time_budget_s: float | None = None,
+        stop_flag: np.ndarray | None = None,
+    ) -> SolveResult:
         """Global optimum by branch and bound (:mod:`ddc_core.mpc.exact`).
 
         Parameters
@@ -239,30 +255,69 @@ class MpcProblem:
         else:
             warm = np.asarray(warm_start, dtype=np.int64)
             if warm.shape != (n,):
-                raise ValueError(f"warm_start: needs {n} levels in 1..{m.level_count}, "
-                                 f"got shape {warm.shape}")
+                raise ValueError(
+                    f"warm_start: needs {n} levels in 1..{m.level_count}, got shape {warm.shape}"
+                )
         deadline = math.inf if time_budget_s is None else t0 + float(time_budget_s)
         levels, value, violation, nodes, lower, reason, infeasible = solve_kernel(
-            MODE_TRACKING if m.kind == "mpc1" else MODE_ENERGY, self.state,
-            self.previous_level - 1, self.x_ref_m, self.v_ref_m_s, m.forces_n,
-            self.shift_table_j, self.parameters(), m.a, m.b, m.powers, m.reach,
-            m.step_response, m.track_pwp, m.track_wp, m.track_w, warm,
-            _NO_NODE_BUDGET if node_budget is None else node_budget, deadline,
-            _NEVER_STOP if stop_flag is None else stop_flag, cost_to_go_bound)
+            MODE_TRACKING if m.kind == "mpc1" else MODE_ENERGY,
+            self.state,
+            self.previous_level - 1,
+            self.x_ref_m,
+            self.v_ref_m_s,
+            m.forces_n,
+            self.shift_table_j,
+            self.parameters(),
+            m.a,
+            m.b,
+            m.powers,
+            m.reach,
+            m.step_response,
+            m.track_pwp,
+            m.track_wp,
+            m.track_w,
+            warm,
+            _NO_NODE_BUDGET if node_budget is None else node_budget,
+            deadline,
+            _NEVER_STOP if stop_flag is None else stop_flag,
+            cost_to_go_bound,
+        )
         if reason == BAD_WARM_START:
-            raise ValueError(f"warm_start: needs {n} levels in 1..{m.level_count}, "
-                             f"got {warm.min()}..{warm.max()}")
-        return SolveResult(levels, value, violation, reason == 0, lower, nodes, infeasible,
-                           "exact", STOP_REASONS[reason])
+            raise ValueError(
+                f"warm_start: needs {n} levels in 1..{m.level_count}, "
+                f"got {warm.min()}..{warm.max()}"
+            )
+        return SolveResult(
+            levels,
+            value,
+            violation,
+            reason == 0,
+            lower,
+            nodes,
+            infeasible,
+            "exact",
+            STOP_REASONS[reason],
+        )
 
-    def solve_de(self, maxiter: int = 60, popsize: int = 15, seed: int = 0,
-                 time_budget_s: float | None = None,
-                 stop_flag: np.ndarray | None = None) -> SolveResult:
+    def solve_de(
+        self,
+        maxiter: int = 60,
+        popsize: int = 15,
+        seed: int = 0,
+        time_budget_s: float | None = None,
+        stop_flag: np.ndarray | None = None,
+    ) -> SolveResult:
         """Differential evolution with integrality, as the paper (see :mod:`.de`)."""
         from .de import solve_de
 
-        return solve_de(self, maxiter=maxiter, popsize=popsize, seed=seed,
-                        time_budget_s=time_budget_s, stop_flag=stop_flag)
+        return solve_de(
+            self,
+            maxiter=maxiter,
+            popsize=popsize,
+            seed=seed,
+            time_budget_s=time_budget_s,
+            stop_flag=stop_flag,
+        )
 
 
 class _Sums:
@@ -281,14 +336,17 @@ class _Sums:
         for name, value in vars(self).items():
             setattr(self, name, np.repeat(value, k))
 
-    def add_stage(self, problem: MpcProblem, step: int, previous: np.ndarray,
-                  level: np.ndarray) -> None:
+    def add_stage(
+        self, problem: MpcProblem, step: int, previous: np.ndarray, level: np.ndarray
+    ) -> None:
         """Apply 0-based ``level`` after ``previous`` at sample ``step``."""
         m = problem.model
         a, b, force = m.a, m.b, m.forces_n[level]
         self.shift = self.shift + problem.shift_table_j[previous, level]
-        self.x, self.v = (a[0, 0] * self.x + a[0, 1] * self.v + b[0] * force,
-                          a[1, 0] * self.x + a[1, 1] * self.v + b[1] * force)
+        self.x, self.v = (
+            a[0, 0] * self.x + a[0, 1] * self.v + b[0] * force,
+            a[1, 0] * self.x + a[1, 1] * self.v + b[1] * force,
+        )
         self.throttle = self.throttle + np.abs(self.v) ** 3
         e = problem.x_ref_m[step] - self.x
         self.tracking = self.tracking + (m.w2 * e**2 + (problem.v_ref_m_s[step] - self.v) ** 2)

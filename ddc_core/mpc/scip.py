@@ -31,8 +31,9 @@ def scip_available() -> bool:
     return True
 
 
-def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
-               relative_gap: float = 1e-9) -> SolveResult:
+def solve_scip(
+    problem: MpcProblem, time_limit_s: float = 60.0, relative_gap: float = 1e-9
+) -> SolveResult:
     """Solve one step's problem with SCIP.
 
     Parameters
@@ -58,8 +59,9 @@ def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
     n, levels = m.horizon_steps, m.level_count
     we, ct, wt, w2, band = problem.parameters()
     mpa = m.levels.pressures_pa / 1e6  # (K, chambers), MPa
-    weights = 0.5 * chamber_volumes(m.system, float(problem.state[0])) \
-        / m.system.bulk_modulus_pa * 1e12  # J per MPa^2
+    weights = (
+        0.5 * chamber_volumes(m.system, float(problem.state[0])) / m.system.bulk_modulus_pa * 1e12
+    )  # J per MPa^2
     scip = Model("ddc-mpc-step")
     scip.hideOutput()
     scip.setParam("limits/time", float(time_limit_s))
@@ -76,16 +78,13 @@ def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
         scip.addCons(quicksum(pick) == 1)
         force = quicksum(float(m.forces_n[k]) * pick[k] for k in range(levels))
         x_next, v_next = scip.addVar(lb=None, ub=None), scip.addVar(lb=None, ub=None)
-        scip.addCons(x_next == m.a[0, 0] * position + m.a[0, 1] * velocity
-                     + 1e3 * m.b[0] * force)
-        scip.addCons(v_next == m.a[1, 0] * position + m.a[1, 1] * velocity
-                     + 1e3 * m.b[1] * force)
+        scip.addCons(x_next == m.a[0, 0] * position + m.a[0, 1] * velocity + 1e3 * m.b[0] * force)
+        scip.addCons(v_next == m.a[1, 0] * position + m.a[1, 1] * velocity + 1e3 * m.b[1] * force)
         position, velocity = x_next, v_next
         now = []
         for i, weight in enumerate(weights):
             pressure = scip.addVar(lb=None, ub=None)
-            scip.addCons(pressure == quicksum(float(mpa[k, i]) * pick[k]
-                                              for k in range(levels)))
+            scip.addCons(pressure == quicksum(float(mpa[k, i]) * pick[k] for k in range(levels)))
             square = scip.addVar(lb=0.0)
             scip.addCons(square >= (pressure - previous[i]) * (pressure - previous[i]))
             terms.append((we * weight, square))
@@ -113,14 +112,29 @@ def solve_scip(problem: MpcProblem, time_limit_s: float = 60.0,
     if scip.getNSols() == 0:
         hold = np.full(n, problem.previous_level)
         cost, violation = problem.evaluate(hold)
-        return SolveResult(hold, float(cost[0]), float(violation[0]), False, float("nan"), 0,
-                           status == "infeasible", "scip", None if status == "infeasible"
-                           else "time_budget")
+        return SolveResult(
+            hold,
+            float(cost[0]),
+            float(violation[0]),
+            False,
+            float("nan"),
+            0,
+            status == "infeasible",
+            "scip",
+            None if status == "infeasible" else "time_budget",
+        )
     best = scip.getBestSol()
     assert best is not None
     chosen = np.array([1 + int(np.argmax([best[var] for var in row])) for row in picks])
     cost, violation = problem.evaluate(chosen)
-    return SolveResult(chosen, float(cost[0]), float(violation[0]), status == "optimal",
-                       float(scip.getDualbound()) / scale, int(scip.getNNodes()), False,
-                       "scip",
-                       None if status == "optimal" else "time_budget")
+    return SolveResult(
+        chosen,
+        float(cost[0]),
+        float(violation[0]),
+        status == "optimal",
+        float(scip.getDualbound()) / scale,
+        int(scip.getNNodes()),
+        False,
+        "scip",
+        None if status == "optimal" else "time_budget",
+    )

@@ -20,8 +20,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import spearmanr
 
-__all__ = ["Claim", "judge_claims", "robust_trend", "tracking_rows", "tradeoff",
-           "TRACKING_E_MAX_MM", "TREND_THRESHOLD", "TUNED_TOLERANCE", "SEVERAL"]
+__all__ = [
+    "Claim",
+    "judge_claims",
+    "robust_trend",
+    "tracking_rows",
+    "tradeoff",
+    "TRACKING_E_MAX_MM",
+    "TREND_THRESHOLD",
+    "TUNED_TOLERANCE",
+    "SEVERAL",
+]
 
 SEVERAL = 3.0  # "several times": at least this ratio
 TRACKING_E_MAX_MM = 15.0
@@ -78,9 +87,12 @@ def _direction(x, y, sign: int) -> tuple[bool, str]:
 def tracking_rows(rows: list[dict]) -> tuple[list[dict], list[dict]]:
     """Split ``rows`` into those that still track (completed, e_max within the limit) and
     the rest."""
+
     def tracks(r: dict) -> bool:
         return r.get("status", "completed") == "completed" and (
-            r.get("e_max_mm", 0.0) <= TRACKING_E_MAX_MM)
+            r.get("e_max_mm", 0.0) <= TRACKING_E_MAX_MM
+        )
+
     return [r for r in rows if tracks(r)], [r for r in rows if not tracks(r)]
 
 
@@ -96,7 +108,9 @@ def _dropped(lost: list[dict], name: str) -> str:
         return ""
     return "; not tracking, left out: " + ", ".join(
         f"{name} = {r['value']:g} (e_max {r['e_max_mm']:.3g} mm, e_mse {r['e_mse_mm2']:.3g} "
-        f"mm^2, P_used {r['p_used_kw']:.3g} kW)" for r in lost)
+        f"mm^2, P_used {r['p_used_kw']:.3g} kW)"
+        for r in lost
+    )
 
 
 def tradeoff(number: int, text: str, rows: list[dict], name: str) -> Claim:
@@ -104,14 +118,19 @@ def tradeoff(number: int, text: str, rows: list[dict], name: str) -> Claim:
     kept, lost = tracking_rows(rows)
     x, mse, power = _arrays(kept)
     if len(kept) < 3:
-        return Claim(number, text, False, f"only {len(kept)} points still track"
-                     + _dropped(lost, name))
+        return Claim(
+            number, text, False, f"only {len(kept)} points still track" + _dropped(lost, name)
+        )
     ok_e, why_e = _direction(x, mse, +1)
     ok_p, why_p = _direction(x, power, -1)
-    return Claim(number, text, ok_e and ok_p,
-                 f"over {name} = {x.min():g}..{x.max():g} ({len(kept)} tracking points): "
-                 f"e_mse {', '.join(f'{v:.3g}' for v in mse)} mm^2 ({why_e}); P_used "
-                 f"{', '.join(f'{v:.3g}' for v in power)} kW ({why_p})" + _dropped(lost, name))
+    return Claim(
+        number,
+        text,
+        ok_e and ok_p,
+        f"over {name} = {x.min():g}..{x.max():g} ({len(kept)} tracking points): "
+        f"e_mse {', '.join(f'{v:.3g}' for v in mse)} mm^2 ({why_e}); P_used "
+        f"{', '.join(f'{v:.3g}' for v in power)} kW ({why_p})" + _dropped(lost, name),
+    )
 
 
 def _claim1(rows: list[dict]) -> Claim:
@@ -119,19 +138,24 @@ def _claim1(rows: list[dict]) -> Claim:
     kept, lost = tracking_rows(rows)
     x, mse, _ = _arrays(kept)
     if len(kept) < 3 or x.min() >= 0.5 or x.max() < 0.5:
-        return Claim(1, text, False, f"{len(kept)} tracking points do not span 0.5 s"
-                     + _dropped(lost, "T_H"))
+        return Claim(
+            1, text, False, f"{len(kept)} tracking points do not span 0.5 s" + _dropped(lost, "T_H")
+        )
     at_half = mse[np.argmin(np.abs(x - 0.5))]
     gain_to_half = mse[0] - at_half
     beyond = at_half - mse[x >= 0.5].min()
     falls, why = _direction(x[x <= 0.5], mse[x <= 0.5], -1)
     ok = falls and gain_to_half > 0 and beyond <= PLATEAU_SHARE * gain_to_half
     share = beyond / gain_to_half * 100 if gain_to_half > 0 else float("nan")
-    return Claim(1, text, ok,
-                 f"e_mse {mse[0]:.3g} mm^2 at T_H = {x[0]:g} s, {at_half:.3g} at 0.5 s "
-                 f"(up to 0.5 s: {why}); the best beyond 0.5 s improves it by {beyond:.3g} "
-                 f"mm^2 more ({share:.0f} % of the gain up to 0.5 s; reproduced when at "
-                 f"most {PLATEAU_SHARE * 100:.0f} %)" + _dropped(lost, "T_H"))
+    return Claim(
+        1,
+        text,
+        ok,
+        f"e_mse {mse[0]:.3g} mm^2 at T_H = {x[0]:g} s, {at_half:.3g} at 0.5 s "
+        f"(up to 0.5 s: {why}); the best beyond 0.5 s improves it by {beyond:.3g} "
+        f"mm^2 more ({share:.0f} % of the gain up to 0.5 s; reproduced when at "
+        f"most {PLATEAU_SHARE * 100:.0f} %)" + _dropped(lost, "T_H"),
+    )
 
 
 def _least_in_band(history, target: float) -> float | None:
@@ -142,34 +166,57 @@ def _least_in_band(history, target: float) -> float | None:
 
 def _claim6(tuned: dict[str, dict], target: float) -> Claim:
     pid = tuned["pid"]
-    ratios = {k: (pid["p_used_kw"] / max(tuned[k]["p_used_kw"], 1e-12),
-                  pid["n_shift"] / max(tuned[k]["n_shift"], 1)) for k in ("mpc1", "mpc2")}
+    ratios = {
+        k: (
+            pid["p_used_kw"] / max(tuned[k]["p_used_kw"], 1e-12),
+            pid["n_shift"] / max(tuned[k]["n_shift"], 1),
+        )
+        for k in ("mpc1", "mpc2")
+    }
     off = {k: r["e_mse_mm2"] / target - 1 for k, r in tuned.items()}
     missed = [k for k, d in off.items() if abs(d) > TUNED_TOLERANCE]
     several = all(e >= SEVERAL and s >= SEVERAL for e, s in ratios.values())
-    evidence = "; ".join(f"{k.upper()}: {ratios[k][0]:.1f}x less energy, {ratios[k][1]:.1f}x "
-                         f"fewer shifts" for k in ratios)
-    evidence += " (tuned e_mse " + ", ".join(
-        f"{k.upper()} {r['e_mse_mm2']:.2f}" for k, r in tuned.items()) + " mm^2 against "
-    evidence += (f"{target:g}; 'several' read as >= {SEVERAL:g}x, each run within "
-                 f"{TUNED_TOLERANCE * 100:.0f} % of the target; paper: about 10x and 6x)")
+    evidence = "; ".join(
+        f"{k.upper()}: {ratios[k][0]:.1f}x less energy, {ratios[k][1]:.1f}x fewer shifts"
+        for k in ratios
+    )
+    evidence += (
+        " (tuned e_mse "
+        + ", ".join(f"{k.upper()} {r['e_mse_mm2']:.2f}" for k, r in tuned.items())
+        + " mm^2 against "
+    )
+    evidence += (
+        f"{target:g}; 'several' read as >= {SEVERAL:g}x, each run within "
+        f"{TUNED_TOLERANCE * 100:.0f} % of the target; paper: about 10x and 6x)"
+    )
     if missed:
         evidence += "; not at the common error: " + ", ".join(
-            f"{k.upper()} {off[k] * 100:+.0f} %" for k in missed)
+            f"{k.upper()} {off[k] * 100:+.0f} %" for k in missed
+        )
         found = {k: _least_in_band(r.get("history", []), target) for k, r in tuned.items()}
         band = {k: v for k, v in found.items() if v is not None}
         if len(band) == len(found):
-            evidence += (" (at the common error, 0.9..1.0 x target, among the tuner's runs: "
-                         + ", ".join(f"{k.upper()} {band[k]:.3g} kW" for k in band)
-                         + f"; energy ratios {band['pid'] / band['mpc1']:.1f}x and "
-                         f"{band['pid'] / band['mpc2']:.1f}x)")
+            evidence += (
+                " (at the common error, 0.9..1.0 x target, among the tuner's runs: "
+                + ", ".join(f"{k.upper()} {band[k]:.3g} kW" for k in band)
+                + f"; energy ratios {band['pid'] / band['mpc1']:.1f}x and "
+                f"{band['pid'] / band['mpc2']:.1f}x)"
+            )
     return Claim(
-        6, "Tab. 3: tuned to the same error, MPC1 and MPC2 use several times less energy than "
-        "PID+FSA, with several times fewer shifts", several and not missed, evidence)
+        6,
+        "Tab. 3: tuned to the same error, MPC1 and MPC2 use several times less energy than "
+        "PID+FSA, with several times fewer shifts",
+        several and not missed,
+        evidence,
+    )
 
 
-def judge_claims(study_rows: dict[str, list[dict]], tuned: dict[str, dict],
-                 target_e_mse_mm2: float, indicative: bool = False) -> list[Claim]:
+def judge_claims(
+    study_rows: dict[str, list[dict]],
+    tuned: dict[str, dict],
+    target_e_mse_mm2: float,
+    indicative: bool = False,
+) -> list[Claim]:
     """Judge claims 1-6 from the study rows and the three tuned Table 3 rows.
 
     Parameters
@@ -187,14 +234,24 @@ def judge_claims(study_rows: dict[str, list[dict]], tuned: dict[str, dict],
     """
     claims = [
         _claim1(study_rows["fig6a"]),
-        tradeoff(2, "Fig. 6b: MSE rises and energy falls as T_s grows", study_rows["fig6b"],
-                  "T_s [s]"),
-        tradeoff(3, "Fig. 7a: raising W1 lowers energy and raises the error",
-                  study_rows["fig7a"], "W1"),
-        tradeoff(4, "Fig. 7b: raising delta lowers energy and raises the error",
-                  study_rows["fig7b"], "delta [mm]"),
-        tradeoff(5, "Fig. 8: raising W4 lowers PID+FSA energy and raises its error",
-                  study_rows["fig8"], "W4"),
+        tradeoff(
+            2, "Fig. 6b: MSE rises and energy falls as T_s grows", study_rows["fig6b"], "T_s [s]"
+        ),
+        tradeoff(
+            3, "Fig. 7a: raising W1 lowers energy and raises the error", study_rows["fig7a"], "W1"
+        ),
+        tradeoff(
+            4,
+            "Fig. 7b: raising delta lowers energy and raises the error",
+            study_rows["fig7b"],
+            "delta [mm]",
+        ),
+        tradeoff(
+            5,
+            "Fig. 8: raising W4 lowers PID+FSA energy and raises its error",
+            study_rows["fig8"],
+            "W4",
+        ),
         _claim6(tuned, target_e_mse_mm2),
     ]
     for claim in claims:

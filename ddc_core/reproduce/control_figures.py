@@ -26,23 +26,33 @@ __all__ = ["transfer_functions", "loop_margins", "write_control_figures", "bode"
 OMEGA_RAD_S = np.logspace(-1, 3, 400)
 
 
-def transfer_functions(system: SystemConfig, pid: PidFsaConfig,
-                       tau_f_s: float) -> dict[str, control.TransferFunction]:
+def transfer_functions(
+    system: SystemConfig, pid: PidFsaConfig, tau_f_s: float
+) -> dict[str, control.TransferFunction]:
     """G_p (eq. 18), the normalised K G_p G_f (Fig. 4a), G_c (eq. 19), L and T."""
     s = control.tf("s")
     plant = 1 / (system.mass_kg * s**2 + system.damping_ns_per_m * s + system.stiffness_n_per_m)
     lag = 1 / (tau_f_s * s + 1)
     pid_tf = pid.kc * (pid.kp + pid.ki / s + pid.kd * s / (pid.tau_d_s * s + 1))
     loop = control.minreal(pid_tf * lag * plant, verbose=False)
-    return {"G_p": plant, "K G_p G_f": system.stiffness_n_per_m * plant * lag, "G_c": pid_tf,
-            "L": loop, "T": control.feedback(loop, 1)}
+    return {
+        "G_p": plant,
+        "K G_p G_f": system.stiffness_n_per_m * plant * lag,
+        "G_c": pid_tf,
+        "L": loop,
+        "T": control.feedback(loop, 1),
+    }
 
 
 def loop_margins(loop: control.TransferFunction) -> dict[str, float]:
     """Gain margin (dB), phase margin (deg) and their crossover frequencies (rad/s)."""
     gm, pm, w_pc, w_gc = control.margin(loop)
-    return {"gain_margin_db": float(20 * np.log10(gm)), "phase_margin_deg": float(pm),
-            "phase_crossover_rad_s": float(w_pc), "gain_crossover_rad_s": float(w_gc)}
+    return {
+        "gain_margin_db": float(20 * np.log10(gm)),
+        "phase_margin_deg": float(pm),
+        "phase_crossover_rad_s": float(w_pc),
+        "gain_crossover_rad_s": float(w_gc),
+    }
 
 
 def bode(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
@@ -89,8 +99,9 @@ def _bode_axes(fig, grid, row: int, tf, title: str):
     return mag, phase
 
 
-def write_control_figures(out: Path, system: SystemConfig, pid: PidFsaConfig,
-                          tau_f_s: float) -> dict:
+def write_control_figures(
+    out: Path, system: SystemConfig, pid: PidFsaConfig, tau_f_s: float
+) -> dict:
     """Write fig3.png, fig4.png and their CSV (Bode, steps, margins) under ``out``.
 
     Returns the margins of the open loop and the step characteristics of G_p and T.
@@ -103,40 +114,68 @@ def write_control_figures(out: Path, system: SystemConfig, pid: PidFsaConfig,
     _, y_closed = control.step_response(tfs["T"], t_closed)
     margins = loop_margins(tfs["L"])
     responses = {name: bode(tf) for name, tf in tfs.items() if name != "T"}
-    _write_rows(data / "fig3_fig4_bode.csv",
-                ["omega_rad_s"] + [f"{n} {q}" for n in responses for q in ("mag_db", "phase_deg")],
-                [OMEGA_RAD_S] + [c for pair in responses.values() for c in pair])
+    _write_rows(
+        data / "fig3_fig4_bode.csv",
+        ["omega_rad_s"] + [f"{n} {q}" for n in responses for q in ("mag_db", "phase_deg")],
+        [OMEGA_RAD_S] + [c for pair in responses.values() for c in pair],
+    )
     _write_rows(data / "fig3_step.csv", ["t_s", "x_m_per_n"], [t_load, y_load])
     _write_rows(data / "fig4d_step.csv", ["t_s", "x_over_x_ref"], [t_closed, y_closed])
-    _write_rows(data / "fig4_margins.csv", list(margins),
-                [np.array([v]) for v in margins.values()])
+    _write_rows(data / "fig4_margins.csv", list(margins), [np.array([v]) for v in margins.values()])
 
     fig = plt.figure(figsize=(11, 7))
     grid = fig.add_gridspec(2, 2)
     _bode_axes(fig, grid, 0, tfs["G_p"], "Fig. 3: G_p = 1 / (M s^2 + B s + K), Bode")
-    _step_axes(fig.add_subplot(grid[1, :]), t_load, y_load * 1e6,
-               "x per unit force step [um/N]", "Fig. 3: step response of G_p")
+    _step_axes(
+        fig.add_subplot(grid[1, :]),
+        t_load,
+        y_load * 1e6,
+        "x per unit force step [um/N]",
+        "Fig. 3: step response of G_p",
+    )
     _save(fig, out / "fig3.png")
 
     fig = plt.figure(figsize=(11, 13))
     grid = fig.add_gridspec(4, 2)
-    _bode_axes(fig, grid, 0, tfs["K G_p G_f"],
-               f"Fig. 4a: K G_p G_f, force lag tau_f = {tau_f_s * 1e3:g} ms")
+    _bode_axes(
+        fig,
+        grid,
+        0,
+        tfs["K G_p G_f"],
+        f"Fig. 4a: K G_p G_f, force lag tau_f = {tau_f_s * 1e3:g} ms",
+    )
     _bode_axes(fig, grid, 1, tfs["G_c"], "Fig. 4b: PID G_c (eq. 19, Tab. 2)")
-    _bode_axes(fig, grid, 2, tfs["L"],
-               f"Fig. 4c: open loop G_c G_f G_p: gain margin "
-               f"{margins['gain_margin_db']:.1f} dB at {margins['phase_crossover_rad_s']:.1f} "
-               f"rad/s, phase margin {margins['phase_margin_deg']:.1f} deg at "
-               f"{margins['gain_crossover_rad_s']:.1f} rad/s")
-    _step_axes(fig.add_subplot(grid[3, :]), t_closed, y_closed, "x / x_ref",
-               "Fig. 4d: closed-loop position step")
+    _bode_axes(
+        fig,
+        grid,
+        2,
+        tfs["L"],
+        f"Fig. 4c: open loop G_c G_f G_p: gain margin "
+        f"{margins['gain_margin_db']:.1f} dB at {margins['phase_crossover_rad_s']:.1f} "
+        f"rad/s, phase margin {margins['phase_margin_deg']:.1f} deg at "
+        f"{margins['gain_crossover_rad_s']:.1f} rad/s",
+    )
+    _step_axes(
+        fig.add_subplot(grid[3, :]),
+        t_closed,
+        y_closed,
+        "x / x_ref",
+        "Fig. 4d: closed-loop position step",
+    )
     _save(fig, out / "fig4.png")
     info_load = control.step_info(tfs["G_p"])
     info_closed = control.step_info(tfs["T"])
-    return {"tau_f_s": tau_f_s, "margins": margins,
-            "load_step": {"overshoot_pct": float(info_load["Overshoot"]),
-                          "settling_time_s": float(info_load["SettlingTime"]),
-                          "peak_time_s": float(info_load["PeakTime"])},
-            "closed_step": {"overshoot_pct": float(info_closed["Overshoot"]),
-                            "settling_time_s": float(info_closed["SettlingTime"]),
-                            "rise_time_s": float(info_closed["RiseTime"])}}
+    return {
+        "tau_f_s": tau_f_s,
+        "margins": margins,
+        "load_step": {
+            "overshoot_pct": float(info_load["Overshoot"]),
+            "settling_time_s": float(info_load["SettlingTime"]),
+            "peak_time_s": float(info_load["PeakTime"]),
+        },
+        "closed_step": {
+            "overshoot_pct": float(info_closed["Overshoot"]),
+            "settling_time_s": float(info_closed["SettlingTime"]),
+            "rise_time_s": float(info_closed["RiseTime"]),
+        },
+    }

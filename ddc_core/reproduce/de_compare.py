@@ -21,8 +21,15 @@ __all__ = ["DE_LADDER", "de_ladder", "collect_problems", "score_rung"]
 
 # (maxiter, popsize, problems at most): the top rungs run fewer problems to keep the
 # whole ladder inside the reproduction's time budget.
-DE_LADDER = [(10, 5, 24), (30, 10, 24), (60, 15, 24), (150, 25, 24), (300, 40, 12),
-             (800, 60, 4), (1500, 80, 2)]
+DE_LADDER = [
+    (10, 5, 24),
+    (30, 10, 24),
+    (60, 15, 24),
+    (150, 25, 24),
+    (300, 40, 12),
+    (800, 60, 4),
+    (1500, 80, 2),
+]
 OPTIMAL_REL = 1e-9
 
 
@@ -47,8 +54,14 @@ class _CollectingMpc:
         if self.count % self.every == 0:
             r = self.inner.last_result
             assert r is not None  # set by the step just taken
-            self.problems.append((self.inner.last_problem, r.cost, r.violation_m,
-                                  float(self.inner.solve_times_s[-1])))
+            self.problems.append(
+                (
+                    self.inner.last_problem,
+                    r.cost,
+                    r.violation_m,
+                    float(self.inner.solve_times_s[-1]),
+                )
+            )
         self.count += 1
         return level
 
@@ -79,8 +92,9 @@ def score_rung(problems: list[tuple], maxiter: int, popsize: int, seed: int = 0)
     for i, (problem, cost, violation, exact_time) in enumerate(problems):
         t0 = time.perf_counter()
         de = problem.solve_de(maxiter, popsize, seed + i)
-        rows.append((cost, violation, exact_time, de.cost, de.violation_m,
-                     time.perf_counter() - t0))
+        rows.append(
+            (cost, violation, exact_time, de.cost, de.violation_m, time.perf_counter() - t0)
+        )
     a = np.array(rows, dtype=float)
     exact, ex_violation, de, de_violation = a[:, 0], a[:, 1], a[:, 3], a[:, 4]
     band_worse = de_violation > ex_violation + 1e-12
@@ -88,7 +102,9 @@ def score_rung(problems: list[tuple], maxiter: int, popsize: int, seed: int = 0)
     same_band = ~band_worse
     exact_better_band = ex_violation < de_violation - 1e-12
     return {
-        "maxiter": maxiter, "popsize": popsize, "problems": len(rows),
+        "maxiter": maxiter,
+        "popsize": popsize,
+        "problems": len(rows),
         "optimum_share": float(np.mean(same_band & (np.abs(excess) <= OPTIMAL_REL))),
         "excess_median": float(np.median(excess[same_band])) if same_band.any() else None,
         "excess_max": float((de - exact)[same_band].max()) if same_band.any() else None,
@@ -99,13 +115,18 @@ def score_rung(problems: list[tuple], maxiter: int, popsize: int, seed: int = 0)
     }
 
 
-def de_ladder(config: SimulationConfig, every: int,
-              ladder: list[tuple[int, int, int]] = DE_LADDER) -> dict:
+def de_ladder(
+    config: SimulationConfig, every: int, ladder: list[tuple[int, int, int]] = DE_LADDER
+) -> dict:
     """Collect ``config``'s problems and score every rung of ``ladder`` on them."""
     problems = collect_problems(config, every)
     seed = getattr(config.controller, "seed", 0)
-    rungs = [score_rung(problems[:count], maxiter, popsize, seed)
-             for maxiter, popsize, count in ladder]
-    return {"controller": config.controller.kind,
-            "horizon_steps": problems[0][0].horizon_steps if problems else 0,
-            "problems_collected": len(problems), "rungs": rungs}
+    rungs = [
+        score_rung(problems[:count], maxiter, popsize, seed) for maxiter, popsize, count in ladder
+    ]
+    return {
+        "controller": config.controller.kind,
+        "horizon_steps": problems[0][0].horizon_steps if problems else 0,
+        "problems_collected": len(problems),
+        "rungs": rungs,
+    }

@@ -47,8 +47,9 @@ def plot_pareto(series: dict[str, list[dict]], path: Path) -> Path:
     colors = ["tab:blue", "tab:green", "tab:red"]
     for (label, rows), color in zip(series.items(), colors, strict=False):
         points = [(r["p_used_kw"], r["e_mse_mm2"]) for r in rows]
-        ax.scatter([p[1] for p in points], [p[0] for p in points], color=color, alpha=0.5,
-                   label=label)
+        ax.scatter(
+            [p[1] for p in points], [p[0] for p in points], color=color, alpha=0.5, label=label
+        )
         front = sorted((points[i] for i in pareto_front(points)), key=lambda p: p[1])
         ax.plot([p[1] for p in front], [p[0] for p in front], color=color)
     ax.set_xscale("log")

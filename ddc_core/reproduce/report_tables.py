@@ -2,8 +2,16 @@
 
 from __future__ import annotations
 
-__all__ = ["NAMES", "setting", "table3_lines", "calibration_lines", "tuned_lines",
-           "ladder_lines", "residual_lines", "ratio"]
+__all__ = [
+    "NAMES",
+    "setting",
+    "table3_lines",
+    "calibration_lines",
+    "tuned_lines",
+    "ladder_lines",
+    "residual_lines",
+    "ratio",
+]
 
 NAMES = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
 
@@ -32,7 +40,8 @@ def table3_lines(default: list[dict], calibrated: list[dict]) -> list[str]:
         "| controller | setting | P_used kW, default | P_used kW, calibrated | "
         "N_shift, default | N_shift, calibrated | e_mse mm^2, default | e_mse mm^2, calibrated "
         "| e_max mm, default | energy / PID*, default (paper) |",
-        "|---|---|---|---|---|---|---|---|---|---|"]
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     pid_star = next(r for r in default if r["controller"] == "pid" and r["starred"])
     for r, c in zip(default, calibrated, strict=True):
         star = "*" if r["starred"] else ""
@@ -46,7 +55,8 @@ def table3_lines(default: list[dict], calibrated: list[dict]) -> list[str]:
             f"{_cell(c['e_mse_mm2'], c['paper_e_mse_mm2'], '.2f')} | "
             f"{_cell(r['e_max_mm'], r['paper_e_max_mm'], '.1f')} | "
             f"{ratio(r['p_used_kw'], pid_star['p_used_kw'])} "
-            f"({ratio(r['paper_p_used_kw'], pid_star['paper_p_used_kw'])}) |")
+            f"({ratio(r['paper_p_used_kw'], pid_star['paper_p_used_kw'])}) |"
+        )
     return lines
 
 
@@ -56,13 +66,18 @@ def calibration_lines(calibration: dict, bounds: dict[str, tuple[float, float]])
     for path, value in calibration["values"].items():
         low, high = bounds[path]
         edge = " (at a bound)" if min(value / low, high / value) < 1.01 else ""
-        lines.append(f"| `{path}` | {calibration['start'][path]:.4g} | {value:.4g}{edge} | "
-                     f"{low:.3g} .. {high:.3g} |")
-    lines += ["", f"Log least squares over P_used and N_shift of the nine rows: cost "
-              f"(half the sum of squared log residuals) {calibration['cost_start']:.3f} "
-              f"with the defaults, {calibration['cost']:.3f} calibrated, after "
-              f"{calibration['evaluations']} evaluations ({calibration['runs']} runs); "
-              f"solver: {calibration['message']}."]
+        lines.append(
+            f"| `{path}` | {calibration['start'][path]:.4g} | {value:.4g}{edge} | "
+            f"{low:.3g} .. {high:.3g} |"
+        )
+    lines += [
+        "",
+        f"Log least squares over P_used and N_shift of the nine rows: cost "
+        f"(half the sum of squared log residuals) {calibration['cost_start']:.3f} "
+        f"with the defaults, {calibration['cost']:.3f} calibrated, after "
+        f"{calibration['evaluations']} evaluations ({calibration['runs']} runs); "
+        f"solver: {calibration['message']}.",
+    ]
     return lines
 
 
@@ -73,17 +88,22 @@ def tuned_lines(tuned: dict[str, dict], target: float) -> list[str]:
     lines = [
         "| controller | parameter = value | P_used kW | e_mse mm^2 | e_max mm | N_shift | "
         "energy / PID | shifts / PID | runs | least P_used with e_mse in 0.9..1.0 x target |",
-        "|---|---|---|---|---|---|---|---|---|---|"]
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for kind, r in tuned.items():
         band = [(p, v, e) for v, e, p in r["history"] if 0.9 * target <= e <= target]
-        near = (f"{band and min(band)[0]:.2f} kW at {min(band)[1]:.4g} "
-                f"({min(band)[2]:.2f} mm^2)" if band else "none tried")
+        near = (
+            f"{band and min(band)[0]:.2f} kW at {min(band)[1]:.4g} ({min(band)[2]:.2f} mm^2)"
+            if band
+            else "none tried"
+        )
         lines.append(
             f"| {NAMES[kind]} | {r['parameter'].split('.')[-1]} = {r['value']:.4g}"
             f"{'' if r['met'] else ' (target not met)'} | {r['p_used_kw']:.2f} | "
             f"{r['e_mse_mm2']:.2f} | {r['e_max_mm']:.2f} | {r['n_shift']} | "
             f"{ratio(r['p_used_kw'], pid['p_used_kw'])} | "
-            f"{ratio(r['n_shift'], pid['n_shift'])} | {len(r['history'])} | {near} |")
+            f"{ratio(r['n_shift'], pid['n_shift'])} | {len(r['history'])} | {near} |"
+        )
     return lines
 
 
@@ -93,17 +113,22 @@ def ladder_lines(ladders: list[dict]) -> list[str]:
         "| controller | DE maxiter x popsize | problems | median time DE / exact | "
         "DE at the optimum | DE excess cost: median (relative) / max (objective units) | "
         "DE broke the band where exact met it | exact never worse |",
-        "|---|---|---|---|---|---|---|---|"]
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for lad in ladders:
         for r in lad["rungs"]:
-            excess = ("n/a" if r["excess_median"] is None else
-                      f"{r['excess_median'] * 100:.1f} % / {r['excess_max']:.3g}")
+            excess = (
+                "n/a"
+                if r["excess_median"] is None
+                else f"{r['excess_median'] * 100:.1f} % / {r['excess_max']:.3g}"
+            )
             lines.append(
                 f"| {NAMES[lad['controller']]} | {r['maxiter']} x {r['popsize']} | "
                 f"{r['problems']} | {_seconds(r['de_time_median_s'])} / "
                 f"{_seconds(r['exact_time_median_s'])} | {r['optimum_share'] * 100:.0f} % | "
                 f"{excess} | {r['band_violations']} | "
-                f"{'yes' if r['exact_never_worse'] else 'NO'} |")
+                f"{'yes' if r['exact_never_worse'] else 'NO'} |"
+            )
     return lines
 
 
@@ -113,15 +138,18 @@ def _seconds(t: float) -> str:
 
 def residual_lines(rows: list[dict]) -> list[str]:
     """The energy balance's residual against drawn energy, net energy and valve loss."""
+
     def worst(key: str) -> tuple[float, str]:
         shares = [(abs(r["residual_kj"]) / max(abs(r[key]), 1e-12), r) for r in rows]
         share, row = max(shares, key=lambda item: item[0])
         return share, f"{NAMES[row['controller']]} {setting(row)}"
 
-    lines = ["| residual against | largest share over the Table 3 runs | run |",
-             "|---|---|---|"]
-    for key, name in (("drawn_kj", "energy drawn"), ("net_kj", "net energy (P_used)"),
-                      ("valve_loss_kj", "valve loss")):
+    lines = ["| residual against | largest share over the Table 3 runs | run |", "|---|---|---|"]
+    for key, name in (
+        ("drawn_kj", "energy drawn"),
+        ("net_kj", "net energy (P_used)"),
+        ("valve_loss_kj", "valve loss"),
+    ):
         share, where = worst(key)
         lines.append(f"| {name} | {share * 100:.2f} % | {where} |")
     return lines

@@ -34,8 +34,12 @@ __all__ = ["reproduce", "Reproduction", "TARGET_E_MSE_MM2"]
 
 # The paper tunes its Fig. 9 controllers to "maximum 3 mm mean squared error".
 TARGET_E_MSE_MM2 = 3.0
-ROW_FIELDS = [*HEADLINE_METRICS, "valve_switchings", "controller_time_median_s",
-              "controller_time_max_s"]
+ROW_FIELDS = [
+    *HEADLINE_METRICS,
+    "valve_switchings",
+    "controller_time_median_s",
+    "controller_time_max_s",
+]
 ENERGY_FIELDS = ["drawn_kj", "net_kj", "valve_loss_kj", "residual_kj"]
 QUICK_LADDER = [(10, 5, 6), (60, 15, 6), (300, 40, 2)]
 
@@ -71,9 +75,20 @@ def _table3_rows(summaries: list[dict]) -> list[dict]:
     rows = []
     for ref, summary in zip(TABLE3, summaries, strict=True):
         kind, w1, w4, delta_mm, p_kw, mse, e_max, shifts, starred = ref
-        rows.append(_row(summary, controller=kind, w1=w1, w4=w4, delta_mm=delta_mm,
-                         starred=starred, paper_p_used_kw=p_kw, paper_e_mse_mm2=mse,
-                         paper_e_max_mm=e_max, paper_n_shift=shifts))
+        rows.append(
+            _row(
+                summary,
+                controller=kind,
+                w1=w1,
+                w4=w4,
+                delta_mm=delta_mm,
+                starred=starred,
+                paper_p_used_kw=p_kw,
+                paper_e_mse_mm2=mse,
+                paper_e_max_mm=e_max,
+                paper_n_shift=shifts,
+            )
+        )
     return rows
 
 
@@ -98,6 +113,7 @@ class _Progress:
 
 def _tune(pool: Executor, quick: bool, ticks: _Progress) -> dict[str, dict]:
     """Each controller's least-energy setting meeting the target, three at once."""
+
     def evaluate(config):
         summary = pool.submit(run_point, config.model_dump_json()).result()
         ticks.tick()
@@ -105,38 +121,66 @@ def _tune(pool: Executor, quick: bool, ticks: _Progress) -> dict[str, dict]:
 
     refinements = 2 if quick else 4
     with ThreadPoolExecutor(3) as threads:
-        jobs = {kind: threads.submit(tune_for_error,
-                                     base_config({"kind": kind}, "hydraulic", quick), path,
-                                     TARGET_E_MSE_MM2, grid, evaluate, refinements, log_scale,
-                                     TUNED_TOLERANCE)
-                for kind, path, grid, log_scale in tuning_plan(quick)}
+        jobs = {
+            kind: threads.submit(
+                tune_for_error,
+                base_config({"kind": kind}, "hydraulic", quick),
+                path,
+                TARGET_E_MSE_MM2,
+                grid,
+                evaluate,
+                refinements,
+                log_scale,
+                TUNED_TOLERANCE,
+            )
+            for kind, path, grid, log_scale in tuning_plan(quick)
+        }
         tunings = {kind: job.result() for kind, job in jobs.items()}
-    return {kind: _row(t.summary, controller=kind, parameter=t.path, value=t.value,
-                       met=t.met, history=t.history) for kind, t in tunings.items()}
+    return {
+        kind: _row(
+            t.summary,
+            controller=kind,
+            parameter=t.path,
+            value=t.value,
+            met=t.met,
+            history=t.history,
+        )
+        for kind, t in tunings.items()
+    }
 
 
 def _calibrate(pool: Executor, quick: bool, ticks: _Progress) -> tuple[dict, list[dict]]:
     """Fit the assumed system fields to Table 3; the fit and the calibrated rows."""
+
     def evaluate_many(configs):
         summaries = run_many(configs, pool)
         ticks.tick(len(configs))
         return summaries
 
     base = base_config({"kind": "pid"}, "hydraulic", quick)
-    result = calibrate(base, CALIBRATED_FIELDS, table3_targets(), evaluate_many,
-                       max_evaluations=3 if quick else 24)
+    result = calibrate(
+        base, CALIBRATED_FIELDS, table3_targets(), evaluate_many, max_evaluations=3 if quick else 24
+    )
     fig8 = next(s for s in studies(quick) if s.key == "fig8")
     configs = table3_configs(quick, result.values) + [
-        apply_overrides(c, result.values) for c in fig8.configs]
+        apply_overrides(c, result.values) for c in fig8.configs
+    ]
     summaries = run_many(configs, pool)
-    calibration = asdict(result) | {"fig8": [_row(summary, value=v) for v, summary in
-                                             zip(fig8.values, summaries[9:], strict=True)]}
+    calibration = asdict(result) | {
+        "fig8": [
+            _row(summary, value=v) for v, summary in zip(fig8.values, summaries[9:], strict=True)
+        ]
+    }
     return calibration, _table3_rows(summaries[:9])
 
 
-def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = None,
-              executor: Executor | None = None,
-              progress: Callable[[int, int], None] | None = None) -> Reproduction:
+def reproduce(
+    out_dir: str | Path,
+    quick: bool = False,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Reproduction:
     """Run Fig. 3-8, Table 3 (default and calibrated), its re-tuning and the DE ladder;
     judge the claims; write ``out_dir``.
 
@@ -159,11 +203,14 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
     all_studies = studies(quick)
     configs = [c for s in all_studies for c in s.configs] + table3_configs(quick)
     calibration_evals = 3 if quick else 24
-    ticks = _Progress(len(configs) + 3 * (10 if quick else 18)
-                      + 9 * (calibration_evals + 1), progress)
+    ticks = _Progress(
+        len(configs) + 3 * (10 if quick else 18) + 9 * (calibration_evals + 1), progress
+    )
     ladder = QUICK_LADDER if quick else DE_LADDER
-    de_configs = [base_config({"kind": "mpc1", "w1": 1e-5}, "hydraulic", quick),
-                  base_config({"kind": "mpc2", "delta_m": 3e-3}, "hydraulic", quick)]
+    de_configs = [
+        base_config({"kind": "mpc1", "w1": 1e-5}, "hydraulic", quick),
+        base_config({"kind": "mpc2", "delta_m": 3e-3}, "hydraulic", quick),
+    ]
     pool = executor or local_executor(workers)
     try:
         de_jobs = [pool.submit(de_ladder, c, 10 if quick else 15, ladder) for c in de_configs]
@@ -177,28 +224,69 @@ def reproduce(out_dir: str | Path, quick: bool = False, workers: int | None = No
     control = write_control_figures(out, SystemConfig(), PidFsaConfig(), DEFAULT_TAU_F_S)
     study_rows, k = {}, 0
     for study in all_studies:
-        study_rows[study.key] = [_row(summaries[k + i], value=v)
-                                 for i, v in enumerate(study.values)]
+        study_rows[study.key] = [
+            _row(summaries[k + i], value=v) for i, v in enumerate(study.values)
+        ]
         k += len(study.values)
     table3_rows = _table3_rows(summaries[k:])
     claims = judge_claims(study_rows, tuned, TARGET_E_MSE_MM2, indicative=quick)
-    _write_outputs(out, all_studies, study_rows, table3_rows, calibrated_rows,
-                   calibration["fig8"], tuned, ladders)
+    _write_outputs(
+        out,
+        all_studies,
+        study_rows,
+        table3_rows,
+        calibrated_rows,
+        calibration["fig8"],
+        tuned,
+        ladders,
+    )
     elapsed = time.perf_counter() - start
-    result = Reproduction(out, quick, elapsed, study_rows, table3_rows, calibrated_rows,
-                          calibration, tuned, ladders, control, claims)
-    (out / "data" / "results.json").write_text(json.dumps({
-        "quick": quick, "elapsed_s": elapsed, "target_e_mse_mm2": TARGET_E_MSE_MM2,
-        "studies": study_rows, "table3": table3_rows, "table3_calibrated": calibrated_rows,
-        "calibration": calibration, "tuned": tuned, "de_ladder": ladders,
-        "control": control, "claims": [asdict(c) for c in claims],
-        "notes": {s.key: s.notes for s in all_studies}}, indent=1))
+    result = Reproduction(
+        out,
+        quick,
+        elapsed,
+        study_rows,
+        table3_rows,
+        calibrated_rows,
+        calibration,
+        tuned,
+        ladders,
+        control,
+        claims,
+    )
+    (out / "data" / "results.json").write_text(
+        json.dumps(
+            {
+                "quick": quick,
+                "elapsed_s": elapsed,
+                "target_e_mse_mm2": TARGET_E_MSE_MM2,
+                "studies": study_rows,
+                "table3": table3_rows,
+                "table3_calibrated": calibrated_rows,
+                "calibration": calibration,
+                "tuned": tuned,
+                "de_ladder": ladders,
+                "control": control,
+                "claims": [asdict(c) for c in claims],
+                "notes": {s.key: s.notes for s in all_studies},
+            },
+            indent=1,
+        )
+    )
     write_report(result, all_studies, TARGET_E_MSE_MM2)
     return result
 
 
-def _write_outputs(out: Path, all_studies, study_rows, table3_rows, calibrated_rows,
-                   calibration_fig8, tuned, ladders) -> None:
+def _write_outputs(
+    out: Path,
+    all_studies,
+    study_rows,
+    table3_rows,
+    calibrated_rows,
+    calibration_fig8,
+    tuned,
+    ladders,
+) -> None:
     """CSV of every table and the PNG figures of Fig. 6-8 and the Pareto fronts."""
     data = out / "data"
     for key, rows in study_rows.items():
@@ -206,19 +294,31 @@ def _write_outputs(out: Path, all_studies, study_rows, table3_rows, calibrated_r
     _write_csv(data / "table3.csv", table3_rows)
     _write_csv(data / "table3_calibrated.csv", calibrated_rows)
     _write_csv(data / "fig8_calibrated.csv", calibration_fig8)
-    _write_csv(data / "tuned.csv", [{k: v for k, v in row.items() if k != "history"}
-                                    for row in tuned.values()])
-    _write_csv(data / "tuning_history.csv", [
-        {"controller": kind, "value": v, "e_mse_mm2": e, "p_used_kw": p}
-        for kind, row in tuned.items() for v, e, p in row["history"]])
-    _write_csv(data / "de_ladder.csv", [{"controller": lad["controller"], **rung}
-                                        for lad in ladders for rung in lad["rungs"]])
+    _write_csv(
+        data / "tuned.csv",
+        [{k: v for k, v in row.items() if k != "history"} for row in tuned.values()],
+    )
+    _write_csv(
+        data / "tuning_history.csv",
+        [
+            {"controller": kind, "value": v, "e_mse_mm2": e, "p_used_kw": p}
+            for kind, row in tuned.items()
+            for v, e, p in row["history"]
+        ],
+    )
+    _write_csv(
+        data / "de_ladder.csv",
+        [{"controller": lad["controller"], **rung} for lad in ladders for rung in lad["rungs"]],
+    )
     by_key = {s.key: s for s in all_studies}
     plot_study_pair([by_key["fig6a"], by_key["fig6b"]], study_rows, out / "fig6.png")
     plot_study_pair([by_key["fig7a"], by_key["fig7b"]], study_rows, out / "fig7.png")
     plot_study_pair([by_key["fig8"]], study_rows, out / "fig8.png")
-    hydraulic = {"MPC1": study_rows["fig7a"], "MPC2": study_rows["fig7b"],
-                 "PID+FSA": study_rows["fig8"]}
+    hydraulic = {
+        "MPC1": study_rows["fig7a"],
+        "MPC2": study_rows["fig7b"],
+        "PID+FSA": study_rows["fig8"],
+    }
     for row in table3_rows + list(tuned.values()):
         label = CONTROLLER_LABELS[row["controller"]]
         hydraulic[label] = hydraulic[label] + [row]

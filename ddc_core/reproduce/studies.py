@@ -22,9 +22,18 @@ from ..sweeps import apply_overrides
 from ..tuning import scan_grid
 from .paper_data import TABLE3
 
-__all__ = ["Study", "studies", "table3_configs", "table3_overrides", "table3_targets",
-           "quick_trajectory", "base_config", "tuning_plan",
-           "CALIBRATED_FIELDS", "FIG6B_SMALLEST_TS_S"]
+__all__ = [
+    "Study",
+    "studies",
+    "table3_configs",
+    "table3_overrides",
+    "table3_targets",
+    "quick_trajectory",
+    "base_config",
+    "tuning_plan",
+    "CALIBRATED_FIELDS",
+    "FIG6B_SMALLEST_TS_S",
+]
 
 # Fig. 6b starts at 0.04 s, not the paper's 0.02 s: T_H = 1 s at T_s = 0.02 s needs
 # N = 50 steps; the exact solver accepts it, but one such run of the 38 s trajectory did
@@ -49,8 +58,9 @@ class Study:
 def quick_trajectory() -> TrajectoryConfig:
     """An 8 s trajectory (hold, one move, hold, back) for ``--quick`` runs."""
     segments = [(1, 0.0), (3, 0.05), (1, 0.05), (3, 0.0)]
-    return TrajectoryConfig(segments=[TrajectorySegment(duration_s=d, target_m=x)
-                                      for d, x in segments])
+    return TrajectoryConfig(
+        segments=[TrajectorySegment(duration_s=d, target_m=x) for d, x in segments]
+    )
 
 
 def base_config(controller: dict, plant: str, quick: bool) -> SimulationConfig:
@@ -64,35 +74,69 @@ def base_config(controller: dict, plant: str, quick: bool) -> SimulationConfig:
 def studies(quick: bool) -> list[Study]:
     """Fig. 6a, 6b, 7a, 7b and 8 as lists of configs."""
     th_values = [0.1, 0.3, 0.5, 1.0] if quick else [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
-    ts_values = [0.05, 0.1, 0.2] if quick else [FIG6B_SMALLEST_TS_S, 0.05, 0.075, 0.1, 0.15,
-                                                 0.2, 0.25, 0.3]
+    ts_values = (
+        [0.05, 0.1, 0.2] if quick else [FIG6B_SMALLEST_TS_S, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
+    )
     w1_values = [0.0, 1e-5, 1e-4] if quick else [0.0, 2e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4]
     delta_mm = [1.0, 3.0, 10.0] if quick else [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0]
-    w4_values = [0.0, 75.0, 300.0] if quick else [0.0, 25.0, 50.0, 75.0, 100.0, 180.0, 300.0,
-                                                  500.0]
+    w4_values = [0.0, 75.0, 300.0] if quick else [0.0, 25.0, 50.0, 75.0, 100.0, 180.0, 300.0, 500.0]
     mpc1 = {"kind": "mpc1", "w1": 0.0}
-    fig6a = Study("fig6a", "Fig. 6a: MPC1 (W1 = 0), ideal force, T_s = 0.1 s", "T_H", "s",
-                  th_values, [base_config(mpc1 | {"horizon_s": th, "sample_time_s": 0.1},
-                                          "ideal", quick) for th in th_values])
+    fig6a = Study(
+        "fig6a",
+        "Fig. 6a: MPC1 (W1 = 0), ideal force, T_s = 0.1 s",
+        "T_H",
+        "s",
+        th_values,
+        [
+            base_config(mpc1 | {"horizon_s": th, "sample_time_s": 0.1}, "ideal", quick)
+            for th in th_values
+        ],
+    )
     ts_configs, notes = [], []
     for ts in ts_values:
         th = snap_horizon_s(1.0, ts)
         if abs(th - 1.0) > 1e-9:
-            notes.append(f"T_s = {ts:g} s runs with T_H = {th:.3g} s "
-                         f"(a whole number of steps, at most {MAX_HORIZON_STEPS})")
-        ts_configs.append(base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts}, "ideal",
-                                      quick))
-    fig6b = Study("fig6b", "Fig. 6b: MPC1 (W1 = 0), ideal force, T_H = 1 s", "T_s", "s",
-                  ts_values, ts_configs, notes=notes)
-    fig7a = Study("fig7a", "Fig. 7a: MPC1, hydraulic plant", "W1", "", w1_values,
-                  [base_config({"kind": "mpc1", "w1": w1}, "hydraulic", quick)
-                   for w1 in w1_values], log_x=True)
-    fig7b = Study("fig7b", "Fig. 7b: MPC2, hydraulic plant", "delta", "mm", delta_mm,
-                  [base_config({"kind": "mpc2", "delta_m": d * 1e-3}, "hydraulic", quick)
-                   for d in delta_mm])
-    fig8 = Study("fig8", "Fig. 8: PID+FSA (FSA period 50 ms), hydraulic plant", "W4", "N/J",
-                 w4_values, [base_config({"kind": "pid", "w4": w4}, "hydraulic", quick)
-                             for w4 in w4_values])
+            notes.append(
+                f"T_s = {ts:g} s runs with T_H = {th:.3g} s "
+                f"(a whole number of steps, at most {MAX_HORIZON_STEPS})"
+            )
+        ts_configs.append(
+            base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts}, "ideal", quick)
+        )
+    fig6b = Study(
+        "fig6b",
+        "Fig. 6b: MPC1 (W1 = 0), ideal force, T_H = 1 s",
+        "T_s",
+        "s",
+        ts_values,
+        ts_configs,
+        notes=notes,
+    )
+    fig7a = Study(
+        "fig7a",
+        "Fig. 7a: MPC1, hydraulic plant",
+        "W1",
+        "",
+        w1_values,
+        [base_config({"kind": "mpc1", "w1": w1}, "hydraulic", quick) for w1 in w1_values],
+        log_x=True,
+    )
+    fig7b = Study(
+        "fig7b",
+        "Fig. 7b: MPC2, hydraulic plant",
+        "delta",
+        "mm",
+        delta_mm,
+        [base_config({"kind": "mpc2", "delta_m": d * 1e-3}, "hydraulic", quick) for d in delta_mm],
+    )
+    fig8 = Study(
+        "fig8",
+        "Fig. 8: PID+FSA (FSA period 50 ms), hydraulic plant",
+        "W4",
+        "N/J",
+        w4_values,
+        [base_config({"kind": "pid", "w4": w4}, "hydraulic", quick) for w4 in w4_values],
+    )
     return [fig6a, fig6b, fig7a, fig7b, fig8]
 
 
@@ -118,8 +162,10 @@ def table3_configs(quick: bool, system: dict | None = None) -> list[SimulationCo
 
 def table3_targets() -> list[CalibrationTarget]:
     """Table 3 as calibration targets: each row's P_used and N_shift."""
-    return [CalibrationTarget(row, {"p_used_kw": ref[4], "n_shift": float(ref[7])})
-            for row, ref in zip(table3_overrides(), TABLE3, strict=True)]
+    return [
+        CalibrationTarget(row, {"p_used_kw": ref[4], "n_shift": float(ref[7])})
+        for row, ref in zip(table3_overrides(), TABLE3, strict=True)
+    ]
 
 
 # What the paper leaves open and the energy depends on, within plausible bounds: dead

@@ -30,8 +30,7 @@ router = APIRouter(prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute
 
 SSE_POLL_S = 0.25
 SSE_HEARTBEAT_S = 15.0
-_NOT_FOUND: dict[int | str, dict[str, Any]] = {
-    404: {"description": "No such run for this key."}}
+_NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "No such run for this key."}}
 
 
 def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
@@ -41,15 +40,24 @@ def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
     return row
 
 
-@router.post("", status_code=202, response_model=RunPublic, responses={
-    409: {"description": "Idempotency-Key reused with a different body."},
-    422: {"description": "Invalid, or over this server's cost budget (the field named)."},
-    429: {"description": "This key has too much queued work; see Retry-After."}})
-async def submit_run(config: SimulationRequest, store: StoreDep, settings: SettingsDep,
-                     dispatcher: DispatcherDep, owner: OwnerDep,
-                     idempotency_key: Annotated[str | None,
-                                                Header(min_length=1, max_length=200)] = None
-                     ) -> Response:
+@router.post(
+    "",
+    status_code=202,
+    response_model=RunPublic,
+    responses={
+        409: {"description": "Idempotency-Key reused with a different body."},
+        422: {"description": "Invalid, or over this server's cost budget (the field named)."},
+        429: {"description": "This key has too much queued work; see Retry-After."},
+    },
+)
+async def submit_run(
+    config: SimulationRequest,
+    store: StoreDep,
+    settings: SettingsDep,
+    dispatcher: DispatcherDep,
+    owner: OwnerDep,
+    idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200)] = None,
+) -> Response:
     """Queue one simulation. The same ``Idempotency-Key`` returns the same run."""
     check_cost(config, settings, [])
     config_json = config.model_dump_json()
@@ -72,20 +80,31 @@ def _replay(store: Store, row: RunRow, config_json: str) -> Response:
 
 
 @router.get("", response_model=RunsPublic)
-def list_runs(store: StoreDep, owner: OwnerDep,
-              status: ApiStatus | None = None,
-              sweep_id: Annotated[str | None, Query(max_length=100)] = None,
-              limit: Annotated[int, Query(ge=1, le=500)] = 50,
-              cursor: Annotated[str | None, Query(pattern=r"^[0-9]{1,18}$",
-                                                  description="next_cursor of the last page")]
-              = None) -> RunsPublic:
+def list_runs(
+    store: StoreDep,
+    owner: OwnerDep,
+    status: ApiStatus | None = None,
+    sweep_id: Annotated[str | None, Query(max_length=100)] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    cursor: Annotated[
+        str | None, Query(pattern=r"^[0-9]{1,18}$", description="next_cursor of the last page")
+    ] = None,
+) -> RunsPublic:
     """This key's run summaries, newest first, ``limit`` per page."""
-    rows, count = store.list_runs(owner, status.value if status else None, limit + 1,
-                                  int(cursor) if cursor is not None else None, sweep_id)
+    rows, count = store.list_runs(
+        owner,
+        status.value if status else None,
+        limit + 1,
+        int(cursor) if cursor is not None else None,
+        sweep_id,
+    )
     more = len(rows) > limit
     rows = rows[:limit]
-    return RunsPublic(data=[run_summary(r) for r in rows], count=count,
-                      next_cursor=str(rows[-1].seq) if more else None)
+    return RunsPublic(
+        data=[run_summary(r) for r in rows],
+        count=count,
+        next_cursor=str(rows[-1].seq) if more else None,
+    )
 
 
 @router.get("/{run_id}", response_model=RunPublic, responses=_NOT_FOUND)
@@ -94,10 +113,14 @@ def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> Response:
     return run_response(store, _owned_run(store, run_id, owner))
 
 
-@router.delete("/{run_id}", response_model=RunPublic, responses={
-    **_NOT_FOUND, 409: {"description": "The run has already finished."}})
-def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
-               owner: OwnerDep) -> Response:
+@router.delete(
+    "/{run_id}",
+    response_model=RunPublic,
+    responses={**_NOT_FOUND, 409: {"description": "The run has already finished."}},
+)
+def cancel_run(
+    run_id: str, store: StoreDep, dispatcher: DispatcherDep, owner: OwnerDep
+) -> Response:
     """Cancel: a queued run never starts; a running one stops within about a second."""
     row = _owned_run(store, run_id, owner)
     if row.status in FINAL:
@@ -107,14 +130,26 @@ def cancel_run(run_id: str, store: StoreDep, dispatcher: DispatcherDep,
     return run_response(store, row)
 
 
-@router.get("/{run_id}/timeseries", responses={
-    **_NOT_FOUND, 409: {"description": "The run has no time series yet."},
-    200: {"content": {"text/csv": {}}, "model": TimeseriesPublic}})
-def get_timeseries(run_id: str, store: StoreDep, owner: OwnerDep,
-                   format: Literal["json", "csv"] = "json",
-                   every: Annotated[int, Query(ge=1, le=1_000_000, description=(
-                       "Keep every n-th row (and the last one): decimation."))] = 1
-                   ) -> StreamingResponse:
+@router.get(
+    "/{run_id}/timeseries",
+    responses={
+        **_NOT_FOUND,
+        409: {"description": "The run has no time series yet."},
+        200: {"content": {"text/csv": {}}, "model": TimeseriesPublic},
+    },
+)
+def get_timeseries(
+    run_id: str,
+    store: StoreDep,
+    owner: OwnerDep,
+    format: Literal["json", "csv"] = "json",
+    every: Annotated[
+        int,
+        Query(
+            ge=1, le=1_000_000, description=("Keep every n-th row (and the last one): decimation.")
+        ),
+    ] = 1,
+) -> StreamingResponse:
     """The run's time series as JSON columns or CSV (units in the column names), streamed."""
     row = _owned_run(store, run_id, owner)
     blob = store.timeseries_npz(run_id)
@@ -126,14 +161,24 @@ def get_timeseries(run_id: str, store: StoreDep, owner: OwnerDep,
     return StreamingResponse(json_chunks(series, run_id), media_type="application/json")
 
 
-@router.get("/{run_id}/events", responses={
-    **_NOT_FOUND, 200: {"content": {"text/event-stream": {}},
-                        "description": "progress events, then one state event."}})
+@router.get(
+    "/{run_id}/events",
+    responses={
+        **_NOT_FOUND,
+        200: {
+            "content": {"text/event-stream": {}},
+            "description": "progress events, then one state event.",
+        },
+    },
+)
 async def stream_events(run_id: str, store: StoreDep, owner: OwnerDep) -> StreamingResponse:
     """Server-sent events: ``progress`` while queued or running, then the final ``state``."""
     _owned_run(store, run_id, owner)
-    return StreamingResponse(_events(store, run_id), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache"})
+    return StreamingResponse(
+        _events(store, run_id),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache"},
+    )
 
 
 async def _events(store: Store, run_id: str):
@@ -149,8 +194,10 @@ async def _events(store: Store, run_id: str):
         now = (row.status, round(row.progress, 4))
         if now != last:
             last, quiet_s = now, 0.0
-            yield _sse("progress", json.dumps({"id": run_id, "status": row.status,
-                                               "progress": row.progress}))
+            yield _sse(
+                "progress",
+                json.dumps({"id": run_id, "status": row.status, "progress": row.progress}),
+            )
         elif quiet_s >= SSE_HEARTBEAT_S:
             quiet_s = 0.0
             yield ": keep-alive\n\n"

@@ -32,7 +32,6 @@ __all__ = ["router"]
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonRoute)
 
 
-
 def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]:
     """Every point's overrides: the grid's combinations in order, or the points."""
     source = "points" if body.points is not None else "grid"
@@ -41,22 +40,32 @@ def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]
     else:
         grid = body.grid or {}
         if not grid:
-            raise limit_error(["grid"], "grid: give at least one parameter with a list of "
-                                        "values", grid, None)
+            raise limit_error(
+                ["grid"], "grid: give at least one parameter with a list of values", grid, None
+            )
         for path, values in grid.items():
             if not values:
-                raise limit_error(["grid", path], f"grid.{path}: needs a non-empty list of "
-                                                  f"values", values, None)
+                raise limit_error(
+                    ["grid", path], f"grid.{path}: needs a non-empty list of values", values, None
+                )
         count = math.prod(len(v) for v in grid.values())
         if count > max_points:
-            raise limit_error(["grid"], f"grid: {count} points, more than this server's "
-                                        f"limit of {max_points}", count, max_points)
-        overrides = [dict(zip(grid, combo, strict=True))
-                     for combo in itertools.product(*grid.values())]
+            raise limit_error(
+                ["grid"],
+                f"grid: {count} points, more than this server's limit of {max_points}",
+                count,
+                max_points,
+            )
+        overrides = [
+            dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())
+        ]
     if len(overrides) > max_points:
-        raise limit_error([source], f"{source}: {len(overrides)} points, more than this "
-                                    f"server's limit of {max_points}", len(overrides),
-                          max_points)
+        raise limit_error(
+            [source],
+            f"{source}: {len(overrides)} points, more than this server's limit of {max_points}",
+            len(overrides),
+            max_points,
+        )
     return overrides
 
 
@@ -68,35 +77,53 @@ def _check_point(body: SweepCreate, overrides: dict[str, Any], settings: Setting
         config = apply_overrides(body.base, overrides)
     except ValidationError as exc:
         first = exc.errors()[0]
-        raise limit_error([source], f"{source}: point {overrides}: {first['msg']}",
-                          first.get("input"), None) from exc
+        raise limit_error(
+            [source], f"{source}: point {overrides}: {first['msg']}", first.get("input"), None
+        ) from exc
     except (ValueError, TypeError, AttributeError) as exc:
         raise limit_error([source], str(exc), None, None) from exc
     check_cost(config, settings, [source])
 
 
-@router.post("", status_code=202, response_model=SweepPublic, responses={
-    422: {"description": "Invalid, or a point over this server's cost budget."},
-    429: {"description": "This key has too much queued work; see Retry-After."}})
-def submit_sweep(body: SweepCreate, store: StoreDep, settings: SettingsDep,
-                 dispatcher: DispatcherDep, owner: OwnerDep) -> SweepPublic:
+@router.post(
+    "",
+    status_code=202,
+    response_model=SweepPublic,
+    responses={
+        422: {"description": "Invalid, or a point over this server's cost budget."},
+        429: {"description": "This key has too much queued work; see Retry-After."},
+    },
+)
+def submit_sweep(
+    body: SweepCreate,
+    store: StoreDep,
+    settings: SettingsDep,
+    dispatcher: DispatcherDep,
+    owner: OwnerDep,
+) -> SweepPublic:
     """Queue every point of a sweep as its own run (at most ``max_sweep_points``)."""
     check_cost(body.base, settings, ["base"])
     points = _point_overrides(body, settings.max_sweep_points)
     check_queue(store.count_active(owner), len(points), settings.max_queued_per_key)
     for overrides in points:
         _check_point(body, overrides, settings)
-    sweep_id = store.create_sweep(owner, body.base.model_dump_json(),
-                                  body.grid if body.grid is not None else body.points or [],
-                                  points)
+    sweep_id = store.create_sweep(
+        owner,
+        body.base.model_dump_json(),
+        body.grid if body.grid is not None else body.points or [],
+        points,
+    )
     dispatcher.wake()
     sweep = store.get_sweep(sweep_id)
     assert sweep is not None
     return _sweep_public(store, sweep)
 
 
-@router.get("/{sweep_id}", response_model=SweepPublic,
-            responses={404: {"description": "No such sweep for this key."}})
+@router.get(
+    "/{sweep_id}",
+    response_model=SweepPublic,
+    responses={404: {"description": "No such sweep for this key."}},
+)
 def get_sweep(sweep_id: str, store: StoreDep, owner: OwnerDep) -> SweepPublic:
     """Progress, the metrics of every point and the Pareto front of energy vs error."""
     sweep = store.get_sweep(sweep_id, owner)
@@ -111,15 +138,30 @@ def _sweep_public(store: Store, sweep: SweepRow) -> SweepPublic:
     for row in rows:
         counts[ApiStatus(row.status)] += 1
         metrics = json.loads(row.metrics_json) if row.metrics_json else {}
-        points.append(SweepPoint(
-            index=row.sweep_index or 0, run_id=row.id, overrides=row.overrides,
-            status=ApiStatus(row.status), error=row.error,
-            **{k: metrics.get(k) for k in HEADLINE_METRICS}))
-    done = [p for p in points if p.status is ApiStatus.SUCCEEDED
-            and p.e_used_kj is not None and p.e_mse_mm2 is not None]
+        points.append(
+            SweepPoint(
+                index=row.sweep_index or 0,
+                run_id=row.id,
+                overrides=row.overrides,
+                status=ApiStatus(row.status),
+                error=row.error,
+                **{k: metrics.get(k) for k in HEADLINE_METRICS},
+            )
+        )
+    done = [
+        p
+        for p in points
+        if p.status is ApiStatus.SUCCEEDED and p.e_used_kj is not None and p.e_mse_mm2 is not None
+    ]
     front = pareto_front([(p.e_used_kj or 0.0, p.e_mse_mm2 or 0.0) for p in done])
     finished = sum(counts[s] for s in FINAL)
-    return SweepPublic(id=sweep.id, created_at=datetime.fromtimestamp(sweep.created_at, tz=UTC),
-                       total=sweep.total, finished=finished,
-                       progress=finished / max(sweep.total, 1), counts=counts,
-                       points=points, pareto_front=[done[i].index for i in front])
+    return SweepPublic(
+        id=sweep.id,
+        created_at=datetime.fromtimestamp(sweep.created_at, tz=UTC),
+        total=sweep.total,
+        finished=finished,
+        progress=finished / max(sweep.total, 1),
+        counts=counts,
+        points=points,
+        pareto_front=[done[i].index for i in front],
+    )

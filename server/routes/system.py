@@ -34,12 +34,20 @@ def get_system(settings: SettingsDep, owner: OwnerDep) -> SystemPublic:
     steady = levels.steady_positions_m()
     limits = LimitsPublic(**{name: getattr(settings, name) for name in LimitsPublic.model_fields})
     return SystemPublic(
-        levels=[ForceLevelPublic(level=i + 1, force_n=float(levels.forces_n[i]),
-                                 lines=levels.lines[i].tolist(),
-                                 pressures_pa=levels.pressures_pa[i].tolist(),
-                                 steady_position_m=float(steady[i]))
-                for i in range(levels.count)],
-        defaults=defaults, controller_kinds=controller_kinds(), limits=limits)
+        levels=[
+            ForceLevelPublic(
+                level=i + 1,
+                force_n=float(levels.forces_n[i]),
+                lines=levels.lines[i].tolist(),
+                pressures_pa=levels.pressures_pa[i].tolist(),
+                steady_position_m=float(steady[i]),
+            )
+            for i in range(levels.count)
+        ],
+        defaults=defaults,
+        controller_kinds=controller_kinds(),
+        limits=limits,
+    )
 
 
 @router.get("/v1/health", response_model=HealthPublic, response_model_exclude_none=True)
@@ -49,16 +57,22 @@ async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -
         return HealthPublic(status="ok")
     executor = request.app.state.executor
     counts = store.status_counts()
-    return HealthPublic(status="ok", version=ddc_core.__version__, executor=settings.executor,
-                        executor_state=executor.state(), workers=executor.capacity(),
-                        queued=counts["queued"], running=counts["running"])
+    return HealthPublic(
+        status="ok",
+        version=ddc_core.__version__,
+        executor=settings.executor,
+        executor_state=executor.state(),
+        workers=executor.capacity(),
+        queued=counts["queued"],
+        running=counts["running"],
+    )
 
 
-@router.get("/metrics", response_class=Response,
-            responses={200: {"content": {"text/plain": {}}}})
+@router.get("/metrics", response_class=Response, responses={200: {"content": {"text/plain": {}}}})
 def get_metrics(request: Request, owner: OwnerDep) -> Response:
     """Prometheus text format: runs by status, queue depth per key, durations, workers."""
     from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-    return Response(generate_latest(request.app.state.metrics.registry),
-                    media_type=CONTENT_TYPE_LATEST)
+    return Response(
+        generate_latest(request.app.state.metrics.registry), media_type=CONTENT_TYPE_LATEST
+    )

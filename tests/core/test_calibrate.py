@@ -30,11 +30,19 @@ def test_recovers_known_parameters_from_generated_metrics():
     targets = []
     for row in ROWS:
         m = _run_all([apply_overrides(BASE, row | TRUTH)])[0]["metrics"]
-        targets.append(CalibrationTarget(row, {"p_used_kw": m["p_used_kw"],
-                                               "e_mse_mm2": m["e_mse_mm2"]}))
-    result = calibrate(BASE, [FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
-                              FitParameter("controller.kc", 15e6, 80e6)],
-                       targets, _run_all, max_evaluations=30)
+        targets.append(
+            CalibrationTarget(row, {"p_used_kw": m["p_used_kw"], "e_mse_mm2": m["e_mse_mm2"]})
+        )
+    result = calibrate(
+        BASE,
+        [
+            FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
+            FitParameter("controller.kc", 15e6, 80e6),
+        ],
+        targets,
+        _run_all,
+        max_evaluations=30,
+    )
     # Starts from the defaults (1 GPa, 40e6 N/m: 43 % and 33 % off).
     assert result.start == {"system.bulk_modulus_pa": 1e9, "controller.kc": 40e6}
     assert result.values["system.bulk_modulus_pa"] == pytest.approx(0.7e9, rel=0.1)
@@ -51,14 +59,19 @@ def test_bounds_and_paths_are_checked():
     with pytest.raises(ValueError, match="low < high"):
         parse_fit("system.bulk_modulus_pa=2e9:1e9")
     with pytest.raises(ValueError, match="no such field"):
-        calibrate(BASE, [FitParameter("system.nope", 1.0, 2.0)],
-                  [CalibrationTarget({}, {"p_used_kw": 1.0})], _run_all)
+        calibrate(
+            BASE,
+            [FitParameter("system.nope", 1.0, 2.0)],
+            [CalibrationTarget({}, {"p_used_kw": 1.0})],
+            _run_all,
+        )
 
 
 def test_cli_reads_targets_and_writes_the_fit(tmp_path, capsys):
     csv_path = tmp_path / "rig.csv"
-    csv_path.write_text("controller.w4,duration_s,target.p_used_kw,target.n_shift\n"
-                        "0,2,5.0,40\n75,2,2.0,\n")
+    csv_path.write_text(
+        "controller.w4,duration_s,target.p_used_kw,target.n_shift\n0,2,5.0,40\n75,2,2.0,\n"
+    )
     targets = read_targets_csv(csv_path)
     assert targets[1].overrides == {"controller.w4": 75.0, "duration_s": 2.0}
     assert targets[1].metrics == {"p_used_kw": 2.0}  # the empty cell is left out
@@ -67,9 +80,23 @@ def test_cli_reads_targets_and_writes_the_fit(tmp_path, capsys):
     with pytest.raises(ValueError, match="line 2, target.p_used_kw: expected a number"):
         read_targets_csv(broken)
     out = tmp_path / "fit.json"
-    code = main(["calibrate", "--targets", str(csv_path), "--fit",
-                 "system.bulk_modulus_pa=0.5e9:1.5e9", "--plant", "ideal", "--max-evals", "2",
-                 "--workers", "1", "--out", str(out)])
+    code = main(
+        [
+            "calibrate",
+            "--targets",
+            str(csv_path),
+            "--fit",
+            "system.bulk_modulus_pa=0.5e9:1.5e9",
+            "--plant",
+            "ideal",
+            "--max-evals",
+            "2",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     fit = json.loads(out.read_text())
     assert 0.5e9 <= fit["values"]["system.bulk_modulus_pa"] <= 1.5e9
@@ -78,6 +105,18 @@ def test_cli_reads_targets_and_writes_the_fit(tmp_path, capsys):
     bad = main(["calibrate", "--targets", str(csv_path), "--fit", "x=1:0.5"])
     assert bad == 2
     assert "--fit x: bounds need 0 < low < high" in capsys.readouterr().err
-    assert main(["calibrate", "--targets", str(csv_path), "--fit", "system.valve_kv=1e-6:1e-5",
-                 "--workers", "0"]) == 2
+    assert (
+        main(
+            [
+                "calibrate",
+                "--targets",
+                str(csv_path),
+                "--fit",
+                "system.valve_kv=1e-6:1e-5",
+                "--workers",
+                "0",
+            ]
+        )
+        == 2
+    )
     assert "--workers: must be 1..64, got 0" in capsys.readouterr().err

@@ -55,7 +55,7 @@ def test_a_live_field_goes_through_update_and_another_change_rebuilds():
     loop.apply(loop.config.model_copy(update={"controller": PidFsaConfig(w4=50.0, kp=2.0)}))
     assert loop.controller is not pid and isinstance(loop.controller, PidFsa)
     loop.advance(0.6)
-    assert loop.controller.steps == 100          # the new one started at t = 0.5 s
+    assert loop.controller.steps == 100  # the new one started at t = 0.5 s
 
 
 def test_pid_update_refuses_a_field_that_is_not_live():
@@ -84,10 +84,12 @@ def test_a_stop_lands_within_a_few_kernel_calls_even_with_tiny_plant_steps():
     # so five polls cover far less than a simulated second.
     for controller in (None, ConstantLevel(12, sample_time_s=0.1)):
         polls = []
-        config = SimulationConfig(plant=PlantConfig(kind="hydraulic", step_s=1e-6),
-                                  duration_s=5.0)
-        result = simulate(config, controller=controller,
-                          should_stop=lambda polls=polls: polls.append(1) or len(polls) > 5)
+        config = SimulationConfig(plant=PlantConfig(kind="hydraulic", step_s=1e-6), duration_s=5.0)
+        result = simulate(
+            config,
+            controller=controller,
+            should_stop=lambda polls=polls: polls.append(1) or len(polls) > 5,
+        )
         assert result.status == RunStatus.CANCELLED
         assert 0.0 < result.metrics.simulated_s < 0.2
 
@@ -104,7 +106,7 @@ def test_a_controller_error_is_status_error_and_raised():
         loop.advance(1.0)
     assert loop.status == RunStatus.ERROR
     assert "solver crashed" in loop.message and "(step) at t = 0.310 s" in loop.message
-    assert loop.advance(2.0) == pytest.approx(0.31)        # stays stopped
+    assert loop.advance(2.0) == pytest.approx(0.31)  # stays stopped
 
 
 def test_status_values_are_plain_strings():

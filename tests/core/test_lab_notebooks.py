@@ -44,20 +44,37 @@ def test_notebook_is_committed_without_outputs(name):
 # The settings each lab's dashboard address in docs/labs/README.md must put in effect.
 DASHBOARD_SETTINGS = {
     "1": {"controller": "PID+FSA", "w4": 75.0, "plant": "hydraulic"},
-    "2": {"controller": "MPC1", "w1": 1e-5, "sample_time_s": 0.1, "horizon_s": 0.5,
-          "plant": "hydraulic"},
-    "3": {"controller": "MPC2", "delta_mm": 3.0, "sample_time_s": 0.1, "horizon_s": 0.5,
-          "plant": "hydraulic"},
-    "3, task A.3": {"controller": "MPC2", "delta_mm": 3.0, "sample_time_s": 0.5,
-                    "plant": "hydraulic"},
+    "2": {
+        "controller": "MPC1",
+        "w1": 1e-5,
+        "sample_time_s": 0.1,
+        "horizon_s": 0.5,
+        "plant": "hydraulic",
+    },
+    "3": {
+        "controller": "MPC2",
+        "delta_mm": 3.0,
+        "sample_time_s": 0.1,
+        "horizon_s": 0.5,
+        "plant": "hydraulic",
+    },
+    "3, task A.3": {
+        "controller": "MPC2",
+        "delta_mm": 3.0,
+        "sample_time_s": 0.5,
+        "plant": "hydraulic",
+    },
 }
 
 
 def test_lab_dashboard_addresses_open_with_the_sheets_settings():
     from web.lab import settings_from_url
 
-    rows = re.findall(r"^  \| ([^|]+?) \| `(http://LAB-HOST:8080/\?[^`]+)` \|$",
-                      (LABS / "README.md").read_text(), flags=re.M)
+    rows = re.findall(
+        r"^  \| ([^|]+?) \| `(http://LAB-HOST:8080/\?[^`]+)` \|$",
+        (LABS / "README.md").read_text(),
+        flags=re.M,
+    )
     assert sorted(label for label, _ in rows) == sorted(DASHBOARD_SETTINGS)
     for label, url in rows:
         settings = settings_from_url(url)
@@ -72,14 +89,19 @@ def test_lab_dashboard_addresses_open_with_the_sheets_settings():
 def test_notebook_runs_and_prints_its_table(name, monkeypatch):
     monkeypatch.delenv("DDC_API_URL", raising=False)
     monkeypatch.delenv("DDC_API_KEY", raising=False)
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
-        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
+    )
     notebook = nbformat.read(LABS / name, as_version=4)
-    NotebookClient(notebook, timeout=240, startup_timeout=120, kernel_name="python3",
-                   resources={"metadata": {"path": str(LABS)}}).execute()
+    NotebookClient(
+        notebook,
+        timeout=240,
+        startup_timeout=120,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(LABS)}},
+    ).execute()
 
-    outputs = [out for cell in notebook.cells if cell.cell_type == "code"
-               for out in cell.outputs]
+    outputs = [out for cell in notebook.cells if cell.cell_type == "code" for out in cell.outputs]
     text = "".join(out.get("text", "") for out in outputs if out.output_type == "stream")
     images = [out for out in outputs if "image/png" in out.get("data", {})]
     assert not [out for out in outputs if out.output_type == "error"]

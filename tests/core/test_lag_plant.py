@@ -42,9 +42,13 @@ def test_lag_position_approaches_the_ideal_plant_as_tau_f_shrinks():
 
 
 def test_lag_plant_runs_closed_loop_and_balances_energy():
-    config = SimulationConfig.model_validate({
-        "controller": {"kind": "pid", "w4": 75.0}, "plant": {"kind": "lag", "tau_f_s": 0.008},
-        "duration_s": 8.0})
+    config = SimulationConfig.model_validate(
+        {
+            "controller": {"kind": "pid", "w4": 75.0},
+            "plant": {"kind": "lag", "tau_f_s": 0.008},
+            "duration_s": 8.0,
+        }
+    )
     result = simulate(config)
     assert result.status == "completed"
     energy = result.metrics.energy
@@ -62,8 +66,17 @@ def test_cli_runs_the_lag_plant_and_checks_its_flag(capsys):
     from ddc_cli import build_parser, main
     from ddc_core.cli import config_from_args
 
-    argv = ["simulate", "--plant", "lag", "--tau-f", "0.02", "--duration", "2", "--json",
-            "--no-progress"]
+    argv = [
+        "simulate",
+        "--plant",
+        "lag",
+        "--tau-f",
+        "0.02",
+        "--duration",
+        "2",
+        "--json",
+        "--no-progress",
+    ]
     config = config_from_args(build_parser().parse_args(argv))
     assert config.plant.kind == "lag" and config.plant.tau_f_s == 0.02
     assert main(argv) == 0

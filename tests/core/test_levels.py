@@ -51,14 +51,17 @@ def test_nearest_zero_level_has_least_absolute_force():
 
 
 def test_four_chambers_on_two_lines_give_sixteen_sorted_levels():
-    system = SystemConfig(chamber_areas_m2=[0.02, 0.01, 0.005, 0.0025],
-                          chamber_directions=[1, -1, 1, -1],
-                          line_pressures_pa=[10 * BAR, 200 * BAR])
+    system = SystemConfig(
+        chamber_areas_m2=[0.02, 0.01, 0.005, 0.0025],
+        chamber_directions=[1, -1, 1, -1],
+        line_pressures_pa=[10 * BAR, 200 * BAR],
+    )
     levels = ForceLevels.from_system(system)
     assert system.level_count == levels.count == 16
     signed = np.array([0.02, -0.01, 0.005, -0.0025])
-    brute = sorted(float(np.dot(signed, np.array(c) * BAR))
-                   for c in itertools.product([10.0, 200.0], repeat=4))
+    brute = sorted(
+        float(np.dot(signed, np.array(c) * BAR)) for c in itertools.product([10.0, 200.0], repeat=4)
+    )
     np.testing.assert_allclose(levels.forces_n, brute, rtol=1e-12)
     np.testing.assert_allclose(levels.steady_positions_m(), levels.forces_n / 2513e3)
     np.testing.assert_allclose(levels.pressures_pa @ signed, levels.forces_n, rtol=1e-12)

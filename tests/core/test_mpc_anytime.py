@@ -59,8 +59,7 @@ def test_a_stop_flag_set_from_another_thread_ends_a_long_solve():
     # A reference that holds for 14 samples and then jumps 3 cm: without the cost-to-go
     # bounds the partial costs cannot tell the early sequences apart (over a minute).
     x_ref = np.r_[np.zeros(14), np.full(6, 0.03)]
-    problem = MpcProblem(model_for(Mpc1Config(w1=1e-5), 20), 0.0, 0.0, 12, x_ref,
-                         np.zeros(20))
+    problem = MpcProblem(model_for(Mpc1Config(w1=1e-5), 20), 0.0, 0.0, 12, x_ref, np.zeros(20))
     flag = np.zeros(1, dtype=np.int64)
     problem.solve_exact(node_budget=1, stop_flag=flag)  # load the kernel
     set_at: list[float] = []
@@ -110,10 +109,19 @@ def test_time_budget_out_of_range_names_the_field(value):
 
 
 def budget_run(time_budget_s, duration_s=4.0):
-    config = SimulationConfig.model_validate({
-        "controller": {"kind": "mpc1", "w1": 1e-5, "sample_time_s": 0.02, "horizon_s": 1.0,
-                       "time_budget_s": time_budget_s},
-        "plant": {"kind": "ideal"}, "duration_s": duration_s})
+    config = SimulationConfig.model_validate(
+        {
+            "controller": {
+                "kind": "mpc1",
+                "w1": 1e-5,
+                "sample_time_s": 0.02,
+                "horizon_s": 1.0,
+                "time_budget_s": time_budget_s,
+            },
+            "plant": {"kind": "ideal"},
+            "duration_s": duration_s,
+        }
+    )
     return simulate(config).metrics.controller
 
 
@@ -125,7 +133,8 @@ def test_controller_reports_proven_share_and_budget_overruns():
     assert tight["time_budget_s"] == 30e-6
     assert tight["unproven_steps"] > 0 and 0 < tight["worst_gap"] <= 1
     assert tight["proven_optimal_share"] == pytest.approx(
-        1 - tight["unproven_steps"] / tight["steps"])
+        1 - tight["unproven_steps"] / tight["steps"]
+    )
     assert tight["step_time_max_s"] >= tight["solve_time_max_s"]
 
 
@@ -133,13 +142,11 @@ def test_cancelled_controller_returns_at_once_and_clears_on_reset():
     config = Mpc1Config(w1=1e-5, sample_time_s=0.02, horizon_s=1.0)
     controller = Mpc(config)
     controller.cancel()
-    result = simulate(SimulationConfig(controller=config, duration_s=1.0),
-                      controller=controller)
+    result = simulate(SimulationConfig(controller=config, duration_s=1.0), controller=controller)
     stats = result.metrics.controller
     assert not stats["cancelled"] and stats["unproven_steps"] == 0  # reset cleared it
     controller.cancel()
-    problem = MpcProblem.from_reference(
-        controller.model, 0.0, 0.05, 0.0, 14, _hold(0.0))
+    problem = MpcProblem.from_reference(controller.model, 0.0, 0.05, 0.0, 14, _hold(0.0))
     stopped = problem.solve_exact(stop_flag=controller._stop)
     assert controller.cancelled and stopped.stop_reason == "cancelled"
 
@@ -148,4 +155,5 @@ def _hold(x_m):
     class Hold:
         def sample(self, times):
             return np.full(len(times), x_m), np.zeros(len(times))
+
     return Hold()

@@ -10,7 +10,8 @@ from ddc_core.simulation import simulate
 
 def run(controller: dict, plant: str = "ideal", **extra):
     config = SimulationConfig.model_validate(
-        {"controller": controller, "plant": {"kind": plant}} | extra)
+        {"controller": controller, "plant": {"kind": plant}} | extra
+    )
     return simulate(config)
 
 
@@ -52,8 +53,9 @@ def test_larger_delta_uses_less_energy():
     assert loose.p_used_kw < tight.p_used_kw and loose.e_mse_mm2 > tight.e_mse_mm2
 
 
-@pytest.mark.parametrize("controller", [{"kind": "mpc2", "delta_m": 3e-3},
-                                        {"kind": "mpc1", "w1": 1e-5}])
+@pytest.mark.parametrize(
+    "controller", [{"kind": "mpc2", "delta_m": 3e-3}, {"kind": "mpc1", "w1": 1e-5}]
+)
 def test_hydraulic_plant_runs_the_trajectory_inside_the_stroke(controller):
     result = run(controller, "hydraulic")
     m = result.metrics
@@ -65,16 +67,17 @@ def test_hydraulic_plant_runs_the_trajectory_inside_the_stroke(controller):
 
 
 def test_de_solver_runs_closed_loop_and_is_counted():
-    result = run({"kind": "mpc2", "solver": "de", "de_maxiter": 5, "de_popsize": 5,
-                  "horizon_s": 0.3}, duration_s=1.0)
+    result = run(
+        {"kind": "mpc2", "solver": "de", "de_maxiter": 5, "de_popsize": 5, "horizon_s": 0.3},
+        duration_s=1.0,
+    )
     stats = result.metrics.controller
     assert result.status == "completed" and stats["solver"] == "de" and stats["steps"] == 10
     assert stats["nodes_total"] > 0
 
 
 def test_node_budget_is_flagged_in_stats():
-    result = run({"kind": "mpc1", "w1": 1e-5, "node_budget": 2, "horizon_s": 1.0},
-                 duration_s=6.0)
+    result = run({"kind": "mpc1", "w1": 1e-5, "node_budget": 2, "horizon_s": 1.0}, duration_s=6.0)
     stats = result.metrics.controller
     assert stats["unproven_steps"] > 0 and stats["worst_gap"] > 0
 

@@ -10,8 +10,7 @@ from ddc_core.mpc import MpcModel, MpcProblem
 from ddc_core.mpc.cold import cold_problems
 from ddc_core.simulation import simulate
 
-CONFIGS = [Mpc1Config(), Mpc1Config(w1=1e-5), Mpc2Config(delta_m=1e-3),
-           Mpc2Config(delta_m=3e-3)]
+CONFIGS = [Mpc1Config(), Mpc1Config(w1=1e-5), Mpc2Config(delta_m=1e-3), Mpc2Config(delta_m=3e-3)]
 
 
 @pytest.mark.parametrize("config", CONFIGS)
@@ -60,8 +59,9 @@ def test_a_warm_start_out_of_range_names_the_field():
             problem.solve_exact(warm)
 
 
-@pytest.mark.parametrize("budget_s, reserve_s", [(0.02, BUDGET_RESERVE_MAX_S),
-                                                  (1e-3, 5e-5), (None, 0.0)])
+@pytest.mark.parametrize(
+    "budget_s, reserve_s", [(0.02, BUDGET_RESERVE_MAX_S), (1e-3, 5e-5), (None, 0.0)]
+)
 def test_the_solver_gets_the_step_budget_less_the_reserve(monkeypatch, budget_s, reserve_s):
     given = []
     original = MpcProblem.solve_exact
@@ -73,8 +73,9 @@ def test_the_solver_gets_the_step_budget_less_the_reserve(monkeypatch, budget_s,
     monkeypatch.setattr(MpcProblem, "solve_exact", spy)
     config = Mpc1Config(w1=1e-5, sample_time_s=0.02, horizon_s=0.2, time_budget_s=budget_s)
     controller = Mpc(config)
-    stats = simulate(SimulationConfig(controller=config, duration_s=0.4),
-                     controller=controller).metrics.controller
+    stats = simulate(
+        SimulationConfig(controller=config, duration_s=0.4), controller=controller
+    ).metrics.controller
     assert controller.budget_reserve_s() == pytest.approx(reserve_s)
     steps = given[1:]  # the first solve is reset()'s load of the kernel
     assert len(steps) == stats["steps"] == 20
@@ -83,4 +84,3 @@ def test_the_solver_gets_the_step_budget_less_the_reserve(monkeypatch, budget_s,
     else:  # measured from the step's start, so the problem build is already spent
         assert all(0.0 <= t <= budget_s - reserve_s for t in steps)
         assert 0 <= stats["budget_overruns_descheduled"] <= stats["budget_overruns"]
-

@@ -8,8 +8,11 @@ from ddc_core.mpc import VIOLATION_TIE_M, MpcModel, MpcProblem
 
 SYSTEM = SystemConfig()
 # 4 chambers on 2 lines: 16 levels.
-SYSTEM_16 = SystemConfig(chamber_areas_m2=[235e-4, 122e-4, 87e-4, 50e-4],
-                         chamber_directions=[1, -1, -1, 1], line_pressures_pa=[20e5, 180e5])
+SYSTEM_16 = SystemConfig(
+    chamber_areas_m2=[235e-4, 122e-4, 87e-4, 50e-4],
+    chamber_directions=[1, -1, -1, 1],
+    line_pressures_pa=[20e5, 180e5],
+)
 
 
 def random_problem(model, rng, spread_m):
@@ -47,16 +50,16 @@ def check_against_brute_force(config, system, horizons, cases, spread_m, seed):
     return infeasible
 
 
-@pytest.mark.parametrize("config", [Mpc1Config(), Mpc1Config(w1=1e-5), Mpc1Config(w1=1e-3,
-                                                                                 w2=1e4)])
+@pytest.mark.parametrize("config", [Mpc1Config(), Mpc1Config(w1=1e-5), Mpc1Config(w1=1e-3, w2=1e4)])
 def test_mpc1_equals_brute_force(config):
     check_against_brute_force(config, SYSTEM, (1, 2, 3, 4), 6, 0.01, seed=1)
 
 
 @pytest.mark.parametrize("delta_m", [1e-3, 3e-3])
 def test_mpc2_equals_brute_force_feasible_and_infeasible(delta_m):
-    infeasible = check_against_brute_force(Mpc2Config(delta_m=delta_m), SYSTEM, (1, 2, 3, 4),
-                                           8, 0.01, seed=2)
+    infeasible = check_against_brute_force(
+        Mpc2Config(delta_m=delta_m), SYSTEM, (1, 2, 3, 4), 8, 0.01, seed=2
+    )
     assert 0 < infeasible < 32  # both kinds of step were checked
 
 
@@ -66,9 +69,15 @@ def test_sixteen_levels_equal_brute_force(config):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("config, spread_m, infeasible", [
-    (Mpc1Config(), 0.006, 0), (Mpc1Config(w1=1e-5), 0.006, 0),
-    (Mpc2Config(delta_m=1e-3), 0.003, 0), (Mpc2Config(delta_m=1e-3), 0.03, 1)])
+@pytest.mark.parametrize(
+    "config, spread_m, infeasible",
+    [
+        (Mpc1Config(), 0.006, 0),
+        (Mpc1Config(w1=1e-5), 0.006, 0),
+        (Mpc2Config(delta_m=1e-3), 0.003, 0),
+        (Mpc2Config(delta_m=1e-3), 0.03, 1),
+    ],
+)
 def test_horizon_five_sampled_equals_brute_force(config, spread_m, infeasible):
     found = check_against_brute_force(config, SYSTEM, (5,), 1, spread_m, seed=4)
     assert found == infeasible
@@ -117,8 +126,9 @@ def test_warm_start_does_not_change_the_optimum():
         assert problem.solve_exact(warm_start=warm).cost == pytest.approx(cold.cost, rel=1e-12)
 
 
-@pytest.mark.parametrize("config", [Mpc1Config(w1=1e-5), Mpc2Config(delta_m=3e-3),
-                                    Mpc2Config(delta_m=1e-3)])
+@pytest.mark.parametrize(
+    "config", [Mpc1Config(w1=1e-5), Mpc2Config(delta_m=3e-3), Mpc2Config(delta_m=1e-3)]
+)
 def test_exact_is_never_above_differential_evolution(config):
     rng = np.random.default_rng(8)
     model = MpcModel(SYSTEM, config.model_copy(update={"horizon_s": 0.5}))

@@ -37,9 +37,12 @@ def test_cost_terms_match_an_independent_computation():
 def test_shift_table_equals_levels_table_at_the_position():
     model = MpcModel(SYSTEM, Mpc1Config())
     for x in (-0.2, 0.0, 0.137):
-        np.testing.assert_allclose(model.shift_table(x),
-                                   ForceLevels.from_system(SYSTEM).shift_loss_table(x),
-                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            model.shift_table(x),
+            ForceLevels.from_system(SYSTEM).shift_loss_table(x),
+            rtol=1e-12,
+            atol=1e-9,
+        )
 
 
 def test_mpc2_violation_is_the_largest_excess_over_delta():
@@ -76,13 +79,13 @@ def test_tracking_bound_is_the_continuous_least_squares_minimum():
         h = np.zeros((2 * r, r))
         for row in range(r):
             for col in range(row + 1):
-                h[2 * row:2 * row + 2, col] = model.powers[row - col] @ model.b
-        p = model.powers[1:r + 1].reshape(2 * r, 2)
+                h[2 * row : 2 * row + 2, col] = model.powers[row - col] @ model.b
+        p = model.powers[1 : r + 1].reshape(2 * r, 2)
         q = np.tile([np.sqrt(100.0), 1.0], r)
         u, *_ = np.linalg.lstsq(q[:, None] * h, q * (rr - p @ s), rcond=None)
         least = np.sum((q * (rr - p @ s - h @ u)) ** 2)
         z = rr - p @ s
-        w = model.track_w[r, :2 * r, :2 * r]
+        w = model.track_w[r, : 2 * r, : 2 * r]
         assert z @ w @ z == pytest.approx(least, rel=1e-6, abs=1e-12)
 
 
@@ -94,8 +97,9 @@ def test_velocity_and_throttle_bound_is_the_per_sample_minimum():
     v_ref = np.array([0.05, -0.03, 0.0, 0.12, -0.2, 0.01])
     problem = MpcProblem(model, 0.0, 0.0, 14, np.zeros(6), v_ref)
     ct, wt = problem.parameters()[1:3]
-    coef, complete = prepare_tracking(problem.x_ref_m, v_ref, model.track_wp,
-                                      model.track_w, ct, wt, *NO_DEADLINE)
+    coef, complete = prepare_tracking(
+        problem.x_ref_m, v_ref, model.track_wp, model.track_w, ct, wt, *NO_DEADLINE
+    )
     assert complete
     grid = np.linspace(-0.3, 0.3, 600_001)
     least = [np.min(wt * (vr - grid) ** 2 + ct * np.abs(grid) ** 3) for vr in v_ref]
@@ -103,21 +107,31 @@ def test_velocity_and_throttle_bound_is_the_per_sample_minimum():
     assert ct > 0 and coef[0, 6] > 0.1 * wt * np.sum(v_ref**2)  # the throttling counts
     np.testing.assert_allclose(coef[:6, 6], expected, rtol=1e-6)
     assert np.all(coef[:6, 6] <= expected) and coef[6, 6] == 0.0  # never above the grid's
-    no_energy = MpcProblem(MpcModel(SYSTEM, Mpc1Config(w1=0.0, horizon_s=0.6)), 0.0, 0.0,
-                           14, np.zeros(6), v_ref)
+    no_energy = MpcProblem(
+        MpcModel(SYSTEM, Mpc1Config(w1=0.0, horizon_s=0.6)), 0.0, 0.0, 14, np.zeros(6), v_ref
+    )
     ct0, wt0 = no_energy.parameters()[1:3]
-    assert not prepare_tracking(no_energy.x_ref_m, v_ref, model.track_wp, model.track_w,
-                                ct0, wt0, *NO_DEADLINE)[0][:, 6].any()
+    assert not prepare_tracking(
+        no_energy.x_ref_m, v_ref, model.track_wp, model.track_w, ct0, wt0, *NO_DEADLINE
+    )[0][:, 6].any()
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"previous_level": 0}, "previous_level"),
-    ({"x_ref_m": np.zeros(4)}, "x_ref_m"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"previous_level": 0}, "previous_level"),
+        ({"x_ref_m": np.zeros(4)}, "x_ref_m"),
+    ],
+)
 def test_bad_input_names_the_field(kwargs, message):
     model = MpcModel(SYSTEM, Mpc1Config(horizon_s=0.3))
-    args = {"x_m": 0.0, "v_m_s": 0.0, "previous_level": 3, "x_ref_m": np.zeros(3),
-            "v_ref_m_s": np.zeros(3)} | kwargs
+    args = {
+        "x_m": 0.0,
+        "v_m_s": 0.0,
+        "previous_level": 3,
+        "x_ref_m": np.zeros(3),
+        "v_ref_m_s": np.zeros(3),
+    } | kwargs
     with pytest.raises(ValueError, match=message):
         MpcProblem(model, **args)
 
@@ -143,15 +157,40 @@ def test_two_shift_bound_never_exceeds_the_optimum_and_beats_one_shift():
         table = problem.shift_table_j
         k = problem.previous_level - 1
         off = table + np.diag(np.full(model.level_count, np.inf))
-        coef, _ = prepare_tracking(problem.x_ref_m, problem.v_ref_m_s, model.track_wp,
-                                   model.track_w, prm[1], prm[2], *NO_DEADLINE)
+        coef, _ = prepare_tracking(
+            problem.x_ref_m,
+            problem.v_ref_m_s,
+            model.track_wp,
+            model.track_w,
+            prm[1],
+            prm[2],
+            *NO_DEADLINE,
+        )
         x, v = problem.state
-        args = (problem.x_ref_m, problem.v_ref_m_s, prm, model.powers, model.step_response,
-                model.track_pwp, coef)
-        two, _ = hold_or_two_shifts(0, 3, x, v, k, model.forces_n, table, off[k].min(),
-                                    off.min(), np.inf, *args, *NO_DEADLINE)
-        one = hold_or_shift(0, 3, x, v, model.forces_n[k], prm[0] * off[k].min(), np.inf,
-                            *args)
+        args = (
+            problem.x_ref_m,
+            problem.v_ref_m_s,
+            prm,
+            model.powers,
+            model.step_response,
+            model.track_pwp,
+            coef,
+        )
+        two, _ = hold_or_two_shifts(
+            0,
+            3,
+            x,
+            v,
+            k,
+            model.forces_n,
+            table,
+            off[k].min(),
+            off.min(),
+            np.inf,
+            *args,
+            *NO_DEADLINE,
+        )
+        one = hold_or_shift(0, 3, x, v, model.forces_n[k], prm[0] * off[k].min(), np.inf, *args)
         optimum = problem.brute_force().cost
         assert 0.0 <= two <= optimum * (1 + 1e-12)
         stronger += two > one * (1 + 1e-6)

@@ -24,15 +24,21 @@ GO, STOP = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64)
 
 def n50_problems(config, count, seed):
     """Cold problems at the real-time horizon: N = 50, T_s = 0.02 s."""
-    model = MpcModel(SYSTEM, config.model_copy(update={"sample_time_s": 0.02,
-                                                       "horizon_s": 1.0}))
+    model = MpcModel(SYSTEM, config.model_copy(update={"sample_time_s": 0.02, "horizon_s": 1.0}))
     return model, cold_problems(model, count, seed=seed)
 
 
 def kernel_args(problem):
     m = problem.model
-    return (problem.x_ref_m, problem.v_ref_m_s, m.forces_n, problem.shift_table_j,
-            problem.parameters(), m.a, m.b)
+    return (
+        problem.x_ref_m,
+        problem.v_ref_m_s,
+        m.forces_n,
+        problem.shift_table_j,
+        problem.parameters(),
+        m.a,
+        m.b,
+    )
 
 
 @pytest.mark.parametrize("config", [Mpc1Config(), Mpc2Config(delta_m=3e-3)])
@@ -62,11 +68,27 @@ def test_two_holds_at_a_stop_request_changes_nothing(config):
     mode = MODE_TRACKING if config.kind == "mpc1" else MODE_ENERGY
     for problem in problems:
         best = np.full(50, 3, dtype=np.int64)
-        value = two_holds(mode, problem.state, problem.previous_level - 1, best, 1.0,
-                          *kernel_args(problem), np.inf, STOP)
+        value = two_holds(
+            mode,
+            problem.state,
+            problem.previous_level - 1,
+            best,
+            1.0,
+            *kernel_args(problem),
+            np.inf,
+            STOP,
+        )
         assert value == 1.0 and (best == 3).all()
-        found = two_holds(mode, problem.state, problem.previous_level - 1, best, np.inf,
-                          *kernel_args(problem), -np.inf, GO)  # a deadline long past
+        found = two_holds(
+            mode,
+            problem.state,
+            problem.previous_level - 1,
+            best,
+            np.inf,
+            *kernel_args(problem),
+            -np.inf,
+            GO,
+        )  # a deadline long past
         assert found == np.inf and (best == 3).all()
 
 
@@ -85,18 +107,32 @@ def test_two_shift_bound_at_a_stop_request_stops_within_one_look_and_stays_admis
     long_calls = 0
     for problem in problems:
         prm, table = problem.parameters(), problem.shift_table_j
-        coef, _ = prepare_tracking(problem.x_ref_m, problem.v_ref_m_s, model.track_wp,
-                                   model.track_w, prm[1], prm[2], np.inf, GO)
+        coef, _ = prepare_tracking(
+            problem.x_ref_m,
+            problem.v_ref_m_s,
+            model.track_wp,
+            model.track_w,
+            prm[1],
+            prm[2],
+            np.inf,
+            GO,
+        )
         off = table + np.diag(np.full(model.level_count, np.inf))
         x, v = problem.state
-        args = (problem.x_ref_m, problem.v_ref_m_s, prm, model.powers, model.step_response,
-                model.track_pwp, coef)
+        args = (
+            problem.x_ref_m,
+            problem.v_ref_m_s,
+            prm,
+            model.powers,
+            model.step_response,
+            model.track_pwp,
+            coef,
+        )
         for k in range(model.level_count):
-            call = (0, 50, x, v, k, model.forces_n, table, off[k].min(), off.min(), np.inf,
-                    *args)
+            call = (0, 50, x, v, k, model.forces_n, table, off[k].min(), off.min(), np.inf, *args)
             full, work = hold_or_two_shifts(*call, np.inf, GO)
             cut, cut_work = hold_or_two_shifts(*call, np.inf, STOP)
-            assert 0.0 <= cut <= full and work <= model.level_count * 50 ** 2 + 50
+            assert 0.0 <= cut <= full and work <= model.level_count * 50**2 + 50
             # Stopped at the first look after CHECK_WORK: one hold length's work beyond.
             assert cut_work <= CHECK_WORK + model.level_count * 50
             long_calls += cut_work < work
@@ -110,8 +146,7 @@ def test_a_solve_stopped_in_the_bound_preparation_has_an_admissible_lower_bound(
         brute = problem.brute_force()
         stopped = problem.solve_exact(stop_flag=STOP.copy())
         assert stopped.nodes == 0 and stopped.stop_reason == "cancelled"
-        assert 0.0 <= stopped.lower_bound <= brute.cost * (1 + 1e-12) <= stopped.cost * (
-            1 + 1e-12)
+        assert 0.0 <= stopped.lower_bound <= brute.cost * (1 + 1e-12) <= stopped.cost * (1 + 1e-12)
 
 
 @pytest.mark.parametrize("budget_s", [0.02, None])

@@ -38,8 +38,11 @@ def test_constant_level_settles_at_force_over_stiffness(kind, level):
     tolerance = 1e-6 if kind == "ideal" else 1e-5
     assert plant.state.x_m == pytest.approx(rest, abs=tolerance)
     assert plant.state.v_m_s == pytest.approx(0.0, abs=tolerance)
-    np.testing.assert_allclose(plant.state.pressures_pa, plant.levels.pressures_pa[level - 1],
-                               atol=1.0 if kind == "hydraulic" else 0.0)
+    np.testing.assert_allclose(
+        plant.state.pressures_pa,
+        plant.levels.pressures_pa[level - 1],
+        atol=1.0 if kind == "hydraulic" else 0.0,
+    )
 
 
 def test_ideal_plant_matches_the_linear_ode():
@@ -50,8 +53,15 @@ def test_ideal_plant_matches_the_linear_ode():
     force = plant.levels.force(22)
     rows = run_plant(plant, 22, 5000)
     t = np.arange(1, 5001) * 1e-3
-    exact = solve_ivp(lambda _, y: [y[1], (force - b * y[1] - k * y[0]) / m], (0, 5.0),
-                      [-0.02, 0.03], t_eval=t, method="DOP853", rtol=1e-12, atol=1e-14)
+    exact = solve_ivp(
+        lambda _, y: [y[1], (force - b * y[1] - k * y[0]) / m],
+        (0, 5.0),
+        [-0.02, 0.03],
+        t_eval=t,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+    )
     np.testing.assert_allclose(rows[:, 0], exact.y[0], rtol=0, atol=1e-10)
     np.testing.assert_allclose(rows[:, 1], exact.y[1], rtol=0, atol=1e-10)
     # The recorded force is the level's force for the whole hold.
@@ -73,18 +83,19 @@ class HydraulicReference:
 
     def rhs(self, _t, y, lines):
         s, n, m = self.s, self.n, self.m
-        x, v, p = y[0], y[1], y[2:2 + n]
+        x, v, p = y[0], y[1], y[2 : 2 + n]
         volume = s.dead_volume_m3 + self.area * (s.half_length_m + self.sign * x)
         drop = self.line_p[lines] - p
         flow = s.valve_kv * drop / (drop**2 + s.laminar_transition_pa**2) ** 0.25
         dy = np.zeros_like(y)
         dy[0] = v
-        dy[1] = (np.dot(self.sign * self.area, p) - s.damping_ns_per_m * v
-                 - s.stiffness_n_per_m * x) / s.mass_kg
-        dy[2:2 + n] = s.bulk_modulus_pa / volume * (flow - self.sign * self.area * v)
+        dy[1] = (
+            np.dot(self.sign * self.area, p) - s.damping_ns_per_m * v - s.stiffness_n_per_m * x
+        ) / s.mass_kg
+        dy[2 : 2 + n] = s.bulk_modulus_pa / volume * (flow - self.sign * self.area * v)
         line_power = self.line_p[lines] * flow
-        np.add.at(dy[2 + n:2 + n + m], lines, np.maximum(line_power, 0.0))
-        np.add.at(dy[2 + n + m:], lines, np.maximum(-line_power, 0.0))
+        np.add.at(dy[2 + n : 2 + n + m], lines, np.maximum(line_power, 0.0))
+        np.add.at(dy[2 + n + m :], lines, np.maximum(-line_power, 0.0))
         return dy
 
     def replay(self, times_s, levels, level_lines, y0):
@@ -98,21 +109,34 @@ class HydraulicReference:
         atol = np.r_[1e-10, 1e-10, np.full(self.n, 1.0), np.full(2 * self.m, 1e-3)]
         y, xs = np.asarray(y0, dtype=float), [y0[0]]
         for a, b in zip(bounds[:-1], bounds[1:], strict=False):
-            out, info = odeint(self.rhs, y, times_s[a:b + 1], tfirst=True, rtol=1e-9, atol=atol,
-                               args=(level_lines[levels[a + 1] - 1],), mxstep=100_000,
-                               full_output=True)
+            out, info = odeint(
+                self.rhs,
+                y,
+                times_s[a : b + 1],
+                tfirst=True,
+                rtol=1e-9,
+                atol=atol,
+                args=(level_lines[levels[a + 1] - 1],),
+                mxstep=100_000,
+                full_output=True,
+            )
             assert info["message"] == "Integration successful.", info["message"]
             y = out[-1]
             xs.extend(out[1:, 0])
         return np.array(xs), y
 
 
-@pytest.mark.parametrize("duration_s", [
-    pytest.param(8.0, marks=pytest.mark.slow, id="8s"),  # the hold and the 0.1 m move
-    pytest.param(None, marks=pytest.mark.slow, id="whole-trajectory")])
+@pytest.mark.parametrize(
+    "duration_s",
+    [
+        pytest.param(8.0, marks=pytest.mark.slow, id="8s"),  # the hold and the 0.1 m move
+        pytest.param(None, marks=pytest.mark.slow, id="whole-trajectory"),
+    ],
+)
 def test_hydraulic_plant_matches_lsoda_on_replayed_valve_commands(duration_s):
-    config = SimulationConfig(plant=PlantConfig(kind="hydraulic"), duration_s=duration_s,
-                              output_rate_hz=1000.0)
+    config = SimulationConfig(
+        plant=PlantConfig(kind="hydraulic"), duration_s=duration_s, output_rate_hz=1000.0
+    )
     result = simulate(config)
     ts = result.timeseries
     levels = ts["level"].astype(int)
@@ -146,7 +170,8 @@ def test_energy_balance_closes_on_the_default_run(kind):
     # Piston work goes into the load: its mechanical energy and the damper.
     assert e.piston_work_kj > 1.0
     assert e.piston_work_kj == pytest.approx(
-        e.mechanical_energy_change_kj + e.damper_loss_kj, rel=1e-4)
+        e.mechanical_energy_change_kj + e.damper_loss_kj, rel=1e-4
+    )
     assert result.metrics.e_used_kj == pytest.approx(e.net_kj)
 
 

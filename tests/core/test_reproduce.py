@@ -15,14 +15,18 @@ from ddc_core.reproduce import judge_claims
 
 def _rows(values, mse, power, e_max=None):
     e_max = e_max or [1.0] * len(values)
-    return [{"value": v, "e_mse_mm2": e, "p_used_kw": p, "e_max_mm": m, "status": "completed"}
-            for v, e, p, m in zip(values, mse, power, e_max, strict=True)]
+    return [
+        {"value": v, "e_mse_mm2": e, "p_used_kw": p, "e_max_mm": m, "status": "completed"}
+        for v, e, p, m in zip(values, mse, power, e_max, strict=True)
+    ]
 
 
 def _tuned(mpc_power, mpc_shifts, errors=(3.0, 3.0, 3.0)):
-    return {"mpc1": {"p_used_kw": mpc_power, "n_shift": mpc_shifts, "e_mse_mm2": errors[0]},
-            "mpc2": {"p_used_kw": mpc_power, "n_shift": mpc_shifts, "e_mse_mm2": errors[1]},
-            "pid": {"p_used_kw": 10.0, "n_shift": 400, "e_mse_mm2": errors[2]}}
+    return {
+        "mpc1": {"p_used_kw": mpc_power, "n_shift": mpc_shifts, "e_mse_mm2": errors[0]},
+        "mpc2": {"p_used_kw": mpc_power, "n_shift": mpc_shifts, "e_mse_mm2": errors[1]},
+        "pid": {"p_used_kw": 10.0, "n_shift": 400, "e_mse_mm2": errors[2]},
+    }
 
 
 GOOD = {
@@ -36,8 +40,10 @@ GOOD = {
 
 def test_claims_follow_the_data_both_ways():
     assert all(c.reproduced for c in judge_claims(GOOD, _tuned(1.0, 50), 3.0))
-    bad = {k: _rows([r["value"] for r in v], [r["p_used_kw"] for r in v],
-                    [r["e_mse_mm2"] for r in v]) for k, v in GOOD.items()}
+    bad = {
+        k: _rows([r["value"] for r in v], [r["p_used_kw"] for r in v], [r["e_mse_mm2"] for r in v])
+        for k, v in GOOD.items()
+    }
     bad["fig6a"] = _rows([0.1, 0.5, 2.0], [5, 4, 1], [1, 1, 1])  # still improving past 0.5 s
     verdicts = [c.reproduced for c in judge_claims(bad, _tuned(5.0, 300), 3.0)]
     assert verdicts == [False] * 6
@@ -50,8 +56,7 @@ def test_fig8_like_series_is_not_reproduced():
     power = [10.48, 5.47, 3.72, 3.89, 4.97, 4.80, 4.83, 3.24]
     mse = [1.70, 1.54, 1.63, 1.78, 2.21, 3.00, 4.34, 106.2]
     e_max = [3.4, 3.6, 4.3, 4.3, 4.4, 5.1, 6.1, 34.7]
-    claim5 = judge_claims(GOOD | {"fig8": _rows(w4, mse, power, e_max)}, _tuned(1.0, 50),
-                          3.0)[4]
+    claim5 = judge_claims(GOOD | {"fig8": _rows(w4, mse, power, e_max)}, _tuned(1.0, 50), 3.0)[4]
     assert not claim5.reproduced
     assert "W4 = 500" in claim5.evidence and "-0.39" in claim5.evidence
     # The same series with the collapsed point still tracking would pass on the full
@@ -63,15 +68,26 @@ def test_fig8_like_series_is_not_reproduced():
 def test_one_outlier_cannot_make_a_trend():
     # Flat energy except one low last point: Spearman over all is negative, but not
     # robust to leaving that point out.
-    claim = judge_claims(GOOD | {"fig7b": _rows([1, 2, 3, 4, 5, 6],
-                                                [1, 2, 3, 4, 5, 6],
-                                                [2.0, 2.1, 1.9, 2.05, 1.95, 0.5])},
-                         _tuned(1.0, 50), 3.0)[3]
+    claim = judge_claims(
+        GOOD
+        | {
+            "fig7b": _rows([1, 2, 3, 4, 5, 6], [1, 2, 3, 4, 5, 6], [2.0, 2.1, 1.9, 2.05, 1.95, 0.5])
+        },
+        _tuned(1.0, 50),
+        3.0,
+    )[3]
     assert not claim.reproduced
 
 
-@pytest.mark.parametrize("errors, ok", [((3.0, 2.8, 3.2), True), ((3.0, 3.0, 2.6), False),
-                                        ((1.24, 2.11, 1.70), False), ((3.4, 3.0, 3.0), False)])
+@pytest.mark.parametrize(
+    "errors, ok",
+    [
+        ((3.0, 2.8, 3.2), True),
+        ((3.0, 3.0, 2.6), False),
+        ((1.24, 2.11, 1.70), False),
+        ((3.4, 3.0, 3.0), False),
+    ],
+)
 def test_claim6_needs_every_tuned_run_within_ten_percent(errors, ok):
     claim6 = judge_claims(GOOD, _tuned(1.0, 50, errors), 3.0)[5]
     assert claim6.reproduced is ok
@@ -80,16 +96,28 @@ def test_claim6_needs_every_tuned_run_within_ten_percent(errors, ok):
 
 
 def test_quick_verdicts_are_marked_indicative():
-    assert all(c.indicative for c in judge_claims(GOOD, _tuned(1.0, 50), 3.0,
-                                                   indicative=True))
+    assert all(c.indicative for c in judge_claims(GOOD, _tuned(1.0, 50), 3.0, indicative=True))
 
 
 @pytest.mark.slow
 def test_quick_reproduction_end_to_end(tmp_path):
     out = tmp_path / "repro"
-    proc = subprocess.run([sys.executable, "-m", "ddc_cli", "reproduce", "--quick",
-                           "--out", str(out), "--workers", "2"],
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ddc_cli",
+            "reproduce",
+            "--quick",
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     report = (out / "report.md").read_text()
     assert "**Smoke test**" in report and "indicative only" in report
@@ -112,8 +140,11 @@ def test_quick_reproduction_end_to_end(tmp_path):
     with open(out / "data" / "tuning_history.csv") as handle:
         history = list(csv.DictReader(handle))
     for kind, row in results["tuned"].items():
-        feasible = [h for h in history if h["controller"] == kind
-                    and float(h["e_mse_mm2"]) <= results["target_e_mse_mm2"]]
+        feasible = [
+            h
+            for h in history
+            if h["controller"] == kind and float(h["e_mse_mm2"]) <= results["target_e_mse_mm2"]
+        ]
         if feasible:
             best = min(feasible, key=lambda h: float(h["p_used_kw"]))
             assert float(best["value"]) == pytest.approx(row["value"])

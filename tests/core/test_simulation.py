@@ -8,8 +8,13 @@ from ddc_core.config import PidFsaConfig, PlantConfig, SimulationConfig
 from ddc_core.controllers.pid import pid_update
 from ddc_core.simulation import simulate
 
-TIMING_FIELDS = {"wall_time_s", "real_time_factor", "controller_time_median_s",
-                 "controller_time_p99_s", "controller_time_max_s"}
+TIMING_FIELDS = {
+    "wall_time_s",
+    "real_time_factor",
+    "controller_time_median_s",
+    "controller_time_p99_s",
+    "controller_time_max_s",
+}
 
 
 def physics(result) -> dict:
@@ -69,8 +74,9 @@ def test_pid_fsa_tracks_the_default_trajectory(kind):
 @pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
 def test_w4_75_draws_less_energy_than_w4_0(kind):
     def run(w4):
-        return simulate(SimulationConfig(plant=PlantConfig(kind=kind),
-                                         controller=PidFsaConfig(w4=w4))).metrics
+        return simulate(
+            SimulationConfig(plant=PlantConfig(kind=kind), controller=PidFsaConfig(w4=w4))
+        ).metrics
 
     greedy, thrifty = run(0.0), run(75.0)
     # Tab. 3's direction: weighing the shift loss saves energy and shifts.
@@ -87,8 +93,9 @@ def test_same_config_gives_identical_arrays():
 
 @pytest.mark.parametrize("kind", ["ideal", "hydraulic"])
 def test_fused_pid_loop_equals_the_generic_step_loop(kind):
-    config = SimulationConfig(plant=PlantConfig(kind=kind), controller=PidFsaConfig(w4=20.0),
-                              duration_s=6.0)
+    config = SimulationConfig(
+        plant=PlantConfig(kind=kind), controller=PidFsaConfig(w4=20.0), duration_s=6.0
+    )
     fused, generic = simulate(config), simulate(config, fused=False)
     assert_same_run(fused, generic)
     assert generic.metrics.controller_time_median_s is not None

@@ -14,8 +14,9 @@ def test_default_trajectory_is_the_guide_chain():
     assert ref.duration_s == 38.0
     t_end_of_segment = np.cumsum([2, 4, 4, 5, 4, 3, 4, 2, 4, 3, 3])
     x, v = ref.sample(t_end_of_segment)
-    np.testing.assert_allclose(x, [0, .10, .10, -.08, -.08, .03, .03, -.03, -.03, 0, 0],
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        x, [0, 0.10, 0.10, -0.08, -0.08, 0.03, 0.03, -0.03, -0.03, 0, 0], atol=1e-15
+    )
     np.testing.assert_allclose(v, 0.0, atol=1e-15)
     x_after, v_after = ref.sample([40.0, 100.0])
     np.testing.assert_array_equal(x_after, 0.0)
@@ -23,9 +24,15 @@ def test_default_trajectory_is_the_guide_chain():
 
 
 def test_quintic_move_is_rest_to_rest_with_the_right_peak_speed():
-    ref = Trajectory(TrajectoryConfig(start_m=0.02, segments=[
-        TrajectorySegment(duration_s=1.0, target_m=0.02),
-        TrajectorySegment(duration_s=4.0, target_m=0.12)]))
+    ref = Trajectory(
+        TrajectoryConfig(
+            start_m=0.02,
+            segments=[
+                TrajectorySegment(duration_s=1.0, target_m=0.02),
+                TrajectorySegment(duration_s=4.0, target_m=0.12),
+            ],
+        )
+    )
     t = np.linspace(0.0, 5.0, 50001)
     x, v = ref.sample(t)
     np.testing.assert_array_equal(x[t <= 1.0], 0.02)  # the hold
@@ -69,22 +76,31 @@ def test_closed_loop_follows_a_csv_trajectory(tmp_path):
 
 
 def test_user_segments_drive_the_simulation():
-    traj = TrajectoryConfig(segments=[TrajectorySegment(duration_s=3.0, target_m=-0.05),
-                                      TrajectorySegment(duration_s=2.0, target_m=-0.05)])
+    traj = TrajectoryConfig(
+        segments=[
+            TrajectorySegment(duration_s=3.0, target_m=-0.05),
+            TrajectorySegment(duration_s=2.0, target_m=-0.05),
+        ]
+    )
     result = simulate(SimulationConfig(trajectory=traj))
     assert result.ok and result.metrics.simulated_s == pytest.approx(5.0)
     assert result.timeseries["x_ref_m"][-1] == pytest.approx(-0.05)
     assert result.timeseries["x_m"][-1] == pytest.approx(-0.05, abs=3e-3)
 
 
-@pytest.mark.parametrize("trajectory, named", [
-    ({"samples": [(0, 0), (1, 0.1), (2, 0.26)]}, "leaves the stroke"),
-    ({"samples": [(0, 0), (0.1, 0.1)]}, "max_velocity_m_s"),
-    ({"segments": [{"duration_s": 0.2, "target_m": 0.1}]}, "max_velocity_m_s"),
-    ({"start_m": -0.3, "segments": [{"duration_s": 5, "target_m": 0}]}, "leaves the stroke"),
-    ({"segments": [{"duration_s": 400, "target_m": 0}, {"duration_s": 300, "target_m": 0}]},
-     "more than the allowed 600 s"),
-])
+@pytest.mark.parametrize(
+    "trajectory, named",
+    [
+        ({"samples": [(0, 0), (1, 0.1), (2, 0.26)]}, "leaves the stroke"),
+        ({"samples": [(0, 0), (0.1, 0.1)]}, "max_velocity_m_s"),
+        ({"segments": [{"duration_s": 0.2, "target_m": 0.1}]}, "max_velocity_m_s"),
+        ({"start_m": -0.3, "segments": [{"duration_s": 5, "target_m": 0}]}, "leaves the stroke"),
+        (
+            {"segments": [{"duration_s": 400, "target_m": 0}, {"duration_s": 300, "target_m": 0}]},
+            "more than the allowed 600 s",
+        ),
+    ],
+)
 def test_trajectories_are_checked_against_stroke_and_speed(trajectory, named):
     with pytest.raises(ValidationError) as info:
         SimulationConfig(trajectory=trajectory)
@@ -93,20 +109,22 @@ def test_trajectories_are_checked_against_stroke_and_speed(trajectory, named):
 
 
 def test_a_faster_trajectory_passes_when_its_bound_is_raised():
-    config = SimulationConfig(trajectory={"samples": [(0, 0), (0.1, 0.1)],
-                                          "max_velocity_m_s": 2.0})
+    config = SimulationConfig(trajectory={"samples": [(0, 0), (0.1, 0.1)], "max_velocity_m_s": 2.0})
     assert Trajectory(config.trajectory).duration_s == pytest.approx(0.1)
 
 
-@pytest.mark.parametrize("text, line, says", [
-    ("t_s,x_m\n0,0\n1,oops\n", 3, "x_m 'oops' is not a number"),
-    ("0,oops\n1,0\n", 1, "x_m 'oops' is not a number"),  # not taken for a header
-    ("t_s,x_m\n0.5,0\n1,0\n", 2, "the first t_s must be 0, got 0.5"),
-    ("t_s,x_m\n0,0\n1,0,0\n", 3, "expected 2 columns (t_s,x_m), the row has 3: 1,0,0"),
-    ("t_s,x_m\n0,0\n1,0\n1,0\n", 4, "t_s must increase, got 1 after 1"),
-    ("t_s,x_m\n0,0\ninf,0\n", 3, "t_s 'inf' is not finite"),
-    ("t_s,x_m\nt,x\n", 2, "t_s 't' is not a number"),  # only one header
-])
+@pytest.mark.parametrize(
+    "text, line, says",
+    [
+        ("t_s,x_m\n0,0\n1,oops\n", 3, "x_m 'oops' is not a number"),
+        ("0,oops\n1,0\n", 1, "x_m 'oops' is not a number"),  # not taken for a header
+        ("t_s,x_m\n0.5,0\n1,0\n", 2, "the first t_s must be 0, got 0.5"),
+        ("t_s,x_m\n0,0\n1,0,0\n", 3, "expected 2 columns (t_s,x_m), the row has 3: 1,0,0"),
+        ("t_s,x_m\n0,0\n1,0\n1,0\n", 4, "t_s must increase, got 1 after 1"),
+        ("t_s,x_m\n0,0\ninf,0\n", 3, "t_s 'inf' is not finite"),
+        ("t_s,x_m\nt,x\n", 2, "t_s 't' is not a number"),  # only one header
+    ],
+)
 def test_bad_csv_rows_name_the_file_and_line(tmp_path, text, line, says):
     path = tmp_path / "bad.csv"
     path.write_text(text)
@@ -117,8 +135,9 @@ def test_bad_csv_rows_name_the_file_and_line(tmp_path, text, line, says):
 
 def test_csv_comments_and_blank_lines_anywhere_and_limits_by_line(tmp_path):
     path = tmp_path / "ref.csv"
-    path.write_text("# exported by the lab\n\n  # indented comment\nt_s, x_m\n0, 0\n\n"
-                    "# hold\n1,0.01\n2,0.02\n")
+    path.write_text(
+        "# exported by the lab\n\n  # indented comment\nt_s, x_m\n0, 0\n\n# hold\n1,0.01\n2,0.02\n"
+    )
     assert read_trajectory_csv(path).samples == [(0.0, 0.0), (1.0, 0.01), (2.0, 0.02)]
     with pytest.raises(ValueError, match=r"ref.csv:9: x_m 0.02 leaves the stroke"):
         read_trajectory_csv(path, stroke_limit_m=0.015)

@@ -43,19 +43,25 @@ LOAD_CACHED = "from ddc_core.warmup import load_cached\nprint(load_cached())"
 
 def run(args: list[str], cache: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "NUMBA_CACHE_DIR": str(cache)}
-    return subprocess.run([sys.executable, *args], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
+    )
 
 
 def finished_tasks(line: str) -> list[tuple[int, int, str, float]]:
     """(number, of, name, seconds) of each ``[n/of] name X s`` in a warm-up line."""
-    return [(int(n), int(of), name, float(s))
-            for n, of, name, s in re.findall(r"\[(\d)/(\d)\] ([^\[;]+?) ([0-9.]+) s", line)]
+    return [
+        (int(n), int(of), name, float(s))
+        for n, of, name, s in re.findall(r"\[(\d)/(\d)\] ([^\[;]+?) ([0-9.]+) s", line)
+    ]
 
 
 def cache_files(cache: Path) -> dict[str, tuple[int, int]]:
-    return {str(p.relative_to(cache)): (p.stat().st_size, p.stat().st_mtime_ns)
-            for p in cache.rglob("*") if p.is_file()}
+    return {
+        str(p.relative_to(cache)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in cache.rglob("*")
+        if p.is_file()
+    }
 
 
 def test_a_run_warms_only_the_groups_its_plant_and_controller_use():
@@ -101,16 +107,23 @@ def test_a_cold_cache_compiles_on_first_use_and_ddc_warmup_compiles_every_kernel
     # A kernel whose cache index is gone counts as cold; the others stay warm.
     [index] = cache.rglob("engine_pid._pid_block_hydraulic-*.nbi")
     index.unlink()
-    again = run(["-c", "from ddc_core.warmup import TASKS\n"
-                 "print([task.index_missing() for task in TASKS])\n"
-                 "print([task.is_cold() for task in TASKS])"], cache)
+    again = run(
+        [
+            "-c",
+            "from ddc_core.warmup import TASKS\n"
+            "print([task.index_missing() for task in TASKS])\n"
+            "print([task.is_cold() for task in TASKS])",
+        ],
+        cache,
+    )
     assert again.stdout.split("\n")[:2] == ["[False, True, False]"] * 2, again.stderr
 
 
 def test_an_empty_cache_is_seen_without_importing_numba_and_nothing_is_preloaded(tmp_path):
-    probe = ("import sys\nfrom ddc_core.warmup import TASKS\n"
-             "print([task.index_missing() for task in TASKS], 'numba' in sys.modules)\n"
-             + LOAD_CACHED)
+    probe = (
+        "import sys\nfrom ddc_core.warmup import TASKS\n"
+        "print([task.index_missing() for task in TASKS], 'numba' in sys.modules)\n" + LOAD_CACHED
+    )
     done = run(["-c", probe], tmp_path / "empty")
     assert done.stdout.splitlines() == ["[True, True, True] False", "[]"], done.stderr
     assert not [name for name in cache_files(tmp_path / "empty") if name.endswith(".nbc")]

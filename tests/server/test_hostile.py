@@ -86,8 +86,11 @@ def server(tmp_path_factory):
     folder = tmp_path_factory.mktemp("hostile")
     keys = folder / "keys.txt"
     keys.write_text("\n".join(KEYS.values()) + "\n")
-    env = {"DDC_API_KEYS": str(keys), "DDC_CANCEL_GRACE_S": "0.7",
-           "DDC_WORKER_MEMORY_BYTES": str(6 << 30)}
+    env = {
+        "DDC_API_KEYS": str(keys),
+        "DDC_CANCEL_GRACE_S": "0.7",
+        "DDC_WORKER_MEMORY_BYTES": str(6 << 30),
+    }
     with ServerProcess(folder / "data", ["--workers", "2"], env=env) as srv:
         yield srv
 
@@ -103,16 +106,18 @@ def prober(server):
 
 @pytest.fixture
 def alice(server, prober):
-    with httpx.Client(base_url=server.url, timeout=60,
-                      headers={"Authorization": f"Bearer {KEYS['alice']}"}) as client:
+    with httpx.Client(
+        base_url=server.url, timeout=60, headers={"Authorization": f"Bearer {KEYS['alice']}"}
+    ) as client:
         yield client
     prober.check()
 
 
 @pytest.fixture
 def bob(server):
-    with httpx.Client(base_url=server.url, timeout=60,
-                      headers={"Authorization": f"Bearer {KEYS['bob']}"}) as client:
+    with httpx.Client(
+        base_url=server.url, timeout=60, headers={"Authorization": f"Bearer {KEYS['bob']}"}
+    ) as client:
         yield client
 
 
@@ -129,21 +134,29 @@ def worker_pid(run: dict) -> int:
 
 
 def test_unbounded_cost_is_refused_naming_the_field_and_the_estimate(alice):
-    pid_at_1us = {"plant": {"step_s": 1e-6},
-                  "controller": {"kind": "pid", "sample_time_s": 1e-6}, "duration_s": 600}
-    problem = refused(alice.post("/v1/runs", json=pid_at_1us), ["plant", "step_s"],
-                      "plant steps")
+    pid_at_1us = {
+        "plant": {"step_s": 1e-6},
+        "controller": {"kind": "pid", "sample_time_s": 1e-6},
+        "duration_s": 600,
+    }
+    problem = refused(alice.post("/v1/runs", json=pid_at_1us), ["plant", "step_s"], "plant steps")
     assert problem["input"] == pytest.approx(6e8) and problem["ctx"]["limit"] == 1e8
-    refused(alice.post("/v1/runs", json={"plant": {"step_s": 1e-9}, "duration_s": 1}),
-            ["plant", "step_s"], "1e+09 plant steps")
-    de = {"controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 10000,
-                         "de_popsize": 1000}, "duration_s": 0.1}
+    refused(
+        alice.post("/v1/runs", json={"plant": {"step_s": 1e-9}, "duration_s": 1}),
+        ["plant", "step_s"],
+        "1e+09 plant steps",
+    )
+    de = {
+        "controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 10000, "de_popsize": 1000},
+        "duration_s": 0.1,
+    }
     refused(alice.post("/v1/runs", json=de), ["controller", "de_maxiter"], "solver work")
     refused(alice.post("/v1/runs", json={"plant": {"step_s": 1e-300}}), ["plant", "step_s"])
     tiny = {"trajectory": {"samples": [[0, 0], [5e-324, 0]]}}
     refused(alice.post("/v1/runs", json=tiny), ["duration_s"], "less than one plant step")
-    sweep = alice.post("/v1/sweeps", json={"base": {"duration_s": 1},
-                                           "points": [{"plant.step_s": 1e-9}]})
+    sweep = alice.post(
+        "/v1/sweeps", json={"base": {"duration_s": 1}, "points": [{"plant.step_s": 1e-9}]}
+    )
     refused(sweep, ["points", "plant", "step_s"])
     assert alice.get("/v1/runs").json()["count"] == 0  # nothing was stored
 
@@ -152,8 +165,11 @@ def test_trajectory_size_is_capped(alice):
     limit = alice.get("/v1/system").json()["limits"]["max_trajectory_samples"]
     assert isinstance(limit, int)
     samples = [[i * 1e-3, 0.0] for i in range(limit + 1)]
-    problem = refused(alice.post("/v1/runs", json={"trajectory": {"samples": samples}}),
-                      ["trajectory", "samples"], "limit")
+    problem = refused(
+        alice.post("/v1/runs", json={"trajectory": {"samples": samples}}),
+        ["trajectory", "samples"],
+        "limit",
+    )
     assert problem["input"] == limit + 1
 
 
@@ -164,14 +180,23 @@ def test_each_worker_runs_under_a_memory_limit(alice):
     assert line.split()[3] == str(6 << 30), line
 
 
-@pytest.mark.parametrize("body", [
-    # the plant loop: hydraulic at 1 us, 0.5 s of wall time per simulated second
-    {"plant": {"kind": "hydraulic", "step_s": 1e-6}, "duration_s": 60,
-     "trajectory": {"segments": [{"duration_s": 60, "target_m": 0.0}]}},
-    # differential evolution: seconds inside each solve, no step boundary in between
-    {"controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 10000, "de_popsize": 100},
-     "duration_s": 0.5},
-], ids=["plant-loop", "de-solver"])
+@pytest.mark.parametrize(
+    "body",
+    [
+        # the plant loop: hydraulic at 1 us, 0.5 s of wall time per simulated second
+        {
+            "plant": {"kind": "hydraulic", "step_s": 1e-6},
+            "duration_s": 60,
+            "trajectory": {"segments": [{"duration_s": 60, "target_m": 0.0}]},
+        },
+        # differential evolution: seconds inside each solve, no step boundary in between
+        {
+            "controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 10000, "de_popsize": 100},
+            "duration_s": 0.5,
+        },
+    ],
+    ids=["plant-loop", "de-solver"],
+)
 def test_cancel_stops_a_running_run_within_1_s(alice, body):
     run = alice.post("/v1/runs", json=body).json()
     wait_run(alice, run["id"], until=("running",), check=lambda r: r["worker"])
@@ -187,14 +212,20 @@ def test_cancel_stops_a_running_run_within_1_s(alice, body):
 
 
 def test_a_dead_worker_costs_only_its_own_run_an_attempt(alice):
-    body = {"plant": {"kind": "hydraulic", "step_s": 1e-5}, "duration_s": 40,
-            "trajectory": {"segments": [{"duration_s": 40, "target_m": 0.0}]}}
+    body = {
+        "plant": {"kind": "hydraulic", "step_s": 1e-5},
+        "duration_s": 40,
+        "trajectory": {"segments": [{"duration_s": 40, "target_m": 0.0}]},
+    }
     victim, bystander = (alice.post("/v1/runs", json=body).json()["id"] for _ in range(2))
-    running = [wait_run(alice, r, until=("running",), check=lambda r: r["worker"])
-               for r in (victim, bystander)]
+    running = [
+        wait_run(alice, r, until=("running",), check=lambda r: r["worker"])
+        for r in (victim, bystander)
+    ]
     os.kill(worker_pid(running[0]), signal.SIGKILL)
-    retried = wait_run(alice, victim, until=("running",),
-                       check=lambda r: r["attempt"] == 2 and r["worker"])
+    retried = wait_run(
+        alice, victim, until=("running",), check=lambda r: r["attempt"] == 2 and r["worker"]
+    )
     os.kill(worker_pid(retried), signal.SIGKILL)  # a second death: the victim fails
     failed = wait_run(alice, victim, timeout_s=30)
     assert failed["status"] == "failed" and "died on each of 2 attempts" in failed["error"]
@@ -208,10 +239,14 @@ def test_a_dead_worker_costs_only_its_own_run_an_attempt(alice):
 
 
 def test_dispatch_is_fair_between_keys(alice, bob):
-    slow = {"plant": {"kind": "hydraulic", "step_s": 1e-5}, "duration_s": 20.0,
-            "trajectory": {"segments": [{"duration_s": 20.0, "target_m": 0.0}]}}
-    flood = alice.post("/v1/sweeps", json={"base": slow,
-                                           "grid": {"controller.w4": list(range(12))}})
+    slow = {
+        "plant": {"kind": "hydraulic", "step_s": 1e-5},
+        "duration_s": 20.0,
+        "trajectory": {"segments": [{"duration_s": 20.0, "target_m": 0.0}]},
+    }
+    flood = alice.post(
+        "/v1/sweeps", json={"base": slow, "grid": {"controller.w4": list(range(12))}}
+    )
     assert flood.status_code == 202, flood.text
     sweep_id = flood.json()["id"]
     wait_run(alice, flood.json()["points"][0]["run_id"], until=("running",))
@@ -229,8 +264,9 @@ def test_big_bodies_are_stored_once_listed_as_summaries_and_streamed(alice, serv
     samples = [[i * 0.01, 0.0] for i in range(20_000)]  # a 200 s reference
     base = {"trajectory": {"samples": samples}, "duration_s": 2.0}
     t0 = time.perf_counter()
-    sweep = alice.post("/v1/sweeps", json={"base": base,
-                                           "grid": {"controller.w4": list(range(30))}})
+    sweep = alice.post(
+        "/v1/sweeps", json={"base": base, "grid": {"controller.w4": list(range(30))}}
+    )
     assert sweep.status_code == 202, sweep.text
     assert time.perf_counter() - t0 < 20
     listed = alice.get("/v1/runs", params={"limit": 50})
@@ -245,9 +281,11 @@ def test_big_bodies_are_stored_once_listed_as_summaries_and_streamed(alice, serv
     assert stored < 3_000_000  # the base is ~0.4 MB of JSON: once, not 30 times
     for point in sweep.json()["points"]:
         alice.delete(f"/v1/runs/{point['run_id']}")
-    long = wait_run(alice, alice.post("/v1/runs", json={"duration_s": 120,
-                                                         "output_rate_hz": 1000}).json()["id"],
-                    timeout_s=120)
+    long = wait_run(
+        alice,
+        alice.post("/v1/runs", json={"duration_s": 120, "output_rate_hz": 1000}).json()["id"],
+        timeout_s=120,
+    )
     path = f"/v1/runs/{long['id']}/timeseries"
     with alice.stream("GET", path, params={"format": "csv"}) as response:
         chunks = [len(c) for c in response.iter_bytes()]
@@ -262,11 +300,14 @@ def test_big_bodies_are_stored_once_listed_as_summaries_and_streamed(alice, serv
 @pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity", "1e999"])
 def test_non_finite_numbers_are_422_and_the_connection_lives(alice, literal):
     for path, body, loc in (
-            ("/v1/runs", f'{{"duration_s": {literal}}}', ["duration_s"]),
-            ("/v1/runs", f'{{"controller": {{"kind": "pid", "w4": {literal}}}}}',
-             ["controller", "w4"]),
-            ("/v1/sweeps", f'{{"grid": {{"controller.w4": [1, {literal}]}}}}',
-             ["grid", "controller.w4", 1])):
+        ("/v1/runs", f'{{"duration_s": {literal}}}', ["duration_s"]),
+        ("/v1/runs", f'{{"controller": {{"kind": "pid", "w4": {literal}}}}}', ["controller", "w4"]),
+        (
+            "/v1/sweeps",
+            f'{{"grid": {{"controller.w4": [1, {literal}]}}}}',
+            ["grid", "controller.w4", 1],
+        ),
+    ):
         response = alice.post(path, content=body, headers={"content-type": "application/json"})
         problem = refused(response, loc, "not a finite number")
         assert problem["input"] == literal
@@ -274,11 +315,14 @@ def test_non_finite_numbers_are_422_and_the_connection_lives(alice, literal):
 
 
 def test_empty_segments_unknown_sweep_fields_and_empty_idempotency_key(alice):
-    for body in ({"trajectory": {"segments": []}},
-                 {"trajectory": {"segments": []}, "duration_s": 1}):
+    for body in (
+        {"trajectory": {"segments": []}},
+        {"trajectory": {"segments": []}, "duration_s": 1},
+    ):
         refused(alice.post("/v1/runs", json=body), ["trajectory", "segments"], "at least one")
-    typo = alice.post("/v1/sweeps", json={"bsae": {"duration_s": 1},
-                                          "points": [{"controller.w4": 1}]})
+    typo = alice.post(
+        "/v1/sweeps", json={"bsae": {"duration_s": 1}, "points": [{"controller.w4": 1}]}
+    )
     assert typo.status_code == 422 and typo.json()["detail"][0]["loc"] == ["body", "bsae"]
     empty_key = alice.post("/v1/runs", json={"duration_s": 1}, headers={"Idempotency-Key": ""})
     assert empty_key.status_code == 422
@@ -293,8 +337,13 @@ def test_health_without_a_key_is_liveness_only(alice, server):
     assert httpx.get(server.url + "/metrics").status_code == 401
     metrics = alice.get("/metrics")
     assert metrics.headers["content-type"].startswith("text/plain")
-    for name in ("ddc_runs{status=\"succeeded\"}", "ddc_queue_depth", "ddc_executor_state",
-                 "ddc_run_duration_seconds_bucket", "ddc_queue_wait_seconds_count"):
+    for name in (
+        'ddc_runs{status="succeeded"}',
+        "ddc_queue_depth",
+        "ddc_executor_state",
+        "ddc_run_duration_seconds_bucket",
+        "ddc_queue_wait_seconds_count",
+    ):
         assert name in metrics.text, name
 
 

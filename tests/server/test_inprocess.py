@@ -25,8 +25,9 @@ KEYS = {"alice": "key-alice-in", "bob": "key-bob-in"}
 @pytest.fixture(scope="module")
 def real_outcome() -> RunOutcome:
     result = simulate(SimulationConfig(duration_s=0.1))
-    return RunOutcome(result.status, result.message, result.metrics.model_dump_json(),
-                      result.to_npz_bytes())
+    return RunOutcome(
+        result.status, result.message, result.metrics.model_dump_json(), result.to_npz_bytes()
+    )
 
 
 @pytest.fixture
@@ -53,11 +54,15 @@ def wait_status(client, run_id: str, who: str, status: str) -> dict:
         time.sleep(0.01)
 
 
-def test_a_flooding_key_gets_its_share_and_the_other_key_the_next_slot(app_and_executor,
-                                                                       real_outcome):
+def test_a_flooding_key_gets_its_share_and_the_other_key_the_next_slot(
+    app_and_executor, real_outcome
+):
     client, executor = app_and_executor
-    flood = client.post("/v1/sweeps", headers=as_(client, "alice"),
-                        json={"base": {"duration_s": 1}, "grid": {"controller.w4": [0, 1, 2]}})
+    flood = client.post(
+        "/v1/sweeps",
+        headers=as_(client, "alice"),
+        json={"base": {"duration_s": 1}, "grid": {"controller.w4": [0, 1, 2]}},
+    )
     assert flood.status_code == 202
     first = executor.wait_jobs(1)[0]
     short = client.post("/v1/runs", headers=as_(client, "bob"), json={"duration_s": 1}).json()
@@ -77,19 +82,23 @@ def test_a_lost_worker_requeues_then_fails_the_run(app_and_executor):
     assert "worker process died on each of 2 attempts" in failed["error"]
 
 
-def test_stroke_exceeded_is_failed_with_metrics_and_series_kept(app_and_executor,
-                                                                real_outcome):
+def test_stroke_exceeded_is_failed_with_metrics_and_series_kept(app_and_executor, real_outcome):
     client, executor = app_and_executor
     run = client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1}).json()
     executor.wait_jobs(1)
-    left = RunOutcome(RunStatus.STROKE_EXCEEDED, "left the stroke at t = 0.05 s",
-                      real_outcome.metrics_json, real_outcome.npz)
+    left = RunOutcome(
+        RunStatus.STROKE_EXCEEDED,
+        "left the stroke at t = 0.05 s",
+        real_outcome.metrics_json,
+        real_outcome.npz,
+    )
     executor.finish(run["id"], left)
     failed = wait_status(client, run["id"], "alice", "failed")
     assert failed["stroke_exceeded"] and failed["error"] == left.message
     assert failed["metrics"]["simulated_s"] == pytest.approx(0.1)
-    csv = client.get(f"/v1/runs/{run['id']}/timeseries", headers=as_(client, "alice"),
-                     params={"format": "csv"}).text.splitlines()
+    csv = client.get(
+        f"/v1/runs/{run['id']}/timeseries", headers=as_(client, "alice"), params={"format": "csv"}
+    ).text.splitlines()
     assert len(csv) == 1 + 11 and csv[0].startswith("t_s,x_ref_m,x_m")
 
 
@@ -115,9 +124,14 @@ def test_cost_estimates_follow_the_fields():
     default = estimate_cost(SimulationConfig())
     assert default.duration_s == 38 and default.plant_steps == pytest.approx(38_000)
     assert default.controller_steps == pytest.approx(38_000) and default.solver_work == 0
-    de = estimate_cost(SimulationConfig.model_validate(
-        {"controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 9, "de_popsize": 4},
-         "duration_s": 1.0}))
+    de = estimate_cost(
+        SimulationConfig.model_validate(
+            {
+                "controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 9, "de_popsize": 4},
+                "duration_s": 1.0,
+            }
+        )
+    )
     assert de.solver_work == pytest.approx(10 * (9 + 1) * 4 * 5 * 5)
 
 

@@ -15,11 +15,17 @@ from tests.support.server_process import ServerProcess, wait_run
 
 SHORT = {"duration_s": 2.0}
 # Hydraulic plant at a 10 us step: about 50 ms of wall time per simulated second.
-LONG = {"duration_s": 600.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
-        "trajectory": {"segments": [{"duration_s": 600.0, "target_m": 0.0}]}}
-STROKE = {"system": {"stiffness_n_per_m": 1e4},
-          "trajectory": {"segments": [{"duration_s": 1, "target_m": 0.25},
-                                      {"duration_s": 2, "target_m": 0.25}]}}
+LONG = {
+    "duration_s": 600.0,
+    "plant": {"kind": "hydraulic", "step_s": 1e-5},
+    "trajectory": {"segments": [{"duration_s": 600.0, "target_m": 0.0}]},
+}
+STROKE = {
+    "system": {"stiffness_n_per_m": 1e4},
+    "trajectory": {
+        "segments": [{"duration_s": 1, "target_m": 0.25}, {"duration_s": 2, "target_m": 0.25}]
+    },
+}
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +70,9 @@ def test_timeseries_json_and_csv_agree(client):
     rows = list(csv.reader(io.StringIO(response.text)))
     assert rows[0] == columns and len(rows) == 202
     x_col = columns.index("x_m")
-    assert [float(r[x_col]) for r in rows[1:]] == pytest.approx(as_json["data"]["x_m"],
-                                                                rel=1e-6, abs=1e-9)
+    assert [float(r[x_col]) for r in rows[1:]] == pytest.approx(
+        as_json["data"]["x_m"], rel=1e-6, abs=1e-9
+    )
 
 
 def test_events_stream_progress_then_final_state(client):
@@ -152,6 +159,7 @@ def test_idempotency_key_returns_the_same_run(client, server):
     def post(_):
         with httpx.Client(base_url=server.url, timeout=30) as c:
             return c.post("/v1/runs", json=SHORT, headers={"Idempotency-Key": "race"}).json()["id"]
+
     with concurrent.futures.ThreadPoolExecutor(8) as pool:
         assert len(set(pool.map(post, range(16)))) == 1
 
@@ -164,12 +172,15 @@ def test_unknown_ids_are_404(client):
     assert client.get("/v1/sweeps/swp_nope").status_code == 404
 
 
-@pytest.mark.parametrize("body, field, words", [
-    ({"duration_s": 700}, "duration_s", "less than or equal to 600"),
-    ({"controller": {"kind": "pid", "w4": -1}}, "w4", "greater than or equal to 0"),
-    ({"controller": {"kind": "lqr"}}, "controller", "pid"),
-    ({"output_rate_hz": 5000}, "output_rate_hz", "less than or equal to 1000"),
-])
+@pytest.mark.parametrize(
+    "body, field, words",
+    [
+        ({"duration_s": 700}, "duration_s", "less than or equal to 600"),
+        ({"controller": {"kind": "pid", "w4": -1}}, "w4", "greater than or equal to 0"),
+        ({"controller": {"kind": "lqr"}}, "controller", "pid"),
+        ({"output_rate_hz": 5000}, "output_rate_hz", "less than or equal to 1000"),
+    ],
+)
 def test_validation_errors_name_field_value_and_range(client, body, field, words):
     response = client.post("/v1/runs", json=body)
     assert response.status_code == 422
@@ -193,22 +204,31 @@ def test_sweep_table_and_pareto_front(client):
     front = sweep["pareto_front"]
     assert front and set(front) <= {p["index"] for p in points}
     for p in points:  # a point is on the front exactly when nothing dominates it
-        dominated = any(q["e_used_kj"] <= p["e_used_kj"] and q["e_mse_mm2"] <= p["e_mse_mm2"]
-                        and (q["e_used_kj"], q["e_mse_mm2"]) != (p["e_used_kj"], p["e_mse_mm2"])
-                        for q in points)
+        dominated = any(
+            q["e_used_kj"] <= p["e_used_kj"]
+            and q["e_mse_mm2"] <= p["e_mse_mm2"]
+            and (q["e_used_kj"], q["e_mse_mm2"]) != (p["e_used_kj"], p["e_mse_mm2"])
+            for q in points
+        )
         assert (p["index"] in front) == (not dominated)
     listed = client.get("/v1/runs", params={"sweep_id": sweep["id"]}).json()
     assert listed["count"] == 4
 
 
 def test_sweep_points_and_grid_errors(client):
-    response = client.post("/v1/sweeps", json={
-        "base": SHORT, "points": [{"controller.w4": 1.0}, {"plant.kind": "hydraulic"}]})
+    response = client.post(
+        "/v1/sweeps",
+        json={"base": SHORT, "points": [{"controller.w4": 1.0}, {"plant.kind": "hydraulic"}]},
+    )
     assert response.status_code == 202, response.text
     assert [p["overrides"] for p in response.json()["points"]] == [
-        {"controller.w4": 1.0}, {"plant.kind": "hydraulic"}]
-    too_big = client.post("/v1/sweeps", json={"grid": {"controller.w4": list(range(50)),
-                                                       "controller.kc": list(range(1, 42))}})
+        {"controller.w4": 1.0},
+        {"plant.kind": "hydraulic"},
+    ]
+    too_big = client.post(
+        "/v1/sweeps",
+        json={"grid": {"controller.w4": list(range(50)), "controller.kc": list(range(1, 42))}},
+    )
     assert too_big.status_code == 422
     problem = too_big.json()["detail"][0]
     assert problem["loc"] == ["body", "grid"] and problem["ctx"]["limit"] == 2000
@@ -223,15 +243,23 @@ def test_system_health_and_openapi(client):
     system = client.get("/v1/system").json()
     forces = [level["force_n"] for level in system["levels"]]
     assert len(forces) == 27 and forces == sorted(forces)
-    assert forces[0] == pytest.approx(-329.2e3, abs=100) and forces[-1] == pytest.approx(381.2e3,
-                                                                                         abs=100)
+    assert forces[0] == pytest.approx(-329.2e3, abs=100) and forces[-1] == pytest.approx(
+        381.2e3, abs=100
+    )
     assert system["defaults"] == SimulationConfig().model_dump(mode="json")
     assert "pid" in system["controller_kinds"] and system["limits"]["max_sweep_points"] == 2000
     health = client.get("/v1/health").json()
     assert health["status"] == "ok" and health["executor"] == "local"
     paths = client.get("/openapi.json").json()["paths"]
-    assert {"/v1/runs", "/v1/runs/{run_id}", "/v1/runs/{run_id}/events", "/v1/sweeps",
-            "/v1/sweeps/{sweep_id}", "/v1/system", "/v1/health"} <= set(paths)
+    assert {
+        "/v1/runs",
+        "/v1/runs/{run_id}",
+        "/v1/runs/{run_id}/events",
+        "/v1/sweeps",
+        "/v1/sweeps/{sweep_id}",
+        "/v1/system",
+        "/v1/health",
+    } <= set(paths)
 
 
 def test_body_above_the_limit_is_413(client):

@@ -14,17 +14,35 @@ import pytest
 from tests.support.server_process import ServerProcess, free_port
 
 
-def run_cli(*args: str, timeout_s: float = 60,
-            env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True,
-                          timeout=timeout_s, env={**os.environ, **(env or {})})
+def run_cli(
+    *args: str, timeout_s: float = 60, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        env={**os.environ, **(env or {})},
+    )
 
 
-def serve(tmp_path, *flags: str, timeout_s: float = 60,
-          env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return run_cli("-m", "ddc_cli", "serve", "--data-dir", str(tmp_path / "data"),
-                   "--workers", "1", "--dashboard-port", "0", *flags, timeout_s=timeout_s,
-                   env=env)
+def serve(
+    tmp_path, *flags: str, timeout_s: float = 60, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    return run_cli(
+        "-m",
+        "ddc_cli",
+        "serve",
+        "--data-dir",
+        str(tmp_path / "data"),
+        "--workers",
+        "1",
+        "--dashboard-port",
+        "0",
+        *flags,
+        timeout_s=timeout_s,
+        env=env,
+    )
 
 
 def one_line_error(result: subprocess.CompletedProcess, *words: str) -> None:
@@ -36,9 +54,11 @@ def one_line_error(result: subprocess.CompletedProcess, *words: str) -> None:
 
 
 def test_core_cli_imports_no_web_stack():
-    probe = ("import sys, ddc_cli as c; c.build_parser(); "
-             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
-             "('fastapi', 'uvicorn', 'starlette', 'server.app')))")
+    probe = (
+        "import sys, ddc_cli as c; c.build_parser(); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('fastapi', 'uvicorn', 'starlette', 'server.app')))"
+    )
     result = run_cli("-c", probe)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "[]"
@@ -52,11 +72,23 @@ def test_bad_settings_exit_2_naming_the_field(tmp_path):
 @pytest.mark.slow  # waits out the Dask connect timeout
 def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     port = free_port()
-    one_line_error(serve(tmp_path, "--executor", f"dask://127.0.0.1:{port}",
-                         env={"DDC_DASK_CONNECT_TIMEOUT_S": "0.5"}),
-                   "executor", "cannot reach the Dask scheduler", str(port))
-    one_line_error(serve(tmp_path, "--executor", f"tls://127.0.0.1:{port}"),
-                   "executor", "TLS settings", "CA_FILE")
+    one_line_error(
+        serve(
+            tmp_path,
+            "--executor",
+            f"dask://127.0.0.1:{port}",
+            env={"DDC_DASK_CONNECT_TIMEOUT_S": "0.5"},
+        ),
+        "executor",
+        "cannot reach the Dask scheduler",
+        str(port),
+    )
+    one_line_error(
+        serve(tmp_path, "--executor", f"tls://127.0.0.1:{port}"),
+        "executor",
+        "TLS settings",
+        "CA_FILE",
+    )
 
 
 def test_busy_ports_exit_2_naming_the_flag(tmp_path):
@@ -65,8 +97,19 @@ def test_busy_ports_exit_2_naming_the_flag(tmp_path):
         taken.listen()
         port = taken.getsockname()[1]
         one_line_error(serve(tmp_path, "--port", str(port)), f"--port {port}")
-        result = run_cli("-m", "ddc_cli", "serve", "--data-dir", str(tmp_path / "data"),
-                         "--workers", "1", "--port", "0", "--dashboard-port", str(port))
+        result = run_cli(
+            "-m",
+            "ddc_cli",
+            "serve",
+            "--data-dir",
+            str(tmp_path / "data"),
+            "--workers",
+            "1",
+            "--port",
+            "0",
+            "--dashboard-port",
+            str(port),
+        )
         one_line_error(result, f"--dashboard-port {port}")
 
 
@@ -78,8 +121,7 @@ def test_corrupt_database_is_one_line_naming_the_file(tmp_path):
 
 
 def test_port_0_hands_the_sidecar_the_bound_port_and_sigterm_stops_cleanly(tmp_path):
-    result = run_cli("-m", "tests.support.serve_with_probe", str(tmp_path / "data"),
-                     timeout_s=90)
+    result = run_cli("-m", "tests.support.serve_with_probe", str(tmp_path / "data"), timeout_s=90)
     assert "sidecar port" in result.stdout, result.stdout + result.stderr
     port = int(result.stdout.split("sidecar port")[1].split()[0])
     assert port > 0 and "202" in result.stdout and "sidecar stopped" in result.stdout
@@ -90,8 +132,9 @@ def test_port_0_hands_the_sidecar_the_bound_port_and_sigterm_stops_cleanly(tmp_p
 
 
 def test_non_loopback_without_keys_warns_and_docs_work_offline(tmp_path):
-    with ServerProcess(tmp_path / "data", ["--workers", "1", "--host", "0.0.0.0",
-                                           "--log-level", "warning"]) as server:
+    with ServerProcess(
+        tmp_path / "data", ["--workers", "1", "--host", "0.0.0.0", "--log-level", "warning"]
+    ) as server:
         docs = httpx.get(server.url + "/docs")
         assert docs.status_code == 200 and "/docs/static/swagger-ui-bundle.js" in docs.text
         assert "cdn" not in docs.text.lower()

@@ -16,26 +16,36 @@ distributed = pytest.importorskip("distributed")
 
 pytestmark = pytest.mark.dask
 
-LONG = {"duration_s": 600.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
-        "trajectory": {"segments": [{"duration_s": 600.0, "target_m": 0.0}]}}
+LONG = {
+    "duration_s": 600.0,
+    "plant": {"kind": "hydraulic", "step_s": 1e-5},
+    "trajectory": {"segments": [{"duration_s": 600.0, "target_m": 0.0}]},
+}
 
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as local:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as local:
         yield local
 
 
 def test_sweep_progress_and_cancel_through_dask(cluster, tmp_path):
     address = cluster.scheduler_address.removeprefix("tcp://")
     workers = set(cluster.scheduler_info["workers"])
-    with ServerProcess(tmp_path / "data", ["--executor", f"dask://{address}"]) as server, \
-            httpx.Client(base_url=server.url, timeout=30) as client:
+    with (
+        ServerProcess(tmp_path / "data", ["--executor", f"dask://{address}"]) as server,
+        httpx.Client(base_url=server.url, timeout=30) as client,
+    ):
         assert client.get("/v1/health").json()["executor"] == f"dask://{address}"
-        sweep = client.post("/v1/sweeps", json={
-            "base": {"duration_s": 2.0},
-            "grid": {"controller.w4": [0.0, 100.0], "plant.kind": ["ideal", "hydraulic"]}})
+        sweep = client.post(
+            "/v1/sweeps",
+            json={
+                "base": {"duration_s": 2.0},
+                "grid": {"controller.w4": [0.0, 100.0], "plant.kind": ["ideal", "hydraulic"]},
+            },
+        )
         assert sweep.status_code == 202, sweep.text
         for point in sweep.json()["points"]:
             run = wait_run(client, point["run_id"], timeout_s=90)
@@ -45,8 +55,9 @@ def test_sweep_progress_and_cancel_through_dask(cluster, tmp_path):
         assert table["finished"] == 4 and table["pareto_front"]
 
         long_run = client.post("/v1/runs", json=LONG).json()["id"]
-        moving = wait_run(client, long_run, until=("running",),
-                          check=lambda r: 0 < r["progress"] < 1)
+        moving = wait_run(
+            client, long_run, until=("running",), check=lambda r: 0 < r["progress"] < 1
+        )
         assert moving["worker"] in workers  # progress came back from the Dask worker
         client.delete(f"/v1/runs/{long_run}")
         stopped = wait_run(client, long_run, timeout_s=15)
@@ -71,20 +82,38 @@ class DaskProcesses:
 
     def _spawn(self, *args: str) -> subprocess.Popen:
         log = open(self.tmp_path / f"dask-{args[0]}.log", "ab")
-        return subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_" + args[0],
-                                 *args[1:]], stdout=log, stderr=subprocess.STDOUT)
+        return subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_" + args[0], *args[1:]],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
 
     def start_scheduler(self) -> None:
-        self.scheduler = self._spawn("scheduler", "--host", "127.0.0.1", "--port",
-                                     str(self.port), "--dashboard-address", ":0")
+        self.scheduler = self._spawn(
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(self.port),
+            "--dashboard-address",
+            ":0",
+        )
         deadline = time.monotonic() + 60
         while not _listening(self.port):
             assert time.monotonic() < deadline and self.scheduler.poll() is None
             time.sleep(0.1)
 
     def start_worker(self) -> None:
-        self.worker = self._spawn("worker", f"tcp://{self.address}", "--nthreads", "1",
-                                  "--nworkers", "1", "--dashboard-address", ":0")
+        self.worker = self._spawn(
+            "worker",
+            f"tcp://{self.address}",
+            "--nthreads",
+            "1",
+            "--nworkers",
+            "1",
+            "--dashboard-address",
+            ":0",
+        )
 
     def kill_scheduler(self) -> None:
         self.scheduler.kill()
@@ -118,8 +147,10 @@ def dask_processes(tmp_path):
 def test_zero_workers_is_reported_and_nothing_sits_running(dask_processes, tmp_path):
     dask_processes.start_scheduler()
     flags = ["--executor", f"dask://{dask_processes.address}"]
-    with ServerProcess(tmp_path / "data", flags) as server, \
-            httpx.Client(base_url=server.url, timeout=30) as client:
+    with (
+        ServerProcess(tmp_path / "data", flags) as server,
+        httpx.Client(base_url=server.url, timeout=30) as client,
+    ):
         assert wait_health(client, "no_workers")["workers"] == 0
         run_id = client.post("/v1/runs", json={"duration_s": 1.0}).json()["id"]
         time.sleep(2.0)  # several dispatch rounds: none may claim it
@@ -134,15 +165,21 @@ def test_run_completes_after_the_scheduler_is_killed_and_restarted(dask_processe
     dask_processes.start_scheduler()
     dask_processes.start_worker()
     # About 1.5 s of wall time (the first progress comes after 0.2 s; the kill follows it).
-    body = {"duration_s": 30.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
-            "trajectory": {"segments": [{"duration_s": 30.0, "target_m": 0.0}]}}
+    body = {
+        "duration_s": 30.0,
+        "plant": {"kind": "hydraulic", "step_s": 1e-5},
+        "trajectory": {"segments": [{"duration_s": 30.0, "target_m": 0.0}]},
+    }
     flags = ["--executor", f"dask://{dask_processes.address}"]
-    with ServerProcess(tmp_path / "data", flags) as server, \
-            httpx.Client(base_url=server.url, timeout=30) as client:
+    with (
+        ServerProcess(tmp_path / "data", flags) as server,
+        httpx.Client(base_url=server.url, timeout=30) as client,
+    ):
         wait_health(client, "ok")
         run_id = client.post("/v1/runs", json=body).json()["id"]
-        wait_run(client, run_id, until=("running",), timeout_s=60,
-                 check=lambda r: r["progress"] > 0)
+        wait_run(
+            client, run_id, until=("running",), timeout_s=60, check=lambda r: r["progress"] > 0
+        )
         dask_processes.kill_scheduler()
         wait_health(client, "disconnected", timeout_s=30)
         # Health turns "disconnected" first (nothing more is dispatched), then the run in

@@ -15,8 +15,11 @@ from tests.support.server_process import ServerProcess, wait_run
 pytestmark = pytest.mark.slow  # real servers killed and restarted
 
 # About 1.5 s of wall time each (hydraulic plant at a 10 us step).
-RUN = {"duration_s": 30.0, "plant": {"kind": "hydraulic", "step_s": 1e-5},
-       "trajectory": {"segments": [{"duration_s": 30.0, "target_m": 0.0}]}}
+RUN = {
+    "duration_s": 30.0,
+    "plant": {"kind": "hydraulic", "step_s": 1e-5},
+    "trajectory": {"segments": [{"duration_s": 30.0, "target_m": 0.0}]},
+}
 
 
 def worker_pid(run: dict) -> int:
@@ -41,10 +44,16 @@ def test_server_sigkill_loses_nothing(tmp_path):
     try:
         with httpx.Client(base_url=server.url, timeout=30) as client:
             # One run in flight at the kill, two short ones queued behind it.
-            ids = [client.post("/v1/runs", json=body).json()["id"]
-                   for body in (RUN, {"duration_s": 1.0}, {"duration_s": 1.0})]
-            running = wait_run(client, ids[0], until=("running",),
-                               check=lambda r: r["progress"] > 0.05 and r["worker"])
+            ids = [
+                client.post("/v1/runs", json=body).json()["id"]
+                for body in (RUN, {"duration_s": 1.0}, {"duration_s": 1.0})
+            ]
+            running = wait_run(
+                client,
+                ids[0],
+                until=("running",),
+                check=lambda r: r["progress"] > 0.05 and r["worker"],
+            )
         server.kill()
         assert wait_gone(worker_pid(running)), "the orphaned worker kept running"
     finally:
@@ -61,8 +70,10 @@ def test_server_sigkill_loses_nothing(tmp_path):
 
 def test_killed_worker_is_retried_then_failed_and_server_keeps_serving(tmp_path):
     env = {"DDC_MAX_ATTEMPTS": "2"}
-    with ServerProcess(tmp_path / "data", ["--workers", "1"], env=env) as server, \
-            httpx.Client(base_url=server.url, timeout=30) as client:
+    with (
+        ServerProcess(tmp_path / "data", ["--workers", "1"], env=env) as server,
+        httpx.Client(base_url=server.url, timeout=30) as client,
+    ):
         retried = client.post("/v1/runs", json=RUN).json()["id"]
         first = wait_run(client, retried, until=("running",), check=lambda r: r["worker"])
         os.kill(worker_pid(first), signal.SIGKILL)
@@ -72,8 +83,12 @@ def test_killed_worker_is_retried_then_failed_and_server_keeps_serving(tmp_path)
 
         doomed = client.post("/v1/runs", json=RUN).json()["id"]
         for attempt in (1, 2):
-            run = wait_run(client, doomed, until=("running",),
-                           check=lambda r, a=attempt: r["attempt"] == a and r["worker"])
+            run = wait_run(
+                client,
+                doomed,
+                until=("running",),
+                check=lambda r, a=attempt: r["attempt"] == a and r["worker"],
+            )
             os.kill(worker_pid(run), signal.SIGKILL)
         failed = wait_run(client, doomed, timeout_s=60)
         assert failed["status"] == "failed"
@@ -86,14 +101,18 @@ def test_killed_worker_is_retried_then_failed_and_server_keeps_serving(tmp_path)
 
 def test_graceful_stop_requeues_the_running_run(tmp_path):
     data = tmp_path / "data"
-    with ServerProcess(data, ["--workers", "1"]) as server, \
-            httpx.Client(base_url=server.url, timeout=30) as client:
+    with (
+        ServerProcess(data, ["--workers", "1"]) as server,
+        httpx.Client(base_url=server.url, timeout=30) as client,
+    ):
         run_id = client.post("/v1/runs", json=RUN).json()["id"]
         running = wait_run(client, run_id, until=("running",), check=lambda r: r["worker"])
         server.stop()
         assert server.process.returncode in (0, -15)
         assert wait_gone(worker_pid(running), timeout_s=5)
-    with ServerProcess(data, ["--workers", "1"]) as again, \
-            httpx.Client(base_url=again.url, timeout=30) as client:
+    with (
+        ServerProcess(data, ["--workers", "1"]) as again,
+        httpx.Client(base_url=again.url, timeout=30) as client,
+    ):
         done = wait_run(client, run_id, timeout_s=60)
         assert done["status"] == "succeeded" and done["attempt"] == 2

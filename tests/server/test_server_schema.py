@@ -21,8 +21,9 @@ ENV = {"DDC_MAX_DURATION_S": "1", "DDC_MAX_SWEEP_POINTS": "20"}
 
 @pytest.fixture(scope="module")
 def api_schema(tmp_path_factory):
-    with ServerProcess(tmp_path_factory.mktemp("schema") / "data", ["--workers", "1"],
-                       env=ENV) as srv:
+    with ServerProcess(
+        tmp_path_factory.mktemp("schema") / "data", ["--workers", "1"], env=ENV
+    ) as srv:
         yield schemathesis.openapi.from_url(srv.url + "/openapi.json")
 
 
@@ -30,13 +31,13 @@ schema = schemathesis.pytest.from_fixture("api_schema")
 
 
 @schema.parametrize()
-@settings(max_examples=8, deadline=None, derandomize=True,
-          suppress_health_check=list(HealthCheck))
+@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 def test_every_operation_conforms_and_never_5xx(case):
     # Two checks are left out, on purpose. negative_data_rejection: the core models
     # validate in pydantic's lax mode, which takes false for an integer (as 0).
     # positive_data_acceptance: JSON Schema cannot state the cross-field rules (the
     # output period must be a multiple of the plant step, grid xor points) nor this
     # server's limits, so some schema-valid bodies are rightly answered 422.
-    case.call_and_validate(timeout=20, excluded_checks=[negative_data_rejection,
-                                                        positive_data_acceptance])
+    case.call_and_validate(
+        timeout=20, excluded_checks=[negative_data_rejection, positive_data_acceptance]
+    )

@@ -66,16 +66,22 @@ class ProbeClient:
         ``time.perf_counter()`` of each websocket frame received.
     """
 
-    def __init__(self, url: str, on_message=None, origin: str | None = None,
-                 send_camera: bool = True):
+    def __init__(
+        self, url: str, on_message=None, origin: str | None = None, send_camera: bool = True
+    ):
         self.gui: dict[str, str] = {}
         self.content: dict[str, str] = {}
         self.frames: list[float] = []
         self.on_message = on_message
         self._lock = threading.Lock()
         self._zstd = zstandard.ZstdDecompressor()
-        self._ws = connect(url, subprotocols=[f"viser-v{viser.__version__}"],
-                           max_size=None, open_timeout=10, origin=origin)
+        self._ws = connect(
+            url,
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            open_timeout=10,
+            origin=origin,
+        )
         self.closed = threading.Event()
         self.close_code: int | None = None
         self._thread = threading.Thread(target=self._receive, daemon=True)
@@ -92,10 +98,20 @@ class ProbeClient:
 
     def send_camera(self) -> None:
         """The camera message a browser sends on load (connects the client)."""
-        self.send({"type": "ViewerCameraMessage", "wxyz": (1.0, 0.0, 0.0, 0.0),
-                   "position": (0.0, -3.0, 1.0), "fov": 1.0, "near": 0.01, "far": 100.0,
-                   "image_height": 720, "image_width": 1280, "look_at": (0.0, 0.0, 0.0),
-                   "up_direction": (0.0, 0.0, 1.0)})
+        self.send(
+            {
+                "type": "ViewerCameraMessage",
+                "wxyz": (1.0, 0.0, 0.0, 0.0),
+                "position": (0.0, -3.0, 1.0),
+                "fov": 1.0,
+                "near": 0.01,
+                "far": 100.0,
+                "image_height": 720,
+                "image_width": 1280,
+                "look_at": (0.0, 0.0, 0.0),
+                "up_direction": (0.0, 0.0, 1.0),
+            }
+        )
 
     def set_value(self, label: str, value) -> float:
         """Move the GUI input labelled ``label`` to ``value``; returns the send time."""
@@ -104,8 +120,9 @@ class ProbeClient:
         self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
         return sent
 
-    def report_page(self, renderer: str, width: int = 1366, height: int = 768,
-                    href: str = "http://127.0.0.1/") -> float:
+    def report_page(
+        self, renderer: str, width: int = 1366, height: int = 768, href: str = "http://127.0.0.1/"
+    ) -> float:
         """Report the page as the dashboard's page script does (``web.bridge``)."""
         payload = {"href": href, "width": width, "height": height, "renderer": renderer}
         return self.set_value("ddc client", f"{json.dumps(payload)} #{time.time()}")
@@ -146,8 +163,7 @@ class ProbeClient:
                 now = time.perf_counter()
                 inner_len = int.from_bytes(raw[:8], "little")
                 packed_len = int.from_bytes(raw[8:16], "little")
-                inner = self._zstd.decompress(raw[16:16 + packed_len],
-                                              max_output_size=inner_len)
+                inner = self._zstd.decompress(raw[16 : 16 + packed_len], max_output_size=inner_len)
                 batch = msgspec.msgpack.decode(inner)
                 self.frames.append(now)
                 for message in batch["messages"]:
@@ -174,9 +190,15 @@ class ProbeClient:
                     self.content[message["uuid"]] = updates["_markdown"]
 
 
-CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
-                 "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--use-gl=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 
 def launch_chromium(playwright):

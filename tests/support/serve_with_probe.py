@@ -44,6 +44,7 @@ class ProbingSidecar:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser()
     add_serve_args(parser)
-    args = parser.parse_args(["--port", "0", "--data-dir", sys.argv[1], "--workers", "1",
-                              "--log-level", "warning"])
+    args = parser.parse_args(
+        ["--port", "0", "--data-dir", sys.argv[1], "--workers", "1", "--log-level", "warning"]
+    )
     raise SystemExit(run_serve(args, sidecar=ProbingSidecar))

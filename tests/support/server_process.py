@@ -40,8 +40,13 @@ class ServerProcess:
         Default: a free port.
     """
 
-    def __init__(self, data_dir: Path, args: list[str] | None = None,
-                 env: dict[str, str] | None = None, port: int | None = None):
+    def __init__(
+        self,
+        data_dir: Path,
+        args: list[str] | None = None,
+        env: dict[str, str] | None = None,
+        port: int | None = None,
+    ):
         self.data_dir = Path(data_dir)
         self.args = list(args or [])
         self.env = dict(env or {})
@@ -59,19 +64,36 @@ class ServerProcess:
         """Start and wait until ``/v1/health`` answers."""
         root = Path(__file__).resolve().parents[2]
         env = {**os.environ, "PYTHONPATH": str(root), **self.env}
-        command = [sys.executable, "-m", "ddc_cli", "serve", "--host", "127.0.0.1",
-                   "--port", str(self.port), "--data-dir", str(self.data_dir),
-                   "--dashboard-port", "0", "--log-level", "warning", *self.args]
+        command = [
+            sys.executable,
+            "-m",
+            "ddc_cli",
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(self.port),
+            "--data-dir",
+            str(self.data_dir),
+            "--dashboard-port",
+            "0",
+            "--log-level",
+            "warning",
+            *self.args,
+        ]
         self.data_dir.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")
-        self.process = subprocess.Popen(command, cwd=root, env=env, stdout=log,
-                                        stderr=subprocess.STDOUT)
+        self.process = subprocess.Popen(
+            command, cwd=root, env=env, stdout=log, stderr=subprocess.STDOUT
+        )
         log.close()
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
-                raise RuntimeError(f"server exited with {self.process.returncode}:\n"
-                                   f"{self.log_path.read_text()[-3000:]}")
+                raise RuntimeError(
+                    f"server exited with {self.process.returncode}:\n"
+                    f"{self.log_path.read_text()[-3000:]}"
+                )
             try:
                 if httpx.get(self.url + "/v1/health", timeout=1.0).status_code == 200:
                     return self
@@ -104,8 +126,13 @@ class ServerProcess:
         self.stop()
 
 
-def wait_run(client: httpx.Client, run_id: str, until=("succeeded", "failed", "cancelled"),
-             timeout_s: float = 60.0, check=None) -> dict:
+def wait_run(
+    client: httpx.Client,
+    run_id: str,
+    until=("succeeded", "failed", "cancelled"),
+    timeout_s: float = 60.0,
+    check=None,
+) -> dict:
     """Poll ``GET /v1/runs/{run_id}`` until its status is in ``until`` (and ``check(run)``).
 
     Returns

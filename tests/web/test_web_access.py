@@ -26,10 +26,12 @@ def api_with_keys(tmp_path_factory):
     keys = root / "keys.txt"
     keys.write_text(f"# two students\n{KEY_A}\n{KEY_B}\n")
     dashboard_port = free_port()
-    server = ServerProcess(root / "data", args=["--dashboard-port", str(dashboard_port),
-                                                "--workers", "1"],
-                           env={"DDC_API_KEYS": str(keys)})
-    server.start(timeout_s=300)   # a first start compiles the numba kernels
+    server = ServerProcess(
+        root / "data",
+        args=["--dashboard-port", str(dashboard_port), "--workers", "1"],
+        env={"DDC_API_KEYS": str(keys)},
+    )
+    server.start(timeout_s=300)  # a first start compiles the numba kernels
     try:
         wait_until(lambda: _listening(dashboard_port), timeout_s=90, what="dashboard sidecar")
         yield server, dashboard_port
@@ -123,11 +125,10 @@ def test_websockets_from_foreign_origins_are_refused():
     dashboard = Dashboard("127.0.0.1", 0, allow_origins=["https://lms.example.edu"])
     own = f"http://127.0.0.1:{dashboard.port}"
     try:
-        foreign = ProbeClient(f"ws://127.0.0.1:{dashboard.port}",
-                              origin="https://evil.example.com")
+        foreign = ProbeClient(f"ws://127.0.0.1:{dashboard.port}", origin="https://evil.example.com")
         assert foreign.closed.wait(10) and foreign.close_code == 1008
         assert dashboard.origin_policy.refused == 1
-        assert "Submit run" not in foreign.gui      # never connected at its handshake
+        assert "Submit run" not in foreign.gui  # never connected at its handshake
         for origin in (own, "https://lms.example.edu", None):
             probe = _probe(dashboard.port, origin=origin)
             probe.close()

@@ -48,8 +48,10 @@ def test_dashboard_renders_tunes_and_keeps_tabs_apart(tmp_path):
             box = first.locator("canvas").first.bounding_box()
             shot = first.screenshot(path=str(tmp_path / "dashboard.png"))
             img = pixels(shot)
-            canvas = img[int(box["y"]):int(box["y"] + box["height"]),
-                         int(box["x"]):int(box["x"] + box["width"])]
+            canvas = img[
+                int(box["y"]) : int(box["y"] + box["height"]),
+                int(box["x"]) : int(box["x"] + box["width"]),
+            ]
             assert canvas.std() > 10
             assert len(np.unique(canvas.reshape(-1, 3)[::7], axis=0)) > 50
             # ...and it changes as the simulation moves the piston.
@@ -62,8 +64,10 @@ def test_dashboard_renders_tunes_and_keeps_tabs_apart(tmp_path):
             slider = first.locator('[role="slider"][aria-valuemin="-1"][aria-valuemax="4"]')
             slider.evaluate("el => el.focus()")
             first.keyboard.press("End")
-            wait_until(lambda: session_1.simulation.controller.w4 == pytest.approx(1e4),
-                       what="W4 = 1e4 in the session's controller")
+            wait_until(
+                lambda: session_1.simulation.controller.w4 == pytest.approx(1e4),
+                what="W4 = 1e4 in the session's controller",
+            )
             first.get_by_text("W4 1e+04 N/J").first.wait_for(timeout=10000)
 
             # A second tab is its own session with its own controller and clock.
@@ -78,8 +82,9 @@ def test_dashboard_renders_tunes_and_keeps_tabs_apart(tmp_path):
 
             # Closing a tab ends its session; the other one runs on.
             first.close()
-            wait_until(lambda: list(dashboard.sessions.values()) == [session_2],
-                       what="first session ended")
+            wait_until(
+                lambda: list(dashboard.sessions.values()) == [session_2], what="first session ended"
+            )
             wait_until(lambda: not session_1.alive, what="first session thread ended")
             t = session_2.simulation.t_s
             wait_until(lambda: session_2.simulation.t_s > t + 0.3, what="second runs on")

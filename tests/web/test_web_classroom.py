@@ -34,8 +34,7 @@ def browser():
 
 
 def open_page(browser, url, width=1366, height=768):
-    page = browser.new_page(viewport={"width": width, "height": height},
-                            accept_downloads=True)
+    page = browser.new_page(viewport={"width": width, "height": height}, accept_downloads=True)
     page.goto(url)
     page.get_by_text("in effect:").first.wait_for(timeout=60000)
     return page
@@ -74,17 +73,22 @@ def test_controls_and_readouts_share_one_viewport(browser, dashboard):
     page = open_page(browser, d.url, 1366, 768)
     try:
         page.get_by_text("W4 (log10)").first.wait_for(timeout=30000)
-        for thing in (page.get_by_text("e_rms").first, page.get_by_text("in effect:").first,
-                      page.get_by_text("W4 (log10)").first,
-                      page.locator('[role="slider"]').first,
-                      page.get_by_text("tracking error e = x_ref - x").first):
+        for thing in (
+            page.get_by_text("e_rms").first,
+            page.get_by_text("in effect:").first,
+            page.get_by_text("W4 (log10)").first,
+            page.locator('[role="slider"]').first,
+            page.get_by_text("tracking error e = x_ref - x").first,
+        ):
             assert in_viewport(page, thing, 768), thing
+
         # ...and the DDC is drawn beside them, in view: its pressure-coloured chambers
         # and lines are the saturated pixels left of the panel (below viser's toast;
         # grid, body and labels are grey). Software GL draws late, so wait for it.
         def scene_drawn() -> bool:
-            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"),
-                              dtype=int)[160:700, 60:940]
+            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=int)[
+                160:700, 60:940
+            ]
             saturated = shot.max(axis=2) - shot.min(axis=2) > 80
             return int(saturated.sum()) > 2000
 
@@ -97,8 +101,9 @@ def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard
     d = dashboard()
     page = browser.new_page(viewport={"width": 1000, "height": 900})
     try:
-        page.set_content(f'<iframe src="{d.url}" style="width:900px;height:900px;border:0">'
-                         '</iframe>')
+        page.set_content(
+            f'<iframe src="{d.url}" style="width:900px;height:900px;border:0"></iframe>'
+        )
         frame = page.frame_locator("iframe")
         frame.get_by_text("in effect:").first.wait_for(timeout=60000)
         for text in ("e_rms", "in effect:", "W4 (log10)"):
@@ -113,8 +118,7 @@ def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, d
     page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=0.5x")
     try:
         session = newest_session(d)
-        page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(
-            timeout=30000)
+        page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(timeout=30000)
         assert session.simulation.config.controller.delta_m == pytest.approx(3e-3)
         assert session.speed == 0.5
         # e(t) in mm with the +-delta band (series of the chart), and the note.
@@ -123,9 +127,9 @@ def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, d
         wait_until(lambda: len(session.live.band.data[0]) > 20, what="e(t) samples")
         t, e, upper, lower, beyond = session.live.band.data
         assert set(upper.tolist()) == {3.0} and set(lower.tolist()) == {-3.0}
-        assert ((beyond != 0) == (abs(e) > 3.0)).all()   # marked where it is broken
+        assert ((beyond != 0) == (abs(e) > 3.0)).all()  # marked where it is broken
         assert np.allclose(np.abs(beyond[beyond != 0]), np.abs(e[beyond != 0]) - 3.0)
-        assert np.isfinite(np.concatenate([t, e, beyond])).all()   # uPlot draws no NaN
+        assert np.isfinite(np.concatenate([t, e, beyond])).all()  # uPlot draws no NaN
         # The chart is drawn: its canvas is not blank.
         chart = page.locator(".uplot canvas").first
         assert np.asarray(Image.open(io.BytesIO(chart.screenshot())).convert("L")).std() > 5
@@ -142,14 +146,15 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
         # Type once the 3D scene is built (software GL stalls the page while it compiles
         # the scene's shaders, and keystrokes may then queue past the waits below).
         wait_until(lambda: session.scene is not None, what="scene built")
-        box = page.locator('.mantine-NumberInput-input').first
+        box = page.locator(".mantine-NumberInput-input").first
         clear_and_type(page, box, "1000")
         assert box.input_value() == "1000"
-        time.sleep(1.0)     # keystrokes alone apply nothing
+        time.sleep(1.0)  # keystrokes alone apply nothing
         assert session.simulation.requested_config.controller.delta_m == pytest.approx(3e-3)
         box.press("Enter")
         page.get_by_text("delta: 1000 mm is outside 0.5..20 mm; set to 20 mm").first.wait_for(
-            timeout=30000)
+            timeout=30000
+        )
         page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=30000)
         # A value applies on blur too.
         clear_and_type(page, box, "7")
@@ -176,12 +181,11 @@ def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
         page.close()
 
 
-def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashboard,
-                                                                 tmp_path):
+def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashboard, tmp_path):
     keys = tmp_path / "keys.txt"
     keys.write_text("student-key-0001\n")
     server = ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)})
-    server.start(timeout_s=300)   # a first start compiles the numba kernels
+    server.start(timeout_s=300)  # a first start compiles the numba kernels
     try:
         d = dashboard(api_url=server.url, runs_period_s=0.5)
         page = open_page(browser, d.url)
@@ -190,8 +194,9 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
             page.get_by_text("enter your API key").first.wait_for(timeout=20000)
             page.get_by_role("button", name="Submit run").click()
             page.get_by_text("the job API needs a key").first.wait_for(timeout=10000)
-            runs = httpx.get(f"{server.url}/v1/runs",
-                             headers={"Authorization": "Bearer student-key-0001"}).json()
+            runs = httpx.get(
+                f"{server.url}/v1/runs", headers={"Authorization": "Bearer student-key-0001"}
+            ).json()
             assert runs["count"] == 0
         finally:
             page.close()
@@ -232,7 +237,7 @@ def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
         page.goto(f"http://127.0.0.1:{foreign.server_port}/")
         assert page.evaluate(script, ws_url) == "closed:1008"
         assert d.origin_policy.refused == 1 and not d.sessions
-        page.goto(d.url)                        # the dashboard's own page may connect
+        page.goto(d.url)  # the dashboard's own page may connect
         assert page.evaluate(script, ws_url) == "open:1"
     finally:
         page.close()
@@ -249,9 +254,9 @@ def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
         # A second tab connects after its first WebGL frame: slow in software GL.
         second.get_by_text("Dashboard full").first.wait_for(timeout=90000)
         assert session.alive
-        d.idle_timeout_s = 3.0        # read live: the first tab has been idle longer
+        d.idle_timeout_s = 3.0  # read live: the first tab has been idle longer
         wait_until(lambda: not session.alive, timeout_s=30, what="idle session ended")
-        d.idle_timeout_s = 3600.0     # so that the admitted tab is not idle at once
+        d.idle_timeout_s = 3600.0  # so that the admitted tab is not idle at once
         first.get_by_text("Session ended").first.wait_for(timeout=30000)
         second.get_by_text("in effect:").first.wait_for(timeout=60000)
         assert len(d.sessions) == 1 and session not in d.sessions.values()

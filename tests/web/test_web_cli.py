@@ -12,19 +12,22 @@ from web.cli import run_dashboard
 
 
 def test_importing_the_cli_loads_neither_web_nor_viser():
-    code = ("import sys, ddc_cli; ddc_cli.build_parser(); "
-            "print('web.app' in sys.modules, 'viser' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()
+    code = (
+        "import sys, ddc_cli; ddc_cli.build_parser(); "
+        "print('web.app' in sys.modules, 'viser' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out == ["False", "False"]
 
 
 def test_dashboard_flags_and_defaults():
     args = build_parser().parse_args(["dashboard"])
-    assert (args.host, args.port, args.api_url, args.max_sessions) == (
-        "127.0.0.1", 8080, None, 16)
-    args = build_parser().parse_args(["dashboard", "--port", "9001", "--api-url",
-                                      "http://127.0.0.1:8000", "--max-sessions", "3"])
+    assert (args.host, args.port, args.api_url, args.max_sessions) == ("127.0.0.1", 8080, None, 16)
+    args = build_parser().parse_args(
+        ["dashboard", "--port", "9001", "--api-url", "http://127.0.0.1:8000", "--max-sessions", "3"]
+    )
     assert (args.port, args.api_url, args.max_sessions) == (9001, "http://127.0.0.1:8000", 3)
 
 
@@ -45,8 +48,9 @@ def test_runner_serves_until_stopped(capsys):
         url = None
         end = time.monotonic() + 30
         while url is None and time.monotonic() < end:
-            found = re.search(r"on (http://\S+) \(job API: not connected\)",
-                              capsys.readouterr().out)
+            found = re.search(
+                r"on (http://\S+) \(job API: not connected\)", capsys.readouterr().out
+            )
             url = found.group(1) if found else None
             time.sleep(0.05)
         assert url is not None

@@ -19,24 +19,26 @@ def test_log_slider_lowest_position_is_zero_and_others_are_decades():
     s = LogSlider(off_exponent=-3.0, max_exponent=2.0, step=0.1)
     assert s.value(-3.0) == 0.0
     assert s.value(-2.0) == pytest.approx(0.01)
-    assert s.value(1.5) == pytest.approx(10 ** 1.5)
+    assert s.value(1.5) == pytest.approx(10**1.5)
     assert s.position(0.0) == -3.0
     assert s.position(100.0) == pytest.approx(2.0)
-    assert s.position(1e6) == pytest.approx(2.0)       # clipped to the top
-    assert s.position(1e-9) == pytest.approx(-2.9)     # tiny but not zero: not "off"
+    assert s.position(1e6) == pytest.approx(2.0)  # clipped to the top
+    assert s.position(1e-9) == pytest.approx(-2.9)  # tiny but not zero: not "off"
     for pos in (-2.0, -0.5, 1.0):
         assert s.position(s.value(pos)) == pytest.approx(pos)
 
 
 def test_slider_ranges_fit_the_config_limits():
-    assert W1_SLIDER.value(W1_SLIDER.max_exponent) <= 1.0     # Mpc1Config.w1 <= 1
-    assert W4_SLIDER.value(W4_SLIDER.max_exponent) <= 1e6     # PidFsaConfig.w4 <= 1e6
+    assert W1_SLIDER.value(W1_SLIDER.max_exponent) <= 1.0  # Mpc1Config.w1 <= 1
+    assert W4_SLIDER.value(W4_SLIDER.max_exponent) <= 1e6  # PidFsaConfig.w4 <= 1e6
 
 
-@pytest.mark.parametrize("horizon, ts, expected", [
-    (0.5, 0.1, 0.5), (0.47, 0.1, 0.5), (0.01, 0.1, 0.1), (3.0, 0.05, 2.5), (0.6, 0.25, 0.5)])
+@pytest.mark.parametrize(
+    "horizon, ts, expected",
+    [(0.5, 0.1, 0.5), (0.47, 0.1, 0.5), (0.01, 0.1, 0.1), (3.0, 0.05, 2.5), (0.6, 0.25, 0.5)],
+)
 def test_horizon_snaps_to_whole_steps_within_the_limit(horizon, ts, expected):
-    assert MAX_HORIZON_STEPS == 50   # (3.0, 0.05) is capped at 50 steps
+    assert MAX_HORIZON_STEPS == 50  # (3.0, 0.05) is capped at 50 steps
     assert snap_horizon_s(horizon, ts) == pytest.approx(expected)
 
 
@@ -49,8 +51,9 @@ def test_pid_values_give_a_pid_config_with_w4_and_keep_other_gains():
 
 def test_mpc_values_give_mpc_configs():
     base = SimulationConfig()
-    m1 = config_from_controls(ControlValues(controller="MPC1", w1=1e-4, sample_time_s=0.05,
-                                            horizon_s=0.42), base)
+    m1 = config_from_controls(
+        ControlValues(controller="MPC1", w1=1e-4, sample_time_s=0.05, horizon_s=0.42), base
+    )
     assert m1.controller.kind == "mpc1" and m1.controller.w1 == 1e-4
     assert m1.controller.sample_time_s == 0.05
     assert m1.controller.horizon_s == pytest.approx(0.4)
@@ -59,11 +62,10 @@ def test_mpc_values_give_mpc_configs():
 
 
 def test_plant_and_trajectory_choices_and_base_fields_survive():
-    base = SimulationConfig(system={"mass_kg": 5e5}, plant=PlantConfig(kind="ideal",
-                                                                        step_s=5e-4))
+    base = SimulationConfig(system={"mass_kg": 5e5}, plant=PlantConfig(kind="ideal", step_s=5e-4))
     name = "steps +-50 mm (16 s)"
     same = config_from_controls(ControlValues(plant="ideal", trajectory=name), base)
-    assert same.plant.step_s == 5e-4        # kept while the kind is the same
+    assert same.plant.step_s == 5e-4  # kept while the kind is the same
     assert same.trajectory == TRAJECTORY_PRESETS[name]
     assert same.system.mass_kg == 5e5
     hyd = config_from_controls(ControlValues(plant="hydraulic"), base)
@@ -77,8 +79,10 @@ def test_bad_choices_name_the_field():
         config_from_controls(ControlValues(trajectory="nope"), SimulationConfig())
     with pytest.raises(ValidationError, match="sample_time_s"):
         # 0.0005 s is no whole multiple of the ideal plant's 1 ms step
-        config_from_controls(ControlValues(controller="MPC1", sample_time_s=0.0005,
-                                           horizon_s=0.001), SimulationConfig())
+        config_from_controls(
+            ControlValues(controller="MPC1", sample_time_s=0.0005, horizon_s=0.001),
+            SimulationConfig(),
+        )
 
 
 def test_every_preset_starts_and_ends_at_rest_at_zero_and_validates():
@@ -94,8 +98,10 @@ def test_every_preset_starts_and_ends_at_rest_at_zero_and_validates():
 
 def test_live_mpc_gets_its_sample_time_as_the_solver_budget():
     for controller in ("MPC1", "MPC2"):
-        cfg = config_from_controls(ControlValues(controller=controller, sample_time_s=0.2,
-                                                 horizon_s=0.6), SimulationConfig())
+        cfg = config_from_controls(
+            ControlValues(controller=controller, sample_time_s=0.2, horizon_s=0.6),
+            SimulationConfig(),
+        )
         assert cfg.controller.time_budget_s == pytest.approx(0.2)
 
 
@@ -107,5 +113,6 @@ def test_the_plant_choice_lists_every_plant_kind_of_the_config():
     assert PLANT_KINDS == typing.get_args(PlantConfig.model_fields["kind"].annotation)
     assert "lag" in PLANT_KINDS
     for kind in PLANT_KINDS:
-        assert config_from_controls(ControlValues(plant=kind), SimulationConfig()
-                                    ).plant.kind == kind
+        assert (
+            config_from_controls(ControlValues(plant=kind), SimulationConfig()).plant.kind == kind
+        )

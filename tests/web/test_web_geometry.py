@@ -103,8 +103,11 @@ def test_exaggerated_position_is_scaled_and_clipped_to_the_stroke():
 
 
 def test_layout_follows_any_chamber_and_line_count():
-    system = SystemConfig(chamber_areas_m2=[0.02, 0.01], chamber_directions=[1, -1],
-                          line_pressures_pa=[1e6, 5e6, 1e7, 2e7])
+    system = SystemConfig(
+        chamber_areas_m2=[0.02, 0.01],
+        chamber_directions=[1, -1],
+        line_pressures_pa=[1e6, 5e6, 1e7, 2e7],
+    )
     lay = CylinderLayout.from_system(system)
     assert lay.n_chambers == 2 and len(lay.line_y_m) == 4
     assert lay.valve_positions().shape == (2, 4, 3)
@@ -119,11 +122,11 @@ def test_layout_follows_any_chamber_and_line_count():
 @pytest.mark.parametrize("exaggeration", [1.0, 2.0, 5.0, 10.0])
 def test_mass_clears_the_right_cap_and_the_rod_shows_over_the_whole_stroke(exaggeration):
     lay = CylinderLayout.from_system(SystemConfig())
-    cap_outer = lay.right_cap_x_m + 0.02           # the cap plate the scene draws
-    for x in np.linspace(-0.3, 0.3, 61):           # beyond the stroke too: clipped
+    cap_outer = lay.right_cap_x_m + 0.02  # the cap plate the scene draws
+    for x in np.linspace(-0.3, 0.3, 61):  # beyond the stroke too: clipped
         xd = lay.display_x(x, exaggeration)
         mass_left = lay.mass_centre_x(xd) - lay.mass_size_m / 2
         rod_right = lay.rod_centre_x(xd) + lay.rod_length_m / 2
-        assert mass_left > cap_outer                # never drawn inside the cylinder
-        assert rod_right > cap_outer                # the rod is seen between cap and mass
+        assert mass_left > cap_outer  # never drawn inside the cylinder
+        assert rod_right > cap_outer  # the rod is seen between cap and mass
         assert lay.mass_centre_x(xd) + lay.mass_size_m / 2 < lay.wall_x_m

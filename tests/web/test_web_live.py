@@ -53,14 +53,19 @@ def fake_factory(config):
 # Record every 1 ms sample in both, so that every batch sample has its live twin.
 SAME_SAMPLE_CONFIGS = {
     "pid-ideal": SimulationConfig(duration_s=5.0, output_rate_hz=1000.0),
-    "pid-hydraulic": SimulationConfig(plant=PlantConfig(kind="hydraulic"),
-                                      controller=PidFsaConfig(w4=20.0), duration_s=5.0,
-                                      output_rate_hz=1000.0),
+    "pid-hydraulic": SimulationConfig(
+        plant=PlantConfig(kind="hydraulic"),
+        controller=PidFsaConfig(w4=20.0),
+        duration_s=5.0,
+        output_rate_hz=1000.0,
+    ),
     # 5 samples per PID sample: a fused call must not run past the record buffer's end.
-    "pid-5ms": SimulationConfig(controller=PidFsaConfig(sample_time_s=0.005), duration_s=5.0,
-                                output_rate_hz=1000.0),
-    "user-controller": SimulationConfig(controller=Mpc1Config(), duration_s=5.0,
-                                        output_rate_hz=1000.0),
+    "pid-5ms": SimulationConfig(
+        controller=PidFsaConfig(sample_time_s=0.005), duration_s=5.0, output_rate_hz=1000.0
+    ),
+    "user-controller": SimulationConfig(
+        controller=Mpc1Config(), duration_s=5.0, output_rate_hz=1000.0
+    ),
 }
 
 
@@ -70,7 +75,7 @@ def test_live_and_batch_runs_give_the_same_samples_and_metrics(name, fused):
     config = SAME_SAMPLE_CONFIGS[name]
     batch = simulate(config, controller=fake_factory(config), fused=fused)
     live = LiveSimulation(config, fake_factory, sample_period_s=1e-3, fused=fused)
-    for until in (0.0137, 0.5, 1.2345, 2.2, 4.1, 5.0):   # frames of uneven length
+    for until in (0.0137, 0.5, 1.2345, 2.2, 4.1, 5.0):  # frames of uneven length
         live.advance(until)
     assert live.t_s == pytest.approx(5.0, abs=1e-12)
     window, series = live.history(), batch.timeseries
@@ -86,13 +91,16 @@ def test_live_and_batch_runs_give_the_same_samples_and_metrics(name, fused):
 def test_live_metrics_take_every_1_ms_sample_while_the_plots_take_one_per_20_ms():
     config = SAME_SAMPLE_CONFIGS["pid-hydraulic"]
     batch = simulate(config)
-    live = LiveSimulation(config)                # 20 ms plot samples, the default
+    live = LiveSimulation(config)  # 20 ms plot samples, the default
     for until in (0.7, 2.9, 5.0):
         live.advance(until)
     assert np.allclose(np.diff(live.history()["t_s"]), 0.02)
     m = live.metrics()
     assert (m.e_rms_mm, m.e_max_mm, m.e_used_kj) == (
-        batch.metrics.e_rms_mm, batch.metrics.e_max_mm, batch.metrics.e_used_kj)
+        batch.metrics.e_rms_mm,
+        batch.metrics.e_max_mm,
+        batch.metrics.e_used_kj,
+    )
 
 
 def test_w4_change_applies_at_the_next_step_without_restarting():
@@ -100,12 +108,12 @@ def test_w4_change_applies_at_the_next_step_without_restarting():
     live.advance(0.5)
     controller, t_before = live.controller, live.t_s
     version = live.request(live.config.model_copy(update={"controller": PidFsaConfig(w4=80.0)}))
-    assert live.controller.w4 == 0.0              # queued, not yet applied
+    assert live.controller.w4 == 0.0  # queued, not yet applied
     live.advance(0.52)
-    assert live.controller is controller          # same PID memory, new weight
+    assert live.controller is controller  # same PID memory, new weight
     assert live.controller.w4 == 80.0
     assert live.applied_version == version and live.frame().settings_version == version
-    assert live.t_s > t_before                    # time went on
+    assert live.t_s > t_before  # time went on
 
 
 def test_tunable_mpc_weight_updates_and_timing_change_rebuilds():
@@ -115,12 +123,15 @@ def test_tunable_mpc_weight_updates_and_timing_change_rebuilds():
     live.request(live.config.model_copy(update={"controller": Mpc1Config(w1=1e-3)}))
     live.advance(0.5)
     assert live.controller is first and first.updates == [{"w1": 1e-3}]
-    live.request(live.config.model_copy(update={"controller": Mpc1Config(
-        w1=1e-3, sample_time_s=0.05, horizon_s=0.5)}))
+    live.request(
+        live.config.model_copy(
+            update={"controller": Mpc1Config(w1=1e-3, sample_time_s=0.05, horizon_s=0.5)}
+        )
+    )
     live.advance(0.7)
     assert live.controller is not first
     assert live.controller.sample_time_s == 0.05 and live.controller.w1 == 1e-3
-    assert live.t_s > 0.69                        # no restart
+    assert live.t_s > 0.69  # no restart
 
 
 def test_plant_change_keeps_the_load_state_and_the_counters():
@@ -129,7 +140,7 @@ def test_plant_change_keeps_the_load_state_and_the_counters():
     before = live.plant.state
     shifts, energy = live.metrics().n_shift, live.metrics().e_used_kj
     live.request(live.config.model_copy(update={"plant": PlantConfig(kind="hydraulic")}))
-    live.advance(3.001)                          # one 20 ms sample on the new plant
+    live.advance(3.001)  # one 20 ms sample on the new plant
     assert live.plant.kind == "hydraulic"
     # Same place and speed, moved on by at most one sample's travel.
     assert live.plant.state.x_m == pytest.approx(before.x_m + 0.02 * before.v_m_s, abs=1e-3)
@@ -138,12 +149,12 @@ def test_plant_change_keeps_the_load_state_and_the_counters():
     assert live.metrics().n_shift >= shifts
     assert live.metrics().e_used_kj != energy
     t = live.history()["t_s"]
-    assert np.all(np.diff(t) > 0)                # one clock across the plant change
+    assert np.all(np.diff(t) > 0)  # one clock across the plant change
 
 
 def test_trajectory_change_restarts_the_reference_at_the_present_time():
     live = LiveSimulation(SimulationConfig())
-    live.advance(4.5)                            # default chain is moving to +0.10 m
+    live.advance(4.5)  # default chain is moving to +0.10 m
     assert live.frame().x_ref_m > 0.06
     name = "fine steps +-5 mm (12 s)"
     live.request(live.config.model_copy(update={"trajectory": TRAJECTORY_PRESETS[name]}))
@@ -151,8 +162,7 @@ def test_trajectory_change_restarts_the_reference_at_the_present_time():
     t_switch = live.reference.t0_s
     assert t_switch == pytest.approx(4.5, abs=0.021)
     ref = Trajectory(TRAJECTORY_PRESETS[name])
-    assert live.frame().x_ref_m == pytest.approx(
-        float(ref.sample(live.t_s - t_switch)[0][0]))
+    assert live.frame().x_ref_m == pytest.approx(float(ref.sample(live.t_s - t_switch)[0][0]))
 
 
 def test_looping_reference_repeats_after_its_end():
@@ -160,7 +170,7 @@ def test_looping_reference_repeats_after_its_end():
     loop = LoopingReference(traj, t0_s=2.0)
     t = np.array([3.0, 7.5, 12.0])
     np.testing.assert_allclose(loop.sample(t + traj.duration_s)[0], traj.sample(t - 2.0)[0])
-    np.testing.assert_allclose(loop.sample(1.0)[0], traj.sample(0.0)[0])   # before t0
+    np.testing.assert_allclose(loop.sample(1.0)[0], traj.sample(0.0)[0])  # before t0
 
 
 def test_leaving_the_stroke_stops_with_a_message_and_reset_restarts():
@@ -168,14 +178,15 @@ def test_leaving_the_stroke_stops_with_a_message_and_reset_restarts():
         def step(self, t_s, state, reference):
             return self.plant.levels.count
 
-    soft = SystemConfig(stiffness_n_per_m=1e6)   # F_max / K = 0.38 m > 0.25 m stroke
-    live = LiveSimulation(SimulationConfig(system=soft, controller=Mpc1Config()),
-                          lambda c: FullForce(c.controller))
+    soft = SystemConfig(stiffness_n_per_m=1e6)  # F_max / K = 0.38 m > 0.25 m stroke
+    live = LiveSimulation(
+        SimulationConfig(system=soft, controller=Mpc1Config()), lambda c: FullForce(c.controller)
+    )
     live.advance(10.0)
     assert live.status == "stroke_exceeded"
     assert "left the stroke" in live.frame().message
     t_stop = live.t_s
-    assert live.advance(20.0) == t_stop          # stays stopped
+    assert live.advance(20.0) == t_stop  # stays stopped
     live.request_reset()
     live.advance(0.1)
     assert live.status == "running" and live.t_s == pytest.approx(0.1, abs=0.021)
@@ -194,7 +205,7 @@ def test_window_holds_the_last_seconds_in_time_order():
     np.testing.assert_allclose(np.diff(h["energy_j"]), h["power_w"][1:] * 0.02, rtol=1e-9)
     m = live.metrics()
     assert m.p_used_kw == pytest.approx(m.e_used_kj / live.t_s)
-    assert m.solve_time_last_s > 0 and m.solve_time_mean_s > 0   # decisions were timed
+    assert m.solve_time_last_s > 0 and m.solve_time_mean_s > 0  # decisions were timed
 
 
 def test_a_controller_error_stops_the_session_with_status_error_and_reset_restarts():
@@ -204,8 +215,9 @@ def test_a_controller_error_stops_the_session_with_status_error_and_reset_restar
                 raise RuntimeError("solver crashed")
             return super().step(t_s, state, reference)
 
-    live = LiveSimulation(SimulationConfig(controller=Mpc1Config()),
-                          lambda c: Crashing(c.controller))
+    live = LiveSimulation(
+        SimulationConfig(controller=Mpc1Config()), lambda c: Crashing(c.controller)
+    )
     assert live.advance(2.0) == pytest.approx(0.5)
     assert live.status == "error" and live.frame().status == "error"
     assert "solver crashed" in live.frame().message

@@ -22,10 +22,13 @@ def make_fake_api():
 
     @app.post("/v1/runs", status_code=202)
     def create(config: SimulationConfig):
-        run = {"id": f"run_{uuid.uuid4().hex}", "status": "succeeded", "progress": 1.0,
-               "config": config.model_dump(mode="json"),
-               "metrics": {"e_rms_mm": 1.25, "e_max_mm": 3.5, "p_used_kw": 7.75,
-                           "n_shift": 42}}
+        run = {
+            "id": f"run_{uuid.uuid4().hex}",
+            "status": "succeeded",
+            "progress": 1.0,
+            "config": config.model_dump(mode="json"),
+            "metrics": {"e_rms_mm": 1.25, "e_max_mm": 3.5, "p_used_kw": 7.75, "n_shift": 42},
+        }
         app.state.runs.insert(0, run)
         return {"id": run["id"], "status": "queued"}
 
@@ -69,7 +72,7 @@ def test_poller_reports_an_unreachable_api():
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
-    sock.close()                                   # nothing listens there now
+    sock.close()  # nothing listens there now
     poller = RunsPoller(RunsClient(f"http://127.0.0.1:{port}", timeout_s=0.5), period_s=0.2)
     try:
         end = time.monotonic() + 5
@@ -83,17 +86,28 @@ def test_poller_reports_an_unreachable_api():
 
 
 def test_markdown_table_shows_status_progress_and_metrics():
-    text = format_runs_markdown([
-        {"id": "run_abcdef123456", "status": "succeeded", "progress": 1.0,
-         "metrics": {"e_rms_mm": 1.234, "e_max_mm": 2.5, "p_used_kw": 6.0, "n_shift": 9}},
-        {"id": "run_0123456789ab", "status": "running", "progress": 0.4, "metrics": None}],
-        "http://api:8000")
+    text = format_runs_markdown(
+        [
+            {
+                "id": "run_abcdef123456",
+                "status": "succeeded",
+                "progress": 1.0,
+                "metrics": {"e_rms_mm": 1.234, "e_max_mm": 2.5, "p_used_kw": 6.0, "n_shift": 9},
+            },
+            {"id": "run_0123456789ab", "status": "running", "progress": 0.4, "metrics": None},
+        ],
+        "http://api:8000",
+    )
     rows = text.splitlines()
     base = "http://api:8000/v1/runs/run_abcdef123456"
-    assert rows[2] == (f"| `run_abcdef123456` | succeeded | 100 | 1.23 | 2.50 | 6.00 | 9 | "
-                       f"[metrics]({base}) [CSV]({base}/timeseries?format=csv) |")
-    assert rows[3] == ("| `run_0123456789ab` | running | 40 | - | - | - | - | "
-                       "[status](http://api:8000/v1/runs/run_0123456789ab) |")
+    assert rows[2] == (
+        f"| `run_abcdef123456` | succeeded | 100 | 1.23 | 2.50 | 6.00 | 9 | "
+        f"[metrics]({base}) [CSV]({base}/timeseries?format=csv) |"
+    )
+    assert rows[3] == (
+        "| `run_0123456789ab` | running | 40 | - | - | - | - | "
+        "[status](http://api:8000/v1/runs/run_0123456789ab) |"
+    )
     assert format_runs_markdown([]) == "_no runs yet_"
 
 

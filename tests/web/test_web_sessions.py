@@ -101,8 +101,9 @@ def test_an_idle_session_ends_and_frees_its_slot(dashboard):
         # ...without input it ends, says so, and the waiting tab gets the slot.
         assert "No input for" in a.wait_for_markdown("Session ended", timeout_s=10)
         b.wait_for_gui("Submit run")
-        wait_until(lambda: len(d.sessions) == 1 and session_a not in d.sessions.values(),
-                   what="b admitted")
+        wait_until(
+            lambda: len(d.sessions) == 1 and session_a not in d.sessions.values(), what="b admitted"
+        )
         assert not session_a.alive
     finally:
         a.close()
@@ -115,30 +116,28 @@ def test_scene_shows_the_simulation_state(dashboard):
     probe = connect(d, on_message=recorder)
     try:
         session = newest_session(d)
-        probe.report_page("ANGLE (NVIDIA GeForce)")   # a browser with a GPU
+        probe.report_page("ANGLE (NVIDIA GeForce)")  # a browser with a GPU
         wait_until(lambda: session.simulation.t_s > 2.5, what="t > 2.5 s")
         probe.set_value("Run", "Pause")
         wait_until(lambda: not session.playing, what="pause")
-        time.sleep(0.3)                         # frames after the pause show the held state
+        time.sleep(0.3)  # frames after the pause show the held state
         frame = session.simulation.frame()
         lay = session.scene.layout
         with recorder.lock:
             moving = recorder.position["/ddc/moving"]
             props = {k: dict(v) for k, v in recorder.props.items()}
         assert moving[0] == pytest.approx(lay.display_x(frame.x_m), abs=1e-5)
-        assert moving[0] != 0.0                 # the piston did move
+        assert moving[0] != 0.0  # the piston did move
         _, lengths = lay.chamber_extents(lay.display_x(frame.x_m))
-        colors = pressure_rgb(frame.pressures_pa, 20e5, 180e5)   # the 20..180 bar lines
+        colors = pressure_rgb(frame.pressures_pa, 20e5, 180e5)  # the 20..180 bar lines
         valves = valve_rgb(frame.valve_openings)
         for i in range(3):
             # The chamber's unit box sits at its cap and is scaled to its length.
-            assert props[f"/ddc/chamber_{i + 1}"]["scale"][0] == pytest.approx(
-                lengths[i], abs=1e-5)
+            assert props[f"/ddc/chamber_{i + 1}"]["scale"][0] == pytest.approx(lengths[i], abs=1e-5)
             shown = props[f"/ddc/chamber_{i + 1}"]["color"]
             assert tuple(shown) == tuple(int(c) for c in colors[i])
             for j in range(3):
-                shown = props.get(f"/ddc/valve_{i + 1}_{j + 1}", {}).get(
-                    "color", (90, 90, 90))
+                shown = props.get(f"/ddc/valve_{i + 1}_{j + 1}", {}).get("color", (90, 90, 90))
                 assert tuple(shown) == tuple(int(c) for c in valves[i, j])
         # Exactly one valve per chamber is open (green).
         assert (valves[:, :, 1] > 150).sum(axis=1).tolist() == [1, 1, 1]
@@ -156,12 +155,13 @@ def test_a_tab_gets_its_panel_at_the_handshake_and_its_scene_after_its_report(da
         probe.wait_for_gui("Submit run", timeout_s=10)
         probe.wait_for_markdown("in effect:", timeout_s=10)
         session = newest_session(d)
-        assert session.scene is None            # no 3D scene before the page's report
+        assert session.scene is None  # no 3D scene before the page's report
         probe.report_page("Google SwiftShader")
         wait_until(lambda: session.scene is not None, 5, "scene built after the report")
         assert session.low_graphics
-        probe.wait_for_markdown("low graphics (software WebGL): the 3D view is updated "
-                                "once a second")
+        probe.wait_for_markdown(
+            "low graphics (software WebGL): the 3D view is updated once a second"
+        )
         wait_until(lambda: "/ddc/moving" in recorder.position, 5, "the scene sent")
     finally:
         probe.close()
@@ -175,21 +175,22 @@ def test_a_tab_connected_at_the_handshake_gets_its_camera_on_the_scene(dashboard
     sent = {}
 
     def record(message, _received):
-        if message.get("type") in ("SetCameraPositionMessage", "SetCameraLookAtMessage") \
-                and not message.get("initial"):
+        if message.get("type") in (
+            "SetCameraPositionMessage",
+            "SetCameraLookAtMessage",
+        ) and not message.get("initial"):
             sent[message["type"]] = message.get("position", message.get("look_at"))
 
     probe = ProbeClient(f"ws://127.0.0.1:{d.port}", on_message=record, send_camera=False)
     try:
         probe.wait_for_gui("Submit run", timeout_s=10)
-        probe.report_page("Google SwiftShader", width=720)   # narrow: the camera backs off
+        probe.report_page("Google SwiftShader", width=720)  # narrow: the camera backs off
         wait_until(lambda: len(sent) == 2, 5, "camera position and look-at sent")
         look_at = np.array(sent["SetCameraLookAtMessage"])
         position = np.array(sent["SetCameraPositionMessage"])
         assert look_at == pytest.approx(CAMERA_LOOK_AT)
         # 900 px framed in 300 px of scene: three times as far back.
-        assert position == pytest.approx(CAMERA_LOOK_AT + 3.0 * (CAMERA_POSITION
-                                                                 - CAMERA_LOOK_AT))
+        assert position == pytest.approx(CAMERA_LOOK_AT + 3.0 * (CAMERA_POSITION - CAMERA_LOOK_AT))
     finally:
         probe.close()
 
@@ -203,8 +204,7 @@ def test_low_graphics_sends_the_scene_less_often_and_hides_the_grid(dashboard):
         for renderer, probe in probes.items():
             probe.report_page(renderer)
         by_renderer = {}
-        wait_until(lambda: all(s.scene is not None for s in d.sessions.values()), 5,
-                   "scenes built")
+        wait_until(lambda: all(s.scene is not None for s in d.sessions.values()), 5, "scenes built")
         for s in d.sessions.values():
             by_renderer[s.renderer] = s
         low, full = by_renderer["SwiftShader"], by_renderer["ANGLE (NVIDIA GeForce)"]
@@ -213,8 +213,8 @@ def test_low_graphics_sends_the_scene_less_often_and_hides_the_grid(dashboard):
         time.sleep(3.0)
         low_n = low.scene.updates - before["SwiftShader"]
         full_n = full.scene.updates - before["ANGLE (NVIDIA GeForce)"]
-        assert 1 <= low_n <= 5          # 1 per second (every 30th of 30 frames)...
-        assert full_n >= 30             # ...against every frame (a loaded machine drops some)
+        assert 1 <= low_n <= 5  # 1 per second (every 30th of 30 frames)...
+        assert full_n >= 30  # ...against every frame (a loaded machine drops some)
         with recorders["SwiftShader"].lock, recorders["ANGLE (NVIDIA GeForce)"].lock:
             assert recorders["SwiftShader"].visible.get("/grid") in (None, False)
             assert recorders["ANGLE (NVIDIA GeForce)"].visible.get("/grid") is True
@@ -258,7 +258,7 @@ def test_mpc_controls_reach_the_session_controller(dashboard):
         mpc = sim.controller
         probe.set_value("W1 (log10)", -3.0)
         wait_until(lambda: mpc.config.w1 == pytest.approx(1e-3), what="W1 live")
-        assert sim.controller is mpc                       # updated, not rebuilt
+        assert sim.controller is mpc  # updated, not rebuilt
         probe.set_value("T_s (s)", 0.05)
         wait_until(lambda: sim.controller.sample_time_s == 0.05, what="T_s rebuild")
         assert sim.controller is not mpc and sim.config.controller.w1 == pytest.approx(1e-3)
