@@ -13,6 +13,8 @@ from typing import Annotated, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from ddc_core.units import BAR_PA
+
 __all__ = [
     "SystemConfig",
     "PlantConfig",
@@ -33,7 +35,6 @@ __all__ = [
 
 MAX_DURATION_S = 600.0
 MAX_HORIZON_STEPS = 50
-BAR_PA = 1e5
 _BAR = BAR_PA
 # Eq. 20's tau_f (the paper gives none): close to the 63 % time (8.2 ms) of a 160 bar
 # step of chamber 1 on the hydraulic plant with the default valve and volumes.
