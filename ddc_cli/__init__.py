@@ -14,6 +14,7 @@ import sys
 from collections.abc import Callable
 
 from ddc_core import cli as core_cli
+from ddc_core import stops
 from ddc_core.errors import InputError, format_validation_error
 
 __all__ = ["build_parser", "main"]
@@ -59,15 +60,29 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``ddc`` console script: user errors exit 2 with one line, no traceback."""
+    """Entry point of the ``ddc`` console script.
+
+    User errors exit 2 with one line, no traceback; Ctrl-C (SIGINT) and SIGTERM end the
+    command and every process it started, print one line and exit 130 or 143.
+    """
     from pydantic import ValidationError
 
     args = build_parser().parse_args(argv)
+    stops.install()
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+    except stops.Stopped as stop:
+        return _stopped(stop)
     except ValidationError as exc:
         print(f"error: {format_validation_error(exc)}", file=sys.stderr)
         return 2
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    handled = stops.received()  # a command that handled the stop itself (serve, dashboard)
+    return _stopped(handled) if handled is not None else code
+
+
+def _stopped(stop: stops.Stopped) -> int:
+    print(f"ddc: {stop.line}", file=sys.stderr, flush=True)
+    return stop.exit_code

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import multiprocessing
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -119,11 +120,23 @@ def local_executor(
     """A process pool with the forkserver start method (safe beside threads).
 
     ``initializer(*initargs)`` runs once in each worker; ``initargs`` may hold queues
-    made by :func:`pool_context`, since they reach the workers as they start.
+    made by :func:`pool_context`, since they reach the workers as they start. Workers
+    ignore SIGINT: a Ctrl-C is their parent's to handle (see :mod:`ddc_core.stops`).
     """
     return ProcessPoolExecutor(
-        max_workers=workers, mp_context=pool_context(), initializer=initializer, initargs=initargs
+        max_workers=workers,
+        mp_context=pool_context(),
+        initializer=_start_worker,
+        initargs=(initializer, initargs),
     )
+
+
+def _start_worker(initializer: Callable | None, initargs: tuple) -> None:
+    from .stops import ignore_sigint
+
+    ignore_sigint()
+    if initializer is not None:
+        initializer(*initargs)
 
 
 def pool_context():
@@ -131,11 +144,20 @@ def pool_context():
 
     Forkserver where the platform has it (else spawn), preloading :mod:`ddc_core.pool_preload`
     (after ``__main__``, Python's own default): its workers fork with the kernels loaded.
+    Called in the main thread, it starts the forkserver ignoring SIGINT, a disposition the
+    forkserver keeps from its first instruction and hands to every worker it forks.
     """
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["__main__", "ddc_core.pool_preload"])
+    if threading.current_thread() is threading.main_thread():
+        from multiprocessing import forkserver
+
+        from .stops import sigint_ignored
+
+        with sigint_ignored():
+            forkserver.ensure_running()
     return context
 
 

@@ -4,20 +4,22 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import socket
 import sys
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from ddc_core import stops
 from ddc_core.errors import format_validation_error
 
 from .settings import Settings
 
-__all__ = ["add_serve_args", "run_serve", "bind_port"]
+__all__ = ["add_serve_args", "run_serve", "bind_port", "service_url"]
 
 log = logging.getLogger("ddc.server")
 
@@ -68,17 +70,32 @@ def bind_port(host: str, port: int, flag: str) -> socket.socket:
     return sock
 
 
-class _Stopped(Exception):
-    """SIGINT or SIGTERM reached ``ddc serve`` (after uvicorn's own clean shutdown)."""
+def service_url(host: str, port: int) -> str:
+    """The address a browser on this machine opens for a service bound to ``host:port``."""
+    host = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(host, host)
+    return f"http://{f'[{host}]' if ':' in host else host}:{port}"
 
 
-def _stopped(signum, frame) -> None:
-    raise _Stopped(signum)
+def _announce_when_started(server: Any, settings: Settings, sidecar: Any) -> None:
+    """Print one line per service with its address once uvicorn serves (``--port 0`` too)."""
+    lines = [f"API {service_url(settings.host, settings.port)} (docs /docs)"]
+    if getattr(sidecar, "url", None):
+        lines.append(f"dashboard {sidecar.url}")
+
+    def announce() -> None:
+        while not server.started:
+            if server.should_exit:
+                return
+            time.sleep(0.05)
+        print("\n".join(lines), flush=True)
+
+    threading.Thread(target=announce, name="ddc-announce", daemon=True).start()
 
 
 def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
     """Serve the API with uvicorn until SIGINT or SIGTERM: both stop it cleanly (runs in
-    flight are queued again, the WAL is checkpointed, the sidecar stopped) and exit 0.
+    flight are queued again, the WAL is checkpointed, the sidecar stopped) and return
+    ``128 + signal`` (130, 143), as shells expect.
 
     Parameters
     ----------
@@ -113,22 +130,23 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    started = None
-    previous = {sig: signal.signal(sig, _stopped) for sig in (signal.SIGINT, signal.SIGTERM)}
+    started, code = None, 0
+    previous = stops.install()
     try:
         started = sidecar(settings) if sidecar is not None else None
         config = uvicorn.Config(app, log_level=args.log_level, access_log=False)
-        uvicorn.Server(config).run(sockets=[sock])
-    except _Stopped:
-        pass  # uvicorn shut down (lifespan ended), then passed the signal on to us
+        server = uvicorn.Server(config)
+        _announce_when_started(server, settings, started)
+        server.run(sockets=[sock])
+    except stops.Stopped as stop:  # after uvicorn's shutdown (lifespan ended), or before it
+        code = stop.exit_code
     except ValueError as exc:  # the sidecar's port
         print(f"error: {exc}", file=sys.stderr)
         app.state.executor.shutdown()
         return 2
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        stops.restore(previous)
         if started is not None:
             started.stop()
         sock.close()
-    return 0
+    return code

@@ -153,6 +153,9 @@ def local_worker_main(
     """
     import resource
 
+    from ddc_core.stops import ignore_sigint
+
+    ignore_sigint()  # a terminal's Ctrl-C is the server's to handle; it stops this worker
     if niceness:  # first: even a spawned worker's imports must not slow the API
         os.nice(niceness)
     _watch_server(server_pid)

@@ -125,7 +125,7 @@ def test_port_0_hands_the_sidecar_the_bound_port_and_sigterm_stops_cleanly(tmp_p
     assert "sidecar port" in result.stdout, result.stdout + result.stderr
     port = int(result.stdout.split("sidecar port")[1].split()[0])
     assert port > 0 and "202" in result.stdout and "sidecar stopped" in result.stdout
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 143, result.stderr  # 128 + SIGTERM, as shells expect
     assert "leaked semaphore" not in result.stderr and "Traceback" not in result.stderr
     wal = tmp_path / "data" / "ddc.sqlite3-wal"
     assert not wal.exists() or wal.stat().st_size == 0  # checkpointed on the way out

@@ -1,0 +1,98 @@
+"""Ctrl-C and SIGTERM end ``ddc`` commands cleanly: one line, no traceback, no child left."""
+
+from __future__ import annotations
+
+import signal
+import socket
+
+import httpx
+import pytest
+
+from .terminal import Terminal, descendants, still_running
+
+pytestmark = pytest.mark.slow
+
+START_S = 120  # liveness bounds for a loaded machine, not speed targets
+STOP_S = 30
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def api_url(text: str) -> str:
+    line = next(x for x in text.splitlines() if x.startswith("API http://"))
+    return line.split()[1]
+
+
+def serve(tmp_path, *flags: str) -> Terminal:
+    return Terminal(
+        "serve", "--port", "0", "--data-dir", str(tmp_path / "data"), "--workers", "1", *flags
+    )
+
+
+def test_ctrl_c_on_serve_exits_130_without_traceback_or_children(tmp_path):
+    with serve(tmp_path, "--dashboard-port", "0") as term:
+        assert term.wait_for("API http://", START_S), term.text
+        assert httpx.get(api_url(term.text) + "/v1/health", timeout=10).status_code == 200
+        children = descendants(term.pid)
+        assert children, "the local worker pool should be running"
+        term.ctrl_c()
+        assert term.wait(STOP_S) == 130, term.text
+        assert "Traceback" not in term.text and "KeyboardInterrupt" not in term.text, term.text
+        assert term.text.rstrip().endswith("ddc: stopped by SIGINT"), term.text
+        assert still_running(children, STOP_S) == []
+
+
+def test_serve_prints_the_real_api_and_dashboard_urls_and_both_answer(tmp_path):
+    dashboard_port = free_port()
+    with serve(tmp_path, "--dashboard-port", str(dashboard_port)) as term:
+        assert term.wait_for("dashboard http://", START_S), term.text
+        url = api_url(term.text)
+        assert url.startswith("http://127.0.0.1:") and not url.endswith(":0"), url
+        assert f"API {url} (docs /docs)" in term.text
+        assert httpx.get(url + "/v1/health", timeout=10).status_code == 200
+        assert httpx.get(url + "/docs", timeout=10).status_code == 200
+        dashboard = f"http://127.0.0.1:{dashboard_port}"
+        assert f"dashboard {dashboard}" in term.text, term.text
+        assert httpx.get(dashboard, timeout=10).status_code == 200
+        term.signal(signal.SIGTERM)
+        assert term.wait(STOP_S) == 143, term.text
+        assert "Traceback" not in term.text, term.text
+
+
+def reproduce(tmp_path) -> Terminal:
+    return Terminal("reproduce", "--quick", "--workers", "2", "--out", str(tmp_path / "report"))
+
+
+def wait_for_pool(term: Terminal) -> list:
+    """The command's processes once its pool's two workers run (forkserver, tracker, 2)."""
+    assert term.wait_for("%", START_S), term.text  # the progress bar: the studies run
+    for _ in range(200):
+        children = descendants(term.pid)
+        if len(children) >= 4:
+            return children
+        term.wait(0.1)
+    raise AssertionError(f"no pool of 2 workers below {term.pid}: {children}")
+
+
+def test_sigterm_to_reproduce_leaves_no_child_process(tmp_path):
+    with reproduce(tmp_path) as term:
+        children = wait_for_pool(term)
+        term.signal(signal.SIGTERM)  # the command alone, as timeout(1) or systemd send it
+        assert term.wait(STOP_S) == 143, term.text
+        assert still_running(children, STOP_S) == [], [c.pid for c in children]
+        assert "Traceback" not in term.text, term.text
+        assert term.text.splitlines()[-1].strip() == "ddc: stopped by SIGTERM", term.text
+
+
+def test_ctrl_c_in_reproduce_is_one_line(tmp_path):
+    with reproduce(tmp_path) as term:
+        children = wait_for_pool(term)
+        term.ctrl_c()
+        assert term.wait(STOP_S) == 130, term.text
+        assert "Traceback" not in term.text and "KeyboardInterrupt" not in term.text, term.text
+        assert term.text.splitlines()[-1].strip() == "ddc: stopped by SIGINT", term.text
+        assert still_running(children, STOP_S) == []
