@@ -11,11 +11,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
+import tempfile
 from pathlib import Path
 
 from .errors import InputError
+from .progress import Progress, add_progress_arg
 from .simulate_args import add_simulate_args, config_from_args
 
 __all__ = ["HelpFormatter", "add_commands", "config_from_args", "reach_warnings"]
@@ -66,8 +67,13 @@ def reach_warnings(config) -> list[str]:
     return warnings
 
 
-def _check_output_file(option: str, path: Path | None, suffixes: set[str]) -> None:
-    """Refuse an output path that could not be written after the run."""
+def _check_output_file(
+    option: str, path: Path | None, suffixes: set[str], create_folder: bool = False
+) -> None:
+    """Refuse an output path that could not be written after the run (tried, not guessed).
+
+    With ``create_folder`` its folder is made if missing, as ``--out`` folders are.
+    """
     if path is None:
         return
     if path.is_dir():
@@ -80,33 +86,49 @@ def _check_output_file(option: str, path: Path | None, suffixes: set[str]) -> No
             f"{'one of ' if len(suffixes) > 1 else ''}{allowed}"
         )
     folder = path.parent
-    if not folder.is_dir():
+    if create_folder:
+        _make_folder(option, path, folder)
+    elif not folder.is_dir():
         raise InputError(f"{option} {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise InputError(f"{option} {path}: folder {folder} is not writable")
+    existed = path.exists()
+    try:
+        path.open("a").close()
+    except OSError as exc:
+        raise InputError(f"{option} {path}: cannot write it ({exc.strerror or exc})") from None
+    if not existed:
+        path.unlink()
+
+
+def _make_folder(option: str, shown: Path, folder: Path) -> None:
+    """Create ``folder`` (and its parents), or say in one line why it cannot be."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        blocking = next((p for p in (folder, *folder.parents) if p.exists()), None)
+        if blocking is not None and not blocking.is_dir():
+            raise InputError(f"{option} {shown}: {blocking} is a file, not a folder") from None
+        raise InputError(
+            f"{option} {shown}: cannot create folder {folder} ({exc.strerror or exc})"
+        ) from None
 
 
 def _check_output_folder(path: Path) -> None:
+    """Create the ``--out`` folder now and check it takes files, before any long work."""
     if path.exists() and not path.is_dir():
         raise InputError(f"--out {path}: is a file; give a folder (created if missing)")
+    _make_folder("--out", path, path)
+    try:
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError as exc:
+        raise InputError(
+            f"--out {path}: cannot write in this folder ({exc.strerror or exc})"
+        ) from None
 
 
 def _plot_suffixes() -> set[str]:
     from matplotlib.backend_bases import FigureCanvasBase
 
     return {"." + name for name in FigureCanvasBase.get_supported_filetypes()}
-
-
-class _ProgressBar:
-    def __init__(self, stream):
-        self.stream = stream
-
-    def __call__(self, fraction: float) -> None:
-        filled = int(fraction * 40)
-        self.stream.write(f"\r[{'#' * filled}{'.' * (40 - filled)}] {fraction * 100:5.1f}%")
-        if fraction >= 1.0:
-            self.stream.write("\n")
-        self.stream.flush()
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -122,8 +144,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(f"warning: {warning}", file=sys.stderr)
     from .simulation import simulate
 
-    show = not args.no_progress and sys.stderr.isatty()
-    result = simulate(config, progress=_ProgressBar(sys.stderr) if show else None)
+    with Progress(sys.stderr, args.progress, "simulate") as progress:
+        result = simulate(config, progress=progress)
     if args.csv:
         args.csv.write_text(result.timeseries_csv())
     if args.plot:
@@ -162,13 +184,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     warm(TASKS, sys.stderr)
     from .reproduce import reproduce
 
-    bar = _ProgressBar(sys.stderr) if sys.stderr.isatty() else None
-    rep = reproduce(
-        args.out,
-        quick=args.quick,
-        workers=args.workers,
-        progress=(lambda done, total: bar(done / total)) if bar else None,
-    )
+    with Progress(sys.stderr, args.progress, "reproduce") as progress:
+        rep = reproduce(
+            args.out,
+            quick=args.quick,
+            workers=args.workers,
+            progress=lambda done, total: progress(done / total),
+        )
     print(f"wrote {rep.out_dir / 'report.md'} in {rep.elapsed_s:.1f} s")
     if rep.quick:
         print("smoke test (--quick): the verdicts below are indicative only")
@@ -181,7 +203,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    _check_output_file("--out", args.out, {".json"})
+    _check_output_file("--out", args.out, {".json"}, create_folder=True)
     from .warmup import TASKS, warm
 
     warm(TASKS, sys.stderr)
@@ -213,6 +235,7 @@ def add_commands(sub, formatter: type[argparse.HelpFormatter] = HelpFormatter) -
     p.add_argument(
         "--workers", type=int, help=f"worker processes, 1..{MAX_WORKERS} (default: one per core)"
     )
+    add_progress_arg(p)
     p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser(
         "calibrate", help="fit config fields to measured metrics (CSV)", formatter_class=formatter

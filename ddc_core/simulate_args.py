@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .progress import add_progress_arg
 
 __all__ = ["add_simulate_args", "config_from_args"]
 
@@ -46,6 +47,7 @@ _PID = {
 _MPC = {
     "th": _Flag("horizon_s", "prediction horizon T_H", "s"),
     "ts": _Flag("sample_time_s", "MPC sample time T_s", "s"),
+    "time_budget": _Flag("time_budget_s", "wall time per MPC step (anytime solver)", "s"),
 }
 _MPC1 = {
     "w1": _Flag("w1", "MPC1 weight on energy"),
@@ -135,7 +137,7 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
         type=Path,
         help="write a figure of position, level, pressures and power (.png, .pdf, .svg, ...)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_arg(p)
 
 
 _BOUNDS = {
