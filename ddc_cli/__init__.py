@@ -13,8 +13,8 @@ import argparse
 import sys
 from collections.abc import Callable
 
+from ddc_core import __version__, stops
 from ddc_core import cli as core_cli
-from ddc_core import stops
 from ddc_core.errors import InputError, format_validation_error
 
 __all__ = ["build_parser", "main"]
@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=formatter,
         description="Energy-optimal control of Discrete Displacement Cylinder drives.",
     )
+    parser.add_argument("--version", action="version", version=f"ddc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     core_cli.add_commands(sub, formatter)
     p = sub.add_parser(

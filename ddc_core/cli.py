@@ -209,7 +209,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     warm(TASKS, sys.stderr)
     from .mpc.bench import run_and_write
 
-    return run_and_write(args.out, quick=args.quick, cold=args.cold)
+    missed = run_and_write(args.out, quick=args.quick, cold=args.cold)
+    return 0 if args.no_fail else missed
 
 
 def _cmd_warmup(args: argparse.Namespace) -> int:
@@ -247,6 +248,9 @@ def add_commands(sub, formatter: type[argparse.HelpFormatter] = HelpFormatter) -
         "bench",
         help="benchmark the exact MPC solver against DE and enumeration",
         formatter_class=formatter,
+        epilog="exit status: 0 every timing target met; 1 a target missed (the numbers are "
+        "written all the same; a loaded machine misses them often); 2 bad input. With "
+        "--no-fail: 0 whenever the benchmark ran.",
     )
     p.add_argument(
         "--quick",
@@ -265,7 +269,13 @@ def add_commands(sub, formatter: type[argparse.HelpFormatter] = HelpFormatter) -
         "--out",
         type=Path,
         default=None,
-        help="JSON file, Markdown written beside it (default bench-out/solver[_cold][_quick].json)",
+        help="JSON file, Markdown written beside it, its folder created if missing "
+        "(default bench-out/solver[_cold][_quick].json)",
+    )
+    p.add_argument(
+        "--no-fail",
+        action="store_true",
+        help="measure only: exit 0 even when a timing target is missed",
     )
     p.set_defaults(func=_cmd_bench)
     from .warmup import TASKS

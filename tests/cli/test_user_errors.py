@@ -71,3 +71,39 @@ def test_bench_out_creates_its_folder_like_reproduce(tmp_path):
     (tmp_path / "taken").write_text("")
     with pytest.raises(InputError, match="taken is a file, not a folder"):
         _check_output_file("--out", tmp_path / "taken" / "x.json", {".json"}, create_folder=True)
+
+
+def test_time_budget_is_range_checked_and_reaches_the_mpc(tmp_path):
+    from ddc_cli import build_parser
+    from ddc_core.cli import config_from_args
+
+    parse = build_parser().parse_args
+    config = config_from_args(parse(["simulate", "--controller", "mpc1", "--time-budget", "0.02"]))
+    assert config.controller.time_budget_s == 0.02
+    with pytest.raises(InputError, match=r"--time-budget: must be > 0 and <= 60 s, got -1"):
+        config_from_args(parse(["simulate", "--controller", "mpc2", "--time-budget", "-1"]))
+    with pytest.raises(InputError, match="--time-budget: not a parameter of --controller pid"):
+        config_from_args(parse(["simulate", "--time-budget", "0.02"]))
+
+
+def test_version_is_the_package_version(tmp_path):
+    from importlib.metadata import version
+
+    result = ddc("--version", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == f"ddc {version('ddc')}"
+
+
+def test_bench_documents_its_exit_codes_and_no_fail(tmp_path):
+    result = ddc("bench", "--help", cwd=tmp_path)
+    text = " ".join(result.stdout.split())
+    assert "exit status: 0 every timing target met; 1 a target missed" in text
+    assert "--no-fail" in text
+
+
+@pytest.mark.slow
+def test_bench_no_fail_measures_into_a_new_folder(tmp_path):
+    out = tmp_path / "new" / "solver.json"
+    result = ddc("bench", "--quick", "--no-fail", "--out", str(out), cwd=tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert out.is_file() and out.with_suffix(".md").is_file()
