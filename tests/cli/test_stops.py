@@ -67,9 +67,10 @@ def reproduce(tmp_path) -> Terminal:
     return Terminal("reproduce", "--quick", "--workers", "2", "--out", str(tmp_path / "report"))
 
 
-def wait_for_pool(term: Terminal) -> list:
-    """The command's processes once its pool's two workers run (forkserver, tracker, 2)."""
-    assert term.wait_for("%", START_S), term.text  # the progress bar: the studies run
+def wait_for_pool(term: Terminal, needle: str = "%") -> list:
+    """The command's processes once ``needle`` shows (default: the progress bar's) and its
+    pool's two workers run (forkserver, resource tracker, 2 workers)."""
+    assert term.wait_for(needle, START_S), term.text
     for _ in range(200):
         children = descendants(term.pid)
         if len(children) >= 4:
@@ -96,3 +97,27 @@ def test_ctrl_c_in_reproduce_is_one_line(tmp_path):
         assert "Traceback" not in term.text and "KeyboardInterrupt" not in term.text, term.text
         assert term.text.splitlines()[-1].strip() == "ddc: stopped by SIGINT", term.text
         assert still_running(children, STOP_S) == []
+
+
+def test_sigterm_to_calibrate_leaves_no_child_process(tmp_path):
+    targets = tmp_path / "rig.csv"
+    targets.write_text("controller.w4,target.p_used_kw\n0,5.0\n75,2.0\n25,3.0\n")
+    fit = ["--fit", "system.bulk_modulus_pa=0.5e9:1.5e9", "--plant", "hydraulic"]
+    with Terminal("calibrate", "--targets", str(targets), *fit, "--workers", "2") as term:
+        children = wait_for_pool(term, needle="")
+        term.signal(signal.SIGTERM)
+        assert term.wait(STOP_S) == 143, term.text
+        assert still_running(children, STOP_S) == [], [c.pid for c in children]
+        assert "Traceback" not in term.text, term.text
+        assert term.text.splitlines()[-1].strip() == "ddc: stopped by SIGTERM", term.text
+
+
+def test_ctrl_c_on_dashboard_is_one_line_and_exit_130():
+    port = free_port()
+    with Terminal("dashboard", "--port", str(port)) as term:
+        assert term.wait_for(f"ddc dashboard on http://127.0.0.1:{port}", START_S), term.text
+        assert httpx.get(f"http://127.0.0.1:{port}", timeout=10).status_code == 200
+        term.ctrl_c()
+        assert term.wait(STOP_S) == 130, term.text
+        assert "Traceback" not in term.text, term.text
+        assert term.text.rstrip().endswith("ddc: stopped by SIGINT"), term.text
