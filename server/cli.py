@@ -47,6 +47,13 @@ def add_serve_args(p: argparse.ArgumentParser) -> None:
         type=int,
         help="viser dashboard port, 0 disables it (DDC_DASHBOARD_PORT, default 8080)",
     )
+    p.add_argument(
+        "--allow-keyless",
+        action="store_true",
+        default=None,
+        help="serve a non-loopback --host without DDC_API_KEYS (DDC_ALLOW_KEYLESS; "
+        "refused otherwise: anyone who reaches it could read and submit every run)",
+    )
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
 
 
@@ -68,6 +75,18 @@ def bind_port(host: str, port: int, flag: str) -> socket.socket:
     sock.listen(2048)
     sock.set_inheritable(True)
     return sock
+
+
+def _refuse_keyless_non_loopback(settings: Settings) -> None:
+    """A ValueError for a non-loopback bind without keys, unless explicitly allowed."""
+    from .app import is_loopback
+
+    if settings.api_keys is None and not is_loopback(settings.host) and not settings.allow_keyless:
+        raise ValueError(
+            f"--host {settings.host}: refusing to serve a non-loopback address without API "
+            "keys; set DDC_API_KEYS to a key file, or allow it with --allow-keyless "
+            "(DDC_ALLOW_KEYLESS=1)"
+        )
 
 
 def service_url(host: str, port: int) -> str:
@@ -120,7 +139,9 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
             workers=args.workers,
             executor=args.executor,
             dashboard_port=args.dashboard_port,
+            allow_keyless=args.allow_keyless,
         )
+        _refuse_keyless_non_loopback(settings)
         sock = bind_port(settings.host, settings.port, "--port")
         settings = settings.model_copy(update={"port": sock.getsockname()[1]})
         app = create_app(settings)

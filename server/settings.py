@@ -44,6 +44,9 @@ class Settings(BaseSettings):
     )
     executor: str = Field("local", description="'local', 'dask://HOST:PORT' or 'tls://HOST:PORT'")
     api_keys: Path | None = Field(None, description="file with one API key per line")
+    allow_keyless: bool = Field(
+        False, description="serve a non-loopback address without API keys (else refused)"
+    )
     max_queued_per_key: int = Field(5000, ge=1, le=10**7)
     max_body_bytes: int = Field(4 * 1024 * 1024, ge=1024, le=1 << 30)
     max_duration_s: float = Field(MAX_DURATION_S, ge=1e-3, le=MAX_DURATION_S)

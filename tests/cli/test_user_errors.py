@@ -107,3 +107,9 @@ def test_bench_no_fail_measures_into_a_new_folder(tmp_path):
     result = ddc("bench", "--quick", "--no-fail", "--out", str(out), cwd=tmp_path)
     assert result.returncode == 0, result.stdout + result.stderr
     assert out.is_file() and out.with_suffix(".md").is_file()
+
+
+def test_serve_refuses_a_keyless_non_loopback_bind(tmp_path):
+    result = ddc("serve", "--host", "0.0.0.0", "--data-dir", str(tmp_path / "d"), cwd=tmp_path)
+    one_line_exit_2(result, "--host 0.0.0.0", "without API keys", "DDC_API_KEYS", "--allow-keyless")
+    assert not (tmp_path / "d").exists()  # refused before the store was touched

@@ -133,7 +133,8 @@ def test_port_0_hands_the_sidecar_the_bound_port_and_sigterm_stops_cleanly(tmp_p
 
 def test_non_loopback_without_keys_warns_and_docs_work_offline(tmp_path):
     with ServerProcess(
-        tmp_path / "data", ["--workers", "1", "--host", "0.0.0.0", "--log-level", "warning"]
+        tmp_path / "data",
+        ["--workers", "1", "--host", "0.0.0.0", "--allow-keyless", "--log-level", "warning"],
     ) as server:
         docs = httpx.get(server.url + "/docs")
         assert docs.status_code == 200 and "/docs/static/swagger-ui-bundle.js" in docs.text
