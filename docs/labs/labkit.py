@@ -28,6 +28,7 @@ __all__ = ["LabApi", "connect", "print_table", "wait_run", "wait_sweep",
            "error_mm", "FINAL_STATUSES"]
 
 FINAL_STATUSES = ("succeeded", "failed", "cancelled")
+PROGRESS_PERIOD_S = 5.0  # the CLI's plain progress period (ddc_core.progress)
 
 
 class LabApi:
@@ -143,14 +144,17 @@ def _free_port() -> int:
 
 def _poll(fetch: Callable[[], dict], done: Callable[[dict], bool],
           describe: Callable[[dict], str], timeout_s: float, interval_s: float) -> dict:
-    start, last = time.monotonic(), ""
+    """Wait for ``done(fetch())``; print the outcome, and a line at most every
+    PROGRESS_PERIOD_S meanwhile, so a saved notebook keeps one line per short wait."""
+    start = last_shown = time.monotonic()
     deadline = start + timeout_s
     while True:
         item = fetch()
         line = describe(item)
-        if line != last:
-            print(f"{line} ({time.monotonic() - start:.1f} s)", flush=True)
-            last = line
+        now = time.monotonic()
+        if done(item) or now - last_shown >= PROGRESS_PERIOD_S:
+            print(f"{line} ({now - start:.1f} s)", flush=True)
+            last_shown = now
         if done(item):
             return item
         if time.monotonic() > deadline:

@@ -110,3 +110,21 @@ def test_progress_reaches_a_non_terminal_stderr_on_a_long_run(tmp_path):
     finally:
         process.kill()
         process.wait()
+
+
+def test_a_lab_notebook_wait_prints_one_line_when_short(capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("labkit", ROOT / "docs" / "labs" / "labkit.py")
+    labkit = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(labkit)
+    states = iter([{"finished": k, "total": 3} for k in range(4)])
+    labkit._poll(
+        lambda: next(states),
+        lambda s: s["finished"] == s["total"],
+        lambda s: f"sweep: {s['finished']}/{s['total']} finished",
+        timeout_s=60,
+        interval_s=0.01,
+    )
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sweep: 3/3 finished"), lines
