@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     from pydantic import ValidationError
 
     args = build_parser().parse_args(argv)
-    stops.install()
+    previous = stops.install()
     try:
         code = int(args.func(args))
     except stops.Stopped as stop:
@@ -80,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        stops.restore(previous)  # a caller's own handlers (main() called in-process)
     handled = stops.received()  # a command that handled the stop itself (serve, dashboard)
     return _stopped(handled) if handled is not None else code
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -94,8 +95,15 @@ def _handle(signum: int, frame: Any) -> None:
 
 
 def install() -> dict[int, Any]:
-    """Make SIGINT and SIGTERM raise :class:`Stopped` here; the previous handlers."""
+    """Make SIGINT and SIGTERM raise :class:`Stopped` here; the previous handlers.
+
+    Forgets any stop received before. Outside the main thread (where Python runs no
+    signal handlers) it changes nothing and returns ``{}``.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
     _owner[0] = os.getpid()
+    _received.clear()
     return {sig: signal.signal(sig, _handle) for sig in STOP_SIGNALS}
 
 

@@ -8,9 +8,10 @@ import socket
 import httpx
 import pytest
 
-from .terminal import Terminal, descendants, still_running
+from ddc_cli import main
+from ddc_core import stops
 
-pytestmark = pytest.mark.slow
+from .terminal import Terminal, descendants, still_running
 
 START_S = 120  # liveness bounds for a loaded machine, not speed targets
 STOP_S = 30
@@ -33,6 +34,7 @@ def serve(tmp_path, *flags: str) -> Terminal:
     )
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_serve_exits_130_without_traceback_or_children(tmp_path):
     with serve(tmp_path, "--dashboard-port", "0") as term:
         assert term.wait_for("API http://", START_S), term.text
@@ -46,6 +48,7 @@ def test_ctrl_c_on_serve_exits_130_without_traceback_or_children(tmp_path):
         assert still_running(children, STOP_S) == []
 
 
+@pytest.mark.slow
 def test_serve_prints_the_real_api_and_dashboard_urls_and_both_answer(tmp_path):
     dashboard_port = free_port()
     with serve(tmp_path, "--dashboard-port", str(dashboard_port)) as term:
@@ -79,6 +82,7 @@ def wait_for_pool(term: Terminal, needle: str = "%") -> list:
     raise AssertionError(f"no pool of 2 workers below {term.pid}: {children}")
 
 
+@pytest.mark.slow
 def test_sigterm_to_reproduce_leaves_no_child_process(tmp_path):
     with reproduce(tmp_path) as term:
         children = wait_for_pool(term)
@@ -89,6 +93,7 @@ def test_sigterm_to_reproduce_leaves_no_child_process(tmp_path):
         assert term.text.splitlines()[-1].strip() == "ddc: stopped by SIGTERM", term.text
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_reproduce_is_one_line(tmp_path):
     with reproduce(tmp_path) as term:
         children = wait_for_pool(term)
@@ -99,6 +104,7 @@ def test_ctrl_c_in_reproduce_is_one_line(tmp_path):
         assert still_running(children, STOP_S) == []
 
 
+@pytest.mark.slow
 def test_sigterm_to_calibrate_leaves_no_child_process(tmp_path):
     targets = tmp_path / "rig.csv"
     targets.write_text("controller.w4,target.p_used_kw\n0,5.0\n75,2.0\n25,3.0\n")
@@ -112,6 +118,7 @@ def test_sigterm_to_calibrate_leaves_no_child_process(tmp_path):
         assert term.text.splitlines()[-1].strip() == "ddc: stopped by SIGTERM", term.text
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_dashboard_is_one_line_and_exit_130():
     port = free_port()
     with Terminal("dashboard", "--port", str(port)) as term:
@@ -121,3 +128,18 @@ def test_ctrl_c_on_dashboard_is_one_line_and_exit_130():
         assert term.wait(STOP_S) == 130, term.text
         assert "Traceback" not in term.text, term.text
         assert term.text.rstrip().endswith("ddc: stopped by SIGINT"), term.text
+
+
+def test_main_in_process_gives_back_the_callers_signal_handlers(capsys):
+    before = {sig: signal.getsignal(sig) for sig in stops.STOP_SIGNALS}
+    assert main(["simulate", "--duration", "0.2", "--no-progress"]) == 0
+    assert {sig: signal.getsignal(sig) for sig in stops.STOP_SIGNALS} == before
+    assert stops.received() is None
+
+
+def test_a_stop_names_its_signal_and_the_shells_exit_status():
+    assert (stops.Stopped(signal.SIGINT).exit_code, stops.Stopped(signal.SIGTERM).exit_code) == (
+        130,
+        143,
+    )
+    assert stops.Stopped(signal.SIGTERM).line == "stopped by SIGTERM"
