@@ -151,7 +151,7 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    started, code = None, 0
+    started, server, code = None, None, 0
     previous = stops.install()
     try:
         started = sidecar(settings) if sidecar is not None else None
@@ -161,6 +161,8 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
         server.run(sockets=[sock])
     except stops.Stopped as stop:  # after uvicorn's shutdown (lifespan ended), or before it
         code = stop.exit_code
+        if server is None or not server.started:  # no lifespan stopped the workers
+            app.state.executor.shutdown()
     except ValueError as exc:  # the sidecar's port
         print(f"error: {exc}", file=sys.stderr)
         app.state.executor.shutdown()
