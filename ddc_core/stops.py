@@ -3,9 +3,11 @@
 :func:`install` makes both signals raise :class:`Stopped` in the main thread, after
 ending every process this one started (pool workers, the compile pool) except
 multiprocessing's forkserver and resource tracker, which exit by themselves once this
-process is gone. Pool workers ignore SIGINT (:func:`ignore_sigint`), so a Ctrl-C that
-reaches the whole process group prints nothing from them: their parent stops them. The
-command then prints one line and exits ``128 + signal`` (130, 143), as shells expect.
+process is gone. Pool workers ignore SIGINT (the forkserver starts in
+:func:`sigint_ignored` and hands that on; :func:`ignore_sigint` in the workers), so a
+Ctrl-C that reaches the whole process group prints nothing from them: their parent stops
+them. The command then prints one line and exits ``128 + signal`` (130, 143), as shells
+expect.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ __all__ = [
     "restore",
     "received",
     "end_children",
+    "sigint_ignored",
 ]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -86,8 +89,11 @@ def end_children() -> None:
 
 
 def _handle(signum: int, frame: Any) -> None:
-    if os.getpid() != _owner[0]:  # a forked child that inherited the handler
-        raise KeyboardInterrupt
+    if os.getpid() != _owner[0]:  # a forked child that inherited it: Python's defaults
+        default = signal.default_int_handler if signum == signal.SIGINT else signal.SIG_DFL
+        signal.signal(signum, default)
+        signal.raise_signal(signum)
+        return
     if not _received:
         _received.append(signum)
         end_children()

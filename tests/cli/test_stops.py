@@ -143,3 +143,20 @@ def test_a_stop_names_its_signal_and_the_shells_exit_status():
         143,
     )
     assert stops.Stopped(signal.SIGTERM).line == "stopped by SIGTERM"
+
+
+def test_a_forked_child_keeps_pythons_default_stops():
+    import os
+
+    previous = stops.install()
+    try:
+        pid = os.fork()
+        if pid == 0:  # the child: SIGTERM must end it as by default, not raise Stopped
+            try:
+                signal.raise_signal(signal.SIGTERM)
+            finally:
+                os._exit(3)
+        _, status = os.waitpid(pid, 0)
+    finally:
+        stops.restore(previous)
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGTERM
