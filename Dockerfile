@@ -16,7 +16,8 @@ FROM python:3.11-slim@sha256:a630a63cdb314e2d138a2fca3e375e319e8568346ffafac5b98
 ARG DDC_PORT=8000
 # NUMBA_CPU_NAME=generic, at build and at run: the kernels compiled into the image's cache
 # target a generic x86-64 CPU instead of the build host's model, so a container on any
-# x86-64 host loads them instead of compiling again at start.
+# x86-64 host loads them instead of compiling again at start. The price: no host-specific
+# vector instructions, so simulations run somewhat slower (benchmarks/numba_cpu.py).
 # One BLAS thread per process: simulations run one per worker process, and threaded
 # BLAS on small matrices only oversubscribes the cores.
 ENV PYTHONDONTWRITEBYTECODE=1 \
