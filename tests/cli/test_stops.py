@@ -160,3 +160,25 @@ def test_a_forked_child_keeps_pythons_default_stops():
     finally:
         stops.restore(previous)
     assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGTERM
+
+
+@pytest.mark.slow
+def test_ctrl_c_in_a_long_simulate_ends_the_bar_then_one_line(tmp_path):
+    command = ["simulate", "--controller", "mpc1", "--solver", "de", "--duration", "30"]
+    with Terminal(*command, cwd=tmp_path) as term:
+        assert term.wait_for("ETA", START_S), term.text  # the bar, with its ETA
+        term.ctrl_c()
+        assert term.wait(STOP_S) == 130, term.text
+        assert "Traceback" not in term.text, term.text
+        lines = term.text.replace("\r\n", "\n").split("\n")
+        assert [x for x in lines if x.strip()][-1] == "ddc: stopped by SIGINT", term.text
+        assert "simulate [" in term.text
+
+
+def test_service_urls_name_an_address_a_browser_here_opens():
+    from server.cli import service_url
+
+    assert service_url("127.0.0.1", 8000) == "http://127.0.0.1:8000"
+    assert service_url("0.0.0.0", 8000) == "http://127.0.0.1:8000"
+    assert service_url("::", 8000) == "http://[::1]:8000"
+    assert service_url("10.1.2.3", 9) == "http://10.1.2.3:9"
