@@ -47,7 +47,7 @@ _PID = {
 _MPC = {
     "th": _Flag("horizon_s", "prediction horizon T_H", "s"),
     "ts": _Flag("sample_time_s", "MPC sample time T_s", "s"),
-    "time_budget": _Flag("time_budget_s", "wall time per MPC step (anytime solver)", "s"),
+    "time_budget": _Flag("time_budget_s", "wall time per MPC step, the solver's best by then", "s"),
 }
 _MPC1 = {
     "w1": _Flag("w1", "MPC1 weight on energy"),
