@@ -13,6 +13,7 @@ import argparse
 import sys
 from collections.abc import Callable
 
+from ddc_core import __version__, stops
 from ddc_core import cli as core_cli
 from ddc_core.errors import InputError, format_validation_error
 
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=formatter,
         description="Energy-optimal control of Discrete Displacement Cylinder drives.",
     )
+    parser.add_argument("--version", action="version", version=f"ddc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     core_cli.add_commands(sub, formatter)
     p = sub.add_parser(
@@ -59,15 +61,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``ddc`` console script: user errors exit 2 with one line, no traceback."""
+    """Entry point of the ``ddc`` console script.
+
+    User errors exit 2 with one line, no traceback; Ctrl-C (SIGINT) and SIGTERM end the
+    command and every process it started, print one line and exit 130 or 143.
+    """
     from pydantic import ValidationError
 
     args = build_parser().parse_args(argv)
+    previous = stops.install()
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+    except stops.Stopped as stop:
+        return _stopped(stop)
     except ValidationError as exc:
         print(f"error: {format_validation_error(exc)}", file=sys.stderr)
         return 2
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        stops.restore(previous)  # a caller's own handlers (main() called in-process)
+    handled = stops.received()  # a command that handled the stop itself (serve, dashboard)
+    return _stopped(handled) if handled is not None else code
+
+
+def _stopped(stop: stops.Stopped) -> int:
+    print(f"ddc: {stop.line}", file=sys.stderr, flush=True)
+    return stop.exit_code
