@@ -24,7 +24,7 @@ Evaluate = Callable[[SimulationConfig], dict]
 
 @dataclass
 class TuningResult:
-    """The tuned value, its run summary and every (value, e_mse, P_used) tried.
+    """The tuned value, its run summary and every (value, e_mse, P_used, N_shift) tried.
 
     ``met`` is False when no value tried reached the band; ``value`` is then the
     least-energy one below the target, or, if none is, the one with the smallest error.
@@ -35,7 +35,7 @@ class TuningResult:
     summary: dict
     target_e_mse_mm2: float
     met: bool
-    history: list[tuple[float, float, float]] = field(default_factory=list)
+    history: list[tuple[float, float, float, int | None]] = field(default_factory=list)
 
 
 def scan_grid(low: float, high: float, points: int, log_scale: bool) -> list[float]:
@@ -142,5 +142,5 @@ def tune_for_error(
     band = [v for v in feasible if in_band(v)]
     met = bool(band)
     value = min(band or feasible, key=power) if feasible else min(values, key=error)
-    history = [(v, error(v), power(v)) for v in values]
+    history = [(v, error(v), power(v), summaries[v]["metrics"].get("n_shift")) for v in values]
     return TuningResult(path, value, summaries[value], target_e_mse_mm2, met, history)

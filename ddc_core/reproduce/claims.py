@@ -8,9 +8,11 @@ Rules (printed in the report):
 * A trend is "rising" (or "falling") when the Spearman rank correlation over those
   points is at least +0.5 (at most -0.5) and stays so with any one point dropped
   (leave-one-out), so that no single point makes the verdict.
-* Claim 6: each controller at its least-energy setting meeting the target error, each
-  tuned run within :data:`TUNED_TOLERANCE` of the target, and the ratios at least
-  :data:`SEVERAL`.
+* Claim 6, read on each family's energy-against-error front (its non-dominated runs):
+  the least energy with e_mse at most the target, and the energy and shift ratios at
+  least :data:`SEVERAL`. The tuner's band (within :data:`TUNED_TOLERANCE` below the
+  target) and the energy interpolated at exactly the target go beside it
+  (:mod:`.fronts`).
 """
 
 from __future__ import annotations
@@ -20,8 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import spearmanr
 
+from .fronts import FrontReading, Run, read_front, runs_from_history
+
 __all__ = [
     "Claim",
+    "claim6_readings",
     "judge_claims",
     "robust_trend",
     "tracking_rows",
@@ -158,57 +163,94 @@ def _claim1(rows: list[dict]) -> Claim:
     )
 
 
-def _least_in_band(history, target: float) -> float | None:
-    """Least P_used among (value, e_mse, P_used) runs with e_mse in 0.9..1.0 x target."""
-    powers = [p for _, e, p in history if (1 - TUNED_TOLERANCE) * target <= e <= target]
-    return min(powers) if powers else None
+def _family_runs(row: dict) -> list[Run]:
+    """Every run the tuner made for a family, or its tuned row alone without a history."""
+    history = row.get("history") or [
+        (row.get("value", 0.0), row["e_mse_mm2"], row["p_used_kw"], row["n_shift"])
+    ]
+    return runs_from_history(history)
+
+
+def _ratios(label: str, energies: dict[str, float | None]) -> str | None:
+    """``label: MPC1 a x, MPC2 b x`` (PID's energy over each MPC's), None if one is missing."""
+    pid = energies["pid"]
+    if pid is None or any(energies[k] is None for k in ("mpc1", "mpc2")):
+        return None
+    return f"{label}: " + ", ".join(
+        f"{k.upper()} {pid / max(energies[k] or 0.0, 1e-12):.1f}x" for k in ("mpc1", "mpc2")
+    )
+
+
+def _beside(readings: dict[str, FrontReading], within: dict[str, Run], target: float) -> str:
+    """The band and exactly-at-target readings, and the PID neighbour spread."""
+    band = _ratios(
+        f"band {(1 - TUNED_TOLERANCE) * target:g}..{target:g} mm^2",
+        {k: r.band.p_used_kw if r.band else None for k, r in readings.items()},
+    )
+    exact = _ratios(
+        f"interpolated at exactly {target:g} mm^2",
+        {k: r.at_target_kw for k, r in readings.items()},
+    )
+    parts = [p for p in (band, exact) if p]
+    pid, neighbours = within["pid"], readings["pid"].neighbours
+    if len(neighbours) > 1:
+        low = min(r.p_used_kw for r in neighbours)
+        high = max(r.p_used_kw for r in neighbours)
+        spans = ", ".join(
+            f"{k.upper()} {low / within[k].p_used_kw:.1f}x..{high / within[k].p_used_kw:.1f}x"
+            for k in ("mpc1", "mpc2")
+        )
+        parts.append(
+            f"PID energy over the {len(neighbours)} runs next to the read one in parameter "
+            f"({neighbours[0].value:.4g}..{neighbours[-1].value:.4g}): {low:.3g}..{high:.3g} "
+            f"kW ({(low / pid.p_used_kw - 1) * 100:+.0f} %..{(high / pid.p_used_kw - 1) * 100:+.0f}"
+            f" % of it), so the energy ratio spans {spans}"
+        )
+    return "; ".join(parts)
+
+
+def claim6_readings(tuned: dict[str, dict], target: float) -> dict[str, FrontReading]:
+    """Each family's front and its readings at ``target`` from the tuner's runs."""
+    return {k: read_front(_family_runs(row), target, TUNED_TOLERANCE) for k, row in tuned.items()}
 
 
 def _claim6(tuned: dict[str, dict], target: float) -> Claim:
-    pid = tuned["pid"]
+    text = (
+        "Tab. 3: tuned to the same error, MPC1 and MPC2 use several times less energy than "
+        "PID+FSA, with several times fewer shifts"
+    )
+    readings = claim6_readings(tuned, target)
+    within = {k: r.within for k, r in readings.items() if r.within is not None}
+    if len(within) < len(readings):
+        missing = ", ".join(k.upper() for k in readings if k not in within)
+        return Claim(6, text, False, f"no run with e_mse <= {target:g} mm^2: {missing}")
+    pid = within["pid"]
     ratios = {
         k: (
-            pid["p_used_kw"] / max(tuned[k]["p_used_kw"], 1e-12),
-            pid["n_shift"] / max(tuned[k]["n_shift"], 1),
+            pid.p_used_kw / max(within[k].p_used_kw, 1e-12),
+            (pid.n_shift or 0) / max(within[k].n_shift or 1, 1),
         )
         for k in ("mpc1", "mpc2")
     }
-    off = {k: r["e_mse_mm2"] / target - 1 for k, r in tuned.items()}
-    missed = [k for k, d in off.items() if abs(d) > TUNED_TOLERANCE]
     several = all(e >= SEVERAL and s >= SEVERAL for e, s in ratios.values())
-    evidence = "; ".join(
-        f"{k.upper()}: {ratios[k][0]:.1f}x less energy, {ratios[k][1]:.1f}x fewer shifts"
-        for k in ratios
-    )
-    evidence += (
-        " (tuned e_mse "
-        + ", ".join(f"{k.upper()} {r['e_mse_mm2']:.2f}" for k, r in tuned.items())
-        + " mm^2 against "
-    )
-    evidence += (
-        f"{target:g}; 'several' read as >= {SEVERAL:g}x, each run within "
-        f"{TUNED_TOLERANCE * 100:.0f} % of the target; paper: about 10x and 6x)"
-    )
-    if missed:
-        evidence += "; not at the common error: " + ", ".join(
-            f"{k.upper()} {off[k] * 100:+.0f} %" for k in missed
+    evidence = (
+        f"on each family's front, the least P_used with e_mse <= {target:g} mm^2: "
+        + ", ".join(
+            f"{k.upper()} {r.p_used_kw:.3g} kW at {r.e_mse_mm2:.2f} mm^2 "
+            f"(parameter {r.value:.4g}, {r.n_shift} shifts)"
+            for k, r in within.items()
         )
-        found = {k: _least_in_band(r.get("history", []), target) for k, r in tuned.items()}
-        band = {k: v for k, v in found.items() if v is not None}
-        if len(band) == len(found):
-            evidence += (
-                " (at the common error, 0.9..1.0 x target, among the tuner's runs: "
-                + ", ".join(f"{k.upper()} {band[k]:.3g} kW" for k in band)
-                + f"; energy ratios {band['pid'] / band['mpc1']:.1f}x and "
-                f"{band['pid'] / band['mpc2']:.1f}x)"
-            )
-    return Claim(
-        6,
-        "Tab. 3: tuned to the same error, MPC1 and MPC2 use several times less energy than "
-        "PID+FSA, with several times fewer shifts",
-        several and not missed,
-        evidence,
+        + "; "
+        + "; ".join(
+            f"{k.upper()}: {e:.1f}x less energy, {s:.1f}x fewer shifts"
+            for k, (e, s) in ratios.items()
+        )
+        + f" ('several' read as >= {SEVERAL:g}x; paper: about 10x and 6x)"
     )
+    beside = _beside(readings, within, target)
+    if beside:
+        evidence += ". Beside it: " + beside
+    return Claim(6, text, several, evidence)
 
 
 def judge_claims(

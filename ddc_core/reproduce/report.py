@@ -9,15 +9,22 @@ import time
 from typing import TYPE_CHECKING
 
 from ..config import SystemConfig
-from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE, tradeoff
+from .claims import (
+    SEVERAL,
+    TRACKING_E_MAX_MM,
+    TREND_THRESHOLD,
+    TUNED_TOLERANCE,
+    claim6_readings,
+    tradeoff,
+)
 from .paper_data import PAPER_SOLVE_TIME_S
 from .report_tables import (
     NAMES,
     calibration_lines,
+    front_lines,
     ladder_lines,
     residual_lines,
     table3_lines,
-    tuned_lines,
 )
 from .studies import CALIBRATED_FIELDS, FIG6B_SMALLEST_TS_S
 
@@ -64,10 +71,12 @@ def _claims(rep: Reproduction) -> list[str]:
         f"{TRACKING_E_MAX_MM:g} mm; the paper's worst Table 3 row reaches 9.3 mm). A trend "
         f"holds when the Spearman rank correlation over those points is at least "
         f"{TREND_THRESHOLD:g} in the claimed direction and stays so with any one point "
-        f"left out. Claim 6: each controller at its least-energy setting at the target "
-        f"error (the tuner searches e_mse within {TUNED_TOLERANCE * 100:.0f} % below it), each "
-        f"tuned run within {TUNED_TOLERANCE * 100:.0f} % of the target, and both ratios at "
-        f"least {SEVERAL:g}x.",
+        f"left out. Claim 6 is read on each family's energy-against-error front (its "
+        f"non-dominated runs): the least energy with e_mse at most the target (the paper's "
+        f"'maximum 3 mm^2'), and both ratios at least {SEVERAL:g}x there; the tuner's band "
+        f"(e_mse within {TUNED_TOLERANCE * 100:.0f} % below the target) and the energy at "
+        f"exactly the target go beside it, with the spread of PID energy over the runs next "
+        f"to the read one.",
         "",
         "| # | claim | reproduced | evidence |",
         "|---|---|---|---|",
@@ -208,15 +217,17 @@ def write_report(rep: Reproduction, studies: list[Study], target: float) -> None
     ]
     lines += [
         "",
-        "## Tuned to the same error",
+        "## Tuned to the same error: claim 6 on the fronts",
         "",
-        f"Each controller's one parameter scanned and refined for the least P_used with "
-        f"e_mse at most {target:g} mm^2 (the paper's 'maximum 3 mm mean squared "
-        f"error'); no monotone energy is assumed. Every run is in "
-        f"`data/tuning_history.csv`.",
+        f"Each controller's one parameter scanned and refined towards e_mse = {target:g} "
+        f"mm^2 (the paper's 'maximum 3 mm mean squared error'); no monotone energy is "
+        f"assumed. Every run is in `data/tuning_history.csv`; each family's front is its "
+        f"runs that no other run of the family beats in both energy and error. The "
+        f"headline reading is the least energy with e_mse at most {target:g} mm^2 (always "
+        f"a front run); the band and exactly-{target:g} readings stand beside it.",
         "",
     ]
-    lines += tuned_lines(rep.tuned, target)
+    lines += front_lines(rep.tuned, claim6_readings(rep.tuned, target), target, TUNED_TOLERANCE)
     lines += [
         "",
         "## Energy balance",

@@ -1,13 +1,16 @@
-"""Markdown tables of the report: Table 3 (default and calibrated), tuning, DE ladder."""
+"""Markdown tables of the report: Table 3 (default and calibrated), claim 6's fronts, DE
+ladder."""
 
 from __future__ import annotations
+
+from .fronts import FrontReading, Run
 
 __all__ = [
     "NAMES",
     "setting",
     "table3_lines",
     "calibration_lines",
-    "tuned_lines",
+    "front_lines",
     "ladder_lines",
     "residual_lines",
     "ratio",
@@ -81,28 +84,37 @@ def calibration_lines(calibration: dict, bounds: dict[str, tuple[float, float]])
     return lines
 
 
-def tuned_lines(tuned: dict[str, dict], target: float) -> list[str]:
-    """The tuned rows, and for each controller its least energy within 10 % of the
-    target among every run the tuner made."""
-    pid = tuned["pid"]
+def _run_cell(run: Run | None) -> str:
+    if run is None:
+        return "none"
+    return f"{run.p_used_kw:.3g} kW at {run.e_mse_mm2:.2f} mm^2 (at {run.value:.4g})"
+
+
+def front_lines(
+    tuned: dict[str, dict], readings: dict[str, FrontReading], target: float, tolerance: float
+) -> list[str]:
+    """Claim 6's three readings per family, from every run the tuner made."""
+    pid = readings["pid"].within
     lines = [
-        "| controller | parameter = value | P_used kW | e_mse mm^2 | e_max mm | N_shift | "
-        "energy / PID | shifts / PID | runs | least P_used with e_mse in 0.9..1.0 x target |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"| family (parameter) | runs / on the front | least P_used with e_mse <= {target:g} "
+        f"mm^2 (headline) | N_shift there | energy / PID, shifts / PID | least P_used with "
+        f"e_mse in {(1 - tolerance) * target:g}..{target:g} (band) | interpolated at exactly "
+        f"{target:g} mm^2 |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for kind, r in tuned.items():
-        band = [(p, v, e) for v, e, p in r["history"] if 0.9 * target <= e <= target]
-        near = (
-            f"{band and min(band)[0]:.2f} kW at {min(band)[1]:.4g} ({min(band)[2]:.2f} mm^2)"
-            if band
-            else "none tried"
+    for kind, reading in readings.items():
+        run = reading.within
+        shares = (
+            f"{ratio(run.p_used_kw, pid.p_used_kw)}, {ratio(run.n_shift or 0, pid.n_shift or 0)}"
+            if run is not None and pid is not None
+            else "n/a"
         )
+        at = reading.at_target_kw
         lines.append(
-            f"| {NAMES[kind]} | {r['parameter'].split('.')[-1]} = {r['value']:.4g}"
-            f"{'' if r['met'] else ' (target not met)'} | {r['p_used_kw']:.2f} | "
-            f"{r['e_mse_mm2']:.2f} | {r['e_max_mm']:.2f} | {r['n_shift']} | "
-            f"{ratio(r['p_used_kw'], pid['p_used_kw'])} | "
-            f"{ratio(r['n_shift'], pid['n_shift'])} | {len(r['history'])} | {near} |"
+            f"| {NAMES[kind]} ({tuned[kind]['parameter'].split('.')[-1]}) | "
+            f"{len(tuned[kind]['history'])} / {len(reading.front)} | {_run_cell(run)} | "
+            f"{run.n_shift if run is not None else 'n/a'} | {shares} | "
+            f"{_run_cell(reading.band)} | {'n/a' if at is None else f'{at:.3g} kW'} |"
         )
     return lines
 

@@ -301,9 +301,9 @@ def _write_outputs(
     _write_csv(
         data / "tuning_history.csv",
         [
-            {"controller": kind, "value": v, "e_mse_mm2": e, "p_used_kw": p}
+            {"controller": kind, "value": v, "e_mse_mm2": e, "p_used_kw": p, "n_shift": n}
             for kind, row in tuned.items()
-            for v, e, p in row["history"]
+            for v, e, p, n in row["history"]
         ],
     )
     _write_csv(

@@ -82,17 +82,17 @@ def test_one_outlier_cannot_make_a_trend():
 @pytest.mark.parametrize(
     "errors, ok",
     [
-        ((3.0, 2.8, 3.2), True),
-        ((3.0, 3.0, 2.6), False),
-        ((1.24, 2.11, 1.70), False),
+        ((3.0, 2.8, 2.6), True),  # below the target counts: the least energy with e_mse <= 3
+        ((1.24, 2.11, 1.70), True),
+        ((3.0, 3.0, 3.2), False),
         ((3.4, 3.0, 3.0), False),
     ],
 )
-def test_claim6_needs_every_tuned_run_within_ten_percent(errors, ok):
+def test_claim6_needs_every_family_at_most_at_the_target(errors, ok):
     claim6 = judge_claims(GOOD, _tuned(1.0, 50, errors), 3.0)[5]
     assert claim6.reproduced is ok
     if not ok:
-        assert "not at the common error" in claim6.evidence
+        assert "no run with e_mse <= 3 mm^2" in claim6.evidence
 
 
 def test_quick_verdicts_are_marked_indicative():

@@ -41,8 +41,8 @@ def test_least_energy_point_of_a_non_monotone_curve():
     )
     assert result.met
     assert result.value == pytest.approx(60.0, abs=4.0)
-    assert all(e <= 3.0 for v, e, p in result.history if v == result.value)
-    feasible = [(p, v) for v, e, p in result.history if e <= 3.0]
+    assert all(e <= 3.0 for v, e, p, _ in result.history if v == result.value)
+    feasible = [(p, v) for v, e, p, _ in result.history if e <= 3.0]
     assert result.value == min(feasible)[1]
 
 
@@ -63,7 +63,7 @@ def test_least_energy_point_at_the_common_error():
     assert result.met
     assert 2.7 <= result.summary["metrics"]["e_mse_mm2"] <= 3.0
     assert result.value == pytest.approx(170.0, abs=6.0)
-    band = [(p, v) for v, e, p in result.history if 2.7 <= e <= 3.0]
+    band = [(p, v) for v, e, p, _ in result.history if 2.7 <= e <= 3.0]
     assert result.value == min(band)[1]
 
 
@@ -74,7 +74,7 @@ def test_a_band_never_reached_is_not_met():
         BASE, "controller.w4", 3.0, [0.0, 99.9, 100.0], evaluate, refinements=2, log_scale=False
     )
     assert not result.met
-    below = [(p, v) for v, e, p in result.history if e <= 3.0]
+    below = [(p, v) for v, e, p, _ in result.history if e <= 3.0]
     assert result.value == min(below)[1]  # the least-energy run below the target, flagged
     with pytest.raises(ValueError, match="tolerance"):
         tune_for_error(BASE, "controller.w4", 3.0, [0.0], evaluate, tolerance=0.0)
