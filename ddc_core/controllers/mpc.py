@@ -68,6 +68,7 @@ class Mpc:
         self._prediction_errors: list[float] = []
         self._nodes: list[int] = []
         self._infeasible = 0
+        self._band_unreached = 0
         self._unproven = 0
         self._worst_gap = 0.0
         self._step_times: list[float] = []
@@ -183,6 +184,7 @@ class Mpc:
         self.last_result = result
         self._nodes.append(result.nodes)
         self._infeasible += result.infeasible
+        self._band_unreached += result.violation_m > 0 and not result.infeasible
         if result.solver == "exact" and not result.optimal:
             self._unproven += 1
             self._worst_gap = max(self._worst_gap, result.gap)
@@ -201,7 +203,9 @@ class Mpc:
         """Solver counters of the run (goes into ``Metrics.controller``).
 
         ``infeasible_steps``: MPC2 steps where no sequence met the band (with DE: where
-        DE's sequence did not).
+        DE's sequence did not). ``band_unreached_steps``: exact MPC2 steps a budget
+        stopped before an in-band sequence was found (the band may be met; not counted
+        infeasible).
         ``unproven_steps``/``worst_gap``: exact steps a node or time budget (or a
         cancel) stopped early, and the largest relative gap (cost - lower bound) / cost
         among them; ``proven_optimal_share`` = 1 - unproven / steps (exact solver).
@@ -230,6 +234,7 @@ class Mpc:
             "solve_time_median_s": float(np.median(times)) if times.size else None,
             "solve_time_max_s": float(times.max()) if times.size else None,
             "infeasible_steps": int(self._infeasible),
+            "band_unreached_steps": int(self._band_unreached),
             "unproven_steps": int(self._unproven),
             "worst_gap": float(self._worst_gap),
             "proven_optimal_share": 1.0 - self._unproven / times.size if exact else None,

@@ -401,7 +401,9 @@ def solve_kernel(
         the least violation when ``infeasible``; J2 ignoring the band when stopped before
         any sequence met it); ``violation`` its largest band violation (MPC2); ``lower`` a
         proven lower bound on the optimum (``value`` when proven); ``reason`` indexes
-        ``STOP_REASONS`` (0: proven optimal), or is ``BAD_WARM_START``.
+        ``STOP_REASONS`` (0: proven optimal), or is ``BAD_WARM_START``; ``infeasible``
+        only when the search proved that no sequence meets the band (a stop before any
+        in-band sequence was found leaves it False, with ``violation`` > 0).
 
     Notes
     -----
@@ -466,7 +468,7 @@ def solve_kernel(
             params = prm.copy()
             params[4] = np.inf
             value = path_value(MODE_ENERGY, s0, prev, best, xr, vr, forces, shift, params, a, b)
-            lower, infeasible = 0.0, least > 0.0
+            lower = 0.0  # not infeasible: the band may be met, the search did not get there
         return (
             best + 1,
             value,

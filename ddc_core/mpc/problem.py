@@ -63,7 +63,8 @@ class SolveResult:
         Nodes visited (exact) or objective evaluations (DE).
     infeasible : bool
         MPC2: the sequence violates the band (for the exact solver and brute force:
-        no sequence meets it).
+        proven that no sequence meets it; an exact search a budget stopped before it
+        found an in-band sequence leaves it False, with ``violation_m`` > 0).
     solver : str
     stop_reason : str or None
         Why the search ended early: ``"node_budget"``, ``"time_budget"`` or

@@ -26,7 +26,7 @@ def test_a_passed_deadline_stops_on_the_first_node_with_a_valid_answer(config):
         cost, violation = problem.evaluate(stopped.levels)
         assert stopped.cost == pytest.approx(cost[0], rel=1e-12)
         assert stopped.violation_m == pytest.approx(violation[0], rel=1e-12, abs=1e-15)
-        assert stopped.infeasible == (violation[0] > 0)
+        assert not stopped.infeasible or brute.infeasible  # only a proven infeasibility
         assert stopped.lower_bound <= brute.cost * (1 + 1e-12)
         # The warm start (hold the applied level) or a better hold-tail sequence: less
         # violation, or as little and less cost.

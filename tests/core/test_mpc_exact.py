@@ -99,7 +99,7 @@ def test_budget_before_any_feasible_sequence_reports_the_warm_start():
     problem = MpcProblem(model, 0.0, 0.0, 1, [0.002, 0.005, 0.005, 0.002], np.zeros(4))
     stopped = problem.solve_exact(node_budget=1)
     cost, violation = problem.evaluate(stopped.levels)
-    assert not stopped.optimal and stopped.infeasible and stopped.violation_m > 0
+    assert not stopped.optimal and not stopped.infeasible and stopped.violation_m > 0
     np.testing.assert_array_equal(stopped.levels, [1, 1, 1, 1])
     assert stopped.cost == pytest.approx(cost[0], rel=1e-12)
     assert stopped.violation_m == pytest.approx(violation[0], rel=1e-12)
