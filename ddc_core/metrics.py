@@ -13,6 +13,7 @@ from .plant_kernels import (
     LEDGER_SHIFT_LOSS,
 )
 from .plants import Plant
+from .units import J_PER_KJ
 
 __all__ = ["Metrics", "EnergyBreakdown", "ErrorStats", "compute_metrics", "HEADLINE_METRICS"]
 
@@ -30,10 +31,17 @@ class EnergyBreakdown(BaseModel):
 
     model_config = ConfigDict(frozen=True)
 
-    line_drawn_kj: list[float]
+    line_drawn_kj: list[float] = Field(
+        description="Per line, drawn netted over its open valves at each step: oil passing "
+        "between two chambers through a shared line counts neither as drawn nor returned."
+    )
     line_returned_kj: list[float]
     drawn_kj: float
     returned_kj: float
+    valve_line_drawn_kj: list[float] | None = Field(
+        None, description="Per line, drawn summed per valve (each valve's flow on its own)."
+    )
+    valve_line_returned_kj: list[float] | None = None
     net_kj: float
     piston_work_kj: float
     damper_loss_kj: float
@@ -116,17 +124,21 @@ def compute_metrics(
     led = plant.ledger
     drawn = led[LEDGER_LINES : LEDGER_LINES + m]
     returned = led[LEDGER_LINES + m : LEDGER_LINES + 2 * m]
+    valve_drawn = led[LEDGER_LINES + 2 * m : LEDGER_LINES + 3 * m]
+    valve_returned = led[LEDGER_LINES + 3 * m : LEDGER_LINES + 4 * m]
     net = float(drawn.sum() - returned.sum())
     valve = led[LEDGER_SHIFT_LOSS] + led[LEDGER_MOTION_LOSS]
     fluid = plant.fluid_energy_j() - plant.initial_fluid_energy_j
     mech = plant.mechanical_energy_j() - plant.initial_mechanical_energy_j
     residual = net - (led[LEDGER_PISTON_WORK] + valve + fluid)
-    kj = 1e-3
+    kj = 1 / J_PER_KJ
     energy = EnergyBreakdown(
         line_drawn_kj=(drawn * kj).tolist(),
         line_returned_kj=(returned * kj).tolist(),
         drawn_kj=float(drawn.sum()) * kj,
         returned_kj=float(returned.sum()) * kj,
+        valve_line_drawn_kj=(valve_drawn * kj).tolist(),
+        valve_line_returned_kj=(valve_returned * kj).tolist(),
         net_kj=net * kj,
         piston_work_kj=led[LEDGER_PISTON_WORK] * kj,
         damper_loss_kj=led[LEDGER_DAMPER_LOSS] * kj,

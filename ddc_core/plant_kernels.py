@@ -10,8 +10,13 @@ Integration
   kt abs(v)^3 integrated by the trapezoid rule.
 * ``lag``: the ideal plant with each chamber pressure, and so the force, following its
   level through the first-order lag of eq. 20 (exact exponential per step; the load sees
-  the step's mean force). The pressure drop between line and lagging chamber is booked
-  as motion loss, so the energy balance still closes.
+  the step's mean force). Eq. 20 has no flow model, so the lag plant books each chamber
+  as a chamber whose pressure follows the lag: the compression flow ``V / beta dp`` comes
+  from the line at line pressure and loses the drop to the chamber's mean pressure over
+  the step (shift loss, never negative: the pressure moves toward the line's); the
+  motion flow is exchanged at the chamber's own pressure, so the lag itself books no
+  motion loss (a real chamber's pressure answers to the motion, which eq. 20 ignores).
+  The ledger then closes as the ideal plant's does.
 * ``hydraulic``: eq. 1-4 with the implicit trapezoidal rule (A-stable, second order,
   no numerical dissipation of stored fluid energy), solved per step by Newton on the
   arrow-shaped Jacobian: each chamber pressure couples only to the velocity, so the
@@ -38,6 +43,7 @@ __all__ = [
     "LEDGER_PISTON_WORK",
     "LEDGER_DAMPER_LOSS",
     "LEDGER_LINES",
+    "ledger_size",
     "SHIFT_SETTLE_PA",
 ]
 
@@ -45,12 +51,32 @@ LEDGER_SHIFT_LOSS = 0
 LEDGER_MOTION_LOSS = 1
 LEDGER_PISTON_WORK = 2
 LEDGER_DAMPER_LOSS = 3
-LEDGER_LINES = 4  # then drawn per line, then returned per line
+LEDGER_LINES = 4  # then per line: drawn, returned (netted), drawn, returned (per valve)
 
 # Scalar parameters, packed into one float64 array for the kernels.
 _M, _B, _K, _BETA, _VD, _L0, _KV, _PT, _TSW, _H, _LIMIT, _KT, _SETTLE = range(13)
 _TAUF = 13  # eq. 20's tau_f; 0 except on the lag plant
 SHIFT_SETTLE_PA = 1e5
+
+
+def ledger_size(n_lines: int) -> int:
+    """Length of a plant's ledger: the four energies, then four entries per line.
+
+    Per line, drawn and returned netted over the line's open valves at each step (oil
+    passing between two chambers through a shared line is neither), then drawn and
+    returned summed per valve (each valve's flow on its own).
+    """
+    return LEDGER_LINES + 4 * n_lines
+
+
+@numba.njit(cache=True, inline="always")
+def _book(ledger, first, j, m, e):
+    """Book ``e`` (J) from line ``j``: drawn at ``first + j`` if positive, else returned
+    at ``first + m + j``."""
+    if e > 0.0:
+        ledger[first + j] += e
+    else:
+        ledger[first + m + j] -= e
 
 
 @numba.njit(cache=True)
@@ -82,19 +108,19 @@ def _chamber_flows(p, u, line_p, sc, q, g):
 
 
 @numba.njit(cache=True, inline="always")
-def _valve_power(p, u, line_p, sc, drawn, returned, valve, h):
+def _valve_power(p, u, line_p, sc, ledger, valve, h):
     """Add ``h`` times the line and valve powers at pressures ``p`` (for the trapezoid)."""
     n, m = u.shape
-    for i in range(n):
-        for j in range(m):
+    for j in range(m):
+        net = 0.0
+        for i in range(n):
             if u[i, j] > 0.0:
                 qij = u[i, j] * orifice_flow(line_p[j] - p[i], sc[_KV], sc[_PT])
                 e = line_p[j] * qij * h
-                if e > 0.0:
-                    drawn[j] += e
-                else:
-                    returned[j] -= e
+                net += e
+                _book(ledger, LEDGER_LINES + 2 * m, j, m, e)
                 valve[i] += (line_p[j] - p[i]) * qij * h
+        _book(ledger, LEDGER_LINES, j, m, net)
 
 
 @numba.njit(cache=True)
@@ -164,10 +190,8 @@ def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
         force1 += dirs[i] * areas[i] * p1[i]
     # Trapezoid quadrature of every power in the ledger; r collects each valve's loss.
     r[:] = 0.0
-    drawn = ledger[LEDGER_LINES : LEDGER_LINES + m]
-    returned = ledger[LEDGER_LINES + m : LEDGER_LINES + 2 * m]
-    _valve_power(p0, u, line_p, sc, drawn, returned, r, 0.5 * h)
-    _valve_power(p1, u, line_p, sc, drawn, returned, r, 0.5 * h)
+    _valve_power(p0, u, line_p, sc, ledger, r, 0.5 * h)
+    _valve_power(p1, u, line_p, sc, ledger, r, 0.5 * h)
     for i in range(n):
         if shifting[i]:
             ledger[LEDGER_SHIFT_LOSS] += r[i]
@@ -184,6 +208,12 @@ def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
 
 
 @numba.njit(cache=True, inline="always")
+def _throttle(area, sc, v0, v1):
+    """Throttling energy kt abs(v)^3 of one chamber's motion flow over a step (trapezoid)."""
+    return area**3 / sc[_KV] ** 2 * 0.5 * (abs(v0) ** 3 + abs(v1) ** 3) * sc[_H]
+
+
+@numba.njit(cache=True, inline="always")
 def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
     """One exact ZOH step of the load under constant ``force``, with modelled losses."""
     n = areas.shape[0]
@@ -194,18 +224,16 @@ def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
     x1 = ad[0, 0] * x0 + ad[0, 1] * v0 + bd[0] * force
     v1 = ad[1, 0] * x0 + ad[1, 1] * v0 + bd[1] * force
     dx = x1 - x0
-    v3 = 0.5 * (abs(v0) ** 3 + abs(v1) ** 3) * h
     net = np.zeros(m)
     for i in range(n):
         j = lines[i]
-        throttle = areas[i] ** 3 / sc[_KV] ** 2 * v3
-        net[j] += dirs[i] * areas[i] * line_p[j] * dx + throttle
+        throttle = _throttle(areas[i], sc, v0, v1)
+        e = dirs[i] * areas[i] * line_p[j] * dx + throttle
+        net[j] += e
+        _book(ledger, LEDGER_LINES + 2 * m, j, m, e)
         ledger[LEDGER_MOTION_LOSS] += throttle
     for j in range(m):
-        if net[j] > 0.0:
-            ledger[LEDGER_LINES + j] += net[j]
-        else:
-            ledger[LEDGER_LINES + m + j] -= net[j]
+        _book(ledger, LEDGER_LINES, j, m, net[j])
     ledger[LEDGER_PISTON_WORK] += force * dx
     ledger[LEDGER_DAMPER_LOSS] += 0.5 * h * sc[_B] * (v0 * v0 + v1 * v1)
     s[0] = x1
@@ -217,6 +245,7 @@ def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_l
     """Charge the compression loss of shifting every chamber to ``new_level`` at once."""
     n = areas.shape[0]
     m = line_p.shape[0]
+    net = np.zeros(m)
     for i in range(n):
         pa = s[2 + i]
         pb = level_p[new_level, i]
@@ -225,12 +254,12 @@ def _ideal_shift(s, new_level, ledger, sc, areas, dirs, line_p, level_p, level_l
         vol = chamber_volume(sc[_VD], sc[_L0], areas[i], dirs[i], s[0])
         e = pb * vol * (pb - pa) / sc[_BETA]
         j = level_lines[new_level, i]
-        if e > 0.0:
-            ledger[LEDGER_LINES + j] += e
-        else:
-            ledger[LEDGER_LINES + m + j] -= e
+        net[j] += e
+        _book(ledger, LEDGER_LINES + 2 * m, j, m, e)
         ledger[LEDGER_SHIFT_LOSS] += 0.5 * (pb - pa) ** 2 * vol / sc[_BETA]
         s[2 + i] = pb
+    for j in range(m):
+        _book(ledger, LEDGER_LINES, j, m, net[j])
 
 
 @numba.njit(cache=True, inline="always")
@@ -348,6 +377,27 @@ def advance_ideal(
     return rec_pos
 
 
+@numba.njit(cache=True, inline="always")
+def _lag_lines(s, x0, v0, p_mean, dp, ledger, sc, areas, dirs, line_p, lines, m):
+    """Book one lag step's line energies (netted per line and per valve) and shift loss:
+    compression flow ``V / beta dp`` at line pressure, motion flow at ``p_mean``."""
+    n = areas.shape[0]
+    for j in range(m):
+        net = 0.0
+        for i in range(n):
+            if lines[i] != j:
+                continue
+            vol = chamber_volume(sc[_VD], sc[_L0], areas[i], dirs[i], 0.5 * (x0 + s[0]))
+            compression = vol / sc[_BETA] * dp[i]
+            p_mid = s[2 + i] - 0.5 * dp[i]
+            ledger[LEDGER_SHIFT_LOSS] += (line_p[j] - p_mid) * compression
+            e = line_p[j] * compression + dirs[i] * areas[i] * p_mean[i] * (s[0] - x0)
+            e += _throttle(areas[i], sc, v0, s[1])
+            net += e
+            _book(ledger, LEDGER_LINES + 2 * m, j, m, e)
+        _book(ledger, LEDGER_LINES, j, m, net)
+
+
 @numba.njit(cache=True)
 def advance_lag(
     s,
@@ -372,30 +422,33 @@ def advance_lag(
 ):
     """Apply 0-based ``level`` to the lag plant (eq. 20); see :func:`advance_hydraulic`.
 
-    A shift books the ideal plant's compression exchange at once (from the pressures
-    reached so far); the pressures then approach the level's by ``exp(-t / tau_f)``.
+    The pressures approach the level's by ``exp(-t / tau_f)``; each step books the
+    compression and motion flows as the module docstring says.
     """
     n = areas.shape[0]
+    m = line_p.shape[0]
     if level != current[0]:
-        _ideal_shift(s.copy(), level, ledger, sc, areas, dirs, line_p, level_p, level_lines)
         _count_shift(current, level, level_lines)
     target = level_lines[level]
     h = sc[_H]
     decay = np.exp(-h / sc[_TAUF])
     mean_share = sc[_TAUF] / h * (1.0 - decay)  # of the initial gap, averaged over a step
     p_mean = np.empty(n)
+    dp = np.empty(n)
+    motion = np.zeros(ledger.shape[0])  # the ideal step's booking, of which the lag keeps part
     for _ in range(n_steps):
         force = 0.0
         for i in range(n):
             gap = s[2 + i] - level_p[level, i]
             p_mean[i] = level_p[level, i] + gap * mean_share
             force += dirs[i] * areas[i] * p_mean[i]
+            dp[i] = gap * (decay - 1.0)
             s[2 + i] = level_p[level, i] + gap * decay
-        x0 = s[0]
-        _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
-        for i in range(n):
-            drop = line_p[target[i]] - p_mean[i]
-            ledger[LEDGER_MOTION_LOSS] += dirs[i] * areas[i] * drop * (s[0] - x0)
+        x0, v0 = s[0], s[1]
+        motion[:LEDGER_LINES] = 0.0
+        _ideal_step(s, force, motion, sc, ad, bd, areas, dirs, line_p, target)
+        ledger[:LEDGER_LINES] += motion[:LEDGER_LINES]
+        _lag_lines(s, x0, v0, p_mean, dp, ledger, sc, areas, dirs, line_p, target, m)
         rec_pos = _book_step(
             s,
             ledger,

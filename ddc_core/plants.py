@@ -30,10 +30,10 @@ from .plant_kernels import (
     _TAUF,
     _TSW,
     _VD,
-    LEDGER_LINES,
     SHIFT_SETTLE_PA,
     advance_hydraulic,
     advance_ideal,
+    ledger_size,
 )
 
 __all__ = ["Plant", "PlantState", "zoh_matrices"]
@@ -107,7 +107,7 @@ class Plant:
         self.u[np.arange(self.n_chambers), self.level_lines[idx]] = 1.0
         self.shifting = np.zeros(self.n_chambers, dtype=np.bool_)
         self.current = np.array([idx, 0, 0, 0], dtype=np.int64)
-        self.ledger = np.zeros(LEDGER_LINES + 2 * self.n_lines)
+        self.ledger = np.zeros(ledger_size(self.n_lines))
         self.initial_fluid_energy_j = self.fluid_energy_j()
         self.initial_mechanical_energy_j = self.mechanical_energy_j()
 

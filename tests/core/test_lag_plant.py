@@ -83,3 +83,21 @@ def test_cli_runs_the_lag_plant_and_checks_its_flag(capsys):
     assert json.loads(capsys.readouterr().out)["status"] == "completed"
     assert main(["simulate", "--plant", "ideal", "--tau-f", "0.02"]) == 2
     assert "--tau-f: only for --plant lag" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("tau_f_s", [0.008, 0.05])
+def test_lag_ledger_closes_with_non_negative_losses(tau_f_s):
+    """The whole default trajectory under PID+FSA: the lag books no negative loss and its
+    balance closes within 1 % of the net energy, up to tau_f = 50 ms."""
+    config = SimulationConfig.model_validate(
+        {"controller": {"kind": "pid", "w4": 75.0}, "plant": {"kind": "lag", "tau_f_s": tau_f_s}}
+    )
+    result = simulate(config)
+    assert result.status == "completed"
+    energy = result.metrics.energy
+    assert energy.motion_loss_kj >= 0.0 and energy.shift_loss_kj > 0.0
+    assert abs(energy.residual_kj) <= 0.01 * energy.net_kj
+    # Work into the load: its mechanical energy change plus the damper's loss.
+    assert energy.piston_work_kj == pytest.approx(
+        energy.mechanical_energy_change_kj + energy.damper_loss_kj, rel=1e-3, abs=0.05
+    )

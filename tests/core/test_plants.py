@@ -149,8 +149,9 @@ def test_hydraulic_plant_matches_lsoda_on_replayed_valve_commands(duration_s):
     assert np.max(np.abs(x_ref)) > 0.05  # the load did move
     energy = result.metrics.energy
     drawn_ref, returned_ref = y_end[5:8] * 1e-3, y_end[8:11] * 1e-3
-    np.testing.assert_allclose(energy.line_drawn_kj, drawn_ref, rtol=0.005, atol=1e-3)
-    np.testing.assert_allclose(energy.line_returned_kj, returned_ref, rtol=0.005, atol=1e-3)
+    # The reference sums each valve's flow on its own: the ledger's per-valve view.
+    np.testing.assert_allclose(energy.valve_line_drawn_kj, drawn_ref, rtol=0.005, atol=1e-3)
+    np.testing.assert_allclose(energy.valve_line_returned_kj, returned_ref, rtol=0.005, atol=1e-3)
     net_ref = drawn_ref.sum() - returned_ref.sum()
     assert energy.net_kj == pytest.approx(net_ref, rel=0.005)
 
