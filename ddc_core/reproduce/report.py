@@ -18,6 +18,7 @@ from .claims import (
     tradeoff,
 )
 from .paper_data import PAPER_SOLVE_TIME_S
+from .report_baseline import baseline_lines
 from .report_tables import (
     NAMES,
     calibration_lines,
@@ -191,6 +192,20 @@ def _control(control: dict) -> list[str]:
     ]
 
 
+def _paper_setting(readings: dict, target: float) -> str:
+    """Claim 6's headline as one sentence: the paper's setting reproduced."""
+    pid, runs = readings["pid"].within, [readings[k].within for k in ("mpc1", "mpc2")]
+    if pid is None or None in runs:
+        return f"In the paper's setting, some family has no run with e_mse <= {target:g} mm^2."
+    ratios = " and ".join(f"{pid.p_used_kw / r.p_used_kw:.1f}x" for r in runs if r)
+    return (
+        f"In the paper's setting reproduced faithfully (PID+FSA at its 50 ms FSA period, "
+        f"default model, each family read at its least energy with e_mse <= {target:g} "
+        f"mm^2), MPC1 and MPC2 use {ratios} less energy than PID+FSA ({pid.p_used_kw:.2f} kW "
+        f"at W4 = {pid.value:g})."
+    )
+
+
 def write_report(rep: Reproduction, studies: list[Study], target: float) -> None:
     """Write ``rep.out_dir / "report.md"`` from the measured data."""
     bounds = {p.path: (p.low, p.high) for p in CALIBRATED_FIELDS}
@@ -227,7 +242,9 @@ def write_report(rep: Reproduction, studies: list[Study], target: float) -> None
         f"a front run); the band and exactly-{target:g} readings stand beside it.",
         "",
     ]
-    lines += front_lines(rep.tuned, claim6_readings(rep.tuned, target), target, TUNED_TOLERANCE)
+    readings = claim6_readings(rep.tuned, target)
+    lines += front_lines(rep.tuned, readings, target, TUNED_TOLERANCE)
+    lines += [""] + baseline_lines(rep.baseline, _paper_setting(readings, target), target)
     lines += [
         "",
         "## Energy balance",

@@ -11,14 +11,22 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..calibrate import calibrate
-from ..config import CONTROLLER_LABELS, DEFAULT_TAU_F_S, PidFsaConfig, SystemConfig
+from ..config import (
+    CONTROLLER_LABELS,
+    DEFAULT_TAU_F_S,
+    PidFsaConfig,
+    SimulationConfig,
+    SystemConfig,
+)
 from ..metrics import HEADLINE_METRICS
 from ..sweeps import apply_overrides, local_executor, run_many, run_point
 from ..tuning import tune_for_error
+from .baseline import baseline_study, fair_ratios, period_configs
 from .claims import TUNED_TOLERANCE, Claim, judge_claims
 from .control_figures import write_control_figures
 from .de_compare import DE_LADDER, de_ladder
 from .figures import plot_pareto, plot_study_pair
+from .fronts import Run, runs_from_history
 from .paper_data import TABLE3
 from .report import write_report
 from .studies import (
@@ -60,6 +68,7 @@ class Reproduction:
     de_ladder: list[dict]
     control: dict
     claims: list[Claim]
+    baseline: dict
 
 
 def _row(summary: dict, **extra) -> dict:
@@ -162,16 +171,57 @@ def _calibrate(pool: Executor, quick: bool, ticks: _Progress) -> tuple[dict, lis
         base, CALIBRATED_FIELDS, table3_targets(), evaluate_many, max_evaluations=3 if quick else 24
     )
     fig8 = next(s for s in studies(quick) if s.key == "fig8")
-    configs = table3_configs(quick, result.values) + [
-        apply_overrides(c, result.values) for c in fig8.configs
-    ]
-    summaries = run_many(configs, pool)
+    fig8_configs = [apply_overrides(c, result.values) for c in fig8.configs]
+    periods = period_configs(quick, result.values)
+    summaries = run_many(table3_configs(quick, result.values) + fig8_configs + periods, pool)
+    ticks.tick(len(periods))
+    fig8_end = 9 + len(fig8_configs)
     calibration = asdict(result) | {
         "fig8": [
-            _row(summary, value=v) for v, summary in zip(fig8.values, summaries[9:], strict=True)
-        ]
+            _row(summary, value=v)
+            for v, summary in zip(fig8.values, summaries[9:fig8_end], strict=True)
+        ],
+        "period_rows": _period_rows(periods, summaries[fig8_end:]),
     }
     return calibration, _table3_rows(summaries[:9])
+
+
+def _period_rows(configs, summaries) -> list[dict]:
+    return [
+        _row(s, fsa_period_s=c.controller.fsa_period_s, w4=c.controller.w4)
+        for c, s in zip(configs, summaries, strict=True)
+    ]
+
+
+def _baseline(
+    study_rows: list[dict], calibration: dict, tuned: dict, calibrated_rows: list[dict]
+) -> dict:
+    """The FSA-period study on both models and MPC against the best allowed PID+FSA."""
+    calibrated_system = apply_overrides(SimulationConfig(), calibration["values"]).system
+    models = {
+        "default": (
+            SystemConfig(),
+            study_rows,
+            {k: runs_from_history(tuned[k]["history"]) for k in ("mpc1", "mpc2")},
+        ),
+        "calibrated": (
+            calibrated_system,
+            calibration["period_rows"],
+            {
+                k: [
+                    Run(0.0, r["e_mse_mm2"], r["p_used_kw"], r["n_shift"])
+                    for r in calibrated_rows
+                    if r["controller"] == k
+                ]
+                for k in ("mpc1", "mpc2")
+            },
+        ),
+    }
+    out = {}
+    for name, (system, rows, mpc_runs) in models.items():
+        study = baseline_study(system, rows)
+        out[name] = study | {"fair": fair_ratios(study, mpc_runs, TARGET_E_MSE_MM2)}
+    return out
 
 
 def reproduce(
@@ -201,10 +251,12 @@ def reproduce(
     out = Path(out_dir)
     (out / "data").mkdir(parents=True, exist_ok=True)
     all_studies = studies(quick)
-    configs = [c for s in all_studies for c in s.configs] + table3_configs(quick)
+    periods = period_configs(quick)
+    configs = [c for s in all_studies for c in s.configs] + table3_configs(quick) + periods
     calibration_evals = 3 if quick else 24
     ticks = _Progress(
-        len(configs) + 3 * (10 if quick else 18) + 9 * (calibration_evals + 1), progress
+        len(configs) + len(periods) + 3 * (10 if quick else 18) + 9 * (calibration_evals + 1),
+        progress,
     )
     ladder = QUICK_LADDER if quick else DE_LADDER
     de_configs = [
@@ -228,7 +280,10 @@ def reproduce(
             _row(summaries[k + i], value=v) for i, v in enumerate(study.values)
         ]
         k += len(study.values)
-    table3_rows = _table3_rows(summaries[k:])
+    table3_rows = _table3_rows(summaries[k : k + 9])
+    baseline = _baseline(
+        _period_rows(periods, summaries[k + 9 :]), calibration, tuned, calibrated_rows
+    )
     claims = judge_claims(study_rows, tuned, TARGET_E_MSE_MM2, indicative=quick)
     _write_outputs(
         out,
@@ -253,6 +308,7 @@ def reproduce(
         ladders,
         control,
         claims,
+        baseline,
     )
     (out / "data" / "results.json").write_text(
         json.dumps(
@@ -268,10 +324,29 @@ def reproduce(
                 "de_ladder": ladders,
                 "control": control,
                 "claims": [asdict(c) for c in claims],
+                "baseline": baseline,
                 "notes": {s.key: s.notes for s in all_studies},
             },
             indent=1,
         )
+    )
+    _write_csv(
+        out / "data" / "fsa_period.csv",
+        [
+            {"model": name, **row}
+            for name, study in baseline.items()
+            for period in study["periods"]
+            for row in period["runs"]
+        ],
+    )
+    _write_csv(
+        out / "data" / "fsa_period_margins.csv",
+        [
+            {"model": name, "fsa_period_s": p["fsa_period_s"], **p["margins"]}
+            | {"respects_settling": p["respects_settling"], **study["shift"]}
+            for name, study in baseline.items()
+            for p in study["periods"]
+        ],
     )
     write_report(result, all_studies, TARGET_E_MSE_MM2)
     return result
