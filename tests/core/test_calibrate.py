@@ -11,7 +11,9 @@ from ddc_core.calibrate import (
     CalibrationTarget,
     FitParameter,
     calibrate,
+    leave_one_group_out,
     parse_fit,
+    parse_weight,
     read_targets_csv,
 )
 from ddc_core.config import SimulationConfig
@@ -120,3 +122,69 @@ def test_cli_reads_targets_and_writes_the_fit(tmp_path, capsys):
         == 2
     )
     assert "--workers: must be 1..64, got 0" in capsys.readouterr().err
+
+
+FOUR = ("p_used_kw", "n_shift", "e_mse_mm2", "e_max_mm")
+FAMILIES = [
+    {"controller.w4": 0.0},
+    {"controller.w4": 0.0, "controller.kp": 2.0},
+    {"controller.w4": 50.0},
+    {"controller.w4": 50.0, "controller.kp": 2.0},
+]
+
+
+def _four_column_targets():
+    summaries = _run_all([apply_overrides(BASE, row | TRUTH) for row in FAMILIES])
+    return [
+        CalibrationTarget(row, {k: float(s["metrics"][k]) for k in FOUR})
+        for row, s in zip(FAMILIES, summaries, strict=True)
+    ]
+
+
+PARAMETERS = [
+    FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
+    FitParameter("controller.kc", 15e6, 80e6),
+]
+
+
+def test_fits_all_four_columns_to_convergence_and_says_so():
+    targets = _four_column_targets()
+    weights = {"e_mse_mm2": 2.0, "e_max_mm": 2.0}
+    result = calibrate(BASE, PARAMETERS, targets, _run_all, max_evaluations=60, weights=weights)
+    assert result.converged and result.message.startswith("converged")
+    assert result.weights == {"p_used_kw": 1.0, "n_shift": 1.0, "e_mse_mm2": 2.0, "e_max_mm": 2.0}
+    assert result.values["system.bulk_modulus_pa"] == pytest.approx(0.7e9, rel=0.1)
+    assert result.values["controller.kc"] == pytest.approx(30e6, rel=0.05)
+    for row in result.rows:
+        assert set(row["fitted"]) == set(FOUR)
+        for key, target in row["target"].items():
+            assert row["fitted"][key] == pytest.approx(target, rel=0.15)
+    corr = result.correlation
+    assert len(corr) == 2 and corr[0][0] == pytest.approx(1.0) and abs(corr[0][1]) < 1.0
+    # A budget too small to converge says so.
+    short = calibrate(BASE, PARAMETERS, targets, _run_all, max_evaluations=3)
+    assert not short.converged and short.message.startswith("not converged")
+
+
+def test_leave_one_group_out_predicts_the_group_left_out():
+    targets = _four_column_targets()
+    folds = leave_one_group_out(
+        BASE,
+        PARAMETERS,
+        targets,
+        lambda t: f"W4 = {t.overrides['controller.w4']:g}",
+        _run_all,
+        max_evaluations=40,
+    )
+    assert [f["left_out"] for f in folds] == ["W4 = 0", "W4 = 50"]
+    for fold in folds:
+        # kc sets the errors of every row, so each fold finds it and predicts the errors
+        # of the rows it did not see; beta shows in the energy of the rows fitted only.
+        assert fold["values"]["controller.kc"] == pytest.approx(30e6, rel=0.05)
+        assert len(fold["held_out_rows"]) == 2
+        for row in fold["held_out_rows"]:
+            for key in ("e_mse_mm2", "e_max_mm"):
+                assert row["fitted"][key] == pytest.approx(row["target"][key], rel=0.1)
+        assert fold["held_out_cost_per_row"] > 0 and fold["in_sample_cost_per_row"] >= 0
+    with pytest.raises(ValueError, match="--weight"):
+        parse_weight("e_mse_mm2=-1")
