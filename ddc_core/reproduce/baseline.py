@@ -30,7 +30,7 @@ from ..plant_kernels import SHIFT_SETTLE_PA
 from ..plants import Plant
 from ..sweeps import apply_overrides
 from .control_figures import transfer_functions
-from .fronts import Run, least_within
+from .fronts import Run, least_within, runs_from_history
 from .studies import base_config
 
 __all__ = [
@@ -41,6 +41,7 @@ __all__ = [
     "period_configs",
     "baseline_study",
     "fair_ratios",
+    "baseline_models",
 ]
 
 PERIODS_S = [0.01, 0.02, 0.03, 0.04, 0.05]
@@ -161,3 +162,37 @@ def fair_ratios(study: dict, mpc_runs: dict[str, list[Run]], target: float) -> d
             k: pid.p_used_kw / run.p_used_kw if pid and run else None for k, run in best.items()
         },
     }
+
+
+def baseline_models(
+    study_rows: list[dict],
+    calibration: dict,
+    tuned: dict,
+    calibrated_rows: list[dict],
+    target: float,
+) -> dict:
+    """The FSA-period study on the default and the calibrated model, each with MPC
+    against the best PID+FSA the actuator allows (MPC families: the tuner's runs on the
+    default model, the calibrated Table 3 rows on the calibrated one)."""
+    calibrated = apply_overrides(SimulationConfig(), calibration["values"]).system
+    calibrated_mpc = {
+        k: [
+            Run(0.0, r["e_mse_mm2"], r["p_used_kw"], r["n_shift"])
+            for r in calibrated_rows
+            if r["controller"] == k
+        ]
+        for k in ("mpc1", "mpc2")
+    }
+    models = {
+        "default": (
+            SystemConfig(),
+            study_rows,
+            {k: runs_from_history(tuned[k]["history"]) for k in ("mpc1", "mpc2")},
+        ),
+        "calibrated": (calibrated, calibration["period_rows"], calibrated_mpc),
+    }
+    out = {}
+    for name, (system, rows, mpc_runs) in models.items():
+        study = baseline_study(system, rows)
+        out[name] = study | {"fair": fair_ratios(study, mpc_runs, target)}
+    return out

@@ -27,7 +27,7 @@ from .report_tables import (
     residual_lines,
     table3_lines,
 )
-from .studies import CALIBRATED_FIELDS, FIG6B_SMALLEST_TS_S
+from .studies import FIG6B_SMALLEST_TS_S, calibrated_fields
 
 if TYPE_CHECKING:
     from .run import Reproduction
@@ -208,13 +208,14 @@ def _paper_setting(readings: dict, target: float) -> str:
 
 def write_report(rep: Reproduction, studies: list[Study], target: float) -> None:
     """Write ``rep.out_dir / "report.md"`` from the measured data."""
-    bounds = {p.path: (p.low, p.high) for p in CALIBRATED_FIELDS}
+    bounds = {p.path: (p.low, p.high) for p in calibrated_fields()}
     lines = _header(rep) + _claims(rep)
     lines += [
         "",
         "## Table 3 (hydraulic plant, T_H = 0.5 s, T_s = 0.1 s)",
         "",
-        "Each cell: ours / the paper's (ratio). The paper's `E_used` column is the mean "
+        "Each cell: ours / the paper's (ratio); **bold**: more than 20 % off the paper's. "
+        "The paper's `E_used` column is the mean "
         "power P_used in kW and its `e_rms` column the mean squared error in mm^2. The "
         "default model uses the assumed volumes, bulk modulus and valve; the "
         "calibrated one the values fitted below.",

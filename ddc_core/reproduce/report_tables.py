@@ -17,6 +17,7 @@ __all__ = [
 ]
 
 NAMES = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
+TIED_CORRELATION = 0.9  # fitted fields correlated this much act only together
 
 
 def setting(row: dict) -> str:
@@ -33,8 +34,13 @@ def ratio(a: float, b: float) -> str:
     return f"{a / b:.2f}" if b else "n/a"
 
 
+OFF_SHARE = 0.2  # a Table 3 cell more than this far from the paper's is marked
+
+
 def _cell(ours: float, paper: float, fmt: str) -> str:
-    return f"{ours:{fmt}} / {paper:{fmt}} ({ratio(ours, paper)})"
+    text = f"{ours:{fmt}} / {paper:{fmt}} ({ratio(ours, paper)})"
+    off = not paper or abs(ours / paper - 1) > OFF_SHARE
+    return f"**{text}**" if off else text
 
 
 def table3_lines(default: list[dict], calibrated: list[dict]) -> list[str]:
@@ -42,8 +48,8 @@ def table3_lines(default: list[dict], calibrated: list[dict]) -> list[str]:
     lines = [
         "| controller | setting | P_used kW, default | P_used kW, calibrated | "
         "N_shift, default | N_shift, calibrated | e_mse mm^2, default | e_mse mm^2, calibrated "
-        "| e_max mm, default | energy / PID*, default (paper) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| e_max mm, default | e_max mm, calibrated | energy / PID*, default (paper) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     pid_star = next(r for r in default if r["controller"] == "pid" and r["starred"])
     for r, c in zip(default, calibrated, strict=True):
@@ -57,6 +63,7 @@ def table3_lines(default: list[dict], calibrated: list[dict]) -> list[str]:
             f"{_cell(r['e_mse_mm2'], r['paper_e_mse_mm2'], '.2f')} | "
             f"{_cell(c['e_mse_mm2'], c['paper_e_mse_mm2'], '.2f')} | "
             f"{_cell(r['e_max_mm'], r['paper_e_max_mm'], '.1f')} | "
+            f"{_cell(c['e_max_mm'], c['paper_e_max_mm'], '.1f')} | "
             f"{ratio(r['p_used_kw'], pid_star['p_used_kw'])} "
             f"({ratio(r['paper_p_used_kw'], pid_star['paper_p_used_kw'])}) |"
         )
@@ -64,7 +71,9 @@ def table3_lines(default: list[dict], calibrated: list[dict]) -> list[str]:
 
 
 def calibration_lines(calibration: dict, bounds: dict[str, tuple[float, float]]) -> list[str]:
-    """The fitted fields against their defaults and bounds, and the fit's cost."""
+    """The fitted fields against their defaults and bounds, the fit's cost and status,
+    the fields the data cannot tell apart, and the leave-one-family-out validation."""
+    paths = list(calibration["values"])
     lines = ["| field | default | calibrated | bounds |", "|---|---|---|---|"]
     for path, value in calibration["values"].items():
         low, high = bounds[path]
@@ -73,14 +82,63 @@ def calibration_lines(calibration: dict, bounds: dict[str, tuple[float, float]])
             f"| `{path}` | {calibration['start'][path]:.4g} | {value:.4g}{edge} | "
             f"{low:.3g} .. {high:.3g} |"
         )
+    weights = ", ".join(f"{k} {w:g}" for k, w in calibration["weights"].items())
     lines += [
         "",
-        f"Log least squares over P_used and N_shift of the nine rows: cost "
-        f"(half the sum of squared log residuals) {calibration['cost_start']:.3f} "
-        f"with the defaults, {calibration['cost']:.3f} calibrated, after "
+        f"Log least squares over P_used, N_shift, e_mse and e_max of the nine rows "
+        f"(weights: {weights}): cost (half the sum of weighted squared log residuals) "
+        f"{calibration['cost_start']:.3f} with the defaults, {calibration['cost']:.3f} "
+        f"calibrated ({calibration['cost'] / 9:.3f} a row), after "
         f"{calibration['evaluations']} evaluations ({calibration['runs']} runs); "
-        f"solver: {calibration['message']}.",
+        f"**{calibration['message'].rstrip('.')}**.",
     ]
+    corr = calibration["correlation"]
+    pairs = [
+        (paths[i], paths[j], corr[i][j])
+        for i in range(len(paths))
+        for j in range(i + 1, len(paths))
+        if corr and abs(corr[i][j]) >= TIED_CORRELATION
+    ]
+    lines += [
+        "",
+        "Correlation of the fitted fields (Jacobian at the fit): "
+        + ", ".join(
+            f"`{paths[i]}` / `{paths[j]}` {corr[i][j]:+.2f}"
+            for i in range(len(paths))
+            for j in range(i + 1, len(paths))
+        )
+        + ". "
+        + (
+            "The data cannot tell apart "
+            + "; ".join(f"`{a}` and `{b}` ({c:+.2f})" for a, b, c in pairs)
+            + ": they act almost only together (dead volume and bulk modulus as V / beta)."
+            if pairs
+            else f"No pair reaches |{TIED_CORRELATION:g}|: each field is told apart."
+        ),
+    ]
+    folds = calibration.get("folds", [])
+    if folds:
+        lines += [
+            "",
+            "Leave one family out: fit on the other two families (starting from the fit "
+            "above), predict the one left out. Cost a row (half its weighted squared log "
+            "residuals), held out against in-sample:",
+            "",
+            "| left out | " + " | ".join(f"`{p.split('.')[-1]}`" for p in paths) + " | converged "
+            "| in-sample cost a row | held-out cost a row | held-out rows, ours / paper |",
+            "|---|" + "---|" * len(paths) + "---|---|---|---|",
+        ]
+        for f in folds:
+            rows = "; ".join(
+                ", ".join(f"{k} {r['fitted'][k]:.3g}/{v:.3g}" for k, v in r["target"].items())
+                for r in f["held_out_rows"]
+            )
+            lines.append(
+                f"| {NAMES[f['left_out']]} | "
+                + " | ".join(f"{f['values'][p]:.3g}" for p in paths)
+                + f" | {'yes' if f['converged'] else 'no'} | "
+                f"{f['in_sample_cost_per_row']:.3f} | {f['held_out_cost_per_row']:.3f} | {rows} |"
+            )
     return lines
 
 

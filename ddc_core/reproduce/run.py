@@ -10,28 +10,26 @@ from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..calibrate import calibrate
+from ..calibrate import calibrate, leave_one_group_out
 from ..config import (
     CONTROLLER_LABELS,
     DEFAULT_TAU_F_S,
     PidFsaConfig,
-    SimulationConfig,
     SystemConfig,
 )
 from ..metrics import HEADLINE_METRICS
 from ..sweeps import apply_overrides, local_executor, run_many, run_point
 from ..tuning import tune_for_error
-from .baseline import baseline_study, fair_ratios, period_configs
+from .baseline import baseline_models, period_configs
 from .claims import TUNED_TOLERANCE, Claim, judge_claims
 from .control_figures import write_control_figures
 from .de_compare import DE_LADDER, de_ladder
 from .figures import plot_pareto, plot_study_pair
-from .fronts import Run, runs_from_history
 from .paper_data import TABLE3
 from .report import write_report
 from .studies import (
-    CALIBRATED_FIELDS,
     base_config,
+    calibrated_fields,
     studies,
     table3_configs,
     table3_targets,
@@ -50,6 +48,8 @@ ROW_FIELDS = [
 ]
 ENERGY_FIELDS = ["drawn_kj", "net_kj", "valve_loss_kj", "residual_kj"]
 QUICK_LADDER = [(10, 5, 6), (60, 15, 6), (300, 40, 2)]
+CALIBRATION_EVALUATIONS = 60  # Nelder-Mead on three fields converges in about 40-60
+FOLD_EVALUATIONS = 30  # each leave-one-family-out fit starts from the full fit
 
 
 @dataclass
@@ -167,8 +167,17 @@ def _calibrate(pool: Executor, quick: bool, ticks: _Progress) -> tuple[dict, lis
         return summaries
 
     base = base_config({"kind": "pid"}, "hydraulic", quick)
-    result = calibrate(
-        base, CALIBRATED_FIELDS, table3_targets(), evaluate_many, max_evaluations=3 if quick else 24
+    fields, targets = calibrated_fields(), table3_targets()
+    budget, fold_budget = (3, 2) if quick else (CALIBRATION_EVALUATIONS, FOLD_EVALUATIONS)
+    result = calibrate(base, fields, targets, evaluate_many, max_evaluations=budget)
+    folds = leave_one_group_out(
+        base,
+        fields,
+        targets,
+        lambda t: t.overrides["controller.kind"],
+        evaluate_many,
+        fold_budget,
+        start_values=result.values,
     )
     fig8 = next(s for s in studies(quick) if s.key == "fig8")
     fig8_configs = [apply_overrides(c, result.values) for c in fig8.configs]
@@ -182,6 +191,7 @@ def _calibrate(pool: Executor, quick: bool, ticks: _Progress) -> tuple[dict, lis
             for v, summary in zip(fig8.values, summaries[9:fig8_end], strict=True)
         ],
         "period_rows": _period_rows(periods, summaries[fig8_end:]),
+        "folds": folds,
     }
     return calibration, _table3_rows(summaries[:9])
 
@@ -191,37 +201,6 @@ def _period_rows(configs, summaries) -> list[dict]:
         _row(s, fsa_period_s=c.controller.fsa_period_s, w4=c.controller.w4)
         for c, s in zip(configs, summaries, strict=True)
     ]
-
-
-def _baseline(
-    study_rows: list[dict], calibration: dict, tuned: dict, calibrated_rows: list[dict]
-) -> dict:
-    """The FSA-period study on both models and MPC against the best allowed PID+FSA."""
-    calibrated_system = apply_overrides(SimulationConfig(), calibration["values"]).system
-    models = {
-        "default": (
-            SystemConfig(),
-            study_rows,
-            {k: runs_from_history(tuned[k]["history"]) for k in ("mpc1", "mpc2")},
-        ),
-        "calibrated": (
-            calibrated_system,
-            calibration["period_rows"],
-            {
-                k: [
-                    Run(0.0, r["e_mse_mm2"], r["p_used_kw"], r["n_shift"])
-                    for r in calibrated_rows
-                    if r["controller"] == k
-                ]
-                for k in ("mpc1", "mpc2")
-            },
-        ),
-    }
-    out = {}
-    for name, (system, rows, mpc_runs) in models.items():
-        study = baseline_study(system, rows)
-        out[name] = study | {"fair": fair_ratios(study, mpc_runs, TARGET_E_MSE_MM2)}
-    return out
 
 
 def reproduce(
@@ -253,7 +232,7 @@ def reproduce(
     all_studies = studies(quick)
     periods = period_configs(quick)
     configs = [c for s in all_studies for c in s.configs] + table3_configs(quick) + periods
-    calibration_evals = 3 if quick else 24
+    calibration_evals = 3 + 3 * 2 if quick else CALIBRATION_EVALUATIONS + 2 * FOLD_EVALUATIONS
     ticks = _Progress(
         len(configs) + len(periods) + 3 * (10 if quick else 18) + 9 * (calibration_evals + 1),
         progress,
@@ -281,8 +260,12 @@ def reproduce(
         ]
         k += len(study.values)
     table3_rows = _table3_rows(summaries[k : k + 9])
-    baseline = _baseline(
-        _period_rows(periods, summaries[k + 9 :]), calibration, tuned, calibrated_rows
+    baseline = baseline_models(
+        _period_rows(periods, summaries[k + 9 :]),
+        calibration,
+        tuned,
+        calibrated_rows,
+        TARGET_E_MSE_MM2,
     )
     claims = judge_claims(study_rows, tuned, TARGET_E_MSE_MM2, indicative=quick)
     _write_outputs(

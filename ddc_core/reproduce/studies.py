@@ -14,6 +14,7 @@ from ..calibrate import CalibrationTarget, FitParameter
 from ..config import (
     MAX_HORIZON_STEPS,
     SimulationConfig,
+    SystemConfig,
     TrajectoryConfig,
     TrajectorySegment,
     snap_horizon_s,
@@ -31,7 +32,7 @@ __all__ = [
     "quick_trajectory",
     "base_config",
     "tuning_plan",
-    "CALIBRATED_FIELDS",
+    "calibrated_fields",
     "FIG6B_SMALLEST_TS_S",
 ]
 
@@ -161,21 +162,34 @@ def table3_configs(quick: bool, system: dict | None = None) -> list[SimulationCo
 
 
 def table3_targets() -> list[CalibrationTarget]:
-    """Table 3 as calibration targets: each row's P_used and N_shift."""
+    """Table 3 as calibration targets: each row's P_used, N_shift, e_mse and e_max."""
     return [
-        CalibrationTarget(row, {"p_used_kw": ref[4], "n_shift": float(ref[7])})
+        CalibrationTarget(
+            row,
+            {
+                "p_used_kw": ref[4],
+                "e_mse_mm2": ref[5],
+                "e_max_mm": ref[6],
+                "n_shift": float(ref[7]),
+            },
+        )
         for row, ref in zip(table3_overrides(), TABLE3, strict=True)
     ]
 
 
-# What the paper leaves open and the energy depends on, within plausible bounds: dead
-# volume 0.25-10 L per chamber, effective bulk modulus 0.4-1.6 GPa (oil with hoses and
-# some air), valve 40-600 L/min at 5 bar.
-CALIBRATED_FIELDS = [
-    FitParameter("system.dead_volume_m3", 0.25e-3, 10e-3),
-    FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
-    FitParameter("system.valve_kv", 40 / 60e3 / 5e5**0.5, 600 / 60e3 / 5e5**0.5),
-]
+def calibrated_fields(system: SystemConfig | None = None) -> list[FitParameter]:
+    """What the paper leaves open and the energy depends on, within bounds that follow
+    its system: dead volume 0.25 L up to the smallest chamber's working volume
+    ``A_i L0`` (the paper's "short hoses": no chamber holds more dead oil than it
+    sweeps; widen it with ``ddc calibrate --fit``), effective bulk modulus 0.4-1.6 GPa
+    (oil with hoses and some air), valve 40-600 L/min at 5 bar."""
+    system = system or SystemConfig()
+    swept = min(system.chamber_areas_m2) * system.half_length_m
+    return [
+        FitParameter("system.dead_volume_m3", 0.25e-3, swept),
+        FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
+        FitParameter("system.valve_kv", 40 / 60e3 / 5e5**0.5, 600 / 60e3 / 5e5**0.5),
+    ]
 
 
 def tuning_plan(quick: bool) -> list[tuple[str, str, list[float], bool]]:
