@@ -1,10 +1,13 @@
 """How good is differential evolution for its time? A quality-against-time ladder.
 
-One closed-loop run with the exact solver collects the MPC problems of every
-``every``-th step; each rung of :data:`DE_LADDER` (generations x population factor,
-about 10 ms to 10 s a step at N = 5) then solves the first problems of that set by DE
-(through :meth:`MpcProblem.solve_de` only) and is scored against the exact optimum:
-share of problems at the optimum, excess cost, band violations, time.
+One closed-loop run with the exact solver collects the MPC problem of every step. A
+problem set stratified over the trajectory is drawn from them once (:func:`stratify`:
+holds, moves, and transitions where the reference starts, stops or turns within the
+horizon, evenly spaced in time within each stratum); every rung of :data:`DE_LADDER`
+(generations x population factor, about 10 ms to a few seconds a step at N = 5) solves
+that same set by DE (through :meth:`MpcProblem.solve_de` only) and is scored against the
+exact optimum: share of problems at the optimum (overall and per stratum), the spread of
+the excess cost, band violations, time.
 """
 
 from __future__ import annotations
@@ -17,20 +20,24 @@ from ..config import SimulationConfig
 from ..controllers.mpc import Mpc
 from ..simulation import simulate
 
-__all__ = ["DE_LADDER", "de_ladder", "collect_problems", "score_rung"]
-
-# (maxiter, popsize, problems at most): the top rungs run fewer problems to keep the
-# whole ladder inside the reproduction's time budget.
-DE_LADDER = [
-    (10, 5, 24),
-    (30, 10, 24),
-    (60, 15, 24),
-    (150, 25, 24),
-    (300, 40, 12),
-    (800, 60, 4),
-    (1500, 80, 2),
+__all__ = [
+    "DE_LADDER",
+    "STRATA",
+    "de_ladder",
+    "collect_problems",
+    "score_rung",
+    "stratify",
+    "stratum",
 ]
+
+# (maxiter, popsize) of each rung; every rung scores the same problems. The paper's
+# own budgets (seconds to minutes a step) are beyond the top rung: 20 problems at
+# 1500 x 80 would take longer than the whole reproduction may.
+DE_LADDER = [(10, 5), (30, 10), (60, 15), (150, 25), (300, 40), (800, 60)]
+STRATA = ("hold", "move", "transition")
+PER_STRATUM = 7  # 21 problems a rung
 OPTIMAL_REL = 1e-9
+_STILL_M_S = 1e-9  # a reference slower than this holds
 
 
 class _CollectingMpc:
@@ -69,6 +76,32 @@ class _CollectingMpc:
         return self.inner.stats()
 
 
+def stratum(problem) -> str:
+    """``hold`` (the reference stands over the whole horizon), ``move`` (it moves one way
+    throughout) or ``transition`` (it starts, stops or turns within the horizon)."""
+    v = problem.v_ref_m_s
+    moving = np.abs(v) > _STILL_M_S
+    if not moving.any():
+        return "hold"
+    if moving.all() and (np.all(v > 0) or np.all(v < 0)):
+        return "move"
+    return "transition"
+
+
+def stratify(problems: list[tuple], per_stratum: int = PER_STRATUM) -> list[int]:
+    """Indices of up to ``per_stratum`` problems of each stratum, evenly spaced in time
+    within it (the first and last included), in time order."""
+    chosen: list[int] = []
+    for name in STRATA:
+        members = [i for i, p in enumerate(problems) if stratum(p[0]) == name]
+        if len(members) <= per_stratum:
+            chosen += members
+        else:
+            picks = np.linspace(0, len(members) - 1, per_stratum).round().astype(int)
+            chosen += [members[k] for k in picks]
+    return sorted(chosen)
+
+
 def collect_problems(config: SimulationConfig, every: int) -> list[tuple]:
     """Run ``config`` (an exact MPC); (problem, exact cost, violation, time) per sample."""
     controller = _CollectingMpc(config.controller, every)
@@ -76,17 +109,25 @@ def collect_problems(config: SimulationConfig, every: int) -> list[tuple]:
     return controller.problems
 
 
-def score_rung(problems: list[tuple], maxiter: int, popsize: int, seed: int = 0) -> dict:
+def score_rung(
+    problems: list[tuple],
+    maxiter: int,
+    popsize: int,
+    seed: int = 0,
+    indices: list[int] | None = None,
+) -> dict:
     """Solve ``problems`` by DE at one budget and score it against the exact optima.
 
     Returns
     -------
     dict
-        ``optimum_share`` (DE within 1e-9 relative of the optimum, band no worse),
-        ``excess_median`` (relative, where DE met the band as well as exact),
-        ``excess_max`` (in the objective's own units: a near-zero optimum makes
-        relative maxima meaningless), ``band_violations`` (DE broke MPC2's band where
-        the exact solver met it), ``exact_never_worse`` and median times of both.
+        ``optimum_share`` (DE within 1e-9 relative of the optimum, band no worse) and
+        ``optimum_share_<stratum>``; ``excess_median``, ``excess_p75``, ``excess_p90``
+        (relative, where DE met the band as well as exact); ``excess_max`` (in the
+        objective's own units: a near-zero optimum makes relative maxima meaningless);
+        ``band_violations`` (DE broke MPC2's band where the exact solver met it),
+        ``exact_never_worse``, median times of both, and ``problem_ids`` (the indices
+        scored, so that rungs can be checked to score the same problems).
     """
     rows = []
     for i, (problem, cost, violation, exact_time) in enumerate(problems):
@@ -101,12 +142,27 @@ def score_rung(problems: list[tuple], maxiter: int, popsize: int, seed: int = 0)
     excess = (de - exact) / np.maximum(np.abs(exact), 1e-300)
     same_band = ~band_worse
     exact_better_band = ex_violation < de_violation - 1e-12
+    at_optimum = same_band & (np.abs(excess) <= OPTIMAL_REL)
+    kinds = np.array([stratum(p[0]) for p in problems])
+
+    def quantile(q: float) -> float | None:
+        return float(np.quantile(excess[same_band], q)) if same_band.any() else None
+
     return {
         "maxiter": maxiter,
         "popsize": popsize,
         "problems": len(rows),
-        "optimum_share": float(np.mean(same_band & (np.abs(excess) <= OPTIMAL_REL))),
-        "excess_median": float(np.median(excess[same_band])) if same_band.any() else None,
+        "problem_ids": list(range(len(rows))) if indices is None else list(indices),
+        "optimum_share": float(np.mean(at_optimum)),
+        **{
+            f"optimum_share_{name}": float(np.mean(at_optimum[kinds == name]))
+            if (kinds == name).any()
+            else None
+            for name in STRATA
+        },
+        "excess_median": quantile(0.5),
+        "excess_p75": quantile(0.75),
+        "excess_p90": quantile(0.9),
         "excess_max": float((de - exact)[same_band].max()) if same_band.any() else None,
         "band_violations": int(band_worse.sum()),
         "exact_never_worse": bool(np.all(exact_better_band | (excess >= -1e-9))),
@@ -116,17 +172,21 @@ def score_rung(problems: list[tuple], maxiter: int, popsize: int, seed: int = 0)
 
 
 def de_ladder(
-    config: SimulationConfig, every: int, ladder: list[tuple[int, int, int]] = DE_LADDER
+    config: SimulationConfig,
+    per_stratum: int = PER_STRATUM,
+    ladder: list[tuple[int, int]] = DE_LADDER,
 ) -> dict:
-    """Collect ``config``'s problems and score every rung of ``ladder`` on them."""
-    problems = collect_problems(config, every)
+    """Collect ``config``'s problems, draw one stratified set and score every rung of
+    ``ladder`` on that same set."""
+    problems = collect_problems(config, 1)
+    ids = stratify(problems, per_stratum)
+    chosen = [problems[i] for i in ids]
     seed = getattr(config.controller, "seed", 0)
-    rungs = [
-        score_rung(problems[:count], maxiter, popsize, seed) for maxiter, popsize, count in ladder
-    ]
+    rungs = [score_rung(chosen, maxiter, popsize, seed, ids) for maxiter, popsize in ladder]
     return {
         "controller": config.controller.kind,
         "horizon_steps": problems[0][0].horizon_steps if problems else 0,
         "problems_collected": len(problems),
+        "strata": {name: sum(stratum(p[0]) == name for p in chosen) for name in STRATA},
         "rungs": rungs,
     }

@@ -281,8 +281,10 @@ def write_report(rep: Reproduction, studies: list[Study], target: float) -> None
         "The same closed-loop MPC problems (one exact run each, hydraulic plant, T_H = "
         "0.5 s, T_s = 0.1 s) solved by the paper's solver (scipy's differential "
         "evolution with integrality, through `MpcProblem.solve_de`) at budgets from "
-        "milliseconds to seconds a step, scored against the exact optimum. The top "
-        "rungs run fewer problems to stay within the reproduction's time.",
+        "milliseconds to seconds a step, scored against the exact optimum. Every rung "
+        "scores the same problems, drawn once from every step of the run and stratified "
+        "over the trajectory: holds, moves, and transitions (the reference starts, stops "
+        "or turns within the horizon), evenly spaced in time within each.",
         "",
     ]
     lines += ladder_lines(rep.de_ladder) + [""]

@@ -178,28 +178,39 @@ def front_lines(
 
 
 def ladder_lines(ladders: list[dict]) -> list[str]:
-    """One row per DE budget and controller, beside the exact solver."""
+    """One row per DE budget and controller, beside the exact solver, every rung on the
+    same problems."""
     lines = [
-        "| controller | DE maxiter x popsize | problems | median time DE / exact | "
-        "DE at the optimum | DE excess cost: median (relative) / max (objective units) | "
-        "DE broke the band where exact met it | exact never worse |",
+        "| controller | DE maxiter x popsize | problems (hold / move / transition) | median "
+        "time DE / exact | DE at the optimum: all (hold / move / transition) | DE excess "
+        "cost, relative: median / p75 / p90; max (objective units) | DE broke the band "
+        "where exact met it | exact never worse |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for lad in ladders:
+        strata = " / ".join(str(lad["strata"][k]) for k in ("hold", "move", "transition"))
         for r in lad["rungs"]:
             excess = (
                 "n/a"
                 if r["excess_median"] is None
-                else f"{r['excess_median'] * 100:.1f} % / {r['excess_max']:.3g}"
+                else f"{_pct(r['excess_median'])} / {_pct(r['excess_p75'])} / "
+                f"{_pct(r['excess_p90'])}; {r['excess_max']:.3g}"
+            )
+            shares = " / ".join(
+                _pct(r[f"optimum_share_{k}"], 0) for k in ("hold", "move", "transition")
             )
             lines.append(
                 f"| {NAMES[lad['controller']]} | {r['maxiter']} x {r['popsize']} | "
-                f"{r['problems']} | {_seconds(r['de_time_median_s'])} / "
-                f"{_seconds(r['exact_time_median_s'])} | {r['optimum_share'] * 100:.0f} % | "
-                f"{excess} | {r['band_violations']} | "
+                f"{r['problems']} ({strata}) | {_seconds(r['de_time_median_s'])} / "
+                f"{_seconds(r['exact_time_median_s'])} | {_pct(r['optimum_share'], 0)} "
+                f"({shares}) | {excess} | {r['band_violations']} | "
                 f"{'yes' if r['exact_never_worse'] else 'NO'} |"
             )
     return lines
+
+
+def _pct(share: float | None, digits: int = 1) -> str:
+    return "n/a" if share is None else f"{share * 100:.{digits}f} %"
 
 
 def _seconds(t: float) -> str:

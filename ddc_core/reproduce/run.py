@@ -23,7 +23,7 @@ from ..tuning import tune_for_error
 from .baseline import baseline_models, period_configs
 from .claims import TUNED_TOLERANCE, Claim, judge_claims
 from .control_figures import write_control_figures
-from .de_compare import DE_LADDER, de_ladder
+from .de_compare import DE_LADDER, PER_STRATUM, de_ladder
 from .figures import plot_pareto, plot_study_pair
 from .paper_data import TABLE3
 from .report import write_report
@@ -47,7 +47,7 @@ ROW_FIELDS = [
     "controller_time_max_s",
 ]
 ENERGY_FIELDS = ["drawn_kj", "net_kj", "valve_loss_kj", "residual_kj"]
-QUICK_LADDER = [(10, 5, 6), (60, 15, 6), (300, 40, 2)]
+QUICK_LADDER = [(10, 5), (60, 15), (300, 40)]
 CALIBRATION_EVALUATIONS = 60  # Nelder-Mead on three fields converges in about 40-60
 FOLD_EVALUATIONS = 30  # each leave-one-family-out fit starts from the full fit
 
@@ -244,7 +244,9 @@ def reproduce(
     ]
     pool = executor or local_executor(workers)
     try:
-        de_jobs = [pool.submit(de_ladder, c, 10 if quick else 15, ladder) for c in de_configs]
+        de_jobs = [
+            pool.submit(de_ladder, c, 2 if quick else PER_STRATUM, ladder) for c in de_configs
+        ]
         summaries = run_many(configs, pool, progress=lambda *_: ticks.tick())
         tuned = _tune(pool, quick, ticks)
         calibration, calibrated_rows = _calibrate(pool, quick, ticks)
@@ -366,7 +368,15 @@ def _write_outputs(
     )
     _write_csv(
         data / "de_ladder.csv",
-        [{"controller": lad["controller"], **rung} for lad in ladders for rung in lad["rungs"]],
+        [
+            {
+                "controller": lad["controller"],
+                **{k: v for k, v in rung.items() if k != "problem_ids"},
+            }
+            | {"problem_ids": " ".join(map(str, rung["problem_ids"]))}
+            for lad in ladders
+            for rung in lad["rungs"]
+        ],
     )
     by_key = {s.key: s for s in all_studies}
     plot_study_pair([by_key["fig6a"], by_key["fig6b"]], study_rows, out / "fig6.png")
