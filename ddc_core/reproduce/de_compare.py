@@ -31,9 +31,9 @@ __all__ = [
 ]
 
 # (maxiter, popsize) of each rung; every rung scores the same problems. The paper's
-# own budgets (seconds to minutes a step) are beyond the top rung: 20 problems at
-# 1500 x 80 would take longer than the whole reproduction may.
-DE_LADDER = [(10, 5), (30, 10), (60, 15), (150, 25), (300, 40), (800, 60)]
+# own budgets (seconds to minutes a step) are beyond the top rung: 21 problems at
+# 800 x 60 or more would take longer than the whole reproduction may.
+DE_LADDER = [(10, 5), (30, 10), (60, 15), (150, 25), (300, 40)]
 STRATA = ("hold", "move", "transition")
 PER_STRATUM = 7  # 21 problems a rung
 OPTIMAL_REL = 1e-9

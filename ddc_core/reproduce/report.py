@@ -27,7 +27,7 @@ from .report_tables import (
     residual_lines,
     table3_lines,
 )
-from .studies import FIG6B_SMALLEST_TS_S, calibrated_fields
+from .studies import FIG6B_BUDGET_S, FIG6B_SMALLEST_TS_S, calibrated_fields
 
 if TYPE_CHECKING:
     from .run import Reproduction
@@ -154,18 +154,54 @@ def _differences(rep: Reproduction) -> list[str]:
         f"what a budget-limited solver gives).",
         "- PID+FSA's energy is not monotone in W4 on the default model (claim 5); on the "
         f"calibrated model the same sweep {'falls' if falls else 'does not fall'} by claim "
-        "5's rule. docs/model.md explains why (the FSA's one-step trade-off against a PID "
-        "that re-demands the force later, on this model's volumes and valve).",
+        f"5's rule. {_claim5_reason(rep.baseline['default'])} (docs/model.md).",
         "- Fig. 5's trajectory is not in the paper's text; a 38 s chain of moves and holds "
         "with the same character stands in for it.",
         "- The paper's W2 is not given; ours is the MPC1 default (docs/mpc.md).",
-        f"- Fig. 6b starts at T_s = {FIG6B_SMALLEST_TS_S:g} s, not the paper's 0.02 s: "
-        "T_H = 1 s at 0.02 s needs N = 50 steps. The exact solver accepts N = 50, but one "
-        "such run of the 38 s trajectory did not finish within 5 minutes on this 2-core "
-        "machine (load average 10; the N = 25 run at 0.04 s took 75 s there), which the "
-        "reproduction's 10-minute budget cannot hold.",
+        _fig6b_note(rep.study_rows["fig6b"]),
         "",
     ]
+
+
+def _fig6b_note(rows: list[dict]) -> str:
+    """How far Fig. 6b's anytime point is from proven optimal."""
+    first = min(rows, key=lambda r: r["value"])
+    if first["value"] != FIG6B_SMALLEST_TS_S or first.get("proven_optimal_share") is None:
+        return f"- Fig. 6b starts at T_s = {first['value']:g} s."
+    return (
+        f"- Fig. 6b starts at the paper's T_s = {FIG6B_SMALLEST_TS_S:g} s (N = 50 for T_H = "
+        f"1 s) with the exact solver in anytime mode, {FIG6B_BUDGET_S * 1e3:g} ms a step: "
+        f"{first['proven_optimal_share'] * 100:.0f} % of its steps proven optimal, worst "
+        f"gap {first['worst_gap'] * 100:.1f} % (cost above the proven lower bound); claim "
+        "2 is judged over the whole range with that point in it. Its energy and error are "
+        "those of a budget-limited solver, an upper bound on the optimum's."
+    )
+
+
+def _claim5_reason(study: dict) -> str:
+    """Claim 5's non-monotone energy against the loop's stability, from the FSA-period
+    study on the default model."""
+    by_period = {p["fsa_period_s"]: p for p in study["periods"]}
+    longest, shortest = by_period[max(by_period)], by_period[min(by_period)]
+    falls = {
+        t: tradeoff(5, "", [r | {"value": r["w4"]} for r in p["runs"]], "W4").reproduced
+        for t, p in by_period.items()
+    }
+    stable = [t for t, p in by_period.items() if p["margins"]["stable"]]
+    return (
+        f"The FSA-period study shows why: with the paper's {longest['fsa_period_s'] * 1e3:g} "
+        f"ms hold the sampled loop has {longest['margins']['zoh_gain_margin_db']:+.1f} dB / "
+        f"{longest['margins']['zoh_phase_margin_deg']:+.1f} deg of margin "
+        f"({'stable' if longest['margins']['stable'] else 'unstable'}); energy falls with "
+        f"W4 by claim 5's rule at FSA periods of {_ms(t for t, f in falls.items() if f)}, "
+        f"and the loop is stable at {_ms(stable)} ({shortest['fsa_period_s'] * 1e3:g} ms: "
+        f"{shortest['margins']['zoh_gain_margin_db']:+.1f} dB)"
+    )
+
+
+def _ms(periods) -> str:
+    listed = ", ".join(f"{t * 1e3:g}" for t in sorted(periods))
+    return f"{listed} ms" if listed else "none tried"
 
 
 def _control(control: dict) -> list[str]:

@@ -49,7 +49,7 @@ ROW_FIELDS = [
 ENERGY_FIELDS = ["drawn_kj", "net_kj", "valve_loss_kj", "residual_kj"]
 QUICK_LADDER = [(10, 5), (60, 15), (300, 40)]
 CALIBRATION_EVALUATIONS = 60  # Nelder-Mead on three fields converges in about 40-60
-FOLD_EVALUATIONS = 30  # each leave-one-family-out fit starts from the full fit
+FOLD_EVALUATIONS = 24  # each leave-one-family-out fit starts from the full fit
 
 
 @dataclass
@@ -76,7 +76,9 @@ def _row(summary: dict, **extra) -> dict:
     row = {**extra, "status": summary["status"]}
     row.update({k: metrics[k] for k in ROW_FIELDS})
     row.update({k: metrics["energy"][k] for k in ENERGY_FIELDS})
-    row["infeasible_steps"] = metrics.get("controller", {}).get("infeasible_steps")
+    stats = metrics.get("controller", {})
+    for key in ("infeasible_steps", "proven_optimal_share", "worst_gap"):
+        row[key] = stats.get(key)
     return row
 
 

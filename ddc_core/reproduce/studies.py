@@ -34,12 +34,15 @@ __all__ = [
     "tuning_plan",
     "calibrated_fields",
     "FIG6B_SMALLEST_TS_S",
+    "FIG6B_BUDGET_S",
 ]
 
-# Fig. 6b starts at 0.04 s, not the paper's 0.02 s: T_H = 1 s at T_s = 0.02 s needs
-# N = 50 steps; the exact solver accepts it, but one such run of the 38 s trajectory did
-# not finish within 5 minutes (the N = 25 run at 0.04 s took 75 s, both at load 10).
-FIG6B_SMALLEST_TS_S = 0.04
+# Fig. 6b starts at the paper's 0.02 s: T_H = 1 s there needs N = 50 steps, whose exact
+# optimum can take far longer than a step, so that point runs the exact solver in
+# anytime mode with a budget of one step (20 ms); the report gives the share of its
+# steps proven optimal and its worst gap.
+FIG6B_SMALLEST_TS_S = 0.02
+FIG6B_BUDGET_S = 0.02  # anytime budget a step at the smallest T_s
 
 
 @dataclass
@@ -101,8 +104,14 @@ def studies(quick: bool) -> list[Study]:
                 f"T_s = {ts:g} s runs with T_H = {th:.3g} s "
                 f"(a whole number of steps, at most {MAX_HORIZON_STEPS})"
             )
+        budget = {"time_budget_s": FIG6B_BUDGET_S} if ts == FIG6B_SMALLEST_TS_S else {}
+        if budget:
+            notes.append(
+                f"T_s = {ts:g} s (N = {round(th / ts)}) runs the exact solver in anytime "
+                f"mode, {FIG6B_BUDGET_S * 1e3:g} ms a step"
+            )
         ts_configs.append(
-            base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts}, "ideal", quick)
+            base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts} | budget, "ideal", quick)
         )
     fig6b = Study(
         "fig6b",
