@@ -27,6 +27,7 @@ from .fronts import FrontReading, Run, read_front, runs_from_history
 __all__ = [
     "Claim",
     "claim6_readings",
+    "direction",
     "judge_claims",
     "robust_trend",
     "tracking_rows",
@@ -81,7 +82,7 @@ def robust_trend(x, y) -> tuple[float, float, float]:
     return full, min(loo), max(loo)
 
 
-def _direction(x, y, sign: int) -> tuple[bool, str]:
+def direction(x, y, sign: int) -> tuple[bool, str]:
     """Whether ``y`` robustly rises (``sign`` +1) or falls (-1) with ``x``, and why."""
     full, low, high = robust_trend(x, y)
     worst = low if sign > 0 else high
@@ -126,8 +127,8 @@ def tradeoff(number: int, text: str, rows: list[dict], name: str) -> Claim:
         return Claim(
             number, text, False, f"only {len(kept)} points still track" + _dropped(lost, name)
         )
-    ok_e, why_e = _direction(x, mse, +1)
-    ok_p, why_p = _direction(x, power, -1)
+    ok_e, why_e = direction(x, mse, +1)
+    ok_p, why_p = direction(x, power, -1)
     return Claim(
         number,
         text,
@@ -149,7 +150,7 @@ def _claim1(rows: list[dict]) -> Claim:
     at_half = mse[np.argmin(np.abs(x - 0.5))]
     gain_to_half = mse[0] - at_half
     beyond = at_half - mse[x >= 0.5].min()
-    falls, why = _direction(x[x <= 0.5], mse[x <= 0.5], -1)
+    falls, why = direction(x[x <= 0.5], mse[x <= 0.5], -1)
     ok = falls and gain_to_half > 0 and beyond <= PLATEAU_SHARE * gain_to_half
     share = beyond / gain_to_half * 100 if gain_to_half > 0 else float("nan")
     return Claim(

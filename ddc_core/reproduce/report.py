@@ -18,7 +18,7 @@ from .claims import (
     tradeoff,
 )
 from .paper_data import PAPER_SOLVE_TIME_S
-from .report_baseline import baseline_lines
+from .report_baseline import baseline_lines, energy_shape
 from .report_tables import (
     NAMES,
     calibration_lines,
@@ -36,6 +36,7 @@ if TYPE_CHECKING:
 __all__ = ["write_report", "ladder_summary"]
 
 GOOD_SHARE = 0.9  # "DE finds the optimum": on at least this share of the problems
+RISE_KW = 0.1  # a rise of P_used with W4 larger than this is more than rounding
 
 
 def _verdict(claim) -> str:
@@ -181,21 +182,25 @@ def _fig6b_note(rows: list[dict]) -> str:
 def _claim5_reason(study: dict) -> str:
     """Claim 5's non-monotone energy against the loop's stability, from the FSA-period
     study on the default model."""
-    by_period = {p["fsa_period_s"]: p for p in study["periods"]}
-    longest, shortest = by_period[max(by_period)], by_period[min(by_period)]
-    falls = {
-        t: tradeoff(5, "", [r | {"value": r["w4"]} for r in p["runs"]], "W4").reproduced
-        for t, p in by_period.items()
-    }
-    stable = [t for t, p in by_period.items() if p["margins"]["stable"]]
+    periods = study["periods"]
+    longest = max(periods, key=lambda p: p["fsa_period_s"])
+    shapes = {p["fsa_period_s"]: energy_shape(p["runs"]) for p in periods}
+    margin_db = {p["fsa_period_s"]: p["margins"]["zoh_gain_margin_db"] for p in periods}
+    stable = [p["fsa_period_s"] for p in periods if p["margins"]["stable"]]
+    rising = [t for t, shape in shapes.items() if shape["largest_rise_kw"] > RISE_KW]
     return (
-        f"The FSA-period study shows why: with the paper's {longest['fsa_period_s'] * 1e3:g} "
-        f"ms hold the sampled loop has {longest['margins']['zoh_gain_margin_db']:+.1f} dB / "
+        f"The FSA-period study shows where it comes from: with the paper's "
+        f"{longest['fsa_period_s'] * 1e3:g} ms hold the sampled loop has "
+        f"{longest['margins']['zoh_gain_margin_db']:+.1f} dB / "
         f"{longest['margins']['zoh_phase_margin_deg']:+.1f} deg of margin "
-        f"({'stable' if longest['margins']['stable'] else 'unstable'}); energy falls with "
-        f"W4 by claim 5's rule at FSA periods of {_ms(t for t, f in falls.items() if f)}, "
-        f"and the loop is stable at {_ms(stable)} ({shortest['fsa_period_s'] * 1e3:g} ms: "
-        f"{shortest['margins']['zoh_gain_margin_db']:+.1f} dB)"
+        f"({'stable' if longest['margins']['stable'] else 'unstable'}); the loop is stable "
+        f"at {_ms(stable)}, and P_used rises by more than {RISE_KW:g} kW between "
+        f"neighbouring W4 at {_ms(rising)} ("
+        + ", ".join(
+            f"{t * 1e3:g} ms: {shapes[t]['largest_rise_kw']:.2f} kW, {margin_db[t]:+.1f} dB"
+            for t in sorted(shapes)
+        )
+        + ")"
     )
 
 

@@ -3,11 +3,24 @@ actuator's settling time, and MPC against the best PID+FSA the actuator allows."
 
 from __future__ import annotations
 
-from .claims import tradeoff
+from .claims import direction, tracking_rows, tradeoff
 
-__all__ = ["baseline_lines", "fair_sentence"]
+__all__ = ["baseline_lines", "fair_sentence", "energy_shape"]
 
 _MODELS = {"default": "default model", "calibrated": "calibrated model"}
+
+
+def energy_shape(runs: list[dict]) -> dict:
+    """How P_used moves with W4 over the runs that still track: whether it falls by
+    claim 5's trend rule, its largest rise between neighbouring W4 (kW), and claim 5's
+    full verdict (energy falls and error rises)."""
+    kept, _ = tracking_rows(runs)
+    kept = sorted(kept, key=lambda r: r["w4"])
+    power = [r["p_used_kw"] for r in kept]
+    falls, _ = direction([r["w4"] for r in kept], power, -1)
+    rises = [b - a for a, b in zip(power, power[1:], strict=False)]
+    claim5 = tradeoff(5, "", [r | {"value": r["w4"]} for r in runs], "W4").reproduced
+    return {"falls": falls, "largest_rise_kw": max([0.0, *rises]), "claim5": claim5}
 
 
 def _margins_lines(name: str, study: dict) -> list[str]:
@@ -18,14 +31,14 @@ def _margins_lines(name: str, study: dict) -> list[str]:
         f"settles within 1 bar in {shift['settle_s'] * 1e3:.1f} ms.",
         "",
         "| FSA period | margins with the hold as ZOH: GM dB / PM deg | as a delay T/2: GM dB "
-        "/ PM deg | loop stable | period >= shift settling | energy falls with W4 (claim 5's "
-        "rule) | P_used kW / e_mse mm^2 over W4 |",
-        "|---|---|---|---|---|---|---|",
+        "/ PM deg | loop stable | period >= shift settling | P_used falls with W4 (rank "
+        "rule) | largest rise of P_used between neighbouring W4 | claim 5's rule (energy "
+        "falls, error rises) | P_used kW / e_mse mm^2 over W4 |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for p in study["periods"]:
         m = p["margins"]
-        rows = [r | {"value": r["w4"]} for r in p["runs"]]
-        falls = tradeoff(5, "", rows, "W4").reproduced
+        shape = energy_shape(p["runs"])
         cells = ", ".join(
             f"{r['w4']:g}: {r['p_used_kw']:.2f} / {r['e_mse_mm2']:.2f}" for r in p["runs"]
         )
@@ -33,8 +46,9 @@ def _margins_lines(name: str, study: dict) -> list[str]:
             f"| {p['fsa_period_s'] * 1e3:g} ms | {m['zoh_gain_margin_db']:+.1f} / "
             f"{m['zoh_phase_margin_deg']:+.1f} | {m['delay_gain_margin_db']:+.1f} / "
             f"{m['delay_phase_margin_deg']:+.1f} | {'yes' if m['stable'] else '**no**'} | "
-            f"{'yes' if p['respects_settling'] else 'no'} | {'yes' if falls else 'no'} | "
-            f"{cells} |"
+            f"{'yes' if p['respects_settling'] else 'no'} | "
+            f"{'yes' if shape['falls'] else 'no'} | {shape['largest_rise_kw']:.2f} kW | "
+            f"{'yes' if shape['claim5'] else 'no'} | {cells} |"
         )
     return lines
 
@@ -75,7 +89,9 @@ def baseline_lines(baseline: dict, paper_setting: str, target: float) -> list[st
         "with the force lag measured from the model's own shift. The paper chose its 50 ms "
         "for the actuator's allowed shifting time, so a period is allowed when the model's "
         "shift settles within it. Runs: hydraulic plant, the 38 s trajectory, "
-        "`data/fsa_period.csv` (margins: `data/fsa_period_margins.csv`).",
+        "`data/fsa_period.csv` (margins: `data/fsa_period_margins.csv`). Energy trends count "
+        "only the runs that still track (claim 5's rule; W4 = 800 never shifts and loses the "
+        "load).",
         "",
     ]
     for name, study in baseline.items():

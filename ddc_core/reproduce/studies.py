@@ -79,7 +79,9 @@ def studies(quick: bool) -> list[Study]:
     """Fig. 6a, 6b, 7a, 7b and 8 as lists of configs."""
     th_values = [0.1, 0.3, 0.5, 1.0] if quick else [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
     ts_values = (
-        [0.05, 0.1, 0.2] if quick else [FIG6B_SMALLEST_TS_S, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
+        [0.05, 0.1, 0.2]
+        if quick
+        else [FIG6B_SMALLEST_TS_S, 0.04, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
     )
     w1_values = [0.0, 1e-5, 1e-4] if quick else [0.0, 2e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4]
     delta_mm = [1.0, 3.0, 10.0] if quick else [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0]
