@@ -113,7 +113,7 @@ def calibration_lines(calibration: dict, bounds: dict[str, tuple[float, float]])
             + "; ".join(f"`{a}` and `{b}` ({c:+.2f})" for a, b, c in pairs)
             + ": they act almost only together (dead volume and bulk modulus as V / beta)."
             if pairs
-            else f"No pair reaches |{TIED_CORRELATION:g}|: each field is told apart."
+            else f"No pair reaches |{TIED_CORRELATION:g}| at this fit."
         ),
     ]
     folds = calibration.get("folds", [])
