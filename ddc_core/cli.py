@@ -217,7 +217,7 @@ def add_commands(sub, formatter: type[argparse.HelpFormatter] = HelpFormatter) -
     p = sub.add_parser(
         "calibrate", help="fit config fields to measured metrics (CSV)", formatter_class=formatter
     )
-    from .calibrate import add_calibrate_args
+    from .calibrate_cli import add_calibrate_args
 
     add_calibrate_args(p)
     p = sub.add_parser(

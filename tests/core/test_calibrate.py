@@ -7,15 +7,8 @@ import json
 import pytest
 
 from ddc_cli import main
-from ddc_core.calibrate import (
-    CalibrationTarget,
-    FitParameter,
-    calibrate,
-    leave_one_group_out,
-    parse_fit,
-    parse_weight,
-    read_targets_csv,
-)
+from ddc_core.calibrate import CalibrationTarget, FitParameter, calibrate, leave_one_group_out
+from ddc_core.calibrate_cli import parse_fit, parse_weight, read_targets_csv
 from ddc_core.config import SimulationConfig
 from ddc_core.sweeps import apply_overrides, run_point
 
