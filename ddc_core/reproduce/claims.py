@@ -41,7 +41,7 @@ __all__ = [
 SEVERAL = 3.0  # "several times": at least this ratio
 TRACKING_E_MAX_MM = 15.0
 TREND_THRESHOLD = 0.5
-TUNED_TOLERANCE = 0.10  # tuned e_mse within 10 % of the target
+TUNED_TOLERANCE = 0.10  # the tuner's band: e_mse within 10 % below the target
 PLATEAU_SHARE = 0.25  # claim 1: past 0.5 s at most this share of the gain up to 0.5 s
 
 

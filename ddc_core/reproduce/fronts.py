@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..sweeps import pareto_front
+
 __all__ = [
     "Run",
     "FrontReading",
@@ -64,12 +66,10 @@ def runs_from_history(history) -> list[Run]:
 
 
 def energy_front(runs: list[Run]) -> list[Run]:
-    """The non-dominated runs, by ascending error (so by descending energy)."""
-    front: list[Run] = []
-    for run in sorted(runs, key=lambda r: (r.p_used_kw, r.e_mse_mm2)):
-        if not front or run.e_mse_mm2 < front[-1].e_mse_mm2:
-            front.append(run)
-    return sorted(front, key=lambda r: r.e_mse_mm2)
+    """The non-dominated runs (:func:`ddc_core.sweeps.pareto_front`), by ascending error
+    (so by descending energy)."""
+    front = pareto_front([(r.p_used_kw, r.e_mse_mm2) for r in runs])
+    return sorted((runs[i] for i in front), key=lambda r: r.e_mse_mm2)
 
 
 def least_within(runs: list[Run], target: float) -> Run | None:
