@@ -4,22 +4,23 @@ A target is one run (a base config with some fields overridden, e.g. the control
 its weight) and the metrics measured on it (e.g. ``p_used_kw`` and ``n_shift`` from a
 test rig, or the paper's Table 3). The fitted fields (e.g. ``system.dead_volume_m3``)
 are searched within bounds on a log scale; the residual of a metric is
-``log(ours / target)``, so every metric weighs by its relative error whatever its unit.
-The solver is ``scipy.optimize.least_squares`` (trust region, bounded) with
-forward-difference steps of :data:`DIFF_STEP` of each log range: the metrics of a
-discrete drive are piecewise constant in small parameter changes, so steps must be wide.
+``log(ours / target)``, so every metric weighs by its relative error whatever its unit,
+times the square root of its weight (default 1). The metrics of a discrete drive are
+piecewise constant in small parameter changes (a shift more or less), so gradient
+methods stall on the steps; the solver is Nelder-Mead (``scipy.optimize.minimize``,
+derivative-free) in the unit log box, from a simplex of :data:`SIMPLEX_STEP` of each
+log range. It converges when the simplex is within :data:`TOLERANCE` of the unit range
+and its costs within :data:`TOLERANCE` of each other, and says "not converged" when the
+evaluation budget ends it first. A forward-difference Jacobian at the fit (steps of
+:data:`DIFF_STEP`) gives the correlation of the fitted parameters: a pair near +-1 acts
+only together (the data cannot tell them apart).
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
-import json
 import math
-import sys
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from .config import SimulationConfig
@@ -33,14 +34,14 @@ __all__ = [
     "CalibrationTarget",
     "CalibrationResult",
     "calibrate",
-    "read_targets_csv",
-    "parse_fit",
-    "add_calibrate_args",
-    "run_calibrate",
     "DIFF_STEP",
+    "TOLERANCE",
+    "leave_one_group_out",
 ]
 
 DIFF_STEP = 0.05  # finite-difference step, as a share of each parameter's log range
+SIMPLEX_STEP = 0.15  # the first simplex's edge, as a share of each log range
+TOLERANCE = 2e-3  # simplex size (unit log range) and cost spread to stop at
 _FLOOR = 1e-9  # metrics are floored here before the log (a zero count, say)
 EvaluateMany = Callable[[list[SimulationConfig]], list[dict]]
 
@@ -90,58 +91,9 @@ class CalibrationResult:
     runs: int
     message: str
     rows: list[dict] = field(default_factory=list)
-
-
-def parse_fit(text: str) -> FitParameter:
-    """``PATH=LOW:HIGH`` (e.g. ``system.bulk_modulus_pa=0.4e9:1.6e9``)."""
-    path, sep, bounds = text.partition("=")
-    low, sep2, high = bounds.partition(":")
-    try:
-        low_value, high_value = float(low), float(high)
-    except ValueError:
-        sep = ""
-    if not (sep and sep2 and path.strip()):
-        raise ValueError(f"--fit: expected PATH=LOW:HIGH, got {text!r}")
-    try:
-        return FitParameter(path.strip(), low_value, high_value)
-    except ValueError as exc:
-        raise ValueError(f"--fit {exc}") from None
-
-
-def _cell(text: str) -> Any:
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
-def read_targets_csv(path: Path) -> list[CalibrationTarget]:
-    """Targets from a CSV: ``target.<metric>`` columns are measured metrics, every other
-    column a dotted config path overridden for that row; empty cells are left out."""
-    with open(path, newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    if not rows:
-        raise ValueError(f"--targets {path}: no rows")
-    targets = []
-    for number, row in enumerate(rows, start=2):
-        metrics = {}
-        for key, text in row.items():
-            if key.startswith("target.") and text not in ("", None):
-                value = _cell(text)
-                if not isinstance(value, float) or not math.isfinite(value):
-                    raise ValueError(
-                        f"--targets {path}: line {number}, {key}: expected a number, got {text!r}"
-                    )
-                metrics[key.removeprefix("target.")] = value
-        if not metrics:
-            raise ValueError(f"--targets {path}: line {number} has no target.<metric> value")
-        overrides = {
-            k: _cell(v)
-            for k, v in row.items()
-            if not k.startswith("target.") and v not in ("", None)
-        }
-        targets.append(CalibrationTarget(overrides, metrics))
-    return targets
+    converged: bool = False
+    weights: dict[str, float] = field(default_factory=dict)
+    correlation: list[list[float]] = field(default_factory=list)
 
 
 class _Budget(Exception):
@@ -155,6 +107,8 @@ def calibrate(
     evaluate_many: EvaluateMany,
     max_evaluations: int = 30,
     progress: Callable[[int, float], None] | None = None,
+    weights: dict[str, float] | None = None,
+    start_values: dict[str, float] | None = None,
 ) -> CalibrationResult:
     """Fit ``parameters`` so that the targets' runs reproduce their metrics.
 
@@ -173,25 +127,33 @@ def calibrate(
         included; the best point so far is returned when it is spent.
     progress : callable, optional
         ``progress(evaluations, best_cost)`` after each evaluation.
+    weights : dict, optional
+        Metric name to its weight in the cost (default 1 each; 0 leaves it out).
+    start_values : dict, optional
+        Start here instead of at the base config's values (clamped into the bounds).
     """
     if not parameters:
         raise ValueError("--fit: give at least one parameter")
+    weights = dict(weights or {})
+    for metric, w in weights.items():
+        if not (math.isfinite(w) and w >= 0):
+            raise ValueError(f"--weight {metric}: must be a number >= 0, got {w}")
     start_data = base.model_dump(mode="json")
     for p in parameters:  # also checks each path exists
         apply_overrides(base, {p.path: p.value(0.5)})
-    start = {p.path: _lookup(start_data, p.path) for p in parameters}
+    start = {p.path: _lookup(start_data, p.path) for p in parameters} | (start_values or {})
     import numpy as np  # here, so that the ddc parser stays free of numpy and scipy
-    from scipy.optimize import least_squares
+    from scipy.optimize import minimize
 
     u0 = np.array([p.position(float(start[p.path])) for p in parameters])
     cache: dict[tuple, tuple[np.ndarray, list[dict]]] = {}
     best: dict[str, Any] = {"cost": math.inf, "u": u0}
 
-    def run(u: np.ndarray) -> tuple[np.ndarray, list[dict]]:
+    def run(u: np.ndarray, extra: bool = False) -> tuple[np.ndarray, list[dict]]:
         key = tuple(np.round(u, 12))
         if key in cache:
             return cache[key]
-        if len(cache) >= max_evaluations:
+        if len(cache) >= max_evaluations + (len(parameters) if extra else 0):
             raise _Budget
         fitted = {p.path: p.value(float(x)) for p, x in zip(parameters, u, strict=True)}
         configs = [apply_overrides(base, t.overrides | fitted) for t in targets]
@@ -199,7 +161,7 @@ def calibrate(
         measured = [s["metrics"] for s in summaries]
         residual = np.array(
             [
-                math.log(max(float(m[k]), _FLOOR) / max(v, _FLOOR))
+                math.sqrt(weights.get(k, 1.0)) * math.log(max(float(m[k]), _FLOOR) / max(v, _FLOOR))
                 for t, m in zip(targets, measured, strict=True)
                 for k, v in t.metrics.items()
             ]
@@ -213,20 +175,31 @@ def calibrate(
         return cache[key]
 
     cost_start = 0.5 * float(run(u0)[0] @ run(u0)[0])
-    message = "converged"
+    converged = False
+    simplex = [u0] + [
+        np.clip(u0 + np.where(np.arange(len(u0)) == i, _inward(u0[i]), 0.0), 0.0, 1.0)
+        for i in range(len(u0))
+    ]
     try:
-        found = least_squares(
-            lambda u: run(u)[0],
+        found = minimize(
+            lambda u: 0.5 * float(run(np.clip(u, 0.0, 1.0))[0] @ run(np.clip(u, 0.0, 1.0))[0]),
             u0,
-            bounds=(0.0, 1.0),
-            diff_step=DIFF_STEP,
-            x_scale=1.0,
-            method="trf",
+            method="Nelder-Mead",
+            bounds=[(0.0, 1.0)] * len(u0),
+            options={
+                "xatol": TOLERANCE,
+                "fatol": TOLERANCE,
+                "maxfev": max_evaluations,
+                "initial_simplex": np.array(simplex),
+            },
         )
-        message = found.message
+        converged = bool(found.success)
+        message = ("converged: " if converged else "not converged: ") + str(found.message)
     except _Budget:
-        message = f"stopped after the budget of {max_evaluations} evaluations"
+        message = f"not converged: stopped after the budget of {max_evaluations} evaluations"
     u_best = best["u"]
+    evaluations = len(cache)  # the correlation's own evaluations are not the fit's
+    correlation = _correlation(lambda u: run(u, extra=True)[0], u_best).tolist()
     values = {p.path: p.value(float(x)) for p, x in zip(parameters, u_best, strict=True)}
     measured_start, measured_fit = run(u0)[1], run(u_best)[1]
     rows = [
@@ -243,11 +216,87 @@ def calibrate(
         start,
         cost_start,
         best["cost"],
-        len(cache),
+        evaluations,
         len(cache) * len(targets),
         message,
         rows,
+        converged,
+        {k: weights.get(k, 1.0) for t in targets for k in t.metrics},
+        correlation,
     )
+
+
+def _inward(u: float) -> float:
+    """A simplex edge of :data:`SIMPLEX_STEP` from ``u``, pointing into [0, 1]."""
+    return SIMPLEX_STEP if u + SIMPLEX_STEP <= 1.0 else -SIMPLEX_STEP
+
+
+def _correlation(residual: Callable[[np.ndarray], np.ndarray], u: np.ndarray) -> np.ndarray:
+    """Correlation of the fitted parameters from a forward-difference Jacobian at ``u``
+    (steps of :data:`DIFF_STEP` inward from a bound); nan where it is singular."""
+    import numpy as np
+
+    r0 = residual(u)
+    columns = []
+    for i in range(len(u)):
+        step = DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP
+        moved = u.copy()
+        moved[i] += step
+        columns.append((residual(moved) - r0) / step)
+    jac = np.column_stack(columns)
+    try:
+        cov = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return np.full((len(u), len(u)), np.nan)
+    scale = np.sqrt(np.abs(np.diag(cov)))
+    return cov / np.outer(scale, scale)
+
+
+def leave_one_group_out(
+    base: SimulationConfig,
+    parameters: Sequence[FitParameter],
+    targets: Sequence[CalibrationTarget],
+    group: Callable[[CalibrationTarget], str],
+    evaluate_many: EvaluateMany,
+    max_evaluations: int = 20,
+    weights: dict[str, float] | None = None,
+    start_values: dict[str, float] | None = None,
+) -> list[dict]:
+    """Fit on every group but one and predict the one left out, for each group.
+
+    Returns, per group: its name, the fitted values, whether the fit converged, the
+    in-sample cost per target row of the fit and the held-out cost per row of the
+    group left out (half the sum of its weighted squared log residuals), and the
+    held-out rows (ours / target).
+    """
+    names = sorted({group(t) for t in targets})
+    folds = []
+    for name in names:
+        kept = [t for t in targets if group(t) != name]
+        held = [t for t in targets if group(t) == name]
+        fit = calibrate(
+            base,
+            parameters,
+            kept,
+            evaluate_many,
+            max_evaluations,
+            weights=weights,
+            start_values=start_values,
+        )
+        predicted = calibrate(
+            base, parameters, held, evaluate_many, 1, weights=weights, start_values=fit.values
+        )
+        folds.append(
+            {
+                "left_out": name,
+                "values": fit.values,
+                "converged": fit.converged,
+                "in_sample_cost_per_row": fit.cost / len(kept),
+                "held_out_cost_per_row": predicted.cost_start / len(held),
+                "held_out_rows": predicted.rows,
+            }
+        )
+    return folds
 
 
 def _lookup(data: dict, path: str) -> Any:
@@ -255,76 +304,3 @@ def _lookup(data: dict, path: str) -> Any:
     for part in path.split("."):
         node = node[part]
     return node
-
-
-def add_calibrate_args(p: argparse.ArgumentParser) -> None:
-    """Register the flags of ``ddc calibrate``."""
-    p.add_argument(
-        "--targets",
-        type=Path,
-        required=True,
-        help="CSV: config-path columns per run, target.<metric> columns measured",
-    )
-    p.add_argument(
-        "--fit",
-        action="append",
-        required=True,
-        metavar="PATH=LOW:HIGH",
-        help="a config field to fit within bounds (repeat for several)",
-    )
-    p.add_argument("--config", type=Path, help="JSON base config (default: the defaults)")
-    p.add_argument(
-        "--plant", choices=["ideal", "hydraulic", "lag"], help="plant of the base config"
-    )
-    p.add_argument(
-        "--max-evals",
-        type=int,
-        default=30,
-        help="evaluations (each runs every target once), default 30",
-    )
-    p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
-    p.add_argument("--out", type=Path, help="write the result as JSON here")
-    p.set_defaults(func=run_calibrate)
-
-
-def run_calibrate(args: argparse.Namespace) -> int:
-    """Run ``ddc calibrate``; print the fit and each target, ours against measured."""
-    from .sweeps import local_executor, run_many
-
-    try:
-        if not 1 <= args.max_evals <= 1000:
-            raise ValueError(f"--max-evals: must be 1..1000, got {args.max_evals}")
-        if args.workers is not None and not 1 <= args.workers <= 64:
-            raise ValueError(f"--workers: must be 1..64, got {args.workers}")
-        parameters = [parse_fit(text) for text in args.fit]
-        if not args.targets.is_file():
-            raise ValueError(f"--targets: no such file {args.targets}")
-        targets = read_targets_csv(args.targets)
-        data = json.loads(args.config.read_text()) if args.config else {}
-        if args.plant:
-            data["plant"] = data.get("plant", {}) | {"kind": args.plant}
-        base = SimulationConfig.model_validate(data)
-        with local_executor(args.workers) as pool:
-            result = calibrate(
-                base,
-                parameters,
-                targets,
-                lambda configs: run_many(configs, pool),
-                args.max_evals,
-                progress=lambda n, c: print(f"evaluation {n}: cost {c:.4g}", file=sys.stderr),
-            )
-    except (ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(
-        f"{result.message}; cost {result.cost_start:.4g} -> {result.cost:.4g} in "
-        f"{result.evaluations} evaluations ({result.runs} runs)"
-    )
-    for path, value in result.values.items():
-        print(f"{path}: {result.start[path]:.6g} -> {value:.6g}")
-    for row in result.rows:
-        cells = ", ".join(f"{k} {row['fitted'][k]:.4g} / {v:.4g}" for k, v in row["target"].items())
-        print(f"{row['overrides']}: {cells} (ours / target)")
-    if args.out:
-        args.out.write_text(json.dumps(asdict(result), indent=1))
-    return 0

@@ -10,17 +10,25 @@ from typing import TYPE_CHECKING
 
 from ..config import SystemConfig
 from ..machine import describe_machine
-from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE, tradeoff
+from .claims import (
+    SEVERAL,
+    TRACKING_E_MAX_MM,
+    TREND_THRESHOLD,
+    TUNED_TOLERANCE,
+    claim6_readings,
+    tradeoff,
+)
 from .paper_data import PAPER_SOLVE_TIME_S
+from .report_baseline import baseline_lines, energy_shape
 from .report_tables import (
     NAMES,
     calibration_lines,
+    front_lines,
     ladder_lines,
     residual_lines,
     table3_lines,
-    tuned_lines,
 )
-from .studies import CALIBRATED_FIELDS, FIG6B_SMALLEST_TS_S
+from .studies import FIG6B_BUDGET_S, FIG6B_SMALLEST_TS_S, calibrated_fields
 
 if TYPE_CHECKING:
     from .run import Reproduction
@@ -29,6 +37,7 @@ if TYPE_CHECKING:
 __all__ = ["write_report", "ladder_summary"]
 
 GOOD_SHARE = 0.9  # "DE finds the optimum": on at least this share of the problems
+RISE_KW = 0.1  # a rise of P_used with W4 larger than this is more than rounding
 
 
 def _verdict(claim) -> str:
@@ -65,10 +74,12 @@ def _claims(rep: Reproduction) -> list[str]:
         f"{TRACKING_E_MAX_MM:g} mm; the paper's worst Table 3 row reaches 9.3 mm). A trend "
         f"holds when the Spearman rank correlation over those points is at least "
         f"{TREND_THRESHOLD:g} in the claimed direction and stays so with any one point "
-        f"left out. Claim 6: each controller at its least-energy setting at the target "
-        f"error (the tuner searches e_mse within {TUNED_TOLERANCE * 100:.0f} % below it), each "
-        f"tuned run within {TUNED_TOLERANCE * 100:.0f} % of the target, and both ratios at "
-        f"least {SEVERAL:g}x.",
+        f"left out. Claim 6 is read on each family's energy-against-error front (its "
+        f"non-dominated runs): the least energy with e_mse at most the target (the paper's "
+        f"'maximum 3 mm^2'), and both ratios at least {SEVERAL:g}x there; the tuner's band "
+        f"(e_mse within {TUNED_TOLERANCE * 100:.0f} % below the target) and the energy at "
+        f"exactly the target go beside it, with the spread of PID energy over the runs next "
+        f"to the read one.",
         "",
         "| # | claim | reproduced | evidence |",
         "|---|---|---|---|",
@@ -145,18 +156,58 @@ def _differences(rep: Reproduction) -> list[str]:
         f"what a budget-limited solver gives).",
         "- PID+FSA's energy is not monotone in W4 on the default model (claim 5); on the "
         f"calibrated model the same sweep {'falls' if falls else 'does not fall'} by claim "
-        "5's rule. docs/model.md explains why (the FSA's one-step trade-off against a PID "
-        "that re-demands the force later, on this model's volumes and valve).",
+        f"5's rule. {_claim5_reason(rep.baseline['default'])} (docs/model.md).",
         "- Fig. 5's trajectory is not in the paper's text; a 38 s chain of moves and holds "
         "with the same character stands in for it.",
         "- The paper's W2 is not given; ours is the MPC1 default (docs/mpc.md).",
-        f"- Fig. 6b starts at T_s = {FIG6B_SMALLEST_TS_S:g} s, not the paper's 0.02 s: "
-        "T_H = 1 s at 0.02 s needs N = 50 steps. The exact solver accepts N = 50, but one "
-        "such run of the 38 s trajectory did not finish within 5 minutes on a 2-core "
-        "machine (load average 10; the N = 25 run at 0.04 s took 75 s there), which the "
-        "reproduction's 10-minute budget cannot hold.",
+        _fig6b_note(rep.study_rows["fig6b"]),
         "",
     ]
+
+
+def _fig6b_note(rows: list[dict]) -> str:
+    """How far Fig. 6b's anytime point is from proven optimal."""
+    first = min(rows, key=lambda r: r["value"])
+    if first["value"] != FIG6B_SMALLEST_TS_S or first.get("proven_optimal_share") is None:
+        return f"- Fig. 6b starts at T_s = {first['value']:g} s."
+    return (
+        f"- Fig. 6b starts at the paper's T_s = {FIG6B_SMALLEST_TS_S:g} s (N = 50 for T_H = "
+        f"1 s) with the exact solver in anytime mode, {FIG6B_BUDGET_S * 1e3:g} ms a step: "
+        f"{first['proven_optimal_share'] * 100:.0f} % of its steps proven optimal, worst "
+        f"gap {first['worst_gap'] * 100:.1f} % (cost above the proven lower bound); claim "
+        "2 is judged over the whole range with that point in it. Its energy and error are "
+        "those of a budget-limited solver, an upper bound on the optimum's."
+    )
+
+
+def _claim5_reason(study: dict) -> str:
+    """Claim 5's non-monotone energy against the loop's stability, from the FSA-period
+    study on the default model."""
+    periods = study["periods"]
+    longest = max(periods, key=lambda p: p["fsa_period_s"])
+    shapes = {p["fsa_period_s"]: energy_shape(p["runs"]) for p in periods}
+    margin_db = {p["fsa_period_s"]: p["margins"]["zoh_gain_margin_db"] for p in periods}
+    stable = [p["fsa_period_s"] for p in periods if p["margins"]["stable"]]
+    rising = [t for t, shape in shapes.items() if shape["largest_rise_kw"] > RISE_KW]
+    return (
+        f"The FSA-period study shows where it comes from: with the paper's "
+        f"{longest['fsa_period_s'] * 1e3:g} ms hold the sampled loop has "
+        f"{longest['margins']['zoh_gain_margin_db']:+.1f} dB / "
+        f"{longest['margins']['zoh_phase_margin_deg']:+.1f} deg of margin "
+        f"({'stable' if longest['margins']['stable'] else 'unstable'}); the loop is stable "
+        f"at {_ms(stable)}, and P_used rises by more than {RISE_KW:g} kW between "
+        f"neighbouring W4 at {_ms(rising)} ("
+        + ", ".join(
+            f"{t * 1e3:g} ms: {shapes[t]['largest_rise_kw']:.2f} kW, {margin_db[t]:+.1f} dB"
+            for t in sorted(shapes)
+        )
+        + ")"
+    )
+
+
+def _ms(periods) -> str:
+    listed = ", ".join(f"{t * 1e3:g}" for t in sorted(periods))
+    return f"{listed} ms" if listed else "none tried"
 
 
 def _control(control: dict) -> list[str]:
@@ -183,15 +234,30 @@ def _control(control: dict) -> list[str]:
     ]
 
 
+def _paper_setting(readings: dict, target: float) -> str:
+    """Claim 6's headline as one sentence: the paper's setting reproduced."""
+    pid, runs = readings["pid"].within, [readings[k].within for k in ("mpc1", "mpc2")]
+    if pid is None or None in runs:
+        return f"In the paper's setting, some family has no run with e_mse <= {target:g} mm^2."
+    ratios = " and ".join(f"{pid.p_used_kw / r.p_used_kw:.1f}x" for r in runs if r)
+    return (
+        f"In the paper's setting reproduced faithfully (PID+FSA at its 50 ms FSA period, "
+        f"default model, each family read at its least energy with e_mse <= {target:g} "
+        f"mm^2), MPC1 and MPC2 use {ratios} less energy than PID+FSA ({pid.p_used_kw:.2f} kW "
+        f"at W4 = {pid.value:g})."
+    )
+
+
 def write_report(rep: Reproduction, studies: list[Study], target: float) -> None:
     """Write ``rep.out_dir / "report.md"`` from the measured data."""
-    bounds = {p.path: (p.low, p.high) for p in CALIBRATED_FIELDS}
+    bounds = {p.path: (p.low, p.high) for p in calibrated_fields()}
     lines = _header(rep) + _claims(rep)
     lines += [
         "",
         "## Table 3 (hydraulic plant, T_H = 0.5 s, T_s = 0.1 s)",
         "",
-        "Each cell: ours / the paper's (ratio). The paper's `E_used` column is the mean "
+        "Each cell: ours / the paper's (ratio); **bold**: more than 20 % off the paper's. "
+        "The paper's `E_used` column is the mean "
         "power P_used in kW and its `e_rms` column the mean squared error in mm^2. The "
         "default model uses the assumed volumes, bulk modulus and valve; the "
         "calibrated one the values fitted below.",
@@ -209,15 +275,19 @@ def write_report(rep: Reproduction, studies: list[Study], target: float) -> None
     ]
     lines += [
         "",
-        "## Tuned to the same error",
+        "## Tuned to the same error: claim 6 on the fronts",
         "",
-        f"Each controller's one parameter scanned and refined for the least P_used with "
-        f"e_mse at most {target:g} mm^2 (the paper's 'maximum 3 mm mean squared "
-        f"error'); no monotone energy is assumed. Every run is in "
-        f"`data/tuning_history.csv`.",
+        f"Each controller's one parameter scanned and refined towards e_mse = {target:g} "
+        f"mm^2 (the paper's 'maximum 3 mm mean squared error'); no monotone energy is "
+        f"assumed. Every run is in `data/tuning_history.csv`; each family's front is its "
+        f"runs that no other run of the family beats in both energy and error. The "
+        f"headline reading is the least energy with e_mse at most {target:g} mm^2 (always "
+        f"a front run); the band and exactly-{target:g} readings stand beside it.",
         "",
     ]
-    lines += tuned_lines(rep.tuned, target)
+    readings = claim6_readings(rep.tuned, target)
+    lines += front_lines(rep.tuned, readings, target, TUNED_TOLERANCE)
+    lines += [""] + baseline_lines(rep.baseline, _paper_setting(readings, target), target)
     lines += [
         "",
         "## Energy balance",
@@ -253,8 +323,10 @@ def write_report(rep: Reproduction, studies: list[Study], target: float) -> None
         "The same closed-loop MPC problems (one exact run each, hydraulic plant, T_H = "
         "0.5 s, T_s = 0.1 s) solved by the paper's solver (scipy's differential "
         "evolution with integrality, through `MpcProblem.solve_de`) at budgets from "
-        "milliseconds to seconds a step, scored against the exact optimum. The top "
-        "rungs run fewer problems to stay within the reproduction's time.",
+        "milliseconds to seconds a step, scored against the exact optimum. Every rung "
+        "scores the same problems, drawn once from every step of the run and stratified "
+        "over the trajectory: holds, moves, and transitions (the reference starts, stops "
+        "or turns within the horizon), evenly spaced in time within each.",
         "",
     ]
     lines += ladder_lines(rep.de_ladder) + [""]

@@ -10,20 +10,26 @@ from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..calibrate import calibrate
-from ..config import CONTROLLER_LABELS, DEFAULT_TAU_F_S, PidFsaConfig, SystemConfig
+from ..calibrate import calibrate, leave_one_group_out
+from ..config import (
+    CONTROLLER_LABELS,
+    DEFAULT_TAU_F_S,
+    PidFsaConfig,
+    SystemConfig,
+)
 from ..metrics import HEADLINE_METRICS
 from ..sweeps import apply_overrides, local_executor, run_many, run_point
 from ..tuning import tune_for_error
+from .baseline import baseline_models, period_configs
 from .claims import TUNED_TOLERANCE, Claim, judge_claims
 from .control_figures import write_control_figures
-from .de_compare import DE_LADDER, de_ladder
+from .de_compare import DE_LADDER, PER_STRATUM, de_ladder
 from .figures import plot_pareto, plot_study_pair
 from .paper_data import TABLE3
 from .report import write_report
 from .studies import (
-    CALIBRATED_FIELDS,
     base_config,
+    calibrated_fields,
     studies,
     table3_configs,
     table3_targets,
@@ -41,7 +47,9 @@ ROW_FIELDS = [
     "controller_time_max_s",
 ]
 ENERGY_FIELDS = ["drawn_kj", "net_kj", "valve_loss_kj", "residual_kj"]
-QUICK_LADDER = [(10, 5, 6), (60, 15, 6), (300, 40, 2)]
+QUICK_LADDER = [(10, 5), (60, 15), (300, 40)]
+CALIBRATION_EVALUATIONS = 60  # Nelder-Mead on three fields converges in about 40-60
+FOLD_EVALUATIONS = 24  # each leave-one-family-out fit starts from the full fit
 
 
 @dataclass
@@ -60,6 +68,7 @@ class Reproduction:
     de_ladder: list[dict]
     control: dict
     claims: list[Claim]
+    baseline: dict
 
 
 def _row(summary: dict, **extra) -> dict:
@@ -67,7 +76,9 @@ def _row(summary: dict, **extra) -> dict:
     row = {**extra, "status": summary["status"]}
     row.update({k: metrics[k] for k in ROW_FIELDS})
     row.update({k: metrics["energy"][k] for k in ENERGY_FIELDS})
-    row["infeasible_steps"] = metrics.get("controller", {}).get("infeasible_steps")
+    stats = metrics.get("controller", {})
+    for key in ("infeasible_steps", "proven_optimal_share", "worst_gap"):
+        row[key] = stats.get(key)
     return row
 
 
@@ -158,20 +169,40 @@ def _calibrate(pool: Executor, quick: bool, ticks: _Progress) -> tuple[dict, lis
         return summaries
 
     base = base_config({"kind": "pid"}, "hydraulic", quick)
-    result = calibrate(
-        base, CALIBRATED_FIELDS, table3_targets(), evaluate_many, max_evaluations=3 if quick else 24
+    fields, targets = calibrated_fields(), table3_targets()
+    budget, fold_budget = (3, 2) if quick else (CALIBRATION_EVALUATIONS, FOLD_EVALUATIONS)
+    result = calibrate(base, fields, targets, evaluate_many, max_evaluations=budget)
+    folds = leave_one_group_out(
+        base,
+        fields,
+        targets,
+        lambda t: t.overrides["controller.kind"],
+        evaluate_many,
+        fold_budget,
+        start_values=result.values,
     )
     fig8 = next(s for s in studies(quick) if s.key == "fig8")
-    configs = table3_configs(quick, result.values) + [
-        apply_overrides(c, result.values) for c in fig8.configs
-    ]
-    summaries = run_many(configs, pool)
+    fig8_configs = [apply_overrides(c, result.values) for c in fig8.configs]
+    periods = period_configs(quick, result.values)
+    summaries = run_many(table3_configs(quick, result.values) + fig8_configs + periods, pool)
+    ticks.tick(len(periods))
+    fig8_end = 9 + len(fig8_configs)
     calibration = asdict(result) | {
         "fig8": [
-            _row(summary, value=v) for v, summary in zip(fig8.values, summaries[9:], strict=True)
-        ]
+            _row(summary, value=v)
+            for v, summary in zip(fig8.values, summaries[9:fig8_end], strict=True)
+        ],
+        "period_rows": _period_rows(periods, summaries[fig8_end:]),
+        "folds": folds,
     }
     return calibration, _table3_rows(summaries[:9])
+
+
+def _period_rows(configs, summaries) -> list[dict]:
+    return [
+        _row(s, fsa_period_s=c.controller.fsa_period_s, w4=c.controller.w4)
+        for c, s in zip(configs, summaries, strict=True)
+    ]
 
 
 def reproduce(
@@ -201,10 +232,12 @@ def reproduce(
     out = Path(out_dir)
     (out / "data").mkdir(parents=True, exist_ok=True)
     all_studies = studies(quick)
-    configs = [c for s in all_studies for c in s.configs] + table3_configs(quick)
-    calibration_evals = 3 if quick else 24
+    periods = period_configs(quick)
+    configs = [c for s in all_studies for c in s.configs] + table3_configs(quick) + periods
+    calibration_evals = 3 + 3 * 2 if quick else CALIBRATION_EVALUATIONS + 2 * FOLD_EVALUATIONS
     ticks = _Progress(
-        len(configs) + 3 * (10 if quick else 18) + 9 * (calibration_evals + 1), progress
+        len(configs) + len(periods) + 3 * (10 if quick else 18) + 9 * (calibration_evals + 1),
+        progress,
     )
     ladder = QUICK_LADDER if quick else DE_LADDER
     de_configs = [
@@ -213,7 +246,9 @@ def reproduce(
     ]
     pool = executor or local_executor(workers)
     try:
-        de_jobs = [pool.submit(de_ladder, c, 10 if quick else 15, ladder) for c in de_configs]
+        de_jobs = [
+            pool.submit(de_ladder, c, 2 if quick else PER_STRATUM, ladder) for c in de_configs
+        ]
         summaries = run_many(configs, pool, progress=lambda *_: ticks.tick())
         tuned = _tune(pool, quick, ticks)
         calibration, calibrated_rows = _calibrate(pool, quick, ticks)
@@ -228,7 +263,14 @@ def reproduce(
             _row(summaries[k + i], value=v) for i, v in enumerate(study.values)
         ]
         k += len(study.values)
-    table3_rows = _table3_rows(summaries[k:])
+    table3_rows = _table3_rows(summaries[k : k + 9])
+    baseline = baseline_models(
+        _period_rows(periods, summaries[k + 9 :]),
+        calibration,
+        tuned,
+        calibrated_rows,
+        TARGET_E_MSE_MM2,
+    )
     claims = judge_claims(study_rows, tuned, TARGET_E_MSE_MM2, indicative=quick)
     _write_outputs(
         out,
@@ -253,6 +295,7 @@ def reproduce(
         ladders,
         control,
         claims,
+        baseline,
     )
     (out / "data" / "results.json").write_text(
         json.dumps(
@@ -268,10 +311,29 @@ def reproduce(
                 "de_ladder": ladders,
                 "control": control,
                 "claims": [asdict(c) for c in claims],
+                "baseline": baseline,
                 "notes": {s.key: s.notes for s in all_studies},
             },
             indent=1,
         )
+    )
+    _write_csv(
+        out / "data" / "fsa_period.csv",
+        [
+            {"model": name, **row}
+            for name, study in baseline.items()
+            for period in study["periods"]
+            for row in period["runs"]
+        ],
+    )
+    _write_csv(
+        out / "data" / "fsa_period_margins.csv",
+        [
+            {"model": name, "fsa_period_s": p["fsa_period_s"], **p["margins"]}
+            | {"respects_settling": p["respects_settling"], **study["shift"]}
+            for name, study in baseline.items()
+            for p in study["periods"]
+        ],
     )
     write_report(result, all_studies, TARGET_E_MSE_MM2)
     return result
@@ -301,14 +363,22 @@ def _write_outputs(
     _write_csv(
         data / "tuning_history.csv",
         [
-            {"controller": kind, "value": v, "e_mse_mm2": e, "p_used_kw": p}
+            {"controller": kind, "value": v, "e_mse_mm2": e, "p_used_kw": p, "n_shift": n}
             for kind, row in tuned.items()
-            for v, e, p in row["history"]
+            for v, e, p, n in row["history"]
         ],
     )
     _write_csv(
         data / "de_ladder.csv",
-        [{"controller": lad["controller"], **rung} for lad in ladders for rung in lad["rungs"]],
+        [
+            {
+                "controller": lad["controller"],
+                **{k: v for k, v in rung.items() if k != "problem_ids"},
+            }
+            | {"problem_ids": " ".join(map(str, rung["problem_ids"]))}
+            for lad in ladders
+            for rung in lad["rungs"]
+        ],
     )
     by_key = {s.key: s for s in all_studies}
     plot_study_pair([by_key["fig6a"], by_key["fig6b"]], study_rows, out / "fig6.png")

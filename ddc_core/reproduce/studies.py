@@ -14,6 +14,7 @@ from ..calibrate import CalibrationTarget, FitParameter
 from ..config import (
     MAX_HORIZON_STEPS,
     SimulationConfig,
+    SystemConfig,
     TrajectoryConfig,
     TrajectorySegment,
     snap_horizon_s,
@@ -31,14 +32,17 @@ __all__ = [
     "quick_trajectory",
     "base_config",
     "tuning_plan",
-    "CALIBRATED_FIELDS",
+    "calibrated_fields",
     "FIG6B_SMALLEST_TS_S",
+    "FIG6B_BUDGET_S",
 ]
 
-# Fig. 6b starts at 0.04 s, not the paper's 0.02 s: T_H = 1 s at T_s = 0.02 s needs
-# N = 50 steps; the exact solver accepts it, but one such run of the 38 s trajectory did
-# not finish within 5 minutes (the N = 25 run at 0.04 s took 75 s, both at load 10).
-FIG6B_SMALLEST_TS_S = 0.04
+# Fig. 6b starts at the paper's 0.02 s: T_H = 1 s there needs N = 50 steps, whose exact
+# optimum can take far longer than a step, so that point runs the exact solver in
+# anytime mode with a budget of one step (20 ms); the report gives the share of its
+# steps proven optimal and its worst gap.
+FIG6B_SMALLEST_TS_S = 0.02
+FIG6B_BUDGET_S = 0.02  # anytime budget a step at the smallest T_s
 
 
 @dataclass
@@ -75,7 +79,9 @@ def studies(quick: bool) -> list[Study]:
     """Fig. 6a, 6b, 7a, 7b and 8 as lists of configs."""
     th_values = [0.1, 0.3, 0.5, 1.0] if quick else [0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0]
     ts_values = (
-        [0.05, 0.1, 0.2] if quick else [FIG6B_SMALLEST_TS_S, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
+        [0.05, 0.1, 0.2]
+        if quick
+        else [FIG6B_SMALLEST_TS_S, 0.04, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3]
     )
     w1_values = [0.0, 1e-5, 1e-4] if quick else [0.0, 2e-6, 5e-6, 1e-5, 2e-5, 5e-5, 1e-4, 2e-4]
     delta_mm = [1.0, 3.0, 10.0] if quick else [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0]
@@ -100,8 +106,14 @@ def studies(quick: bool) -> list[Study]:
                 f"T_s = {ts:g} s runs with T_H = {th:.3g} s "
                 f"(a whole number of steps, at most {MAX_HORIZON_STEPS})"
             )
+        budget = {"time_budget_s": FIG6B_BUDGET_S} if ts == FIG6B_SMALLEST_TS_S else {}
+        if budget:
+            notes.append(
+                f"T_s = {ts:g} s (N = {round(th / ts)}) runs the exact solver in anytime "
+                f"mode, {FIG6B_BUDGET_S * 1e3:g} ms a step"
+            )
         ts_configs.append(
-            base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts}, "ideal", quick)
+            base_config(mpc1 | {"horizon_s": th, "sample_time_s": ts} | budget, "ideal", quick)
         )
     fig6b = Study(
         "fig6b",
@@ -161,21 +173,34 @@ def table3_configs(quick: bool, system: dict | None = None) -> list[SimulationCo
 
 
 def table3_targets() -> list[CalibrationTarget]:
-    """Table 3 as calibration targets: each row's P_used and N_shift."""
+    """Table 3 as calibration targets: each row's P_used, N_shift, e_mse and e_max."""
     return [
-        CalibrationTarget(row, {"p_used_kw": ref[4], "n_shift": float(ref[7])})
+        CalibrationTarget(
+            row,
+            {
+                "p_used_kw": ref[4],
+                "e_mse_mm2": ref[5],
+                "e_max_mm": ref[6],
+                "n_shift": float(ref[7]),
+            },
+        )
         for row, ref in zip(table3_overrides(), TABLE3, strict=True)
     ]
 
 
-# What the paper leaves open and the energy depends on, within plausible bounds: dead
-# volume 0.25-10 L per chamber, effective bulk modulus 0.4-1.6 GPa (oil with hoses and
-# some air), valve 40-600 L/min at 5 bar.
-CALIBRATED_FIELDS = [
-    FitParameter("system.dead_volume_m3", 0.25e-3, 10e-3),
-    FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
-    FitParameter("system.valve_kv", 40 / 60e3 / 5e5**0.5, 600 / 60e3 / 5e5**0.5),
-]
+def calibrated_fields(system: SystemConfig | None = None) -> list[FitParameter]:
+    """What the paper leaves open and the energy depends on, within bounds that follow
+    its system: dead volume 0.25 L up to the smallest chamber's working volume
+    ``A_i L0`` (the paper's "short hoses": no chamber holds more dead oil than it
+    sweeps; widen it with ``ddc calibrate --fit``), effective bulk modulus 0.4-1.6 GPa
+    (oil with hoses and some air), valve 40-600 L/min at 5 bar."""
+    system = system or SystemConfig()
+    swept = min(system.chamber_areas_m2) * system.half_length_m
+    return [
+        FitParameter("system.dead_volume_m3", 0.25e-3, swept),
+        FitParameter("system.bulk_modulus_pa", 0.4e9, 1.6e9),
+        FitParameter("system.valve_kv", 40 / 60e3 / 5e5**0.5, 600 / 60e3 / 5e5**0.5),
+    ]
 
 
 def tuning_plan(quick: bool) -> list[tuple[str, str, list[float], bool]]:
