@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tests.support.dashboard_probe import ProbeClient, launch_chromium  # noqa: E402
-from web.controls import W1_SLIDER, W4_SLIDER  # noqa: E402
+from web.controls import W1_SLIDER, W4_SLIDER, format_weight  # noqa: E402
 
 RESULTS = ROOT / "bench-out" / "dashboard.json"
 SERVER_CODE = """
@@ -122,14 +122,14 @@ def stop_server(proc):
 # and the readout text that shows a position in effect.
 KNOBS = {
     "PID+FSA": (
-        "W4 (log10)",
+        "W4 slider",
         [round(0.1 * k, 1) for k in range(40)],
-        lambda pos: f"W4 {W4_SLIDER.value(pos):.3g} N/J",
+        lambda pos: f"W4 {format_weight(W4_SLIDER.value(pos))} N/J",
     ),
     "MPC1": (
-        "W1 (log10)",
+        "W1 slider",
         [round(-6.0 + 0.1 * k, 1) for k in range(50)],
-        lambda pos: f"W1 {W1_SLIDER.value(pos):.3g} 1/J",
+        lambda pos: f"W1 {format_weight(W1_SLIDER.value(pos))} 1/J",
     ),
     "MPC2": (
         "delta (mm)",
@@ -176,7 +176,7 @@ def take_screenshot(port: int, path: Path) -> None:
         page = browser.new_page(viewport={"width": 1366, "height": 768})
         page.goto(f"http://127.0.0.1:{port}")
         page.wait_for_selector("canvas", timeout=60000)
-        page.get_by_text("W4 (log10)").first.wait_for(timeout=60000)
+        page.get_by_text("W4 slider").first.wait_for(timeout=60000)
         time.sleep(12.0)
         page.evaluate(
             "document.querySelectorAll('.mantine-Notification-root').forEach(n => n.remove())"

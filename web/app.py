@@ -16,7 +16,6 @@ import time
 from collections.abc import Iterable
 
 import viser
-from viser._icons import svg_from_icon
 
 from ddc_core.config import Mpc1Config, Mpc2Config, PlantConfig, SimulationConfig
 from ddc_core.simulation import build_controller
@@ -34,6 +33,7 @@ from .session import (
     DashboardSession,
     SessionOptions,
 )
+from .viser_private import icon_svg
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
 
@@ -44,7 +44,7 @@ def warm_up() -> None:
     """Load the numba kernels of both plants and of the MPC solver, and the panel's tab
     icons (0.3 s), now rather than in the first sessions that use them."""
     for _, icon in TAB_ICONS:
-        svg_from_icon(icon)
+        icon_svg(icon)
     for kind in ("ideal", "hydraulic"):
         LiveSimulation(SimulationConfig(plant=PlantConfig(kind=kind))).advance(0.06)
     for controller in (Mpc1Config(), Mpc2Config()):

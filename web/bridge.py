@@ -24,6 +24,8 @@ from html import escape
 
 import viser
 
+from .viser_private import element_uuid
+
 __all__ = ["ClientBridge", "PANEL_CSS"]
 
 log = logging.getLogger(__name__)
@@ -36,6 +38,7 @@ PANEL_CSS = """
 _SCRIPT = r"""
 (function () {
   var infoUuid = "%(uuid)s";
+  window.ddcTyped = %(typed)s;
   function row(uuid) {
     var label = document.querySelector('label[for="' + uuid + '"]');
     return label ? label.closest('.mantine-Flex-root') : null;
@@ -60,8 +63,16 @@ _SCRIPT = r"""
     send({href: location.href, width: window.innerWidth, height: window.innerHeight,
           renderer: renderer()});
   }
+  function typedBox(el) {
+    for (var p = el.parentElement; p; p = p.parentElement) {
+      var label = p.querySelector('label[for]');
+      if (label) return window.ddcTyped.indexOf(label.htmlFor) >= 0 ? label.htmlFor : null;
+    }
+    return null;
+  }
   function sliderBox(el) {
-    if (!el || el.tagName !== 'INPUT' || !el.closest('.mantine-NumberInput-root')) return null;
+    if (!el || el.tagName !== 'INPUT') return null;
+    if (!el.closest('.mantine-NumberInput-root')) return typedBox(el);
     var p = el.parentElement;
     while (p && !p.querySelector('[role="slider"]')) p = p.parentElement;
     if (!p) return null;
@@ -114,7 +125,13 @@ class ClientBridge:
     on_info : callable
         Called with the page's ``{"href", "width", "height", "renderer"}``.
     on_typed : callable
-        Called with (slider uuid, typed text) when a number box is committed.
+        Called with (uuid, typed text) when a slider's number box, or one of
+        ``typed_boxes``, is committed.
+    typed_boxes : tuple of str
+        Uuids of text inputs whose keystrokes are held back like a number box's.
+    hidden_number_boxes : tuple of str
+        Uuids of sliders whose number box is hidden (log sliders: a box beside them
+        shows the value in its unit).
     """
 
     def __init__(
@@ -122,14 +139,24 @@ class ClientBridge:
         gui: viser.GuiApi,
         on_info: Callable[[dict], None],
         on_typed: Callable[[str, str], None],
+        typed_boxes: tuple[str, ...] = (),
+        hidden_number_boxes: tuple[str, ...] = (),
     ):
         self._on_info = on_info
         self._on_typed = on_typed
         self.info: dict = {}
         self.box = gui.add_text("ddc client", "", hint="filled in by the page's script")
-        script = escape(_SCRIPT % {"uuid": self.box._impl.uuid}, quote=True)
+        script = escape(
+            _SCRIPT % {"uuid": element_uuid(self.box), "typed": json.dumps(list(typed_boxes))},
+            quote=True,
+        )
+        hidden = "".join(
+            f'.mantine-Flex-root:has(> div > p > label[for="{uuid}"]) '
+            ".mantine-NumberInput-root { display: none; }\n"
+            for uuid in hidden_number_boxes
+        )
         self.html = gui.add_html(
-            f"<style>{PANEL_CSS}</style>"
+            f"<style>{PANEL_CSS}{hidden}</style>"
             f'<img alt="" src="data:," style="display:none" onerror="{script}">'
         )
         self.box.on_update(lambda _: self._received(self.box.value))

@@ -30,7 +30,9 @@ __all__ = [
     "W1_SLIDER",
     "W4_SLIDER",
     "ControlValues",
+    "TUNING_FIELDS",
     "config_from_controls",
+    "format_weight",
     "snap_horizon_s",
 ]
 
@@ -61,11 +63,36 @@ class LogSlider:
         return float(10.0 ** min(position, self.max_exponent))
 
     def position(self, value: float) -> float:
-        """The slider position that shows ``value`` (0 is the lowest position)."""
+        """The slider position nearest to ``value`` (0 is the lowest position)."""
         if value <= 0.0:
             return self.off_exponent
         pos = round(math.log10(value) / self.step) * self.step
         return float(min(max(pos, self.off_exponent + self.step), self.max_exponent))
+
+    @property
+    def low(self) -> float:
+        """The smallest weight above 0 that may be typed (``10 ** off_exponent``)."""
+        return float(10.0**self.off_exponent)
+
+    @property
+    def high(self) -> float:
+        """The largest weight (``10 ** max_exponent``)."""
+        return float(10.0**self.max_exponent)
+
+    def clamp(self, value: float) -> float:
+        """``value`` itself when it is 0 or within ``low..high``, else the nearer end
+        (a negative value gives 0)."""
+        if value <= 0.0:
+            return 0.0
+        return min(max(value, self.low), self.high)
+
+
+def format_weight(value: float) -> str:
+    """A weight as a sheet writes it: ``0``, ``75``, ``0.5``, ``1e-5``, ``1e4``."""
+    if value == 0.0 or 1e-3 <= abs(value) < 1e4:
+        return f"{value:.6g}"
+    mantissa, exponent = f"{value:.5e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
 
 
 # W1 weighs energy (1/J) against W2-weighted squared error; the config allows 0..1, but
@@ -88,6 +115,14 @@ class ControlValues:
     w4: float = 0.0
     plant: str = "ideal"
     trajectory: str = DEFAULT_TRAJECTORY
+
+
+# What each controller's tuning is (the fields a preset of that controller sets).
+TUNING_FIELDS: dict[str, tuple[str, ...]] = {
+    "PID+FSA": ("w4",),
+    "MPC1": ("w1", "sample_time_s", "horizon_s"),
+    "MPC2": ("delta_mm", "sample_time_s", "horizon_s"),
+}
 
 
 def config_from_controls(values: ControlValues, base: SimulationConfig) -> SimulationConfig:

@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 import viser
 import viser.transforms as tf
-from viser._messages import ViewerCameraMessage
+
+from .viser_private import ViewerCameraMessage, hand_message, on_websocket_connect
 
 __all__ = ["install_connect_at_handshake", "stand_in_camera"]
 
@@ -65,7 +66,8 @@ def install_connect_at_handshake(server: viser.ViserServer, refused: set[int]) -
     handshake callbacks in order, so a refused connection is in ``refused`` by then.
     """
 
-    @server._websock_server.on_client_connect
     async def _connect_now(conn) -> None:
         if conn.client_id not in refused:
-            await conn._handle_incoming_message(conn.client_id, stand_in_camera(server))
+            await hand_message(conn, stand_in_camera(server))
+
+    on_websocket_connect(server, _connect_now)

@@ -27,18 +27,47 @@ from dataclasses import dataclass, replace
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
-from .controls import CONTROLLER_LABELS, PLANT_KINDS, ControlValues
+from .controls import CONTROLLER_LABELS, PLANT_KINDS, TUNING_FIELDS, ControlValues, format_weight
 from .presets import TRAJECTORY_PRESETS
 
 __all__ = ["LabPreset", "LAB_PRESETS", "UrlSettings", "settings_from_url", "LEGEND"]
 
+_UNITS = {"w1": " 1/J", "w4": " N/J", "delta_mm": " mm", "sample_time_s": " s", "horizon_s": " s"}
+_NAMES = {"w1": "W1", "w4": "W4", "delta_mm": "delta", "sample_time_s": "T_s", "horizon_s": "T_H"}
+
 
 @dataclass(frozen=True)
 class LabPreset:
-    """Settings a lab task starts from: a title and the control values."""
+    """Settings a lab task starts from: a title and the control values.
+
+    A preset names a controller and its tuning (:data:`web.controls.TUNING_FIELDS`);
+    the plant and trajectory of ``values`` are the defaults, set only by a whole preset.
+    """
 
     title: str
     values: ControlValues
+
+    @property
+    def named(self) -> tuple[str, ...]:
+        """The fields this preset sets: the controller and its tuning."""
+        return ("controller",) + TUNING_FIELDS[self.values.controller]
+
+    def applied_to(self, current: ControlValues, whole: bool = False) -> ControlValues:
+        """``current`` with what the preset names; ``whole``: every value of the preset
+        (the default plant and trajectory too)."""
+        if whole:
+            return self.values
+        return replace(current, **{name: getattr(self.values, name) for name in self.named})
+
+    def summary(self, whole: bool = False) -> str:
+        """What applying the preset sets, in the page's units."""
+        v = self.values
+        tuning = ", ".join(
+            f"{_NAMES[n]} {format_weight(getattr(v, n))}{_UNITS[n]}" for n in self.named[1:]
+        )
+        if whole:
+            return f"{v.controller}, {tuning}; plant {v.plant}, trajectory {v.trajectory}"
+        return f"{v.controller}, {tuning}; plant and trajectory kept as they were"
 
 
 # The starred rows of Table 3 of "Energy Optimal Tracking Control with Discrete Fluid

@@ -8,7 +8,7 @@ import numpy as np
 import viser
 
 from .controls import ControlValues
-from .lab import LAB_PRESETS, LEGEND
+from .lab import LAB_PRESETS, LEGEND, LabPreset
 from .trials import Trial
 
 __all__ = ["TriesPanel", "LabPanel"]
@@ -98,12 +98,16 @@ class TriesPanel:
 
 
 class LabPanel:
-    """Presets (the paper's starred settings), the legend and the live-window export."""
+    """Presets (the paper's starred settings), the legend and the live-window export.
+
+    "Preset" sets the controller and its tuning only; "Whole preset" also sets the
+    plant and the trajectory. ``on_preset`` is called with (preset, whole).
+    """
 
     def __init__(
         self,
         gui: viser.GuiApi,
-        on_preset: Callable[[ControlValues], None],
+        on_preset: Callable[[LabPreset, bool], None],
         on_export: Callable[[str], None],
     ):
         titles = {p.title: p for p in LAB_PRESETS.values()}
@@ -111,7 +115,14 @@ class LabPanel:
             "Preset",
             ("-",) + tuple(titles),
             initial_value="-",
-            hint="the starred settings of the paper's Table 3",
+            hint="the starred settings of the paper's Table 3: controller and tuning only; "
+            "plant and trajectory stay as they are",
+        )
+        self.whole_preset = gui.add_dropdown(
+            "Whole preset",
+            ("-",) + tuple(titles),
+            initial_value="-",
+            hint="the same settings, and the ideal plant and the paper's 38 s trajectory",
         )
         self.export = gui.add_button_group(
             "Export window", ("CSV", "JSON"), hint="the last 10 s of samples, with e(t)"
@@ -119,9 +130,10 @@ class LabPanel:
         self.notes = gui.add_markdown("")
         gui.add_markdown(LEGEND)
 
-        def chosen(_: object) -> None:
-            if self.preset.value in titles:
-                on_preset(titles[self.preset.value].values)
+        def chosen(dropdown: viser.GuiDropdownHandle, whole: bool) -> None:
+            if dropdown.value in titles:
+                on_preset(titles[dropdown.value], whole)
 
-        self.preset.on_update(chosen)
+        self.preset.on_update(lambda _: chosen(self.preset, False))
+        self.whole_preset.on_update(lambda _: chosen(self.whole_preset, True))
         self.export.on_click(lambda e: on_export(e.target.value.lower()))

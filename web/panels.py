@@ -9,7 +9,9 @@ the "Tune" tab holds the controls, "Plots" the other charts (see
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -24,10 +26,12 @@ from .controls import (
     W1_SLIDER,
     W4_SLIDER,
     ControlValues,
+    format_weight,
     snap_horizon_s,
 )
 from .live import LiveFrame
 from .presets import TRAJECTORY_PRESETS
+from .viser_private import element_uuid
 
 __all__ = ["ControlPanel", "LivePanel", "PlotsPanel", "SPEEDS", "EXAGGERATIONS", "GRAPHICS"]
 
@@ -64,6 +68,8 @@ class ControlPanel:
         self._on_settings = on_settings
         self._on_view = on_view
         self._quiet = False
+        # viser runs each input's callbacks on a thread pool: one at a time here.
+        self._lock = threading.RLock()
         v = ControlValues()
         self.transport = gui.add_button_group(
             "Run",
@@ -75,7 +81,7 @@ class ControlPanel:
             "Controller", tuple(CONTROLLER_LABELS), initial_value=v.controller
         )
         self.w1 = gui.add_slider(
-            "W1 (log10)",
+            "W1 slider",
             min=W1_SLIDER.off_exponent,
             max=W1_SLIDER.max_exponent,
             step=W1_SLIDER.step,
@@ -86,7 +92,13 @@ class ControlPanel:
                 (-4.0, "1e-4"),
                 (W1_SLIDER.max_exponent, "1e-2"),
             ),
-            hint="MPC1 weight on energy (1/J), as log10; the leftmost position is W1 = 0",
+            hint="MPC1 weight on energy on a log scale; the leftmost position is W1 = 0",
+        )
+        self.w1_box = gui.add_text(
+            "W1 (1/J)",
+            format_weight(v.w1),
+            hint=f"MPC1 weight on energy: 0 or {W1_SLIDER.low:g}..{W1_SLIDER.high:g} 1/J, "
+            "applied on Enter",
         )
         self.delta = gui.add_slider(
             "delta (mm)",
@@ -108,14 +120,24 @@ class ControlPanel:
             hint="MPC horizon, snapped to whole steps of T_s",
         )
         self.w4 = gui.add_slider(
-            "W4 (log10)",
+            "W4 slider",
             min=W4_SLIDER.off_exponent,
             max=W4_SLIDER.max_exponent,
             step=W4_SLIDER.step,
             initial_value=W4_SLIDER.position(v.w4),
             marks=((W4_SLIDER.off_exponent, "0"), (1.0, "10"), (2.0, "100"), (4.0, "1e4")),
-            hint="PID+FSA weight on shift loss (N/J), as log10; the leftmost position is 0",
+            hint="PID+FSA weight on shift loss on a log scale; the leftmost position is 0",
         )
+        self.w4_box = gui.add_text(
+            "W4 (N/J)",
+            format_weight(v.w4),
+            hint=f"PID+FSA weight on shift loss: 0 or {W4_SLIDER.low:g}..{W4_SLIDER.high:g} "
+            "N/J, applied on Enter",
+        )
+        # The exact weights in effect: typed values are kept as typed, the sliders only
+        # show the nearest of their positions.
+        self.weights = {"w1": v.w1, "w4": v.w4}
+        self.weight_controls = {"w1": (self.w1, self.w1_box), "w4": (self.w4, self.w4_box)}
         self.message = gui.add_markdown("")
         self.plant = gui.add_dropdown("Plant", PLANT_KINDS, initial_value=v.plant)
         self.trajectory = gui.add_dropdown(
@@ -133,19 +155,24 @@ class ControlPanel:
             "(auto: low when the browser renders WebGL in software)",
         )
         self.graphics_note = gui.add_markdown("")
-        self.sliders = {s._impl.uuid: s for s in (self.w1, self.delta, self.ts, self.th, self.w4)}
+        self.sliders = {element_uuid(s): s for s in (self.delta, self.ts, self.th)}
+        self.weight_boxes = {
+            element_uuid(box): name for name, (_, box) in self.weight_controls.items()
+        }
         self._sync_visibility()
         for handle in (
             self.controller,
-            self.w1,
             self.delta,
             self.ts,
             self.th,
-            self.w4,
             self.plant,
             self.trajectory,
         ):
-            handle.on_update(lambda _: self._settings_changed())
+            handle.on_update(self._callback(self._settings_changed))
+        for name, (slider, box) in self.weight_controls.items():
+            slider.on_update(self._callback(self._weight_slider_moved, name))
+            # Without the page script (or from a protocol client) the box's own updates.
+            box.on_update(self._callback(self._weight_box_changed, name))
         self.transport.on_click(
             lambda e: on_transport(
                 {"Pause": "pause", "Play": "play"}.get(e.target.value, e.target.value.lower())
@@ -158,30 +185,28 @@ class ControlPanel:
         """The settings the controls show now."""
         return ControlValues(
             controller=self.controller.value,
-            w1=W1_SLIDER.value(self.w1.value),
+            w1=self.weights["w1"],
             delta_mm=float(self.delta.value),
             sample_time_s=float(self.ts.value),
             horizon_s=snap_horizon_s(self.th.value, self.ts.value),
-            w4=W4_SLIDER.value(self.w4.value),
+            w4=self.weights["w4"],
             plant=self.plant.value,
             trajectory=self.trajectory.value,
         )
 
     def set_values(self, values: ControlValues) -> None:
         """Move every control to ``values`` and apply them once."""
-        self._quiet = True
-        try:
-            _assign(self.controller, values.controller)
-            _assign(self.w1, W1_SLIDER.position(values.w1))
-            _assign(self.delta, values.delta_mm)
-            _assign(self.ts, values.sample_time_s)
-            _assign(self.th, values.horizon_s)
-            _assign(self.w4, W4_SLIDER.position(values.w4))
-            _assign(self.plant, values.plant)
-            _assign(self.trajectory, values.trajectory)
-        finally:
-            self._quiet = False
-        self._settings_changed()
+        with self._lock:
+            with self._quietly():
+                _assign(self.controller, values.controller)
+                self._show_weight("w1", values.w1)
+                _assign(self.delta, values.delta_mm)
+                _assign(self.ts, values.sample_time_s)
+                _assign(self.th, values.horizon_s)
+                self._show_weight("w4", values.w4)
+                _assign(self.plant, values.plant)
+                _assign(self.trajectory, values.trajectory)
+            self._settings_changed()
 
     def set_view(self, speed: str | None = None, graphics: str | None = None) -> None:
         """Set the speed and graphics dropdowns (URL parameters)."""
@@ -191,16 +216,20 @@ class ControlPanel:
             _assign(self.graphics, graphics)
 
     def apply_typed(self, uuid: str, text: str) -> None:
-        """A value typed into a slider's box: applied if it is a number, clamped to the
-        slider's range; the message says what happened in the slider's units."""
+        """A value typed into a slider's or a weight's box: applied if it is a number,
+        clamped to the allowed range; the message says what happened in its units."""
+        with self._lock:
+            self._apply_typed(uuid, text)
+
+    def _apply_typed(self, uuid: str, text: str) -> None:
+        if uuid in self.weight_boxes:
+            self._weight_typed(self.weight_boxes[uuid], text)
+            return
         slider = self.sliders.get(uuid)
         if slider is None:
             return
         label, unit = _label_and_unit(slider.label)
-        try:
-            typed = float(text.strip().replace(",", "."))
-        except ValueError:
-            typed = math.nan
+        typed = _parse_number(text)
         if not math.isfinite(typed):
             self.message.content = (
                 f"**{label}:** {text.strip()[:20]!r} is not a number; kept {slider.value:g}{unit}"
@@ -216,6 +245,75 @@ class ControlPanel:
             self.message.content = ""
         _assign(slider, value)
 
+    def _weight_typed(self, name: str, text: str) -> None:
+        slider, box = self.weight_controls[name]
+        scale = W1_SLIDER if name == "w1" else W4_SLIDER
+        label, unit = _label_and_unit(box.label)
+        typed = _parse_number(text)
+        if not math.isfinite(typed):
+            kept = format_weight(self.weights[name])
+            self.message.content = (
+                f"**{label}:** {text.strip()[:20]!r} is not a number; kept {kept}{unit}"
+            )
+            with self._quietly():
+                _assign(box, kept)
+            return
+        value = scale.clamp(typed)
+        if value != typed:
+            self.message.content = (
+                f"**{label}:** {format_weight(typed)}{unit} is not 0 or within "
+                f"{format_weight(scale.low)}..{format_weight(scale.high)}{unit}; "
+                f"set to {format_weight(value)}{unit}"
+            )
+        else:
+            self.message.content = ""
+        with self._quietly():
+            self._show_weight(name, value)
+        self._settings_changed()
+
+    def _callback(self, method: Callable[..., None], *args: Any) -> Callable[[Any], None]:
+        """An input callback that runs ``method(*args)`` holding the panel's lock."""
+
+        def run(_: Any) -> None:
+            with self._lock:
+                method(*args)
+
+        return run
+
+    @contextmanager
+    def _quietly(self) -> Iterator[None]:
+        """Move controls without their callbacks applying anything."""
+        with self._lock:
+            before, self._quiet = self._quiet, True
+            try:
+                yield
+            finally:
+                self._quiet = before
+
+    def _weight_box_changed(self, name: str) -> None:
+        if not self._quiet:
+            self._weight_typed(name, self.weight_controls[name][1].value)
+
+    def _weight_slider_moved(self, name: str) -> None:
+        slider, box = self.weight_controls[name]
+        scale = W1_SLIDER if name == "w1" else W4_SLIDER
+        # viser runs callbacks late and out of order: a slider already at the position
+        # of the weight in effect leaves that (possibly typed) weight as it is.
+        if self._quiet or slider.value == scale.position(self.weights[name]):
+            return
+        self.weights[name] = scale.value(slider.value)
+        with self._quietly():
+            _assign(box, format_weight(self.weights[name]))
+        self._settings_changed()
+
+    def _show_weight(self, name: str, value: float) -> None:
+        """Hold ``value`` exactly; its box shows it, its slider the nearest position."""
+        slider, box = self.weight_controls[name]
+        scale = W1_SLIDER if name == "w1" else W4_SLIDER
+        self.weights[name] = value
+        _assign(box, format_weight(value))
+        _assign(slider, scale.position(value))
+
     def show_playing(self, playing: bool) -> None:
         """Label the play/pause button for the present state."""
         options = ("Pause" if playing else "Play", "Step", "Reset", "Defaults")
@@ -228,11 +326,8 @@ class ControlPanel:
         self._sync_visibility()
         values = self.values()
         if abs(self.th.value - values.horizon_s) > 1e-9:  # show the horizon that applies
-            self._quiet = True
-            try:
+            with self._quietly():
                 _assign(self.th, values.horizon_s)
-            finally:
-                self._quiet = False
         self._on_settings(values)
 
     def _view_changed(self) -> None:
@@ -244,10 +339,18 @@ class ControlPanel:
 
     def _sync_visibility(self) -> None:
         kind = CONTROLLER_LABELS[self.controller.value]
-        self.w1.visible = kind == "mpc1"
+        self.w1.visible = self.w1_box.visible = kind == "mpc1"
         self.delta.visible = kind == "mpc2"
         self.ts.visible = self.th.visible = kind != "pid"
-        self.w4.visible = kind == "pid"
+        self.w4.visible = self.w4_box.visible = kind == "pid"
+
+
+def _parse_number(text: str) -> float:
+    """The number in ``text`` (a decimal comma allowed), NaN when there is none."""
+    try:
+        return float(text.strip().replace(",", "."))
+    except ValueError:
+        return math.nan
 
 
 def _series(series: tuple[dict, ...]) -> Any:
@@ -261,19 +364,19 @@ def _assign(handle: Any, value: Any) -> None:
 
 
 def _label_and_unit(label: str) -> tuple[str, str]:
-    """("delta", " mm") from "delta (mm)"; log10 sliders have no unit."""
+    """("delta", " mm") from "delta (mm)"."""
     name, _, unit = label.partition(" (")
     unit = unit.rstrip(")")
-    return name, "" if unit in ("", "log10") else f" {unit}"
+    return name, f" {unit}" if unit else ""
 
 
 def _tuning(frame: LiveFrame) -> str:
     c = frame.config.controller
     if c.kind == "pid":
-        return f"W4 {c.w4:.3g} N/J"
+        return f"W4 {format_weight(c.w4)} N/J"
     steps = f"T_s {c.sample_time_s:g} s, T_H {c.horizon_s:g} s"
     if c.kind == "mpc1":
-        return f"W1 {c.w1:.3g} 1/J, {steps}"
+        return f"W1 {format_weight(c.w1)} 1/J, {steps}"
     return f"delta {c.delta_m * 1e3:g} mm, {steps}"
 
 

@@ -31,7 +31,7 @@ from ddc_core.errors import format_validation_error
 from .bridge import ClientBridge
 from .controls import ControlValues, config_from_controls
 from .export import trials_csv, trials_json, window_csv, window_json
-from .lab import settings_from_url
+from .lab import LabPreset, settings_from_url
 from .lab_panel import LabPanel, TriesPanel
 from .live import ControllerFactory, LiveSimulation
 from .panels import ControlPanel, LivePanel, PlotsPanel
@@ -39,6 +39,7 @@ from .runs import RunsClient, RunsPoller
 from .runs_panel import RunsPanel
 from .scene import DdcScene
 from .trials import TrialTracker
+from .viser_private import element_uuid
 
 __all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT", "TAB_ICONS"]
 
@@ -170,8 +171,16 @@ class DashboardSession:
                     self.touch,
                 )
             with tabs.add_tab("Lab", icons["Lab"]):
-                self.lab = LabPanel(gui, self._apply_values, self._export_window)
-            self.bridge = ClientBridge(gui, self._on_info, self._on_typed)
+                self.lab = LabPanel(gui, self._apply_preset, self._export_window)
+            self.bridge = ClientBridge(
+                gui,
+                self._on_info,
+                self._on_typed,
+                typed_boxes=tuple(self.controls.weight_boxes),
+                hidden_number_boxes=tuple(
+                    element_uuid(slider) for slider, _ in self.controls.weight_controls.values()
+                ),
+            )
         client.camera.on_update(lambda _: self.touch())
         self._thread = threading.Thread(
             target=self._loop, daemon=True, name=f"ddc-session-{client.client_id}"
@@ -199,10 +208,24 @@ class DashboardSession:
             self._values_of[version] = values
             self._requested_at[version] = time.perf_counter()
 
+    def _values_of_version(self, version: int) -> ControlValues:
+        """The controls behind settings ``version`` (in effect); older ones are dropped,
+        so that the map holds only what is in effect or queued."""
+        with self._requests_lock:
+            for old in [v for v in self._values_of if v < version]:
+                del self._values_of[old]
+            return self._values_of.get(version, ControlValues())
+
     def _apply_values(self, values: ControlValues) -> None:
         """Presets, "Back to try", "Defaults" and URL parameters: all controls at once."""
         self.touch()
         self.controls.set_values(values)
+
+    def _apply_preset(self, preset: LabPreset, whole: bool) -> None:
+        """A Lab-tab preset: the controller and its tuning, or (whole) every setting."""
+        self._apply_values(preset.applied_to(self.controls.values(), whole))
+        kind = "Whole preset" if whole else "Preset"
+        self.lab.notes.content = f"**{kind} applied:** {preset.summary(whole)}"
 
     def _on_typed(self, uuid: str, text: str) -> None:
         self.touch()
@@ -380,7 +403,7 @@ class DashboardSession:
                     self.scene.update(frame)
             if plot:
                 history = sim.history()
-                values = self._values_of.get(frame.settings_version, ControlValues())
+                values = self._values_of_version(frame.settings_version)
                 n_trials = len(self.trials.trials)
                 self.trials.observe(frame, history, values)
                 self.live.update_error(frame, history)

@@ -23,7 +23,7 @@ def open_tab(context, dashboard, expected_sessions):
     page.wait_for_selector("canvas", timeout=30000)
     # viser counts a client as connected after its first camera message, not on load.
     wait_until(lambda: len(dashboard.sessions) == expected_sessions, what="session")
-    page.get_by_text("W4 (log10)").first.wait_for(timeout=30000)
+    page.get_by_text("W4 (N/J)").first.wait_for(timeout=30000)
     return page
 
 
@@ -68,7 +68,7 @@ def test_dashboard_renders_tunes_and_keeps_tabs_apart(tmp_path):
                 lambda: session_1.simulation.controller.w4 == pytest.approx(1e4),
                 what="W4 = 1e4 in the session's controller",
             )
-            first.get_by_text("W4 1e+04 N/J").first.wait_for(timeout=10000)
+            first.get_by_text("W4 1e4 N/J").first.wait_for(timeout=10000)
 
             # A second tab is its own session with its own controller and clock.
             second = open_tab(context, dashboard, 2)

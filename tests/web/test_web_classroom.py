@@ -63,6 +63,14 @@ def clear_and_type(page, box, text: str) -> None:
         box.press(key)
 
 
+def input_of(page, handle):
+    """The input element of the GUI element ``handle`` (found by its label's ``for``)."""
+    from web.viser_private import element_uuid
+
+    label = page.locator(f'label[for="{element_uuid(handle)}"]')
+    return page.locator(".mantine-Flex-root", has=label).last.locator("input").first
+
+
 def in_viewport(page, locator, height):
     box = locator.bounding_box()
     return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height
@@ -72,11 +80,11 @@ def test_controls_and_readouts_share_one_viewport(browser, dashboard):
     d = dashboard()
     page = open_page(browser, d.url, 1366, 768)
     try:
-        page.get_by_text("W4 (log10)").first.wait_for(timeout=30000)
+        page.get_by_text("W4 (N/J)").first.wait_for(timeout=30000)
         for thing in (
             page.get_by_text("e_rms").first,
             page.get_by_text("in effect:").first,
-            page.get_by_text("W4 (log10)").first,
+            page.get_by_text("W4 (N/J)").first,
             page.locator('[role="slider"]').first,
             page.get_by_text("tracking error e = x_ref - x").first,
         ):
@@ -106,7 +114,7 @@ def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard
         )
         frame = page.frame_locator("iframe")
         frame.get_by_text("in effect:").first.wait_for(timeout=60000)
-        for text in ("e_rms", "in effect:", "W4 (log10)"):
+        for text in ("e_rms", "in effect:", "W4 (N/J)"):
             box = frame.get_by_text(text).first.bounding_box()
             assert box is not None and box["y"] + box["height"] <= 900, text
     finally:
@@ -160,6 +168,35 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
         clear_and_type(page, box, "7")
         page.get_by_text("Controller").first.click()
         page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=30000)
+    finally:
+        page.close()
+
+
+def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser, dashboard):
+    d = dashboard()
+    page = open_page(browser, d.url + "/?plant=hydraulic")
+    try:
+        session = newest_session(d)
+        page.get_by_text("in effect: PID W4 0 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        wait_until(lambda: session.scene is not None, what="scene built")
+        box = input_of(page, session.controls.w4_box)
+        assert box.input_value() == "0"
+        clear_and_type(page, box, "75")
+        box.press("Enter")
+        page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        assert session.simulation.config.controller.w4 == 75.0
+        assert box.input_value() == "75"
+
+        # The paper's PID+FSA preset, from MPC2 on the hydraulic plant: W4 75 N/J exactly,
+        # and the plant stays hydraulic.
+        session.controls.controller.value = "MPC2"
+        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
+        page.get_by_role("tab", name="Lab").click()
+        input_of(page, session.lab.preset).click()
+        page.get_by_role("option", name="PID+FSA, W4 = 75 N/J (paper, starred)").click()
+        page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        page.get_by_text("plant and trajectory kept as they were").first.wait_for(timeout=30000)
+        assert session.simulation.config.plant.kind == "hydraulic"
     finally:
         page.close()
 

@@ -116,3 +116,54 @@ def test_the_plant_choice_lists_every_plant_kind_of_the_config():
         assert (
             config_from_controls(ControlValues(plant=kind), SimulationConfig()).plant.kind == kind
         )
+
+
+@pytest.mark.parametrize("typed", [0.0, 10.0, 75.0, 180.0, 500.0])
+def test_the_sheets_w4_values_are_kept_exactly(typed):
+    assert W4_SLIDER.clamp(typed) == typed
+    cfg = config_from_controls(ControlValues(controller="PID+FSA", w4=typed), SimulationConfig())
+    assert cfg.controller.w4 == typed
+
+
+@pytest.mark.parametrize("typed", [0.0, 1e-6, 1e-5, 5e-5])
+def test_the_sheets_w1_values_are_kept_exactly(typed):
+    assert W1_SLIDER.clamp(typed) == typed
+    cfg = config_from_controls(ControlValues(controller="MPC1", w1=typed), SimulationConfig())
+    assert cfg.controller.w1 == typed
+
+
+def test_weights_outside_the_range_clamp_to_its_ends_and_zero_stays_zero():
+    assert W4_SLIDER.clamp(2e4) == 1e4 and W4_SLIDER.clamp(0.01) == pytest.approx(0.1)
+    assert W4_SLIDER.clamp(-3.0) == 0.0
+    assert W1_SLIDER.clamp(1e-9) == pytest.approx(1e-8) and W1_SLIDER.clamp(0.5) == 1e-2
+
+
+def test_weights_are_written_as_on_the_sheets():
+    from web.controls import format_weight
+
+    assert [format_weight(v) for v in (0.0, 75.0, 180.0, 1e-5, 5e-5, 1e-6)] == [
+        "0",
+        "75",
+        "180",
+        "1e-5",
+        "5e-5",
+        "1e-6",
+    ]
+    assert float(format_weight(1e-5)) == 1e-5
+
+
+def test_a_preset_sets_only_the_controller_and_its_tuning():
+    from web.lab import LAB_PRESETS
+
+    current = ControlValues(
+        controller="MPC2", delta_mm=7.0, plant="hydraulic", trajectory="steps +-50 mm (16 s)"
+    )
+    pid = LAB_PRESETS["paper-pid"].applied_to(current)
+    assert (pid.controller, pid.w4) == ("PID+FSA", 75.0)
+    assert (pid.plant, pid.trajectory, pid.delta_mm) == ("hydraulic", current.trajectory, 7.0)
+    assert "plant and trajectory kept" in LAB_PRESETS["paper-pid"].summary()
+    mpc1 = LAB_PRESETS["paper-mpc1"].applied_to(current)
+    assert (mpc1.controller, mpc1.w1, mpc1.plant) == ("MPC1", 1e-5, "hydraulic")
+    whole = LAB_PRESETS["paper-pid"].applied_to(current, whole=True)
+    assert whole == ControlValues(controller="PID+FSA", w4=75.0)
+    assert "plant ideal" in LAB_PRESETS["paper-pid"].summary(whole=True)

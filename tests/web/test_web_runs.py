@@ -116,7 +116,7 @@ def test_submit_button_posts_the_session_settings_and_the_panel_lists_the_run(fa
     dashboard = Dashboard("127.0.0.1", 0, api_url=url, runs_period_s=0.3)
     probe = ProbeClient(f"ws://127.0.0.1:{dashboard.port}")
     try:
-        probe.set_value("W4 (log10)", 2.0)
+        probe.set_value("W4 slider", 2.0)
         probe.wait_for_markdown("W4 100 N/J")
         probe.set_value("Submit run", True)
         probe.wait_for_markdown("submitted run")

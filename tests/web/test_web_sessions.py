@@ -47,7 +47,7 @@ def test_each_client_gets_its_own_independent_session(dashboard):
         wait_until(lambda: len(d.sessions) == 2, what="two sessions")
         sa, sb = (d.sessions[k] for k in sorted(d.sessions))
         assert sa.simulation is not sb.simulation
-        a.set_value("W4 (log10)", 2.0)
+        a.set_value("W4 slider", 2.0)
         wait_until(lambda: sa.simulation.controller.w4 == pytest.approx(100.0), what="W4")
         b.set_value("Plant", "hydraulic")
         wait_until(lambda: sb.simulation.plant.kind == "hydraulic", what="plant")
@@ -96,7 +96,7 @@ def test_an_idle_session_ends_and_frees_its_slot(dashboard):
         # Input keeps a session alive past the timeout...
         for _ in range(3):
             time.sleep(0.8)
-            a.set_value("W4 (log10)", 1.0)
+            a.set_value("W4 slider", 1.0)
         assert session_a.alive and d.sessions == {min(d.sessions): session_a}
         # ...without input it ends, says so, and the waiting tab gets the slot.
         assert "No input for" in a.wait_for_markdown("Session ended", timeout_s=10)
@@ -239,7 +239,7 @@ def test_settings_reach_the_screen_and_latency_is_recorded(dashboard):
     probe = connect(d)
     try:
         session = newest_session(d)
-        probe.set_value("W4 (log10)", 1.0)
+        probe.set_value("W4 slider", 1.0)
         probe.wait_for_markdown("W4 10 N/J")
         wait_until(lambda: len(session.latencies_s) >= 1, what="latency")
         assert 0 < session.latencies_s[-1] < 5
@@ -256,12 +256,69 @@ def test_mpc_controls_reach_the_session_controller(dashboard):
         probe.set_value("Controller", "MPC1")
         wait_until(lambda: isinstance(sim.controller, Mpc), what="MPC1 built")
         mpc = sim.controller
-        probe.set_value("W1 (log10)", -3.0)
+        probe.set_value("W1 slider", -3.0)
         wait_until(lambda: mpc.config.w1 == pytest.approx(1e-3), what="W1 live")
         assert sim.controller is mpc  # updated, not rebuilt
         probe.set_value("T_s (s)", 0.05)
         wait_until(lambda: sim.controller.sample_time_s == 0.05, what="T_s rebuild")
         assert sim.controller is not mpc and sim.config.controller.w1 == pytest.approx(1e-3)
         assert "T_s 0.05 s" in probe.wait_for_markdown("T_s 0.05 s")
+    finally:
+        probe.close()
+
+
+def test_a_typed_weight_applies_exactly_in_its_unit(dashboard):
+    d = dashboard()
+    probe = connect(d)
+    try:
+        session = newest_session(d)
+        probe.set_value("W4 (N/J)", "75")
+        wait_until(lambda: session.simulation.controller.w4 == 75.0, what="W4 = 75 N/J")
+        assert "W4 75 N/J" in probe.wait_for_markdown("W4 75 N/J")
+        assert session.controls.w4.value == pytest.approx(1.9)  # the slider: nearest position
+        probe.set_value("W4 (N/J)", "2e5")
+        probe.wait_for_markdown("2e5 N/J is not 0 or within 0.1..1e4 N/J; set to 1e4 N/J")
+        wait_until(lambda: session.simulation.controller.w4 == 1e4, what="W4 clamped")
+        probe.set_value("W4 (N/J)", "0")
+        wait_until(lambda: session.simulation.controller.w4 == 0.0, what="W4 = 0")
+        assert session.controls.w4_box.value == "0"
+    finally:
+        probe.close()
+
+
+def test_a_preset_keeps_the_plant_and_a_whole_preset_sets_it(dashboard):
+    d = dashboard()
+    probe = connect(d)
+    try:
+        sim = newest_session(d).simulation
+        probe.set_value("Plant", "hydraulic")
+        wait_until(lambda: sim.plant.kind == "hydraulic", what="hydraulic plant")
+        title = "PID+FSA, W4 = 75 N/J (paper, starred)"
+        probe.set_value("Preset", title)
+        wait_until(lambda: sim.config.controller.w4 == 75.0, what="preset W4")
+        assert sim.plant.kind == "hydraulic"
+        probe.wait_for_markdown("plant and trajectory kept")
+        probe.set_value("Whole preset", title)
+        wait_until(lambda: sim.plant.kind == "ideal", what="whole preset's plant")
+        assert sim.config.controller.w4 == 75.0
+    finally:
+        probe.close()
+
+
+def test_a_session_keeps_no_record_per_settings_change(dashboard):
+    d = dashboard()
+    probe = connect(d)
+    try:
+        session = newest_session(d)
+        for k in range(40):
+            probe.set_value("W4 slider", round(0.1 * (k % 30), 1))
+        wait_until(
+            lambda: session.simulation.config.controller.w4 == pytest.approx(10**0.9),
+            what="the last slider position in effect",
+        )
+        probe.set_value("W4 (N/J)", "180")
+        wait_until(lambda: session.simulation.config.controller.w4 == 180.0, what="W4 180")
+        wait_until(lambda: len(session._values_of) == 1, what="old settings dropped")
+        assert session._values_of[max(session._values_of)].w4 == 180.0
     finally:
         probe.close()
