@@ -24,6 +24,8 @@ microseconds and every later one at once.
 from __future__ import annotations
 
 import gc
+import heapq
+import math
 import time
 
 import numpy as np
@@ -64,14 +66,23 @@ class Mpc:
         self._predicted: np.ndarray | None = None
         self.last_problem: MpcProblem | None = None
         self.last_result: SolveResult | None = None
+        # Per-step solve times and nodes (solve_times_s, nodes_per_step); everything
+        # stats() reports is kept as a running aggregate, so that it costs O(1).
         self._solve_times: list[float] = []
-        self._prediction_errors: list[float] = []
         self._nodes: list[int] = []
+        self._solve_median = _RunningMedian()
+        self._solve_time_max = 0.0
+        self._nodes_total = 0
+        self._nodes_max = 0
         self._infeasible = 0
         self._unproven = 0
         self._worst_gap = 0.0
-        self._step_times: list[float] = []
-        self._step_cpu_times: list[float] = []
+        self._step_time_max: float | None = None
+        self._overruns = 0
+        self._overruns_descheduled = 0
+        self._prediction_n = 0
+        self._prediction_sum_sq = 0.0
+        self._prediction_max = 0.0
         self._stop[0] = 0
         if self.config.solver == "exact":  # load the compiled kernel before the first step
             n = self.model.horizon_steps
@@ -134,22 +145,31 @@ class Mpc:
         if model is None:
             raise RuntimeError("Mpc.step: call reset() first")
         if self._predicted is not None:
-            self._prediction_errors.append(state.x_m - self._predicted[0])
+            error = abs(state.x_m - self._predicted[0])
+            self._prediction_n += 1
+            self._prediction_sum_sq += error * error
+            self._prediction_max = max(self._prediction_max, error)
         problem = MpcProblem.from_reference(
             model, t_s, state.x_m, state.v_m_s, state.level, reference
         )
         t0 = time.perf_counter()
         result = self._solve(problem, start)
-        self._solve_times.append(time.perf_counter() - t0)
+        solve_time = time.perf_counter() - t0
+        self._solve_times.append(solve_time)
+        self._solve_median.add(solve_time)
+        self._solve_time_max = max(self._solve_time_max, solve_time)
         self.last_problem = problem
         self._record(result)
         first = int(result.levels[0])
         self._plan = result.levels
         f = model.forces_n[first - 1]
         self._predicted = model.a @ problem.state + model.b * f
-        self._step_times.append(time.perf_counter() - start)
-        if timed:
-            self._step_cpu_times.append(time.thread_time() - cpu_start)
+        step_time = time.perf_counter() - start
+        self._step_time_max = max(self._step_time_max or 0.0, step_time)
+        budget = self.config.time_budget_s
+        if budget and step_time > budget:
+            self._overruns += 1
+            self._overruns_descheduled += time.thread_time() - cpu_start <= budget
         return first
 
     def budget_reserve_s(self) -> float:
@@ -182,6 +202,8 @@ class Mpc:
     def _record(self, result: SolveResult) -> None:
         self.last_result = result
         self._nodes.append(result.nodes)
+        self._nodes_total += int(result.nodes)
+        self._nodes_max = max(self._nodes_max, int(result.nodes))
         self._infeasible += result.infeasible
         if result.solver == "exact" and not result.optimal:
             self._unproven += 1
@@ -212,34 +234,63 @@ class Mpc:
         core.
         ``prediction_error_*``: next measured position minus the model's one-step
         prediction (the load model against the plant actually run).
+
+        Every figure is a running aggregate kept step by step (the median by two
+        heaps), so a call costs the same however long the run has been.
         """
-        times, nodes = self.solve_times_s, self.nodes_per_step
-        errors = np.abs(np.asarray(self._prediction_errors))
-        step_times = np.asarray(self._step_times)
+        steps = len(self._solve_times)
         budget = self.config.time_budget_s
-        over = step_times > budget if budget else np.zeros(step_times.size, dtype=bool)
-        cpu_times = np.asarray(self._step_cpu_times)
-        exact = self.config.solver == "exact" and times.size
+        exact = self.config.solver == "exact" and steps
+        n_pred = self._prediction_n
         return {
             "kind": self.config.kind,
             "solver": self.config.solver,
             "horizon_steps": self.model.horizon_steps if self.model else 0,
-            "steps": int(len(times)),
-            "nodes_total": int(nodes.sum()),
-            "nodes_max": int(nodes.max()) if nodes.size else 0,
-            "solve_time_median_s": float(np.median(times)) if times.size else None,
-            "solve_time_max_s": float(times.max()) if times.size else None,
+            "steps": steps,
+            "nodes_total": self._nodes_total,
+            "nodes_max": self._nodes_max,
+            "solve_time_median_s": self._solve_median.value,
+            "solve_time_max_s": self._solve_time_max if steps else None,
             "infeasible_steps": int(self._infeasible),
             "unproven_steps": int(self._unproven),
             "worst_gap": float(self._worst_gap),
-            "proven_optimal_share": 1.0 - self._unproven / times.size if exact else None,
+            "proven_optimal_share": 1.0 - self._unproven / steps if exact else None,
             "time_budget_s": budget,
-            "step_time_max_s": float(step_times.max()) if step_times.size else None,
-            "budget_overruns": int(over.sum()),
-            "budget_overruns_descheduled": int((over & (cpu_times <= budget)).sum())
-            if budget
-            else 0,
+            "step_time_max_s": self._step_time_max,
+            "budget_overruns": self._overruns,
+            "budget_overruns_descheduled": self._overruns_descheduled if budget else 0,
             "cancelled": self.cancelled,
-            "prediction_error_rms_m": float(np.sqrt(np.mean(errors**2))) if errors.size else 0.0,
-            "prediction_error_max_m": float(errors.max()) if errors.size else 0.0,
+            "prediction_error_rms_m": math.sqrt(self._prediction_sum_sq / n_pred)
+            if n_pred
+            else 0.0,
+            "prediction_error_max_m": self._prediction_max,
         }
+
+
+class _RunningMedian:
+    """The exact median of the values added so far, as ``np.median`` gives it: two
+    heaps hold the lower and the upper half (O(log n) to add, O(1) to read)."""
+
+    def __init__(self) -> None:
+        self._low: list[float] = []  # negated: a max-heap of the lower half
+        self._high: list[float] = []
+
+    def add(self, value: float) -> None:
+        """Take one more value."""
+        if self._low and value > -self._low[0]:
+            heapq.heappush(self._high, value)
+        else:
+            heapq.heappush(self._low, -value)
+        if len(self._low) > len(self._high) + 1:
+            heapq.heappush(self._high, -heapq.heappop(self._low))
+        elif len(self._high) > len(self._low):
+            heapq.heappush(self._low, -heapq.heappop(self._high))
+
+    @property
+    def value(self) -> float | None:
+        """The median, None before the first value."""
+        if not self._low:
+            return None
+        if len(self._low) > len(self._high):
+            return -self._low[0]
+        return (-self._low[0] + self._high[0]) / 2.0

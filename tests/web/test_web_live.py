@@ -237,3 +237,37 @@ def test_a_controller_that_cannot_be_built_is_status_error_not_a_dead_thread():
     live.request(live.config.model_copy(update={"controller": Mpc2Config()}))
     live.advance(0.6)
     assert live.status == "error" and "no MPC2 today" in live.message
+
+
+@pytest.mark.slow
+def test_a_frame_costs_the_same_after_100000_mpc_steps_as_after_100():
+    """Whole-history work per frame would make the long session's frames dearer: the
+    two sessions' frames are timed in turns, in one run, and compared as a ratio."""
+    import time
+
+    from ddc_core.controllers.mpc import Mpc
+
+    config = SimulationConfig.model_validate(
+        {
+            "controller": {"kind": "mpc1", "sample_time_s": 0.01, "horizon_s": 0.01},
+            "plant": {"kind": "ideal", "step_s": 0.01},
+        }
+    )
+    short, long = LiveSimulation(config), LiveSimulation(config)
+    short.advance(1.0)
+    long.advance(1000.0)  # 100,000 MPC steps
+    assert isinstance(long.controller, Mpc)
+    assert short.controller.stats()["steps"] == 100
+    assert long.controller.stats()["steps"] == 100_000
+
+    def cost(sim) -> float:
+        start = time.perf_counter()
+        sim.frame()
+        return time.perf_counter() - start
+
+    times = {id(short): [], id(long): []}
+    for _ in range(300):
+        for sim in (short, long):
+            times[id(sim)].append(cost(sim))
+    ratio = np.median(times[id(long)]) / np.median(times[id(short)])
+    assert ratio < 2.0, f"frame after 100,000 steps costs {ratio:.2f}x the frame after 100"
