@@ -144,18 +144,29 @@ class Dashboard:
         with self._lock:
             full = len(self.sessions) >= self.max_sessions or bool(self.waiting)
             if full:
-                note = client.gui.add_markdown(self._full_text())
+                note = client.gui.add_markdown(self._full_text(len(self.waiting) + 1))
                 self.waiting[client.client_id] = (client, note)
-        if not full:
+        if full:
+            self._show_positions()
+        else:
             self._start_session(client)
 
-    def _full_text(self) -> str:
+    def _full_text(self, position: int) -> str:
         return (
             f"### Dashboard full\nAll {self.max_sessions} live sessions are in use. "
-            f"This page joins by itself as soon as one frees ({len(self.waiting) + 1} "
-            "waiting); sessions without input end after "
+            f"This page joins by itself as soon as one frees: number {position} in line "
+            f"({len(self.waiting)} waiting). Sessions without input end after "
             f"{self.idle_timeout_s / 60:g} min."
         )
+
+    def _show_positions(self) -> None:
+        """Tell every waiting tab its present place in line."""
+        with self._lock:
+            notes = [note for _, note in self.waiting.values()]
+            texts = [self._full_text(k) for k in range(1, len(notes) + 1)]
+        for note, text in zip(notes, texts, strict=True):
+            if note.content != text:
+                note.content = text
 
     def _start_session(self, client: viser.ClientHandle) -> None:
         session = DashboardSession(
@@ -179,6 +190,7 @@ class Dashboard:
                 client, note = self.waiting.pop(client_id)
             note.remove()
             self._start_session(client)
+            self._show_positions()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -195,6 +207,7 @@ class Dashboard:
         if session is not None:
             session.stop()
         self._admit_waiting()
+        self._show_positions()
 
     def _reap_idle(self) -> None:
         """End the sessions without user input for ``idle_timeout_s``."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import threading
 
 from .defaults import DEFAULT_HOST, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_SESSIONS, DEFAULT_PORT
@@ -11,7 +12,14 @@ __all__ = ["add_dashboard_args", "add_classroom_args", "classroom_options", "run
 
 
 def add_classroom_args(parser: argparse.ArgumentParser) -> None:
-    """The flags ``ddc dashboard`` and ``ddc serve`` share: embedding and idle sessions."""
+    """The flags ``ddc dashboard`` and ``ddc serve`` share: sessions, embedding, idle time."""
+    parser.add_argument(
+        "--max-sessions",
+        type=int,
+        default=None,
+        help="live dashboard sessions at once; later tabs wait in line "
+        f"(DDC_MAX_SESSIONS, default {DEFAULT_MAX_SESSIONS})",
+    )
     parser.add_argument(
         "--allow-origin",
         action="append",
@@ -33,10 +41,22 @@ def add_classroom_args(parser: argparse.ArgumentParser) -> None:
 
 
 def classroom_options(args: argparse.Namespace) -> dict:
-    """``start_dashboard`` keywords from the shared flags; InputError naming a bad flag."""
+    """``start_dashboard`` keywords from the shared flags (and ``DDC_MAX_SESSIONS``);
+    InputError naming a bad flag or setting."""
     from ddc_core.errors import InputError
 
     from .origins import normalize_origin
+
+    max_sessions, source = args.max_sessions, "--max-sessions"
+    if max_sessions is None:
+        source = "DDC_MAX_SESSIONS"
+        text = os.environ.get(source, str(DEFAULT_MAX_SESSIONS))
+        try:
+            max_sessions = int(text)
+        except ValueError:
+            raise InputError(f"{source}: must be a whole number 1..1000, got {text!r}") from None
+    if not 1 <= max_sessions <= 1000:
+        raise InputError(f"{source}: must be 1..1000, got {max_sessions}")
 
     if not 1 / 60 <= args.idle_timeout <= 1440:
         raise InputError(f"--idle-timeout: must be 0.0167..1440 min, got {args.idle_timeout:g}")
@@ -44,7 +64,11 @@ def classroom_options(args: argparse.Namespace) -> dict:
         origins = [normalize_origin(o) for o in args.allow_origin]
     except ValueError as exc:
         raise InputError(f"--{str(exc).replace('_', '-')}") from exc
-    return {"allow_origins": origins, "idle_timeout_s": args.idle_timeout * 60}
+    return {
+        "max_sessions": max_sessions,
+        "allow_origins": origins,
+        "idle_timeout_s": args.idle_timeout * 60,
+    }
 
 
 def add_dashboard_args(parser: argparse.ArgumentParser) -> None:
@@ -59,12 +83,6 @@ def add_dashboard_args(parser: argparse.ArgumentParser) -> None:
         "without it the runs panel says the API is not connected. With API "
         "keys, each user enters their own key in the dashboard",
     )
-    parser.add_argument(
-        "--max-sessions",
-        type=int,
-        default=DEFAULT_MAX_SESSIONS,
-        help=f"live sessions at once (default {DEFAULT_MAX_SESSIONS})",
-    )
     add_classroom_args(parser)
 
 
@@ -76,9 +94,7 @@ def run_dashboard(args: argparse.Namespace, stop: threading.Event | None = None)
 
     options = classroom_options(args)
     try:
-        dashboard = start_dashboard(
-            args.host, args.port, args.api_url, max_sessions=args.max_sessions, **options
-        )
+        dashboard = start_dashboard(args.host, args.port, args.api_url, **options)
     except ValueError as exc:
         raise InputError(f"--{str(exc).replace('_', '-')}") from exc
     except OSError as exc:

@@ -8,7 +8,7 @@ import time
 
 from ddc_cli import build_parser, main
 from tests.support.dashboard_probe import ProbeClient
-from web.cli import run_dashboard
+from web.cli import classroom_options, run_dashboard
 
 
 def test_importing_the_cli_loads_neither_web_nor_viser():
@@ -24,7 +24,8 @@ def test_importing_the_cli_loads_neither_web_nor_viser():
 
 def test_dashboard_flags_and_defaults():
     args = build_parser().parse_args(["dashboard"])
-    assert (args.host, args.port, args.api_url, args.max_sessions) == ("127.0.0.1", 8080, None, 16)
+    assert (args.host, args.port, args.api_url) == ("127.0.0.1", 8080, None)
+    assert classroom_options(args)["max_sessions"] == 16
     args = build_parser().parse_args(
         ["dashboard", "--port", "9001", "--api-url", "http://127.0.0.1:8000", "--max-sessions", "3"]
     )
