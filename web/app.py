@@ -110,6 +110,7 @@ class Dashboard:
         self.server = viser.ViserServer(
             host=host, port=port, label="DDC live dashboard", verbose=False
         )
+        self.origin_policy.serve(host, self.server.get_port())
         install_origin_check(self.server, self.origin_policy, self.refused)
         install_connect_at_handshake(self.server, self.refused)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)

@@ -62,3 +62,14 @@ def test_runner_serves_until_stopped(capsys):
         stop.set()
         thread.join(timeout=30)
     assert result == {"rc": 0}
+
+
+def test_max_sessions_comes_from_ddc_max_sessions_and_a_bad_one_names_it(monkeypatch, capsys):
+    monkeypatch.setenv("DDC_MAX_SESSIONS", "30")
+    for command in (["dashboard"], ["serve"]):
+        assert classroom_options(build_parser().parse_args(command))["max_sessions"] == 30
+    args = build_parser().parse_args(["serve", "--max-sessions", "12"])
+    assert classroom_options(args)["max_sessions"] == 12  # the flag wins
+    monkeypatch.setenv("DDC_MAX_SESSIONS", "lots")
+    assert main(["dashboard"]) == 2
+    assert "DDC_MAX_SESSIONS: must be a whole number 1..1000, got 'lots'" in capsys.readouterr().err
