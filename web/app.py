@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import viser
 
@@ -72,6 +72,13 @@ class Dashboard:
         Origins besides the dashboard's own whose pages may open its websocket.
     idle_timeout_s : float
         A session without user input this long ends and frees its slot.
+    clock : callable
+        The clock the idle timeout is measured on (seconds; tests pass their own).
+
+    Attributes
+    ----------
+    idle_checks : int
+        How many times the idle sessions have been looked for (about once a second).
     """
 
     def __init__(
@@ -85,6 +92,7 @@ class Dashboard:
         runs_period_s: float = 3.0,
         allow_origins: Iterable[str] = (),
         idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
+        clock: Callable[[], float] = time.monotonic,
     ):
         if not 1 <= max_sessions <= 1000:
             raise ValueError(f"max_sessions: must be 1..1000, got {max_sessions}")
@@ -97,6 +105,8 @@ class Dashboard:
         self.controller_factory = controller_factory
         self.options = options
         self.idle_timeout_s = idle_timeout_s
+        self.clock = clock
+        self.idle_checks = 0
         self.origin_policy = OriginPolicy(allow_origins)
         self.sessions: dict[int, DashboardSession] = {}
         self.waiting: dict[int, tuple[viser.ClientHandle, viser.GuiMarkdownHandle]] = {}
@@ -171,7 +181,12 @@ class Dashboard:
 
     def _start_session(self, client: viser.ClientHandle) -> None:
         session = DashboardSession(
-            client, self.runs_client, self.runs_poller, self.controller_factory, self.options
+            client,
+            self.runs_client,
+            self.runs_poller,
+            self.controller_factory,
+            self.options,
+            self.clock,
         )
         with self._lock:
             gone = client.client_id in self._gone
@@ -213,7 +228,7 @@ class Dashboard:
     def _reap_idle(self) -> None:
         """End the sessions without user input for ``idle_timeout_s``."""
         while not self._stop.wait(min(1.0, self.idle_timeout_s / 4)):
-            now = time.monotonic()
+            now = self.clock()
             with self._lock:
                 idle = [
                     (cid, s)
@@ -227,6 +242,7 @@ class Dashboard:
                 session.end_idle(self.idle_timeout_s)
             if idle:
                 self._admit_waiting()
+            self.idle_checks += 1
 
     def stop(self) -> None:
         """End every session, the poller and the viser server."""

@@ -19,6 +19,7 @@ import logging
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,6 +113,8 @@ class DashboardSession:
         Builds controllers (``build_controller`` in the app).
     options : SessionOptions
         Pacing.
+    clock : callable
+        The clock of :attr:`last_input` (seconds; the dashboard's idle timeout reads it).
     """
 
     def __init__(
@@ -121,10 +124,12 @@ class DashboardSession:
         runs_poller: RunsPoller | None,
         controller_factory: ControllerFactory,
         options: SessionOptions = SessionOptions(),
+        clock: Callable[[], float] = time.monotonic,
     ):
         self.client = client
         self.options = options
-        self.last_input = time.monotonic()
+        self.clock = clock
+        self.last_input = clock()
         base = SimulationConfig()
         self.simulation = LiveSimulation(
             config_from_controls(ControlValues(), base), controller_factory
@@ -191,7 +196,7 @@ class DashboardSession:
 
     def touch(self) -> None:
         """Note user input now (the idle timeout counts from the last one)."""
-        self.last_input = time.monotonic()
+        self.last_input = self.clock()
 
     def _on_settings(self, values: ControlValues) -> None:
         self.touch()

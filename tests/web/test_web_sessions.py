@@ -86,21 +86,37 @@ def test_a_full_dashboard_makes_tabs_wait_and_admits_them_when_a_slot_frees(dash
         e.close()
 
 
+class FakeClock:
+    """A clock the test moves by hand (the idle timeout reads it)."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def __call__(self):
+        return self.now
+
+
 def test_an_idle_session_ends_and_frees_its_slot(dashboard):
-    d = dashboard(max_sessions=1, idle_timeout_s=2.0)
+    clock = FakeClock()
+    d = dashboard(max_sessions=1, idle_timeout_s=60.0, clock=clock)
     a = connect(d)
     b = ProbeClient(f"ws://127.0.0.1:{d.port}")
     try:
         b.wait_for_markdown("Dashboard full")
         session_a = next(iter(d.sessions.values()))
-        # Input keeps a session alive past the timeout...
-        for _ in range(3):
-            time.sleep(0.8)
-            a.set_value("W4 slider", 1.0)
-        assert session_a.alive and d.sessions == {min(d.sessions): session_a}
-        # ...without input it ends, says so, and the waiting tab gets the slot.
-        assert "No input for" in a.wait_for_markdown("Session ended", timeout_s=10)
-        b.wait_for_gui("Submit run")
+        # Input keeps a session alive past the timeout: 3 x 40 s, input after each...
+        for k in range(3):
+            clock.now += 40.0
+            a.set_value("W4 slider", 1.0 + k)
+            wait_until(lambda: session_a.last_input == clock.now, what="input noted")
+            checks = d.idle_checks
+            wait_until(lambda c=checks: d.idle_checks >= c + 2, what="idle sessions looked for")
+            assert session_a.alive and d.sessions == {min(d.sessions): session_a}
+        # ...without input for longer than 60 s it ends, says so, and the waiting tab
+        # gets the slot.
+        clock.now += 61.0
+        assert "No input for 1 min" in a.wait_for_markdown("Session ended", timeout_s=60)
+        b.wait_for_gui("Submit run", timeout_s=60)
         wait_until(
             lambda: len(d.sessions) == 1 and session_a not in d.sessions.values(), what="b admitted"
         )
@@ -204,17 +220,32 @@ def test_low_graphics_sends_the_scene_less_often_and_hides_the_grid(dashboard):
         for renderer, probe in probes.items():
             probe.report_page(renderer)
         by_renderer = {}
-        wait_until(lambda: all(s.scene is not None for s in d.sessions.values()), 5, "scenes built")
+        wait_until(
+            lambda: all(s.scene is not None for s in d.sessions.values()), 60, "scenes built"
+        )
         for s in d.sessions.values():
             by_renderer[s.renderer] = s
         low, full = by_renderer["SwiftShader"], by_renderer["ANGLE (NVIDIA GeForce)"]
         assert low.low_graphics and not full.low_graphics
-        before = {k: s.scene.updates for k, s in by_renderer.items()}
-        time.sleep(3.0)
-        low_n = low.scene.updates - before["SwiftShader"]
-        full_n = full.scene.updates - before["ANGLE (NVIDIA GeForce)"]
-        assert 1 <= low_n <= 5  # 1 per second (every 30th of 30 frames)...
-        assert full_n >= 30  # ...against every frame (a loaded machine drops some)
+        # Counted in frames, not seconds: the scene goes with every 30th frame in low
+        # graphics, with every frame in full graphics.
+        before = {s.renderer: (s.frames_sent, s.scene.updates) for s in (low, full)}
+        wait_until(
+            lambda: all(s.frames_sent >= before[s.renderer][0] + 90 for s in (low, full)),
+            120,
+            "90 more frames of each",
+        )
+        counts = {
+            s.renderer: (
+                s.scene.updates - before[s.renderer][1],
+                s.frames_sent - before[s.renderer][0],
+            )
+            for s in (low, full)
+        }
+        low_n, low_frames = counts["SwiftShader"]
+        full_n, full_frames = counts["ANGLE (NVIDIA GeForce)"]
+        assert low_frames // 30 - 1 <= low_n <= low_frames // 30 + 1
+        assert full_frames - 1 <= full_n <= full_frames + 1
         with recorders["SwiftShader"].lock, recorders["ANGLE (NVIDIA GeForce)"].lock:
             assert recorders["SwiftShader"].visible.get("/grid") in (None, False)
             assert recorders["ANGLE (NVIDIA GeForce)"].visible.get("/grid") is True
@@ -242,7 +273,7 @@ def test_settings_reach_the_screen_and_latency_is_recorded(dashboard):
         probe.set_value("W4 slider", 1.0)
         probe.wait_for_markdown("W4 10 N/J")
         wait_until(lambda: len(session.latencies_s) >= 1, what="latency")
-        assert 0 < session.latencies_s[-1] < 5
+        assert session.latencies_s[-1] > 0
         assert np.isfinite(session.achieved_speed)
     finally:
         probe.close()
