@@ -105,7 +105,7 @@ def paint_rate(browser, url: str, seconds: float) -> dict:
 
 def slider_latency(browser, url: str, changes: int) -> list[float]:
     """Keydown on the W4 slider to the painted readout, seconds, ``changes`` times."""
-    from web.controls import W4_SLIDER
+    from web.controls import W4_SLIDER, format_weight
 
     page = _open(browser, url + "/?graphics=low")
     out = []
@@ -114,7 +114,7 @@ def slider_latency(browser, url: str, changes: int) -> list[float]:
         position = W4_SLIDER.off_exponent
         for _ in range(changes):
             position = round(position + W4_SLIDER.step, 1)
-            ms = page.evaluate(SLIDER_JS, [f"W4 {W4_SLIDER.value(position):.3g} N/J"])
+            ms = page.evaluate(SLIDER_JS, [f"W4 {format_weight(W4_SLIDER.value(position))} N/J"])
             if ms >= 0:
                 out.append(ms / 1e3)
             time.sleep(0.3)

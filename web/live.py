@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,7 +27,18 @@ from ddc_core.plants import Plant
 from ddc_core.status import RunStatus
 from ddc_core.trajectory import Trajectory
 
-__all__ = ["LiveSimulation", "LiveFrame", "LiveMetrics", "LoopingReference", "ControllerFactory"]
+__all__ = [
+    "LiveSimulation",
+    "LiveFrame",
+    "LiveMetrics",
+    "LoopingReference",
+    "ControllerFactory",
+    "SettingsSpan",
+]
+
+# Settings changes remembered (for the e(t) chart's window): bounded, so a long session
+# holds no more.
+MAX_SPANS = 64
 
 
 class LoopingReference:
@@ -51,6 +63,16 @@ class LoopingReference:
         """Reference position (m) and velocity (m/s) at simulation times ``t_s``."""
         local = np.maximum(np.asarray(t_s, dtype=float) - self.t0_s, 0.0)
         return self.trajectory.sample(np.mod(local, self.period_s))
+
+
+@dataclass(frozen=True)
+class SettingsSpan:
+    """Settings in effect from ``start_s`` on; the controller in effect samples at
+    ``controller_t0_s + k * T_s``."""
+
+    start_s: float
+    config: SimulationConfig
+    controller_t0_s: float
 
 
 @dataclass(frozen=True)
@@ -126,6 +148,7 @@ class LiveSimulation:
         self._pending_reset = False
         self.settings_version = 0
         self.applied_version = 0
+        self.spans: deque[SettingsSpan] = deque(maxlen=MAX_SPANS)
         self.engine: ClosedLoop = self._new_engine(config)
 
     # -- settings -------------------------------------------------------------------
@@ -174,6 +197,8 @@ class LiveSimulation:
     def _new_engine(self, config: SimulationConfig) -> ClosedLoop:
         window = max(1, int(round(self.window_s / self.sample_period_s)))
         n_chambers = len(config.system.chamber_areas_m2)
+        self.spans.clear()
+        self.spans.append(SettingsSpan(0.0, config, 0.0))
         return ClosedLoop(
             config,
             reference=LoopingReference(Trajectory(config.trajectory), 0.0),
@@ -197,7 +222,11 @@ class LiveSimulation:
             reference = None
             if new.trajectory != self.config.trajectory:
                 reference = LoopingReference(Trajectory(new.trajectory), self.t_s)
+            controller = self.engine.controller
             self.engine.apply(new, reference)
+            rebuilt = self.engine.controller is not controller  # it samples from now on
+            t0 = self.t_s if rebuilt else self.spans[-1].controller_t0_s
+            self.spans.append(SettingsSpan(self.t_s, self.config, t0))
         self.applied_version = version
 
     # -- stepping -------------------------------------------------------------------

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -19,6 +19,7 @@ import viser
 
 from ddc_core.config import BAR_PA as _BAR
 from ddc_core.config import Mpc2Config
+from ddc_core.units import MM_PER_M
 
 from .controls import (
     CONTROLLER_LABELS,
@@ -29,7 +30,8 @@ from .controls import (
     format_weight,
     snap_horizon_s,
 )
-from .live import LiveFrame
+from .error_chart import error_chart
+from .live import LiveFrame, SettingsSpan
 from .presets import TRAJECTORY_PRESETS
 from .viser_private import element_uuid
 
@@ -387,29 +389,30 @@ class LivePanel:
         empty = np.zeros(1)
         self.readout = gui.add_markdown("starting...")
         self.status = gui.add_markdown("")
-        # uPlot draws nothing at all when a series holds NaN, so the band is a second
-        # chart (shown with MPC2) and the breaks a series of excess beyond the band.
+        # One chart for every controller: the series hold NaN where they have nothing
+        # to draw, and the y-range is set from the data (web.error_chart).
         self.error = gui.add_uplot(
-            (empty, empty),
-            ({"label": "t (s)"}, {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5}),
-            title="tracking error e = x_ref - x",
-            scales=_X_AXIS,
-            aspect=3.2,
-        )
-        self.band = gui.add_uplot(
-            (empty,) * 5,
+            (empty,) * 6,
             (
                 {"label": "t (s)"},
                 {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5},
                 {"label": "+delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
                 {"label": "-delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-                {"label": "beyond band", "stroke": _COLORS[4], "width": 2.0},
+                {"label": "beyond band", "stroke": _COLORS[4], "width": 2.5},
+                {
+                    "label": "controller samples",
+                    "stroke": _COLORS[0],
+                    "width": 0,
+                    "points": {"show": True, "size": 4, "fill": _COLORS[0]},
+                },
             ),
-            title="tracking error e = x_ref - x, band +-delta",
-            scales=_X_AXIS,
+            title="tracking error e = x_ref - x",
+            scales=self._scales(1.0),
+            axes=self._axes(1.0, None),
             aspect=3.2,
-            visible=False,
         )
+        self._y_limit = 1.0
+        self._ticks: tuple[float, float | None] = (1.0, None)
         self.band_note = gui.add_markdown("")
 
     def update_readouts(
@@ -448,27 +451,47 @@ class LivePanel:
             state = f"real time {speed:g}x (achieved {achieved_speed:.2f}x)"
         self.status.content = state
 
-    def update_error(self, frame: LiveFrame, history: dict[str, np.ndarray]) -> None:
-        """Redraw e(t) in mm; with MPC2 the +-delta band and how far e is beyond it."""
-        t = history["t_s"]
-        e_mm = (history["x_ref_m"] - history["x_m"]) * 1e3
+    @staticmethod
+    def _scales(limit_mm: float) -> Any:
+        return {**_X_AXIS, "y": {"auto": False, "range": (-limit_mm, limit_mm)}}
+
+    @staticmethod
+    def _axes(limit_mm: float, delta_mm: float | None) -> Any:
+        """t and e titles, e ticks at 0 and +-limit, with MPC2 ticks at +-delta on the
+        right-hand axis (a short chart would show "0" alone)."""
+        band = (
+            {"scale": "y", "side": 1, "label": "+-delta (mm)", "splits": (-delta_mm, delta_mm)}
+            if delta_mm is not None
+            else {"scale": "y", "side": 1, "show": False}
+        )
+        return (
+            {"label": "t (s)"},
+            {"scale": "y", "label": "e (mm)", "splits": (-limit_mm, 0.0, limit_mm)},
+            {**band, "grid": {"show": False}},
+        )
+
+    def update_error(
+        self, frame: LiveFrame, history: dict[str, np.ndarray], spans: Sequence[SettingsSpan]
+    ) -> None:
+        """Redraw e(t) in mm: the band at the delta in effect at each time, the part of
+        e beyond it and a mark at each controller sample (:func:`web.error_chart`)."""
+        chart = error_chart(history, spans)
         c = frame.config.controller
-        mpc2 = isinstance(c, Mpc2Config)
-        if self.band.visible != mpc2:
-            self.band.visible, self.error.visible = mpc2, not mpc2
-        if isinstance(c, Mpc2Config):
-            delta = c.delta_m * 1e3
-            band = np.full_like(t, delta)
-            beyond = np.sign(e_mm) * np.maximum(np.abs(e_mm) - delta, 0.0)
-            self.band.data = (t, e_mm, band, -band, beyond)
+        delta = c.delta_m * MM_PER_M if isinstance(c, Mpc2Config) else None
+        if chart.y_limit_mm != self._y_limit:
+            self._y_limit = chart.y_limit_mm
+            self.error.scales = self._scales(chart.y_limit_mm)
+        if (chart.y_limit_mm, delta) != self._ticks:
+            self._ticks = (chart.y_limit_mm, delta)
+            self.error.axes = self._axes(chart.y_limit_mm, delta)
+        self.error.data = chart.series
+        note = ""
+        if delta is not None:
             note = (
-                f"MPC2 keeps abs(e) < {delta:g} mm at its samples, every T_s = "
-                f"{c.sample_time_s:g} s; between samples e can leave the band (the "
-                "orange line shows by how much)."
+                f"MPC2 keeps abs(e) < {delta:g} mm at its samples (the dots), every T_s = "
+                f"{c.sample_time_s:g} s; between samples e can leave the band (the orange "
+                "line shows where)."
             )
-        else:
-            self.error.data = (t, e_mm)
-            note = ""
         if self.band_note.content != note:
             self.band_note.content = note
 

@@ -411,7 +411,7 @@ class DashboardSession:
                 values = self._values_of_version(frame.settings_version)
                 n_trials = len(self.trials.trials)
                 self.trials.observe(frame, history, values)
-                self.live.update_error(frame, history)
+                self.live.update_error(frame, history, list(self.simulation.spans))
                 self.plots.update(history)
                 if len(self.trials.trials) != n_trials:
                     self.tries.show(self.trials.trials)

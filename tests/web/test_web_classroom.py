@@ -121,26 +121,53 @@ def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard
         page.close()
 
 
-def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, dashboard):
+def colour_pixels(png: bytes, rgb) -> int:
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+    return int((np.abs(img - np.array(rgb)).sum(axis=2) < 60).sum())
+
+
+def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_time(
+    browser, dashboard
+):
     d = dashboard()
     page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=0.5x")
     try:
         session = newest_session(d)
+        sim = session.simulation
         page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(timeout=30000)
-        assert session.simulation.config.controller.delta_m == pytest.approx(3e-3)
+        assert sim.config.controller.delta_m == pytest.approx(3e-3)
         assert session.speed == 0.5
-        # e(t) in mm with the +-delta band (series of the chart), and the note.
         page.get_by_text("+delta").first.wait_for(timeout=30000)
         page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
-        wait_until(lambda: len(session.live.band.data[0]) > 20, what="e(t) samples")
-        t, e, upper, lower, beyond = session.live.band.data
-        assert set(upper.tolist()) == {3.0} and set(lower.tolist()) == {-3.0}
-        assert ((beyond != 0) == (abs(e) > 3.0)).all()  # marked where it is broken
-        assert np.allclose(np.abs(beyond[beyond != 0]), np.abs(e[beyond != 0]) - 3.0)
-        assert np.isfinite(np.concatenate([t, e, beyond])).all()  # uPlot draws no NaN
-        # The chart is drawn: its canvas is not blank.
+        wait_until(lambda: sim.t_s > sim.spans[-1].start_s + 2.0, 120, "2 s of MPC2")
+        # delta 3 -> 1 mm: the band is drawn at the delta of each time.
+        session.controls.delta.value = 1.0
+        page.get_by_text("in effect: MPC2 delta 1 mm").first.wait_for(timeout=30000)
+        change = sim.spans[-1]
+        wait_until(lambda: sim.t_s > change.start_s + 2.0, 120, "2 s after the change")
+        wait_until(
+            lambda: session.live.error.data[0][-1] > change.start_s + 1.5, 60, "chart redrawn"
+        )
+        t, e, upper, lower, beyond, samples = session.live.error.data
+        mpc2_from = sim.spans[-2].start_s
+        before = (t >= mpc2_from + 1e-9) & (t < change.start_s - 1e-9)
+        after = t >= change.start_s + 1e-9
+        assert before.sum() > 20 and after.sum() > 20
+        assert set(upper[before].tolist()) == {3.0} and set(upper[after].tolist()) == {1.0}
+        assert np.array_equal(lower[before | after], -upper[before | after])
+        # The beyond-band trace is e where abs(e) > delta(t), and nothing elsewhere.
+        outside = np.abs(e) > upper
+        assert np.array_equal(np.isfinite(beyond), outside)
+        assert np.array_equal(beyond[outside], e[outside])
+        # Marks at the controller's samples, every T_s = 0.2 s from its start.
+        marked = t[np.isfinite(samples)]
+        phase = (marked - change.controller_t0_s) / 0.2
+        assert len(marked) >= 10 and np.allclose(phase, np.round(phase), atol=0.06)
+        # The chart is drawn with its NaN gaps: the e line (blue) and the band (red).
         chart = page.locator(".uplot canvas").first
-        assert np.asarray(Image.open(io.BytesIO(chart.screenshot())).convert("L")).std() > 5
+        wait_until(lambda: colour_pixels(chart.screenshot(), (31, 119, 180)) > 100, 30, "e line")
+        shot = chart.screenshot()
+        assert colour_pixels(shot, (214, 39, 40)) > 20
     finally:
         page.close()
 
