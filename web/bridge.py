@@ -110,6 +110,18 @@ _SCRIPT = r"""
       clearTimeout(timer); timer = setTimeout(info, 300);
     });
   }
+  // viser's "Software WebGL rendering detected" toast covers the 3D view; the status
+  // line says it in one line instead, so the toast is closed as soon as it shows.
+  if (!window.ddcToastWatch) {
+    window.ddcToastWatch = new MutationObserver(function () {
+      document.querySelectorAll('.mantine-Notification-root').forEach(function (n) {
+        if (n.textContent.indexOf('Software WebGL') < 0) return;
+        var close = n.querySelector('button');
+        if (close) close.click(); else n.remove();
+      });
+    });
+    window.ddcToastWatch.observe(document.body, {childList: true, subtree: true});
+  }
   if (window.ddcInfoSent !== infoUuid) { window.ddcInfoSent = infoUuid; info(); }
 })();
 """

@@ -21,6 +21,7 @@ length.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,7 @@ __all__ = [
     "VALVE_CLOSED_RGB",
     "pressure_rgb",
     "pressure_scale_ticks_pa",
+    "framed_camera",
     "valve_rgb",
     "valve_open",
     "CylinderLayout",
@@ -262,3 +264,34 @@ class CylinderLayout:
             out[k, 0] = (x0, 0.0, z0)
             out[k, 1] = (x1, 0.0, z1)
         return out
+
+
+def framed_camera(
+    look_at: np.ndarray,
+    direction: np.ndarray,
+    x_range_m: tuple[float, float],
+    width_px: float,
+    height_px: float,
+    fov_rad: float,
+    panel_px: float,
+    fill: float = 0.85,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Camera position and target that show ``x_range_m`` (the whole machine, from the
+    pressure scale to the wall) across ``fill`` of the view left of the control panel.
+
+    The camera keeps its ``direction`` (from the target to the camera) and its target's
+    y and z; a pinhole at the target's depth maps the world's x to pixels.
+
+    Returns
+    -------
+    position, look_at : ndarray
+    """
+    visible_px = max(width_px - panel_px, 250.0)
+    x0, x1 = x_range_m
+    metres_per_px = (x1 - x0) / (fill * visible_px)
+    distance = metres_per_px * height_px / (2.0 * math.tan(fov_rad / 2.0))
+    # The machine's centre at the centre of the visible part, left of the view's centre.
+    target = np.array(look_at, dtype=float)
+    target[0] = 0.5 * (x0 + x1) + 0.5 * (width_px - visible_px) * metres_per_px
+    unit = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    return target + distance * unit, target

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from typing import Any
 
 import numpy as np
@@ -57,6 +57,8 @@ class ControlPanel:
         Called with "play", "pause", "step", "reset" or "defaults".
     on_view : callable
         Called with (speed factor, position exaggeration, graphics mode) on a change.
+    view_tab : viser.GuiTabHandle, optional
+        Where "Position drawn" and "Graphics" go (default: with the other controls).
     """
 
     def __init__(
@@ -65,6 +67,7 @@ class ControlPanel:
         on_settings: Callable[[ControlValues], None],
         on_transport: Callable[[str], None],
         on_view: Callable[[float, float, str], None],
+        view_tab: viser.GuiTabHandle | None = None,
     ):
         self.gui = gui
         self._on_settings = on_settings
@@ -78,6 +81,9 @@ class ControlPanel:
             ("Pause", "Step", "Reset", "Defaults"),
             hint="Step: one controller sample (paused); "
             "Defaults: every setting back to its default",
+        )
+        self.speed = gui.add_dropdown(
+            "Speed", SPEEDS, initial_value="1x", hint="below 1x: slow motion"
         )
         self.controller = gui.add_dropdown(
             "Controller", tuple(CONTROLLER_LABELS), initial_value=v.controller
@@ -145,18 +151,20 @@ class ControlPanel:
         self.trajectory = gui.add_dropdown(
             "Trajectory", tuple(TRAJECTORY_PRESETS), initial_value=v.trajectory
         )
-        self.speed = gui.add_dropdown(
-            "Speed", SPEEDS, initial_value="1x", hint="below 1x: slow motion"
-        )
-        self.exaggeration = gui.add_dropdown("Position drawn", EXAGGERATIONS, initial_value="1:1")
-        self.graphics = gui.add_dropdown(
-            "Graphics",
-            GRAPHICS,
-            initial_value="auto",
-            hint="low: the 3D view updated once a second, without the floor grid "
-            "(auto: low when the browser renders WebGL in software)",
-        )
-        self.graphics_note = gui.add_markdown("")
+        # Position drawn and graphics sit in ``view_tab`` (the Plots tab), so that the
+        # Tune tab fits a 768 px tall window.
+        with view_tab if view_tab is not None else nullcontext():
+            self.exaggeration = gui.add_dropdown(
+                "Position drawn", EXAGGERATIONS, initial_value="1:1"
+            )
+            self.graphics = gui.add_dropdown(
+                "Graphics",
+                GRAPHICS,
+                initial_value="auto",
+                hint="low: the 3D view updated once a second, without the floor grid "
+                "(auto: low when the browser renders WebGL in software)",
+            )
+            self.graphics_note = gui.add_markdown("")
         self.sliders = {element_uuid(s): s for s in (self.delta, self.ts, self.th)}
         self.weight_boxes = {
             element_uuid(box): name for name, (_, box) in self.weight_controls.items()
@@ -389,6 +397,8 @@ class LivePanel:
         empty = np.zeros(1)
         self.readout = gui.add_markdown("starting...")
         self.status = gui.add_markdown("")
+        # One line on how the page renders (in place of viser's software-WebGL toast).
+        self.render_note = ""
         # One chart for every controller: the series hold NaN where they have nothing
         # to draw, and the y-range is set from the data (web.error_chart).
         self.error = gui.add_uplot(
@@ -409,7 +419,8 @@ class LivePanel:
             title="tracking error e = x_ref - x",
             scales=self._scales(1.0),
             axes=self._axes(1.0, None),
-            aspect=3.2,
+            legend={"show": False},  # the note names the series: the panel stays short
+            aspect=3.5,
         )
         self._y_limit = 1.0
         self._ticks: tuple[float, float | None] = (1.0, None)
@@ -449,6 +460,8 @@ class LivePanel:
             )
         else:
             state = f"real time {speed:g}x (achieved {achieved_speed:.2f}x)"
+        if self.render_note:
+            state += f" &nbsp; _{self.render_note}_"
         self.status.content = state
 
     @staticmethod
@@ -488,10 +501,12 @@ class LivePanel:
         note = ""
         if delta is not None:
             note = (
-                f"MPC2 keeps abs(e) < {delta:g} mm at its samples (the dots), every T_s = "
-                f"{c.sample_time_s:g} s; between samples e can leave the band (the orange "
-                "line shows where)."
+                f"_MPC2 keeps abs(e) < {delta:g} mm at its samples (dots, every "
+                f"{c.sample_time_s:g} s); between them e can leave the red +-delta band "
+                "(orange)._"
             )
+        elif c.kind != "pid":
+            note = "_dots: the controller's samples_"
         if self.band_note.content != note:
             self.band_note.content = note
 

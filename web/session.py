@@ -26,12 +26,13 @@ import numpy as np
 import viser
 from pydantic import ValidationError
 
-from ddc_core.config import SimulationConfig
+from ddc_core.config import SimulationConfig, SystemConfig
 from ddc_core.errors import format_validation_error
 
 from .bridge import ClientBridge
 from .controls import ControlValues, config_from_controls
 from .export import trials_csv, trials_json, window_csv, window_json
+from .geometry import CylinderLayout, framed_camera
 from .lab import LabPreset, settings_from_url
 from .lab_panel import LabPanel, TriesPanel
 from .live import ControllerFactory, LiveSimulation
@@ -42,7 +43,15 @@ from .scene import DdcScene
 from .trials import TrialTracker
 from .viser_private import element_uuid
 
-__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT", "TAB_ICONS"]
+__all__ = [
+    "DashboardSession",
+    "SessionOptions",
+    "CAMERA_POSITION",
+    "CAMERA_LOOK_AT",
+    "PANEL_WIDTH_PX",
+    "TAB_ICONS",
+    "machine_x_range_m",
+]
 
 log = logging.getLogger(__name__)
 # A late frame is made up for by sending the next ones at once, up to this many.
@@ -59,8 +68,11 @@ TAB_ICONS = (
     ("Runs", viser.Icon.SEND),
     ("Lab", viser.Icon.INFO_CIRCLE),
 )
-_FRAMED_WIDTH_PX = 900.0
-_PANEL_WIDTH_PX = 420.0
+PANEL_WIDTH_PX = 420.0
+# How far the drawn machine reaches beyond the cylinder's left cap (pressure scale and
+# line labels) and beyond the wall (its thickness), m.
+_SCALE_MARGIN_M = 0.55
+_WALL_MARGIN_M = 0.08
 # The 3D scene is built once the page has reported its renderer (after the longer
 # wait without a report), so that a software renderer's first frame with the scene is
 # already a low-graphics one; in low graphics only this long after the report, so that
@@ -68,6 +80,12 @@ _PANEL_WIDTH_PX = 420.0
 # second or more in software GL).
 _SCENE_AFTER_REPORT_S = 1.0
 _SCENE_WAIT_S = 3.0
+
+
+def machine_x_range_m(system: SystemConfig) -> tuple[float, float]:
+    """The x range the drawn machine takes, from its pressure scale to its wall (m)."""
+    layout = CylinderLayout.from_system(system)
+    return layout.left_cap_x_m - _SCALE_MARGIN_M, layout.wall_x_m + _WALL_MARGIN_M
 
 
 @dataclass(frozen=True)
@@ -159,11 +177,12 @@ class DashboardSession:
             self.live = LivePanel(gui)
             tabs = gui.add_tab_group()
             icons = dict(TAB_ICONS)
-            with tabs.add_tab("Tune", icons["Tune"]):
+            tune, plots = (tabs.add_tab(name, icons[name]) for name in ("Tune", "Plots"))
+            with tune:
                 self.controls = ControlPanel(
-                    gui, self._on_settings, self._on_transport, self._on_view
+                    gui, self._on_settings, self._on_transport, self._on_view, view_tab=plots
                 )
-            with tabs.add_tab("Plots", icons["Plots"]):
+            with plots:
                 self.plots = PlotsPanel(gui, self.simulation.plant.n_chambers)
             with tabs.add_tab("Tries", icons["Tries"]):
                 self.tries = TriesPanel(gui, self._apply_values, self._export_tries)
@@ -265,6 +284,9 @@ class DashboardSession:
             self.graphics_mode == "auto" and software
         )
         why = " (software WebGL)" if self.graphics_mode == "auto" and software else ""
+        self.live.render_note = (
+            "software WebGL: the 3D view is updated once a second" if software else ""
+        )
         self.controls.graphics_note.content = (
             f"_low graphics{why}: the 3D view is updated once a second_"
             if self.low_graphics
@@ -279,14 +301,18 @@ class DashboardSession:
         if first:
             delay = _SCENE_AFTER_REPORT_S if self.low_graphics else 0.0
             self._scene_due = min(self._scene_due, time.monotonic() + delay)
-        width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
-        scene_px = max(width - _PANEL_WIDTH_PX, 250.0)
-        back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
-        # Position first: viser's position setter shifts look_at by the same offset.
-        self.client.camera.position = tuple(
-            CAMERA_LOOK_AT + back_off * (CAMERA_POSITION - CAMERA_LOOK_AT)
+        position, look_at = framed_camera(
+            CAMERA_LOOK_AT,
+            CAMERA_POSITION - CAMERA_LOOK_AT,
+            machine_x_range_m(self.simulation.config.system),
+            float(info.get("width") or 1366),
+            float(info.get("height") or 768),
+            float(self.client.camera.fov),
+            PANEL_WIDTH_PX,
         )
-        self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
+        # Position first: viser's position setter shifts look_at by the same offset.
+        self.client.camera.position = tuple(position)
+        self.client.camera.look_at = tuple(look_at)
         if not first:
             return
         asked = settings_from_url(str(info.get("href", "")))

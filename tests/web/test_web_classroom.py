@@ -76,36 +76,45 @@ def in_viewport(page, locator, height):
     return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height
 
 
-def test_controls_and_readouts_share_one_viewport(browser, dashboard):
+_VISIBLE_CONTROLS = """() => Array.from(document.querySelectorAll(
+    'label, input, [role="slider"], button, .mantine-Slider-root'))
+  .filter(e => e.offsetParent !== null && e.getBoundingClientRect().height > 0
+               && getComputedStyle(e).visibility !== 'hidden')
+  .map(e => { const r = e.getBoundingClientRect();
+              return [e.tagName, (e.innerText || '').slice(0, 30), r.top, r.bottom]; })"""
+
+
+@pytest.mark.parametrize("controller", ["pid", "mpc1", "mpc2"])
+def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, controller):
     d = dashboard()
-    page = open_page(browser, d.url, 1366, 768)
+    page = open_page(browser, d.url + f"/?controller={controller}", 1366, 768)
     try:
-        page.get_by_text("W4 (N/J)").first.wait_for(timeout=30000)
-        for thing in (
-            page.get_by_text("e_rms").first,
-            page.get_by_text("in effect:").first,
-            page.get_by_text("W4 (N/J)").first,
-            page.locator('[role="slider"]').first,
-            page.get_by_text("tracking error e = x_ref - x").first,
-        ):
-            assert in_viewport(page, thing, 768), thing
-
-        # ...and the DDC is drawn beside them, in view: its pressure-coloured chambers
-        # and lines are the saturated pixels left of the panel (below viser's toast;
-        # grid, body and labels are grey). Software GL draws late, so wait for it.
-        def scene_drawn() -> bool:
-            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=int)[
-                160:700, 60:940
-            ]
-            saturated = shot.max(axis=2) - shot.min(axis=2) > 80
-            return int(saturated.sum()) > 2000
-
-        wait_until(scene_drawn, 60, "3D scene drawn beside the controls")
+        session = newest_session(d)
+        kind = {"pid": "PID", "mpc1": "MPC1", "mpc2": "MPC2"}[controller]
+        page.get_by_text(f"in effect: {kind}").first.wait_for(timeout=30000)
+        wait_until(lambda: session.scene is not None, 60, "scene built")
+        for text in ("e_rms", "in effect:", "tracking error e = x_ref - x", "Speed"):
+            assert in_viewport(page, page.get_by_text(text).first, 768), text
+        controls = page.evaluate(_VISIBLE_CONTROLS)
+        labels = {c[1] for c in controls if c[0] == "LABEL"}
+        expected = {
+            "pid": {"W4 slider", "W4 (N/J)"},
+            "mpc1": {"W1 slider", "W1 (1/J)", "T_s (s)", "T_H (s)"},
+            "mpc2": {"delta (mm)", "T_s (s)", "T_H (s)"},
+        }[controller]
+        assert expected | {"Run", "Speed", "Controller", "Plant", "Trajectory"} <= labels
+        outside = [c for c in controls if c[2] < 0 or c[3] > 768]
+        assert not outside, outside
+        # viser's software-WebGL toast is closed; the status line says it instead.
+        page.get_by_text("software WebGL: the 3D view is updated once a second").first.wait_for(
+            timeout=30000
+        )
+        wait_until(lambda: page.get_by_text("Software WebGL rendering detected").count() == 0)
     finally:
         page.close()
 
 
-def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard):
+def test_in_a_900_px_iframe_the_whole_machine_stays_in_view(browser, dashboard):
     d = dashboard()
     page = browser.new_page(viewport={"width": 1000, "height": 900})
     try:
@@ -114,9 +123,27 @@ def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard
         )
         frame = page.frame_locator("iframe")
         frame.get_by_text("in effect:").first.wait_for(timeout=60000)
-        for text in ("e_rms", "in effect:", "W4 (N/J)"):
+        for text in ("e_rms", "in effect:", "W4 (N/J)", "Speed"):
             box = frame.get_by_text(text).first.bounding_box()
             assert box is not None and box["y"] + box["height"] <= 900, text
+        panel_left = frame.get_by_text("in effect:").first.bounding_box()["x"] - 12
+        session = newest_session(d)
+        wait_until(lambda: session.scene is not None, 60, "scene built")
+
+        def spring_columns() -> np.ndarray:
+            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=int)
+            spring = (np.abs(shot - np.array((200, 160, 40))).sum(axis=2) < 60)[:, :900]
+            return np.nonzero(spring.any(axis=0))[0]
+
+        # Software GL draws late: wait for the spring, then check that it ends (at the
+        # wall) left of the panel, with room to spare, and that nothing is cut on the left.
+        wait_until(lambda: spring_columns().size > 30, 60, "spring drawn")
+        columns = spring_columns()
+        assert columns.max() < panel_left - 20, (columns.max(), panel_left)
+        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=int)
+        saturated = shot[:, : int(panel_left)].max(axis=2) - shot[:, : int(panel_left)].min(axis=2)
+        drawn = np.nonzero((saturated > 80).any(axis=0))[0]
+        assert drawn.min() > 5  # the pressure scale, leftmost, is inside the view
     finally:
         page.close()
 

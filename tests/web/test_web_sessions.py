@@ -8,8 +8,8 @@ import pytest
 
 from ddc_core.controllers import Mpc
 from tests.support.dashboard_probe import ProbeClient, newest_session, wait_until
-from web.geometry import pressure_rgb, valve_rgb
-from web.session import CAMERA_LOOK_AT, CAMERA_POSITION
+from web.geometry import framed_camera, pressure_rgb, valve_rgb
+from web.session import CAMERA_LOOK_AT, CAMERA_POSITION, PANEL_WIDTH_PX, machine_x_range_m
 
 
 class SceneRecorder:
@@ -204,9 +204,22 @@ def test_a_tab_connected_at_the_handshake_gets_its_camera_on_the_scene(dashboard
         wait_until(lambda: len(sent) == 2, 5, "camera position and look-at sent")
         look_at = np.array(sent["SetCameraLookAtMessage"])
         position = np.array(sent["SetCameraPositionMessage"])
-        assert look_at == pytest.approx(CAMERA_LOOK_AT)
-        # 900 px framed in 300 px of scene: three times as far back.
-        assert position == pytest.approx(CAMERA_LOOK_AT + 3.0 * (CAMERA_POSITION - CAMERA_LOOK_AT))
+        session = newest_session(d)
+        expected = framed_camera(
+            CAMERA_LOOK_AT,
+            CAMERA_POSITION - CAMERA_LOOK_AT,
+            machine_x_range_m(session.simulation.config.system),
+            720,
+            768,
+            float(d.server.initial_camera.fov),
+            PANEL_WIDTH_PX,
+        )
+        assert position == pytest.approx(expected[0]) and look_at == pytest.approx(expected[1])
+        # The camera looks the same way, from further back than at 1366 px.
+        direction = (position - look_at) / np.linalg.norm(position - look_at)
+        default = CAMERA_POSITION - CAMERA_LOOK_AT
+        assert direction == pytest.approx(default / np.linalg.norm(default))
+        assert np.linalg.norm(position - look_at) > np.linalg.norm(default)
     finally:
         probe.close()
 
