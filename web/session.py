@@ -325,7 +325,9 @@ class DashboardSession:
     def _export_window(self, fmt: str) -> None:
         self.touch()
         history, config = self.simulation.history(), self.simulation.config
-        content = window_csv(history) if fmt == "csv" else window_json(history, config)
+        trajectory = self._values_of_version(self.simulation.applied_version).trajectory
+        export = window_csv if fmt == "csv" else window_json
+        content = export(history, config, trajectory)
         self.client.send_file_download(f"ddc-live-window.{fmt}", content, save_immediately=True)
 
     def _export_tries(self, fmt: str) -> None:

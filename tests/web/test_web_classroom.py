@@ -264,8 +264,12 @@ def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
         page.get_by_role("tab", name="Lab").click()
         with page.expect_download(timeout=20000) as info:
             page.get_by_role("button", name="CSV").first.click()
-        text = open(info.value.path()).read().splitlines()
-        assert text[0].startswith("t_s,x_mm,x_ref_mm,e_mm,level,power_w,energy_j,p1_pa")
+        lines = open(info.value.path()).read().splitlines()
+        settings = [line for line in lines if line.startswith("#")]
+        assert "# controller: pid" in settings and "# w4_n_per_j: 0" in settings
+        assert "# plant: ideal" in settings
+        text = lines[len(settings) :]
+        assert text[0].startswith("t_s,x_mm,x_ref_mm,e_mm,level,power_kw,energy_kj,p1_bar")
         assert len(text) > 20
         assert all(len(row.split(",")) == len(text[0].split(",")) for row in text[1:])
     finally:
