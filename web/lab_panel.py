@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 import viser
 
-from .controls import ControlValues
+from .controls import ControlValues, format_weight
 from .lab import LAB_PRESETS, LEGEND, LabPreset
 from .trials import Trial
 
@@ -17,8 +17,8 @@ __all__ = ["TriesPanel", "LabPanel"]
 def _try_label(trial: Trial) -> str:
     v = trial.values
     tuning = {
-        "PID+FSA": f"W4 {v.w4:.3g}",
-        "MPC1": f"W1 {v.w1:.3g}, T_s {v.sample_time_s:g}",
+        "PID+FSA": f"W4 {format_weight(v.w4)}",
+        "MPC1": f"W1 {format_weight(v.w1)}, T_s {v.sample_time_s:g}",
         "MPC2": f"delta {v.delta_mm:g} mm, T_s {v.sample_time_s:g}",
     }[v.controller]
     return f"#{trial.number} {v.controller} {tuning}"
@@ -58,10 +58,18 @@ class TriesPanel:
             ),
             title="tries: energy against error",
             scales={"x": {"time": False}},
+            axes=({"label": "e_rms (mm)"}, {"label": "P_used (kW)"}),
             aspect=2.2,
         )
         self.table = gui.add_markdown(
-            "_each change of settings that runs 2 s or more is kept here_"
+            "_one try per whole loop of the trajectory (38 s of the paper's, from a loop "
+            "start); a change of settings ends the try under way (kept when 2 s or more, "
+            "flagged partial)_"
+        )
+        gui.add_markdown(
+            "_P_used is the net power drawn from the lines over the try: below zero when "
+            "the lines took back more than they gave, as when the load runs back toward the "
+            "spring's rest over a short partial try; over a whole loop it is positive._"
         )
         self.back = gui.add_dropdown("Back to try", ("-",), initial_value="-")
         self.export = gui.add_button_group("Export tries", ("CSV", "JSON"))
@@ -85,12 +93,13 @@ class TriesPanel:
             np.array([t.p_used_kw for t in ordered]),
         )
         lines = [
-            "| # | settings | e_rms mm | e_max mm | P_used kW | N_shift |",
-            "|---|---|---|---|---|---|",
+            "| # | settings | span s | e_rms mm | e_max mm | P_used kW | N_shift |",
+            "|---|---|---|---|---|---|---|",
         ]
         lines += [
-            f"| {t.number} | {_try_label(t).split(' ', 1)[1]} | {t.e_rms_mm:.2f} | "
-            f"{t.e_max_mm:.2f} | {t.p_used_kw:.2f} | {t.n_shift} |"
+            f"| {t.number} | {_try_label(t).split(' ', 1)[1]} | {t.start_s:.1f}-{t.end_s:.1f}"
+            f"{'' if t.whole else ' partial'} | {t.e_rms_mm:.2f} | {t.e_max_mm:.2f} | "
+            f"{t.p_used_kw:.2f} | {t.n_shift} |"
             for t in trials[::-1][:12]
         ]
         self.table.content = "\n".join(lines)

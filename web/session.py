@@ -438,7 +438,8 @@ class DashboardSession:
                 history = sim.history()
                 values = self._values_of_version(frame.settings_version)
                 n_trials = len(self.trials.trials)
-                self.trials.observe(frame, history, values)
+                reference = sim.reference
+                self.trials.observe(frame, history, values, (reference.t0_s, reference.period_s))
                 self.live.update_error(frame, history, list(self.simulation.spans))
                 self.plots.update(history)
                 if len(self.trials.trials) != n_trials:
