@@ -39,6 +39,7 @@ _SCRIPT = r"""
 (function () {
   var infoUuid = "%(uuid)s";
   window.ddcTyped = %(typed)s;
+  window.ddcSliders = %(sliders)s;
   function row(uuid) {
     var label = document.querySelector('label[for="' + uuid + '"]');
     return label ? label.closest('.mantine-Flex-root') : null;
@@ -61,7 +62,48 @@ _SCRIPT = r"""
   }
   function info() {
     send({href: location.href, width: window.innerWidth, height: window.innerHeight,
-          renderer: renderer()});
+          renderer: renderer(), key: sessionStorage.getItem('ddcApiKey') || ''});
+  }
+  function rowLabel(el) {
+    for (var p = el.parentElement; p; p = p.parentElement) {
+      var label = p.querySelector('label[for]');
+      if (label) return label;
+    }
+    return null;
+  }
+  function shortNumber(v) { return String(parseFloat(Number(v).toPrecision(4))); }
+  // Accessible names and units: viser leaves sliders, number boxes and icon buttons
+  // without a name, and a slider's value without its unit.
+  function annotate() {
+    document.querySelectorAll('[role="slider"]').forEach(function (thumb) {
+      var label = rowLabel(thumb);
+      if (!label) return;
+      var spec = window.ddcSliders[label.htmlFor] || {unit: '', log: false};
+      var v = parseFloat(thumb.getAttribute('aria-valuenow'));
+      var text = spec.log ? (v <= spec.off + 1e-9 ? '0' : shortNumber(Math.pow(10, v)))
+                          : shortNumber(v);
+      thumb.setAttribute('aria-label', label.textContent);
+      thumb.setAttribute('aria-valuetext', text + (spec.unit ? ' ' + spec.unit : ''));
+    });
+    document.querySelectorAll('input:not([type="hidden"])').forEach(function (input) {
+      var label = rowLabel(input);
+      if (!label || input.getAttribute('aria-label')) return;
+      var box = input.closest('.mantine-NumberInput-root') ? ' (typed value)' : '';
+      input.setAttribute('aria-label', label.textContent + box);
+      if (label.textContent === 'API key') input.type = 'password';
+    });
+    document.querySelectorAll('button').forEach(function (b) {
+      if (b.textContent.trim() || b.getAttribute('aria-label')) return;
+      var icon = b.querySelector('svg[class*="tabler-icon-"]');
+      var name = icon ? icon.getAttribute('class').match(/tabler-icon-([a-z-]+)/) : null;
+      b.setAttribute('aria-label', name && name[1] !== 'x' ? name[1].replace(/-/g, ' ') : 'close');
+    });
+  }
+  function keepKey(el) {
+    var label = el && el.tagName === 'INPUT' ? rowLabel(el) : null;
+    if (label && label.textContent === 'API key' && el.value.trim()) {
+      sessionStorage.setItem('ddcApiKey', el.value.trim());
+    }
   }
   function typedBox(el) {
     for (var p = el.parentElement; p; p = p.parentElement) {
@@ -102,7 +144,14 @@ _SCRIPT = r"""
       if (sliderBox(e.target)) e.target.dataset.ddcBefore = e.target.value;
     }, true);
     window.addEventListener('keydown', function (e) {
+      if (e.key === 'Enter') keepKey(e.target);
       if (e.key === 'Enter' && sliderBox(e.target)) { commit(e.target); e.preventDefault(); }
+    }, true);
+    window.addEventListener('pointerdown', function (e) {
+      if (e.target.closest && e.target.closest('button') &&
+          e.target.closest('button').textContent.trim() === 'Use key') {
+        document.querySelectorAll('input').forEach(keepKey);
+      }
     }, true);
     window.addEventListener('focusout', function (e) { commit(e.target); }, true);
     var timer = null;
@@ -113,14 +162,18 @@ _SCRIPT = r"""
   // viser's "Software WebGL rendering detected" toast covers the 3D view; the status
   // line says it in one line instead, so the toast is closed as soon as it shows.
   if (!window.ddcToastWatch) {
+    var pending = null;
     window.ddcToastWatch = new MutationObserver(function () {
       document.querySelectorAll('.mantine-Notification-root').forEach(function (n) {
         if (n.textContent.indexOf('Software WebGL') < 0) return;
         var close = n.querySelector('button');
         if (close) close.click(); else n.remove();
       });
+      if (!pending) pending = setTimeout(function () { pending = null; annotate(); }, 150);
     });
-    window.ddcToastWatch.observe(document.body, {childList: true, subtree: true});
+    window.ddcToastWatch.observe(document.body, {
+      childList: true, subtree: true, attributes: true, attributeFilter: ['aria-valuenow']
+    });
   }
   if (window.ddcInfoSent !== infoUuid) { window.ddcInfoSent = infoUuid; info(); }
 })();
@@ -141,6 +194,9 @@ class ClientBridge:
         ``typed_boxes``, is committed.
     typed_boxes : tuple of str
         Uuids of text inputs whose keystrokes are held back like a number box's.
+    slider_units : dict
+        Slider uuid -> ``{"unit": "mm", "log": False}`` (``"off"``: the log slider's
+        position that means 0), for each slider's ``aria-valuetext``.
     hidden_number_boxes : tuple of str
         Uuids of sliders whose number box is hidden (log sliders: a box beside them
         shows the value in its unit).
@@ -153,13 +209,19 @@ class ClientBridge:
         on_typed: Callable[[str, str], None],
         typed_boxes: tuple[str, ...] = (),
         hidden_number_boxes: tuple[str, ...] = (),
+        slider_units: dict[str, dict] | None = None,
     ):
         self._on_info = on_info
         self._on_typed = on_typed
         self.info: dict = {}
         self.box = gui.add_text("ddc client", "", hint="filled in by the page's script")
         script = escape(
-            _SCRIPT % {"uuid": element_uuid(self.box), "typed": json.dumps(list(typed_boxes))},
+            _SCRIPT
+            % {
+                "uuid": element_uuid(self.box),
+                "typed": json.dumps(list(typed_boxes)),
+                "sliders": json.dumps(slider_units or {}),
+            },
             quote=True,
         )
         hidden = "".join(

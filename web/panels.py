@@ -191,6 +191,19 @@ class ControlPanel:
         for handle in (self.speed, self.exaggeration, self.graphics):
             handle.on_update(lambda _: self._view_changed())
 
+    def slider_units(self) -> dict[str, dict]:
+        """Each slider's unit for the page (``aria-valuetext``); log sliders with the
+        position that stands for 0."""
+        units = {
+            element_uuid(s): {"unit": _label_and_unit(s.label)[1].strip(), "log": False}
+            for s in (self.delta, self.ts, self.th)
+        }
+        for name, (slider, box) in self.weight_controls.items():
+            scale = W1_SLIDER if name == "w1" else W4_SLIDER
+            unit = _label_and_unit(box.label)[1].strip()
+            units[element_uuid(slider)] = {"unit": unit, "log": True, "off": scale.off_exponent}
+        return units
+
     def values(self) -> ControlValues:
         """The settings the controls show now."""
         return ControlValues(

@@ -204,6 +204,7 @@ class DashboardSession:
                 hidden_number_boxes=tuple(
                     element_uuid(slider) for slider, _ in self.controls.weight_controls.values()
                 ),
+                slider_units=self.controls.slider_units(),
             )
         client.camera.on_update(lambda _: self.touch())
         self._thread = threading.Thread(
@@ -315,6 +316,8 @@ class DashboardSession:
         self.client.camera.look_at = tuple(look_at)
         if not first:
             return
+        if info.get("key") and self.runs.key is None:  # kept for this browser session
+            self.runs.enter_key(str(info["key"]))
         asked = settings_from_url(str(info.get("href", "")))
         self.controls.set_view(asked.speed, asked.graphics)
         if asked.values is not None:

@@ -255,6 +255,47 @@ def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser
         page.close()
 
 
+_NAMES = """() => {
+  const shown = (e) => e.offsetParent !== null && e.getBoundingClientRect().height > 0;
+  return {
+    sliders: Array.from(document.querySelectorAll('[role="slider"]')).filter(shown)
+      .map(e => [e.getAttribute('aria-label'), e.getAttribute('aria-valuetext')]),
+    inputs: Array.from(document.querySelectorAll('input:not([type="hidden"])')).filter(shown)
+      .map(e => e.getAttribute('aria-label') || (e.labels && e.labels.length ? 'label' : '')),
+    buttons: Array.from(document.querySelectorAll('button')).filter(shown)
+      .map(e => e.textContent.trim() || e.getAttribute('aria-label') || ''),
+  };
+}"""
+
+
+@pytest.mark.parametrize(
+    "query, expected",
+    [
+        ("controller=mpc2", {("delta (mm)", "3 mm"), ("T_s (s)", "0.1 s"), ("T_H (s)", "0.5 s")}),
+        ("preset=paper-pid", {("W4 slider", "79.43 N/J")}),  # the nearest position to 75
+        ("controller=mpc1&w1=1e-5", {("W1 slider", "0.00001 1/J")}),
+    ],
+)
+def test_sliders_boxes_and_icon_buttons_have_names_and_units(browser, dashboard, query, expected):
+    d = dashboard()
+    page = open_page(browser, d.url + "/?" + query)
+    try:
+        session = newest_session(d)
+        wait_until(lambda: session.scene is not None, 60, "scene built")
+
+        def named():
+            found = page.evaluate(_NAMES)
+            return expected <= {tuple(s) for s in found["sliders"]} and found
+
+        wait_until(named, 30, "sliders named with their units")
+        found = named()
+        assert all(label and text for label, text in found["sliders"]), found["sliders"]
+        assert all(found["inputs"]), found["inputs"]
+        assert all(found["buttons"]), found["buttons"]
+    finally:
+        page.close()
+
+
 def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
     d = dashboard()
     page = open_page(browser, d.url)
@@ -293,6 +334,18 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
                 f"{server.url}/v1/runs", headers={"Authorization": "Bearer student-key-0001"}
             ).json()
             assert runs["count"] == 0
+            # The key box is a password field; a key entered is kept for the browser
+            # session: a reload of the tab uses it again.
+            session = newest_session(d)
+            box = input_of(page, session.runs.key_box)
+            wait_until(lambda: box.get_attribute("type") == "password", what="password box")
+            box.fill("student-key-0001")
+            box.press("Enter")
+            page.get_by_text("key accepted (ending").first.wait_for(timeout=20000)
+            page.reload()
+            page.get_by_text("in effect:").first.wait_for(timeout=60000)
+            wait_until(lambda: newest_session(d) is not session, 60, "new session")
+            wait_until(lambda: newest_session(d).runs.key == "student-key-0001", 60, "key kept")
         finally:
             page.close()
     finally:
