@@ -1,25 +1,20 @@
-"""The GUI of one client: the tuning controls, the live readouts and the uPlot charts.
+"""The tuning controls of one client (the "Tune" tab).
 
 Layout (so that controls and readouts are on screen together down to a 768 px tall
-window or a 900 px iframe): the readouts and the e(t) chart sit above a tab group;
-the "Tune" tab holds the controls, "Plots" the other charts (see
-:mod:`web.session` for the remaining tabs).
+window or a 900 px iframe): the readouts and the e(t) chart (:mod:`web.readouts`) sit
+above a tab group; the "Tune" tab holds these controls, "Plots" the view controls and
+the other charts (see :mod:`web.session` for the remaining tabs).
 """
 
 from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from typing import Any
 
-import numpy as np
 import viser
-
-from ddc_core.config import BAR_PA as _BAR
-from ddc_core.config import Mpc2Config
-from ddc_core.units import MM_PER_M
 
 from .controls import (
     CONTROLLER_LABELS,
@@ -27,21 +22,18 @@ from .controls import (
     W1_SLIDER,
     W4_SLIDER,
     ControlValues,
+    LogSlider,
     format_weight,
     snap_horizon_s,
 )
-from .error_chart import error_chart
-from .live import LiveFrame, SettingsSpan
 from .presets import TRAJECTORY_PRESETS
 from .viser_private import element_uuid
 
-__all__ = ["ControlPanel", "LivePanel", "PlotsPanel", "SPEEDS", "EXAGGERATIONS", "GRAPHICS"]
+__all__ = ["ControlPanel", "SPEEDS", "EXAGGERATIONS", "GRAPHICS"]
 
 SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
 GRAPHICS = ("auto", "full", "low")
-_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-_X_AXIS: Any = {"x": {"time": False}}
 
 
 class ControlPanel:
@@ -88,25 +80,14 @@ class ControlPanel:
         self.controller = gui.add_dropdown(
             "Controller", tuple(CONTROLLER_LABELS), initial_value=v.controller
         )
-        self.w1 = gui.add_slider(
-            "W1 slider",
-            min=W1_SLIDER.off_exponent,
-            max=W1_SLIDER.max_exponent,
-            step=W1_SLIDER.step,
-            initial_value=W1_SLIDER.position(v.w1),
-            marks=(
-                (W1_SLIDER.off_exponent, "0"),
-                (-6.0, "1e-6"),
-                (-4.0, "1e-4"),
-                (W1_SLIDER.max_exponent, "1e-2"),
-            ),
-            hint="MPC1 weight on energy on a log scale; the leftmost position is W1 = 0",
-        )
-        self.w1_box = gui.add_text(
-            "W1 (1/J)",
-            format_weight(v.w1),
-            hint=f"MPC1 weight on energy: 0 or {W1_SLIDER.low:g}..{W1_SLIDER.high:g} 1/J, "
-            "applied on Enter",
+        self.w1, self.w1_box = _add_weight(
+            gui,
+            "W1",
+            "1/J",
+            W1_SLIDER,
+            v.w1,
+            ((-6.0, "1e-6"), (-4.0, "1e-4"), (W1_SLIDER.max_exponent, "1e-2")),
+            "MPC1 weight on energy",
         )
         self.delta = gui.add_slider(
             "delta (mm)",
@@ -127,20 +108,14 @@ class ControlPanel:
             initial_value=v.horizon_s,
             hint="MPC horizon, snapped to whole steps of T_s",
         )
-        self.w4 = gui.add_slider(
-            "W4 slider",
-            min=W4_SLIDER.off_exponent,
-            max=W4_SLIDER.max_exponent,
-            step=W4_SLIDER.step,
-            initial_value=W4_SLIDER.position(v.w4),
-            marks=((W4_SLIDER.off_exponent, "0"), (1.0, "10"), (2.0, "100"), (4.0, "1e4")),
-            hint="PID+FSA weight on shift loss on a log scale; the leftmost position is 0",
-        )
-        self.w4_box = gui.add_text(
-            "W4 (N/J)",
-            format_weight(v.w4),
-            hint=f"PID+FSA weight on shift loss: 0 or {W4_SLIDER.low:g}..{W4_SLIDER.high:g} "
-            "N/J, applied on Enter",
+        self.w4, self.w4_box = _add_weight(
+            gui,
+            "W4",
+            "N/J",
+            W4_SLIDER,
+            v.w4,
+            ((1.0, "10"), (2.0, "100"), (4.0, "1e4")),
+            "PID+FSA weight on shift loss",
         )
         # The exact weights in effect: typed values are kept as typed, the sliders only
         # show the nearest of their positions.
@@ -368,17 +343,41 @@ class ControlPanel:
         self.w4.visible = self.w4_box.visible = kind == "pid"
 
 
+def _add_weight(
+    gui: viser.GuiApi,
+    name: str,
+    unit: str,
+    scale: LogSlider,
+    value: float,
+    marks: tuple[tuple[float, str], ...],
+    what: str,
+) -> tuple[Any, Any]:
+    """A weight's log slider (a quick way to move) and the box that shows and takes the
+    weight in ``unit``."""
+    slider = gui.add_slider(
+        f"{name} slider",
+        min=scale.off_exponent,
+        max=scale.max_exponent,
+        step=scale.step,
+        initial_value=scale.position(value),
+        marks=((scale.off_exponent, "0"), *marks),
+        hint=f"{what} on a log scale; the leftmost position is {name} = 0",
+    )
+    box = gui.add_text(
+        f"{name} ({unit})",
+        format_weight(value),
+        hint=f"{what}: 0 or {format_weight(scale.low)}..{format_weight(scale.high)} {unit}, "
+        "applied on Enter",
+    )
+    return slider, box
+
+
 def _parse_number(text: str) -> float:
     """The number in ``text`` (a decimal comma allowed), NaN when there is none."""
     try:
         return float(text.strip().replace(",", "."))
     except ValueError:
         return math.nan
-
-
-def _series(series: tuple[dict, ...]) -> Any:
-    """uPlot series built in a loop (viser types them as ``uplot.Series``)."""
-    return series
 
 
 def _assign(handle: Any, value: Any) -> None:
@@ -391,202 +390,3 @@ def _label_and_unit(label: str) -> tuple[str, str]:
     name, _, unit = label.partition(" (")
     unit = unit.rstrip(")")
     return name, f" {unit}" if unit else ""
-
-
-def _tuning(frame: LiveFrame) -> str:
-    c = frame.config.controller
-    if c.kind == "pid":
-        return f"W4 {format_weight(c.w4)} N/J"
-    steps = f"T_s {c.sample_time_s:g} s, T_H {c.horizon_s:g} s"
-    if c.kind == "mpc1":
-        return f"W1 {format_weight(c.w1)} 1/J, {steps}"
-    return f"delta {c.delta_m * 1e3:g} mm, {steps}"
-
-
-class LivePanel:
-    """Readouts, the state line and the e(t) chart: always on screen."""
-
-    def __init__(self, gui: viser.GuiApi):
-        empty = np.zeros(1)
-        self.readout = gui.add_markdown("starting...")
-        self.status = gui.add_markdown("")
-        # One line on how the page renders (in place of viser's software-WebGL toast).
-        self.render_note = ""
-        # One chart for every controller: the series hold NaN where they have nothing
-        # to draw, and the y-range is set from the data (web.error_chart).
-        self.error = gui.add_uplot(
-            (empty,) * 6,
-            (
-                {"label": "t (s)"},
-                {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5},
-                {"label": "+delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-                {"label": "-delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-                {"label": "beyond band", "stroke": _COLORS[4], "width": 2.5},
-                {
-                    "label": "controller samples",
-                    "stroke": _COLORS[0],
-                    "width": 0,
-                    "points": {"show": True, "size": 4, "fill": _COLORS[0]},
-                },
-            ),
-            title="tracking error e = x_ref - x",
-            scales=self._scales(1.0),
-            axes=self._axes(1.0, None),
-            legend={"show": False},  # the note names the series: the panel stays short
-            aspect=3.5,
-        )
-        self._y_limit = 1.0
-        self._ticks: tuple[float, float | None] = (1.0, None)
-        self.band_note = gui.add_markdown("")
-
-    def update_readouts(
-        self,
-        frame: LiveFrame,
-        figures,
-        since: str,
-        achieved_speed: float,
-        speed: float,
-        behind: bool,
-        playing: bool,
-    ) -> None:
-        """Show the figures since the last change, the settings in effect and the state.
-
-        ``figures`` is the :class:`~web.trials.Trial` under way; ``since`` says since when.
-        """
-        m = frame.metrics
-        self.readout.content = (
-            f"**t** {frame.t_s:7.2f} s &nbsp; **e_rms** {figures.e_rms_mm:.2f} mm &nbsp; "
-            f"**e_max** {figures.e_max_mm:.2f} mm &nbsp; **P_used** "
-            f"{figures.p_used_kw:.2f} kW &nbsp; **N_shift** {figures.n_shift}  \n"
-            f"_{since}_ &nbsp; **E** {m.e_used_kj:.1f} kJ &nbsp; **solve/step** "
-            f"{_duration(m.solve_time_last_s)} (max {_duration(m.solve_time_max_s)})  \n"
-            f"**in effect:** {frame.config.controller.kind.upper()} {_tuning(frame)}, "
-            f"{frame.config.plant.kind} plant"
-        )
-        if frame.status != "running":
-            state = f"**stopped:** {frame.message}"
-        elif not playing:
-            state = "paused"
-        elif behind:
-            state = (
-                f"**BEHIND REAL TIME:** running at {achieved_speed:.2f}x of the {speed:g}x asked"
-            )
-        else:
-            state = f"real time {speed:g}x (achieved {achieved_speed:.2f}x)"
-        if self.render_note:
-            state += f" &nbsp; _{self.render_note}_"
-        self.status.content = state
-
-    @staticmethod
-    def _scales(limit_mm: float) -> Any:
-        return {**_X_AXIS, "y": {"auto": False, "range": (-limit_mm, limit_mm)}}
-
-    @staticmethod
-    def _axes(limit_mm: float, delta_mm: float | None) -> Any:
-        """t and e titles, e ticks at 0 and +-limit, with MPC2 ticks at +-delta on the
-        right-hand axis (a short chart would show "0" alone)."""
-        band = (
-            {"scale": "y", "side": 1, "label": "+-delta (mm)", "splits": (-delta_mm, delta_mm)}
-            if delta_mm is not None
-            else {"scale": "y", "side": 1, "show": False}
-        )
-        return (
-            {"label": "t (s)"},
-            {"scale": "y", "label": "e (mm)", "splits": (-limit_mm, 0.0, limit_mm)},
-            {**band, "grid": {"show": False}},
-        )
-
-    def update_error(
-        self, frame: LiveFrame, history: dict[str, np.ndarray], spans: Sequence[SettingsSpan]
-    ) -> None:
-        """Redraw e(t) in mm: the band at the delta in effect at each time, the part of
-        e beyond it and a mark at each controller sample (:func:`web.error_chart`)."""
-        chart = error_chart(history, spans)
-        c = frame.config.controller
-        delta = c.delta_m * MM_PER_M if isinstance(c, Mpc2Config) else None
-        if chart.y_limit_mm != self._y_limit:
-            self._y_limit = chart.y_limit_mm
-            self.error.scales = self._scales(chart.y_limit_mm)
-        if (chart.y_limit_mm, delta) != self._ticks:
-            self._ticks = (chart.y_limit_mm, delta)
-            self.error.axes = self._axes(chart.y_limit_mm, delta)
-        self.error.data = chart.series
-        note = ""
-        if delta is not None:
-            note = (
-                f"_MPC2 keeps abs(e) < {delta:g} mm at its samples (dots, every "
-                f"{c.sample_time_s:g} s); between them e can leave the red +-delta band "
-                "(orange)._"
-            )
-        elif c.kind != "pid":
-            note = "_dots: the controller's samples_"
-        if self.band_note.content != note:
-            self.band_note.content = note
-
-
-class PlotsPanel:
-    """Position, force level, pressures and power over the sliding window."""
-
-    def __init__(self, gui: viser.GuiApi, n_chambers: int):
-        empty = np.zeros(1)
-        self.position = gui.add_uplot(
-            (empty, empty, empty),
-            (
-                {"label": "t (s)"},
-                {"label": "x (mm)", "stroke": _COLORS[0], "width": 1.5},
-                {"label": "x_ref (mm)", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-            ),
-            title="position vs reference",
-            scales=_X_AXIS,
-            aspect=2.5,
-        )
-        self.level = gui.add_uplot(
-            (empty, empty),
-            ({"label": "t (s)"}, {"label": "level", "stroke": _COLORS[2], "width": 1.5}),
-            title="force level",
-            scales=_X_AXIS,
-            aspect=3.0,
-        )
-        self.pressures = gui.add_uplot(
-            (empty,) * (n_chambers + 1),
-            _series(
-                ({"label": "t (s)"},)
-                + tuple(
-                    {"label": f"p{i + 1} (bar)", "stroke": _COLORS[i % len(_COLORS)]}
-                    for i in range(n_chambers)
-                )
-            ),
-            title="chamber pressures",
-            scales=_X_AXIS,
-            aspect=2.5,
-        )
-        self.power = gui.add_uplot(
-            (empty, empty, empty),
-            (
-                {"label": "t (s)"},
-                {"label": "power (kW)", "stroke": _COLORS[4], "scale": "kW"},
-                {"label": "energy (kJ)", "stroke": _COLORS[3], "scale": "kJ"},
-            ),
-            title="line power and cumulative energy",
-            scales={**_X_AXIS, "kW": {"auto": True}, "kJ": {"auto": True}},
-            axes=(
-                {},
-                {"scale": "kW", "label": "kW"},
-                {"scale": "kJ", "side": 1, "label": "kJ", "grid": {"show": False}},
-            ),
-            aspect=2.5,
-        )
-
-    def update(self, history: dict[str, np.ndarray]) -> None:
-        """Redraw the charts from the sliding window."""
-        t = history["t_s"]
-        self.position.data = (t, history["x_m"] * 1e3, history["x_ref_m"] * 1e3)
-        self.level.data = (t, history["level"])
-        n = len([k for k in history if k.startswith("p") and k.endswith("_pa")])
-        self.pressures.data = (t,) + tuple(history[f"p{i + 1}_pa"] / _BAR for i in range(n))
-        self.power.data = (t, history["power_w"] * 1e-3, history["energy_j"] * 1e-3)
-
-
-def _duration(seconds: float) -> str:
-    """A short time in the unit that shows it: us below 1 ms, else ms."""
-    return f"{seconds * 1e6:.1f} us" if seconds < 1e-3 else f"{seconds * 1e3:.1f} ms"

@@ -36,7 +36,8 @@ from .geometry import CylinderLayout, framed_camera
 from .lab import LabPreset, settings_from_url
 from .lab_panel import LabPanel, TriesPanel
 from .live import ControllerFactory, LiveSimulation
-from .panels import ControlPanel, LivePanel, PlotsPanel
+from .panels import ControlPanel
+from .readouts import LivePanel, PlotsPanel
 from .runs import RunsClient, RunsPoller
 from .runs_panel import RunsPanel
 from .scene import DdcScene

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from ddc_core.config import SimulationConfig
+from ddc_core.units import MM_PER_M
 
 from .controls import ControlValues
 from .live import LiveFrame
@@ -190,8 +191,8 @@ class TrialTracker:
             values=self._values,
             start_s=self.since_s,
             end_s=self._now_s,
-            e_rms_mm=1e3 * math.sqrt(self._sum_e2 / self._n) if self._n else 0.0,
-            e_max_mm=1e3 * self._e_max,
+            e_rms_mm=MM_PER_M * math.sqrt(self._sum_e2 / self._n) if self._n else 0.0,
+            e_max_mm=MM_PER_M * self._e_max,
             p_used_kw=(self._energy_kj - self._start_energy_kj) / span if span > 0 else 0.0,
             n_shift=self._shifts - self._start_shifts,
         )
