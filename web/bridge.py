@@ -62,7 +62,11 @@ _SCRIPT = r"""
   }
   function info() {
     send({href: location.href, width: window.innerWidth, height: window.innerHeight,
-          renderer: renderer(), key: sessionStorage.getItem('ddcApiKey') || ''});
+          renderer: renderer(), key: storedKey()});
+  }
+  // sessionStorage can be refused (a framed page with third-party storage blocked).
+  function storedKey() {
+    try { return sessionStorage.getItem('ddcApiKey') || ''; } catch (e) { return ''; }
   }
   function rowLabel(el) {
     for (var p = el.parentElement; p; p = p.parentElement) {
@@ -102,7 +106,7 @@ _SCRIPT = r"""
   function keepKey(el) {
     var label = el && el.tagName === 'INPUT' ? rowLabel(el) : null;
     if (label && label.textContent === 'API key' && el.value.trim()) {
-      sessionStorage.setItem('ddcApiKey', el.value.trim());
+      try { sessionStorage.setItem('ddcApiKey', el.value.trim()); } catch (e) { /* kept not */ }
     }
   }
   function typedBox(el) {

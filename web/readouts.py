@@ -52,8 +52,8 @@ class LivePanel:
             (
                 {"label": "t (s)"},
                 {"label": "e (mm)", "stroke": _COLORS[0], "width": 1.5},
-                {"label": "+delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
-                {"label": "-delta", "stroke": _COLORS[1], "dash": (4.0, 3.0)},
+                {"label": "+delta", "stroke": _COLORS[1], "width": 1.5, "dash": (4.0, 3.0)},
+                {"label": "-delta", "stroke": _COLORS[1], "width": 1.5, "dash": (4.0, 3.0)},
                 {"label": "beyond band", "stroke": _COLORS[4], "width": 2.5},
                 {
                     "label": "controller samples",

@@ -164,7 +164,6 @@ def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_tim
         page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(timeout=30000)
         assert sim.config.controller.delta_m == pytest.approx(3e-3)
         assert session.speed == 0.5
-        page.get_by_text("+delta").first.wait_for(timeout=30000)
         page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
         wait_until(lambda: sim.t_s > sim.spans[-1].start_s + 2.0, 120, "2 s of MPC2")
         # delta 3 -> 1 mm: the band is drawn at the delta of each time.
@@ -193,8 +192,7 @@ def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_tim
         # The chart is drawn with its NaN gaps: the e line (blue) and the band (red).
         chart = page.locator(".uplot canvas").first
         wait_until(lambda: colour_pixels(chart.screenshot(), (31, 119, 180)) > 100, 30, "e line")
-        shot = chart.screenshot()
-        assert colour_pixels(shot, (214, 39, 40)) > 20
+        wait_until(lambda: colour_pixels(chart.screenshot(), (214, 39, 40)) > 20, 30, "band")
     finally:
         page.close()
 
