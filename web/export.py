@@ -19,7 +19,38 @@ from ddc_core.units import BAR_PA, J_PER_KJ, MM_PER_M, W_PER_KW
 from .controls import TUNING_FIELDS
 from .trials import Trial
 
-__all__ = ["window_columns", "window_csv", "window_json", "trials_csv", "trials_json"]
+__all__ = [
+    "window_columns",
+    "window_csv",
+    "window_json",
+    "trials_csv",
+    "trials_json",
+    "last_loop",
+    "recent",
+]
+
+
+def recent(history: dict[str, np.ndarray], seconds: float) -> dict[str, np.ndarray]:
+    """The samples of the last ``seconds`` of ``history``."""
+    t = history["t_s"]
+    keep = t >= (t[-1] - seconds - 1e-9) if t.size else np.zeros(0, dtype=bool)
+    return {k: v[keep] for k, v in history.items()}
+
+
+def last_loop(
+    history: dict[str, np.ndarray], t0_s: float, period_s: float
+) -> dict[str, np.ndarray] | None:
+    """The samples of the last whole loop of the trajectory in ``history`` (loops start
+    at ``t0_s + k * period_s``), None when the window holds no whole loop."""
+    t = history["t_s"]
+    if t.size < 2:
+        return None
+    end = t0_s + period_s * np.floor((t[-1] - t0_s) / period_s + 1e-9)
+    start = end - period_s
+    if start < t0_s - 1e-9 or t[0] > start + 0.5 * (t[1] - t[0]):
+        return None
+    keep = (t >= start - 1e-9) & (t <= end + 1e-9)
+    return {k: v[keep] for k, v in history.items()}
 
 
 def window_columns(history: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -136,6 +136,11 @@ class LabPanel:
         self.export = gui.add_button_group(
             "Export window", ("CSV", "JSON"), hint="the last 10 s of samples, with e(t)"
         )
+        self.export_loop = gui.add_button_group(
+            "Export last loop",
+            ("CSV", "JSON"),
+            hint="every sample of the last whole loop of the trajectory (38 s of the paper's)",
+        )
         self.notes = gui.add_markdown("")
         gui.add_markdown(LEGEND)
 
@@ -146,3 +151,4 @@ class LabPanel:
         self.preset.on_update(lambda _: chosen(self.preset, False))
         self.whole_preset.on_update(lambda _: chosen(self.whole_preset, True))
         self.export.on_click(lambda e: on_export(e.target.value.lower()))
+        self.export_loop.on_click(lambda e: on_export("loop-" + e.target.value.lower()))

@@ -31,7 +31,7 @@ from ddc_core.errors import format_validation_error
 
 from .bridge import ClientBridge
 from .controls import ControlValues, config_from_controls
-from .export import trials_csv, trials_json, window_csv, window_json
+from .export import last_loop, recent, trials_csv, trials_json, window_csv, window_json
 from .geometry import CylinderLayout, framed_camera
 from .lab import LabPreset, settings_from_url
 from .lab_panel import LabPanel, TriesPanel
@@ -70,6 +70,10 @@ TAB_ICONS = (
     ("Lab", viser.Icon.INFO_CIRCLE),
 )
 PANEL_WIDTH_PX = 420.0
+# The charts show the last CHART_WINDOW_S; the session keeps KEPT_WINDOW_S of samples,
+# enough for one whole loop of every trajectory preset (38 s at most) to export.
+CHART_WINDOW_S = 10.0
+KEPT_WINDOW_S = 60.0
 # How far the drawn machine reaches beyond the cylinder's left cap (pressure scale and
 # line labels) and beyond the wall (its thickness), m.
 _SCALE_MARGIN_M = 0.55
@@ -151,7 +155,7 @@ class DashboardSession:
         self.last_input = clock()
         base = SimulationConfig()
         self.simulation = LiveSimulation(
-            config_from_controls(ControlValues(), base), controller_factory
+            config_from_controls(ControlValues(), base), controller_factory, window_s=KEPT_WINDOW_S
         )
         self.playing = True
         self.speed = 1.0
@@ -326,13 +330,28 @@ class DashboardSession:
         if asked.notes:
             self.lab.notes.content = "**URL parameters:** " + "; ".join(asked.notes)
 
-    def _export_window(self, fmt: str) -> None:
+    def _export_window(self, what: str) -> None:
+        """``csv``/``json``: the last 10 s; ``loop-csv``/``loop-json``: the last whole
+        loop of the trajectory."""
         self.touch()
-        history, config = self.simulation.history(), self.simulation.config
-        trajectory = self._values_of_version(self.simulation.applied_version).trajectory
+        sim = self.simulation
+        history, config = sim.history(), sim.config
+        trajectory = self._values_of_version(sim.applied_version).trajectory
+        fmt = what.removeprefix("loop-")
+        if what.startswith("loop-"):
+            loop = last_loop(history, sim.reference.t0_s, sim.reference.period_s)
+            if loop is None:
+                self.lab.notes.content = (
+                    "**Export last loop:** no whole loop of this trajectory yet since its "
+                    "last change or reset"
+                )
+                return
+            history, name = loop, "ddc-last-loop"
+        else:
+            history, name = recent(history, CHART_WINDOW_S), "ddc-live-window"
         export = window_csv if fmt == "csv" else window_json
         content = export(history, config, trajectory)
-        self.client.send_file_download(f"ddc-live-window.{fmt}", content, save_immediately=True)
+        self.client.send_file_download(f"{name}.{fmt}", content, save_immediately=True)
 
     def _export_tries(self, fmt: str) -> None:
         self.touch()
@@ -439,7 +458,7 @@ class DashboardSession:
                 if new or self.frames_sent % scene_every == 0:
                     self.scene.update(frame)
             if plot:
-                history = sim.history()
+                history = recent(sim.history(), CHART_WINDOW_S)
                 values = self._values_of_version(frame.settings_version)
                 n_trials = len(self.trials.trials)
                 reference = sim.reference

@@ -294,9 +294,9 @@ def test_sliders_boxes_and_icon_buttons_have_names_and_units(browser, dashboard,
         page.close()
 
 
-def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
+def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser, dashboard):
     d = dashboard()
-    page = open_page(browser, d.url)
+    page = open_page(browser, d.url + "/?speed=4x")
     try:
         session = newest_session(d)
         wait_until(lambda: session.simulation.t_s > 1.0, what="running")
@@ -311,6 +311,17 @@ def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
         assert text[0].startswith("t_s,x_mm,x_ref_mm,e_mm,level,power_kw,energy_kj,p1_bar")
         assert len(text) > 20
         assert all(len(row.split(",")) == len(text[0].split(",")) for row in text[1:])
+        # The whole last loop (0..38 s), once the trajectory has run through once.
+        wait_until(lambda: session.simulation.t_s > 38.5, 180, "a whole loop run")
+        with page.expect_download(timeout=20000) as info:
+            page.get_by_role("button", name="CSV").nth(1).click()
+        lines = open(info.value.path()).read().splitlines()
+        rows = [line for line in lines if not line.startswith("#")][1:]
+        times = [float(row.split(",")[0]) for row in rows]
+        assert times[0] == pytest.approx(0.0, abs=0.03) and times[-1] == pytest.approx(
+            38.0, abs=0.03
+        )
+        assert len(rows) == pytest.approx(38.0 / 0.02 + 1, abs=2)
     finally:
         page.close()
 

@@ -56,3 +56,16 @@ def test_a_try_row_has_only_its_own_controllers_tuning_without_float_noise():
     assert rows[1]["delta_mm"] == "3.0" and rows[1]["w4"] == "" and rows[1]["sample_time_s"]
     records = json.loads(trials_json([pid, mpc2]))
     assert "w1" not in records[0] and records[1]["delta_mm"] == 3.0
+
+
+def test_the_last_whole_loop_is_cut_from_the_kept_window():
+    from web.export import last_loop, recent
+
+    t = np.arange(0.0, 50.0, 0.02)
+    history = {"t_s": t, "x_m": np.zeros(t.size), "x_ref_m": np.zeros(t.size)}
+    loop = last_loop(history, 0.0, 38.0)
+    assert loop["t_s"][0] == pytest.approx(0.0) and loop["t_s"][-1] == pytest.approx(38.0)
+    assert last_loop(recent(history, 30.0), 0.0, 38.0) is None  # 20..50 s: no whole loop
+    shifted = last_loop(history, 10.0, 38.0)  # loops from 10 s: 10..48 s is the last whole one
+    assert (shifted["t_s"][0], shifted["t_s"][-1]) == pytest.approx((10.0, 48.0))
+    assert recent(history, 10.0)["t_s"][0] == pytest.approx(39.98)
