@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import viser
-from viser._icons import svg_from_icon
 
 from ddc_core.config import Mpc1Config, Mpc2Config, PlantConfig, SimulationConfig
 from ddc_core.simulation import build_controller
@@ -34,6 +33,7 @@ from .session import (
     DashboardSession,
     SessionOptions,
 )
+from .viser_private import icon_svg
 
 __all__ = ["Dashboard", "start_dashboard", "DEFAULT_MAX_SESSIONS", "warm_up"]
 
@@ -44,7 +44,7 @@ def warm_up() -> None:
     """Load the numba kernels of both plants and of the MPC solver, and the panel's tab
     icons (0.3 s), now rather than in the first sessions that use them."""
     for _, icon in TAB_ICONS:
-        svg_from_icon(icon)
+        icon_svg(icon)
     for kind in ("ideal", "hydraulic"):
         LiveSimulation(SimulationConfig(plant=PlantConfig(kind=kind))).advance(0.06)
     for controller in (Mpc1Config(), Mpc2Config()):
@@ -72,6 +72,13 @@ class Dashboard:
         Origins besides the dashboard's own whose pages may open its websocket.
     idle_timeout_s : float
         A session without user input this long ends and frees its slot.
+    clock : callable
+        The clock the idle timeout is measured on (seconds; tests pass their own).
+
+    Attributes
+    ----------
+    idle_checks : int
+        How many times the idle sessions have been looked for (about once a second).
     """
 
     def __init__(
@@ -85,6 +92,7 @@ class Dashboard:
         runs_period_s: float = 3.0,
         allow_origins: Iterable[str] = (),
         idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
+        clock: Callable[[], float] = time.monotonic,
     ):
         if not 1 <= max_sessions <= 1000:
             raise ValueError(f"max_sessions: must be 1..1000, got {max_sessions}")
@@ -97,6 +105,8 @@ class Dashboard:
         self.controller_factory = controller_factory
         self.options = options
         self.idle_timeout_s = idle_timeout_s
+        self.clock = clock
+        self.idle_checks = 0
         self.origin_policy = OriginPolicy(allow_origins)
         self.sessions: dict[int, DashboardSession] = {}
         self.waiting: dict[int, tuple[viser.ClientHandle, viser.GuiMarkdownHandle]] = {}
@@ -110,6 +120,7 @@ class Dashboard:
         self.server = viser.ViserServer(
             host=host, port=port, label="DDC live dashboard", verbose=False
         )
+        self.origin_policy.serve(host, self.server.get_port())
         install_origin_check(self.server, self.origin_policy, self.refused)
         install_connect_at_handshake(self.server, self.refused)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
@@ -144,22 +155,38 @@ class Dashboard:
         with self._lock:
             full = len(self.sessions) >= self.max_sessions or bool(self.waiting)
             if full:
-                note = client.gui.add_markdown(self._full_text())
+                note = client.gui.add_markdown(self._full_text(len(self.waiting) + 1))
                 self.waiting[client.client_id] = (client, note)
-        if not full:
+        if full:
+            self._show_positions()
+        else:
             self._start_session(client)
 
-    def _full_text(self) -> str:
+    def _full_text(self, position: int) -> str:
         return (
             f"### Dashboard full\nAll {self.max_sessions} live sessions are in use. "
-            f"This page joins by itself as soon as one frees ({len(self.waiting) + 1} "
-            "waiting); sessions without input end after "
+            f"This page joins by itself as soon as one frees: number {position} in line "
+            f"({len(self.waiting)} waiting). Sessions without input end after "
             f"{self.idle_timeout_s / 60:g} min."
         )
 
+    def _show_positions(self) -> None:
+        """Tell every waiting tab its present place in line."""
+        with self._lock:
+            notes = [note for _, note in self.waiting.values()]
+            texts = [self._full_text(k) for k in range(1, len(notes) + 1)]
+        for note, text in zip(notes, texts, strict=True):
+            if note.content != text:
+                note.content = text
+
     def _start_session(self, client: viser.ClientHandle) -> None:
         session = DashboardSession(
-            client, self.runs_client, self.runs_poller, self.controller_factory, self.options
+            client,
+            self.runs_client,
+            self.runs_poller,
+            self.controller_factory,
+            self.options,
+            self.clock,
         )
         with self._lock:
             gone = client.client_id in self._gone
@@ -179,6 +206,7 @@ class Dashboard:
                 client, note = self.waiting.pop(client_id)
             note.remove()
             self._start_session(client)
+            self._show_positions()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -195,11 +223,12 @@ class Dashboard:
         if session is not None:
             session.stop()
         self._admit_waiting()
+        self._show_positions()
 
     def _reap_idle(self) -> None:
         """End the sessions without user input for ``idle_timeout_s``."""
         while not self._stop.wait(min(1.0, self.idle_timeout_s / 4)):
-            now = time.monotonic()
+            now = self.clock()
             with self._lock:
                 idle = [
                     (cid, s)
@@ -213,6 +242,7 @@ class Dashboard:
                 session.end_idle(self.idle_timeout_s)
             if idle:
                 self._admit_waiting()
+            self.idle_checks += 1
 
     def stop(self) -> None:
         """End every session, the poller and the viser server."""

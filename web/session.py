@@ -19,28 +19,40 @@ import logging
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import viser
 from pydantic import ValidationError
 
-from ddc_core.config import SimulationConfig
+from ddc_core.config import SimulationConfig, SystemConfig
 from ddc_core.errors import format_validation_error
 
 from .bridge import ClientBridge
 from .controls import ControlValues, config_from_controls
-from .export import trials_csv, trials_json, window_csv, window_json
-from .lab import settings_from_url
+from .export import last_loop, recent, trials_csv, trials_json, window_csv, window_json
+from .geometry import CylinderLayout, framed_camera
+from .lab import LabPreset, settings_from_url
 from .lab_panel import LabPanel, TriesPanel
 from .live import ControllerFactory, LiveSimulation
-from .panels import ControlPanel, LivePanel, PlotsPanel
+from .panels import ControlPanel
+from .readouts import LivePanel, PlotsPanel
 from .runs import RunsClient, RunsPoller
 from .runs_panel import RunsPanel
 from .scene import DdcScene
 from .trials import TrialTracker
+from .viser_private import element_uuid
 
-__all__ = ["DashboardSession", "SessionOptions", "CAMERA_POSITION", "CAMERA_LOOK_AT", "TAB_ICONS"]
+__all__ = [
+    "DashboardSession",
+    "SessionOptions",
+    "CAMERA_POSITION",
+    "CAMERA_LOOK_AT",
+    "PANEL_WIDTH_PX",
+    "TAB_ICONS",
+    "machine_x_range_m",
+]
 
 log = logging.getLogger(__name__)
 # A late frame is made up for by sending the next ones at once, up to this many.
@@ -57,8 +69,15 @@ TAB_ICONS = (
     ("Runs", viser.Icon.SEND),
     ("Lab", viser.Icon.INFO_CIRCLE),
 )
-_FRAMED_WIDTH_PX = 900.0
-_PANEL_WIDTH_PX = 420.0
+PANEL_WIDTH_PX = 420.0
+# The charts show the last CHART_WINDOW_S; the session keeps KEPT_WINDOW_S of samples,
+# enough for one whole loop of every trajectory preset (38 s at most) to export.
+CHART_WINDOW_S = 10.0
+KEPT_WINDOW_S = 60.0
+# How far the drawn machine reaches beyond the cylinder's left cap (pressure scale and
+# line labels) and beyond the wall (its thickness), m.
+_SCALE_MARGIN_M = 0.55
+_WALL_MARGIN_M = 0.08
 # The 3D scene is built once the page has reported its renderer (after the longer
 # wait without a report), so that a software renderer's first frame with the scene is
 # already a low-graphics one; in low graphics only this long after the report, so that
@@ -66,6 +85,12 @@ _PANEL_WIDTH_PX = 420.0
 # second or more in software GL).
 _SCENE_AFTER_REPORT_S = 1.0
 _SCENE_WAIT_S = 3.0
+
+
+def machine_x_range_m(system: SystemConfig) -> tuple[float, float]:
+    """The x range the drawn machine takes, from its pressure scale to its wall (m)."""
+    layout = CylinderLayout.from_system(system)
+    return layout.left_cap_x_m - _SCALE_MARGIN_M, layout.wall_x_m + _WALL_MARGIN_M
 
 
 @dataclass(frozen=True)
@@ -111,6 +136,8 @@ class DashboardSession:
         Builds controllers (``build_controller`` in the app).
     options : SessionOptions
         Pacing.
+    clock : callable
+        The clock of :attr:`last_input` (seconds; the dashboard's idle timeout reads it).
     """
 
     def __init__(
@@ -120,13 +147,15 @@ class DashboardSession:
         runs_poller: RunsPoller | None,
         controller_factory: ControllerFactory,
         options: SessionOptions = SessionOptions(),
+        clock: Callable[[], float] = time.monotonic,
     ):
         self.client = client
         self.options = options
-        self.last_input = time.monotonic()
+        self.clock = clock
+        self.last_input = clock()
         base = SimulationConfig()
         self.simulation = LiveSimulation(
-            config_from_controls(ControlValues(), base), controller_factory
+            config_from_controls(ControlValues(), base), controller_factory, window_s=KEPT_WINDOW_S
         )
         self.playing = True
         self.speed = 1.0
@@ -153,11 +182,12 @@ class DashboardSession:
             self.live = LivePanel(gui)
             tabs = gui.add_tab_group()
             icons = dict(TAB_ICONS)
-            with tabs.add_tab("Tune", icons["Tune"]):
+            tune, plots = (tabs.add_tab(name, icons[name]) for name in ("Tune", "Plots"))
+            with tune:
                 self.controls = ControlPanel(
-                    gui, self._on_settings, self._on_transport, self._on_view
+                    gui, self._on_settings, self._on_transport, self._on_view, view_tab=plots
                 )
-            with tabs.add_tab("Plots", icons["Plots"]):
+            with plots:
                 self.plots = PlotsPanel(gui, self.simulation.plant.n_chambers)
             with tabs.add_tab("Tries", icons["Tries"]):
                 self.tries = TriesPanel(gui, self._apply_values, self._export_tries)
@@ -170,8 +200,17 @@ class DashboardSession:
                     self.touch,
                 )
             with tabs.add_tab("Lab", icons["Lab"]):
-                self.lab = LabPanel(gui, self._apply_values, self._export_window)
-            self.bridge = ClientBridge(gui, self._on_info, self._on_typed)
+                self.lab = LabPanel(gui, self._apply_preset, self._export_window)
+            self.bridge = ClientBridge(
+                gui,
+                self._on_info,
+                self._on_typed,
+                typed_boxes=tuple(self.controls.weight_boxes),
+                hidden_number_boxes=tuple(
+                    element_uuid(slider) for slider, _ in self.controls.weight_controls.values()
+                ),
+                slider_units=self.controls.slider_units(),
+            )
         client.camera.on_update(lambda _: self.touch())
         self._thread = threading.Thread(
             target=self._loop, daemon=True, name=f"ddc-session-{client.client_id}"
@@ -182,7 +221,7 @@ class DashboardSession:
 
     def touch(self) -> None:
         """Note user input now (the idle timeout counts from the last one)."""
-        self.last_input = time.monotonic()
+        self.last_input = self.clock()
 
     def _on_settings(self, values: ControlValues) -> None:
         self.touch()
@@ -199,10 +238,24 @@ class DashboardSession:
             self._values_of[version] = values
             self._requested_at[version] = time.perf_counter()
 
+    def _values_of_version(self, version: int) -> ControlValues:
+        """The controls behind settings ``version`` (in effect); older ones are dropped,
+        so that the map holds only what is in effect or queued."""
+        with self._requests_lock:
+            for old in [v for v in self._values_of if v < version]:
+                del self._values_of[old]
+            return self._values_of.get(version, ControlValues())
+
     def _apply_values(self, values: ControlValues) -> None:
         """Presets, "Back to try", "Defaults" and URL parameters: all controls at once."""
         self.touch()
         self.controls.set_values(values)
+
+    def _apply_preset(self, preset: LabPreset, whole: bool) -> None:
+        """A Lab-tab preset: the controller and its tuning, or (whole) every setting."""
+        self._apply_values(preset.applied_to(self.controls.values(), whole))
+        kind = "Whole preset" if whole else "Preset"
+        self.lab.notes.content = f"**{kind} applied:** {preset.summary(whole)}"
 
     def _on_typed(self, uuid: str, text: str) -> None:
         self.touch()
@@ -237,6 +290,9 @@ class DashboardSession:
             self.graphics_mode == "auto" and software
         )
         why = " (software WebGL)" if self.graphics_mode == "auto" and software else ""
+        self.live.render_note = (
+            "software WebGL: the 3D view is updated once a second" if software else ""
+        )
         self.controls.graphics_note.content = (
             f"_low graphics{why}: the 3D view is updated once a second_"
             if self.low_graphics
@@ -251,16 +307,22 @@ class DashboardSession:
         if first:
             delay = _SCENE_AFTER_REPORT_S if self.low_graphics else 0.0
             self._scene_due = min(self._scene_due, time.monotonic() + delay)
-        width = float(info.get("width") or _FRAMED_WIDTH_PX + _PANEL_WIDTH_PX)
-        scene_px = max(width - _PANEL_WIDTH_PX, 250.0)
-        back_off = min(max(_FRAMED_WIDTH_PX / scene_px, 1.0), 3.0)
-        # Position first: viser's position setter shifts look_at by the same offset.
-        self.client.camera.position = tuple(
-            CAMERA_LOOK_AT + back_off * (CAMERA_POSITION - CAMERA_LOOK_AT)
+        position, look_at = framed_camera(
+            CAMERA_LOOK_AT,
+            CAMERA_POSITION - CAMERA_LOOK_AT,
+            machine_x_range_m(self.simulation.config.system),
+            float(info.get("width") or 1366),
+            float(info.get("height") or 768),
+            float(self.client.camera.fov),
+            PANEL_WIDTH_PX,
         )
-        self.client.camera.look_at = tuple(CAMERA_LOOK_AT)
+        # Position first: viser's position setter shifts look_at by the same offset.
+        self.client.camera.position = tuple(position)
+        self.client.camera.look_at = tuple(look_at)
         if not first:
             return
+        if info.get("key") and self.runs.key is None:  # kept for this browser session
+            self.runs.enter_key(str(info["key"]))
         asked = settings_from_url(str(info.get("href", "")))
         self.controls.set_view(asked.speed, asked.graphics)
         if asked.values is not None:
@@ -268,11 +330,28 @@ class DashboardSession:
         if asked.notes:
             self.lab.notes.content = "**URL parameters:** " + "; ".join(asked.notes)
 
-    def _export_window(self, fmt: str) -> None:
+    def _export_window(self, what: str) -> None:
+        """``csv``/``json``: the last 10 s; ``loop-csv``/``loop-json``: the last whole
+        loop of the trajectory."""
         self.touch()
-        history, config = self.simulation.history(), self.simulation.config
-        content = window_csv(history) if fmt == "csv" else window_json(history, config)
-        self.client.send_file_download(f"ddc-live-window.{fmt}", content, save_immediately=True)
+        sim = self.simulation
+        history, config = sim.history(), sim.config
+        trajectory = self._values_of_version(sim.applied_version).trajectory
+        fmt = what.removeprefix("loop-")
+        if what.startswith("loop-"):
+            loop = last_loop(history, sim.reference.t0_s, sim.reference.period_s)
+            if loop is None:
+                self.lab.notes.content = (
+                    "**Export last loop:** no whole loop of this trajectory yet since its "
+                    "last change or reset"
+                )
+                return
+            history, name = loop, "ddc-last-loop"
+        else:
+            history, name = recent(history, CHART_WINDOW_S), "ddc-live-window"
+        export = window_csv if fmt == "csv" else window_json
+        content = export(history, config, trajectory)
+        self.client.send_file_download(f"{name}.{fmt}", content, save_immediately=True)
 
     def _export_tries(self, fmt: str) -> None:
         self.touch()
@@ -379,11 +458,12 @@ class DashboardSession:
                 if new or self.frames_sent % scene_every == 0:
                     self.scene.update(frame)
             if plot:
-                history = sim.history()
-                values = self._values_of.get(frame.settings_version, ControlValues())
+                history = recent(sim.history(), CHART_WINDOW_S)
+                values = self._values_of_version(frame.settings_version)
                 n_trials = len(self.trials.trials)
-                self.trials.observe(frame, history, values)
-                self.live.update_error(frame, history)
+                reference = sim.reference
+                self.trials.observe(frame, history, values, (reference.t0_s, reference.period_s))
+                self.live.update_error(frame, history, list(self.simulation.spans))
                 self.plots.update(history)
                 if len(self.trials.trials) != n_trials:
                     self.tries.show(self.trials.trials)

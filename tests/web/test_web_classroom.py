@@ -63,41 +63,58 @@ def clear_and_type(page, box, text: str) -> None:
         box.press(key)
 
 
+def input_of(page, handle):
+    """The input element of the GUI element ``handle`` (found by its label's ``for``)."""
+    from web.viser_private import element_uuid
+
+    label = page.locator(f'label[for="{element_uuid(handle)}"]')
+    return page.locator(".mantine-Flex-root", has=label).last.locator("input").first
+
+
 def in_viewport(page, locator, height):
     box = locator.bounding_box()
     return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height
 
 
-def test_controls_and_readouts_share_one_viewport(browser, dashboard):
+_VISIBLE_CONTROLS = """() => Array.from(document.querySelectorAll(
+    'label, input, [role="slider"], button, .mantine-Slider-root'))
+  .filter(e => e.offsetParent !== null && e.getBoundingClientRect().height > 0
+               && getComputedStyle(e).visibility !== 'hidden')
+  .map(e => { const r = e.getBoundingClientRect();
+              return [e.tagName, (e.innerText || '').slice(0, 30), r.top, r.bottom]; })"""
+
+
+@pytest.mark.parametrize("controller", ["pid", "mpc1", "mpc2"])
+def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, controller):
     d = dashboard()
-    page = open_page(browser, d.url, 1366, 768)
+    page = open_page(browser, d.url + f"/?controller={controller}", 1366, 768)
     try:
-        page.get_by_text("W4 (log10)").first.wait_for(timeout=30000)
-        for thing in (
-            page.get_by_text("e_rms").first,
-            page.get_by_text("in effect:").first,
-            page.get_by_text("W4 (log10)").first,
-            page.locator('[role="slider"]').first,
-            page.get_by_text("tracking error e = x_ref - x").first,
-        ):
-            assert in_viewport(page, thing, 768), thing
-
-        # ...and the DDC is drawn beside them, in view: its pressure-coloured chambers
-        # and lines are the saturated pixels left of the panel (below viser's toast;
-        # grid, body and labels are grey). Software GL draws late, so wait for it.
-        def scene_drawn() -> bool:
-            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=int)[
-                160:700, 60:940
-            ]
-            saturated = shot.max(axis=2) - shot.min(axis=2) > 80
-            return int(saturated.sum()) > 2000
-
-        wait_until(scene_drawn, 60, "3D scene drawn beside the controls")
+        session = newest_session(d)
+        kind = {"pid": "PID", "mpc1": "MPC1", "mpc2": "MPC2"}[controller]
+        page.get_by_text(f"in effect: {kind}").first.wait_for(timeout=30000)
+        wait_until(lambda: session.scene is not None, 60, "scene built")
+        for text in ("e_rms", "in effect:", "tracking error e = x_ref - x", "Speed"):
+            assert in_viewport(page, page.get_by_text(text).first, 768), text
+        controls = page.evaluate(_VISIBLE_CONTROLS)
+        labels = {c[1] for c in controls if c[0] == "LABEL"}
+        expected = {
+            "pid": {"W4 slider", "W4 (N/J)"},
+            "mpc1": {"W1 slider", "W1 (1/J)", "T_s (s)", "T_H (s)"},
+            "mpc2": {"delta (mm)", "T_s (s)", "T_H (s)"},
+        }[controller]
+        assert expected | {"Run", "Speed", "Controller", "Plant", "Trajectory"} <= labels
+        outside = [c for c in controls if c[2] < 0 or c[3] > 768]
+        assert not outside, outside
+        # viser's software-WebGL toast is closed; the status line says it instead.
+        page.get_by_text("software WebGL: the 3D view is updated once a second").first.wait_for(
+            timeout=30000
+        )
+        wait_until(lambda: page.get_by_text("Software WebGL rendering detected").count() == 0)
     finally:
         page.close()
 
 
-def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard):
+def test_in_a_900_px_iframe_the_whole_machine_stays_in_view(browser, dashboard):
     d = dashboard()
     page = browser.new_page(viewport={"width": 1000, "height": 900})
     try:
@@ -106,33 +123,76 @@ def test_in_a_900_px_iframe_controls_and_readouts_are_visible(browser, dashboard
         )
         frame = page.frame_locator("iframe")
         frame.get_by_text("in effect:").first.wait_for(timeout=60000)
-        for text in ("e_rms", "in effect:", "W4 (log10)"):
+        for text in ("e_rms", "in effect:", "W4 (N/J)", "Speed"):
             box = frame.get_by_text(text).first.bounding_box()
             assert box is not None and box["y"] + box["height"] <= 900, text
+        panel_left = frame.get_by_text("in effect:").first.bounding_box()["x"] - 12
+        session = newest_session(d)
+        wait_until(lambda: session.scene is not None, 60, "scene built")
+
+        def spring_columns() -> np.ndarray:
+            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=int)
+            spring = (np.abs(shot - np.array((200, 160, 40))).sum(axis=2) < 60)[:, :900]
+            return np.nonzero(spring.any(axis=0))[0]
+
+        # Software GL draws late: wait for the spring, then check that it ends (at the
+        # wall) left of the panel, with room to spare, and that nothing is cut on the left.
+        wait_until(lambda: spring_columns().size > 30, 60, "spring drawn")
+        columns = spring_columns()
+        assert columns.max() < panel_left - 20, (columns.max(), panel_left)
+        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=int)
+        saturated = shot[:, : int(panel_left)].max(axis=2) - shot[:, : int(panel_left)].min(axis=2)
+        drawn = np.nonzero((saturated > 80).any(axis=0))[0]
+        assert drawn.min() > 5  # the pressure scale, leftmost, is inside the view
     finally:
         page.close()
 
 
-def test_a_preset_url_opens_with_its_settings_and_shows_the_mpc2_band(browser, dashboard):
+def colour_pixels(png: bytes, rgb) -> int:
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
+    return int((np.abs(img - np.array(rgb)).sum(axis=2) < 60).sum())
+
+
+def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_time(
+    browser, dashboard
+):
     d = dashboard()
     page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=0.5x")
     try:
         session = newest_session(d)
+        sim = session.simulation
         page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(timeout=30000)
-        assert session.simulation.config.controller.delta_m == pytest.approx(3e-3)
+        assert sim.config.controller.delta_m == pytest.approx(3e-3)
         assert session.speed == 0.5
-        # e(t) in mm with the +-delta band (series of the chart), and the note.
-        page.get_by_text("+delta").first.wait_for(timeout=30000)
         page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
-        wait_until(lambda: len(session.live.band.data[0]) > 20, what="e(t) samples")
-        t, e, upper, lower, beyond = session.live.band.data
-        assert set(upper.tolist()) == {3.0} and set(lower.tolist()) == {-3.0}
-        assert ((beyond != 0) == (abs(e) > 3.0)).all()  # marked where it is broken
-        assert np.allclose(np.abs(beyond[beyond != 0]), np.abs(e[beyond != 0]) - 3.0)
-        assert np.isfinite(np.concatenate([t, e, beyond])).all()  # uPlot draws no NaN
-        # The chart is drawn: its canvas is not blank.
+        wait_until(lambda: sim.t_s > sim.spans[-1].start_s + 2.0, 120, "2 s of MPC2")
+        # delta 3 -> 1 mm: the band is drawn at the delta of each time.
+        session.controls.delta.value = 1.0
+        page.get_by_text("in effect: MPC2 delta 1 mm").first.wait_for(timeout=30000)
+        change = sim.spans[-1]
+        wait_until(lambda: sim.t_s > change.start_s + 2.0, 120, "2 s after the change")
+        wait_until(
+            lambda: session.live.error.data[0][-1] > change.start_s + 1.5, 60, "chart redrawn"
+        )
+        t, e, upper, lower, beyond, samples = session.live.error.data
+        mpc2_from = sim.spans[-2].start_s
+        before = (t >= mpc2_from + 1e-9) & (t < change.start_s - 1e-9)
+        after = t >= change.start_s + 1e-9
+        assert before.sum() > 20 and after.sum() > 20
+        assert set(upper[before].tolist()) == {3.0} and set(upper[after].tolist()) == {1.0}
+        assert np.array_equal(lower[before | after], -upper[before | after])
+        # The beyond-band trace is e where abs(e) > delta(t), and nothing elsewhere.
+        outside = np.abs(e) > upper
+        assert np.array_equal(np.isfinite(beyond), outside)
+        assert np.array_equal(beyond[outside], e[outside])
+        # Marks at the controller's samples, every T_s = 0.2 s from its start.
+        marked = t[np.isfinite(samples)]
+        phase = (marked - change.controller_t0_s) / 0.2
+        assert len(marked) >= 10 and np.allclose(phase, np.round(phase), atol=0.06)
+        # The chart is drawn with its NaN gaps: the e line (blue) and the band (red).
         chart = page.locator(".uplot canvas").first
-        assert np.asarray(Image.open(io.BytesIO(chart.screenshot())).convert("L")).std() > 5
+        wait_until(lambda: colour_pixels(chart.screenshot(), (31, 119, 180)) > 100, 30, "e line")
+        wait_until(lambda: colour_pixels(chart.screenshot(), (214, 39, 40)) > 20, 30, "band")
     finally:
         page.close()
 
@@ -164,19 +224,104 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
         page.close()
 
 
-def test_export_downloads_a_csv_of_the_live_window(browser, dashboard):
+def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser, dashboard):
     d = dashboard()
-    page = open_page(browser, d.url)
+    page = open_page(browser, d.url + "/?plant=hydraulic")
+    try:
+        session = newest_session(d)
+        page.get_by_text("in effect: PID W4 0 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        wait_until(lambda: session.scene is not None, what="scene built")
+        box = input_of(page, session.controls.w4_box)
+        assert box.input_value() == "0"
+        clear_and_type(page, box, "75")
+        box.press("Enter")
+        page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        assert session.simulation.config.controller.w4 == 75.0
+        assert box.input_value() == "75"
+
+        # The paper's PID+FSA preset, from MPC2 on the hydraulic plant: W4 75 N/J exactly,
+        # and the plant stays hydraulic.
+        session.controls.controller.value = "MPC2"
+        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
+        page.get_by_role("tab", name="Lab").click()
+        input_of(page, session.lab.preset).click()
+        page.get_by_role("option", name="PID+FSA, W4 = 75 N/J (paper, starred)").click()
+        page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        page.get_by_text("plant and trajectory kept as they were").first.wait_for(timeout=30000)
+        assert session.simulation.config.plant.kind == "hydraulic"
+    finally:
+        page.close()
+
+
+_NAMES = """() => {
+  const shown = (e) => e.offsetParent !== null && e.getBoundingClientRect().height > 0;
+  return {
+    sliders: Array.from(document.querySelectorAll('[role="slider"]')).filter(shown)
+      .map(e => [e.getAttribute('aria-label'), e.getAttribute('aria-valuetext')]),
+    inputs: Array.from(document.querySelectorAll('input:not([type="hidden"])')).filter(shown)
+      .map(e => e.getAttribute('aria-label') || (e.labels && e.labels.length ? 'label' : '')),
+    buttons: Array.from(document.querySelectorAll('button')).filter(shown)
+      .map(e => e.textContent.trim() || e.getAttribute('aria-label') || ''),
+  };
+}"""
+
+
+@pytest.mark.parametrize(
+    "query, expected",
+    [
+        ("controller=mpc2", {("delta (mm)", "3 mm"), ("T_s (s)", "0.1 s"), ("T_H (s)", "0.5 s")}),
+        ("preset=paper-pid", {("W4 slider", "79.43 N/J")}),  # the nearest position to 75
+        ("controller=mpc1&w1=1e-5", {("W1 slider", "0.00001 1/J")}),
+    ],
+)
+def test_sliders_boxes_and_icon_buttons_have_names_and_units(browser, dashboard, query, expected):
+    d = dashboard()
+    page = open_page(browser, d.url + "/?" + query)
+    try:
+        session = newest_session(d)
+        wait_until(lambda: session.scene is not None, 60, "scene built")
+
+        def named():
+            found = page.evaluate(_NAMES)
+            return expected <= {tuple(s) for s in found["sliders"]} and found
+
+        wait_until(named, 30, "sliders named with their units")
+        found = named()
+        assert all(label and text for label, text in found["sliders"]), found["sliders"]
+        assert all(found["inputs"]), found["inputs"]
+        assert all(found["buttons"]), found["buttons"]
+    finally:
+        page.close()
+
+
+def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser, dashboard):
+    d = dashboard()
+    page = open_page(browser, d.url + "/?speed=4x")
     try:
         session = newest_session(d)
         wait_until(lambda: session.simulation.t_s > 1.0, what="running")
         page.get_by_role("tab", name="Lab").click()
         with page.expect_download(timeout=20000) as info:
             page.get_by_role("button", name="CSV").first.click()
-        text = open(info.value.path()).read().splitlines()
-        assert text[0].startswith("t_s,x_mm,x_ref_mm,e_mm,level,power_w,energy_j,p1_pa")
+        lines = open(info.value.path()).read().splitlines()
+        settings = [line for line in lines if line.startswith("#")]
+        assert "# controller: pid" in settings and "# w4_n_per_j: 0" in settings
+        assert "# plant: ideal" in settings
+        text = lines[len(settings) :]
+        assert text[0].startswith("t_s,x_mm,x_ref_mm,e_mm,level,power_kw,energy_kj,p1_bar")
         assert len(text) > 20
         assert all(len(row.split(",")) == len(text[0].split(",")) for row in text[1:])
+        # The whole last loop (0..38 s), once the trajectory has run through once.
+        wait_until(lambda: session.simulation.t_s > 38.5, 180, "a whole loop run")
+        with page.expect_download(timeout=20000) as info:
+            page.get_by_role("button", name="CSV").nth(1).click()
+        lines = open(info.value.path()).read().splitlines()
+        rows = [line for line in lines if not line.startswith("#")][1:]
+        times = [float(row.split(",")[0]) for row in rows]
+        assert times[0] == pytest.approx(0.0, abs=0.03) and times[-1] == pytest.approx(
+            38.0, abs=0.03
+        )
+        assert len(rows) == pytest.approx(38.0 / 0.02 + 1, abs=2)
     finally:
         page.close()
 
@@ -198,6 +343,18 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashb
                 f"{server.url}/v1/runs", headers={"Authorization": "Bearer student-key-0001"}
             ).json()
             assert runs["count"] == 0
+            # The key box is a password field; a key entered is kept for the browser
+            # session: a reload of the tab uses it again.
+            session = newest_session(d)
+            box = input_of(page, session.runs.key_box)
+            wait_until(lambda: box.get_attribute("type") == "password", what="password box")
+            box.fill("student-key-0001")
+            box.press("Enter")
+            page.get_by_text("key accepted (ending").first.wait_for(timeout=20000)
+            page.reload()
+            page.get_by_text("in effect:").first.wait_for(timeout=60000)
+            wait_until(lambda: newest_session(d) is not session, 60, "new session")
+            wait_until(lambda: newest_session(d).runs.key == "student-key-0001", 60, "key kept")
         finally:
             page.close()
     finally:

@@ -8,7 +8,7 @@ import time
 
 from ddc_cli import build_parser, main
 from tests.support.dashboard_probe import ProbeClient
-from web.cli import run_dashboard
+from web.cli import classroom_options, run_dashboard
 
 
 def test_importing_the_cli_loads_neither_web_nor_viser():
@@ -24,7 +24,8 @@ def test_importing_the_cli_loads_neither_web_nor_viser():
 
 def test_dashboard_flags_and_defaults():
     args = build_parser().parse_args(["dashboard"])
-    assert (args.host, args.port, args.api_url, args.max_sessions) == ("127.0.0.1", 8080, None, 16)
+    assert (args.host, args.port, args.api_url) == ("127.0.0.1", 8080, None)
+    assert classroom_options(args)["max_sessions"] == 16
     args = build_parser().parse_args(
         ["dashboard", "--port", "9001", "--api-url", "http://127.0.0.1:8000", "--max-sessions", "3"]
     )
@@ -61,3 +62,14 @@ def test_runner_serves_until_stopped(capsys):
         stop.set()
         thread.join(timeout=30)
     assert result == {"rc": 0}
+
+
+def test_max_sessions_comes_from_ddc_max_sessions_and_a_bad_one_names_it(monkeypatch, capsys):
+    monkeypatch.setenv("DDC_MAX_SESSIONS", "30")
+    for command in (["dashboard"], ["serve"]):
+        assert classroom_options(build_parser().parse_args(command))["max_sessions"] == 30
+    args = build_parser().parse_args(["serve", "--max-sessions", "12"])
+    assert classroom_options(args)["max_sessions"] == 12  # the flag wins
+    monkeypatch.setenv("DDC_MAX_SESSIONS", "lots")
+    assert main(["dashboard"]) == 2
+    assert "DDC_MAX_SESSIONS: must be a whole number 1..1000, got 'lots'" in capsys.readouterr().err
