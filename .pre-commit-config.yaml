@@ -10,7 +10,7 @@ repos:
   - repo: local
     hooks:
       # mypy runs from the environment the package is installed in (it needs numpy,
-      # pydantic and its plugin), over ddc_core, server and web as pyproject.toml says.
+      # pydantic and its plugin), over the packages pyproject.toml lists.
       - id: mypy
         name: mypy
         entry: python3 -m mypy
