@@ -185,7 +185,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .warmup import TASKS, warm
 
     warm(TASKS, sys.stderr)
-    from .mpc.bench import run_and_write
+    from .bench.solver import run_and_write
 
     return run_and_write(args.out, quick=args.quick, cold=args.cold)
 

@@ -1,10 +1,13 @@
 """The import arrows point one way, and the command line's start stays light.
 
 ``ddc_core`` imports nothing of ``server``, ``web`` or ``ddc_cli``; ``server`` nothing of
-``web``; ``web`` nothing of ``server`` (it talks to the API over HTTP). Checked twice: a
-static scan of every module's import statements (function bodies included) and a runtime
-check of what importing every ``ddc_core`` module loads. ``import ddc_core.config`` and
-``ddc --help`` must load none of the heavy libraries, so that they answer at once.
+``web``; ``web`` nothing of ``server`` (it talks to the API over HTTP). Inside the core the
+solver, ``ddc_core.mpc``, is a leaf: it imports nothing above ``config``, ``levels`` and
+``plants`` (and what they import), so no controller, simulation or benchmark. Checked
+twice: a static scan of every module's import statements (function bodies included) and a
+runtime check of what importing the modules loads; a planted import shows the scan fails.
+``import ddc_core.config`` and ``ddc --help`` must load none of the heavy libraries, so
+that they answer at once.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import ast
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -57,16 +61,66 @@ def imported_modules(source: str, module: str, is_package: bool = False) -> set[
     return names
 
 
-def upward_imports(package: str) -> list[str]:
-    """``path: module`` for every import in ``package`` that its rule forbids."""
-    found = []
-    for path in sorted((ROOT / package).rglob("*.py")):
-        relative = path.relative_to(ROOT).with_suffix("")
+# The core modules the solver package may build on (with what they import in turn).
+SOLVER = "ddc_core.mpc"
+SOLVER_BASE = ("ddc_core.config", "ddc_core.levels", "ddc_core.plants")
+
+
+def module_imports(package: str, root: Path = ROOT) -> dict[str, tuple[Path, set[str]]]:
+    """Module name -> (its file, the names it imports) for every module of ``package``."""
+    found = {}
+    for path in sorted((root / package).rglob("*.py")):
+        relative = path.relative_to(root).with_suffix("")
         is_package = relative.name == "__init__"
         module = ".".join(relative.parent.parts if is_package else relative.parts)
-        for name in imported_modules(path.read_text(), module, is_package):
+        found[module] = (path, imported_modules(path.read_text(), module, is_package))
+    return found
+
+
+def upward_imports(package: str, root: Path = ROOT) -> list[str]:
+    """``path: module`` for every import in ``package`` that its rule forbids."""
+    found = []
+    for path, names in module_imports(package, root).values():
+        for name in names:
             if name.split(".")[0] in FORBIDDEN[package]:
-                found.append(f"{path.relative_to(ROOT)}: {name}")
+                found.append(f"{path.relative_to(root)}: {name}")
+    return sorted(set(found))
+
+
+def _core_module(name: str, modules) -> str | None:
+    """The ``ddc_core`` module that the imported ``name`` refers to (``a.b.X``: ``a.b``)."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def below(bases: tuple[str, ...], modules) -> set[str]:
+    """``bases`` and every core module they import, directly or not."""
+    seen, todo = set(), list(bases)
+    while todo:
+        module = todo.pop()
+        if module in seen:
+            continue
+        seen.add(module)
+        todo.extend(m for n in modules[module][1] if (m := _core_module(n, modules)))
+    return seen
+
+
+def solver_imports_above(root: Path = ROOT) -> list[str]:
+    """``path: module`` for every import in ``ddc_core.mpc`` of a core module above
+    ``SOLVER_BASE`` (neither the solver's own nor below the base)."""
+    modules = module_imports("ddc_core", root)
+    allowed = below(SOLVER_BASE, modules) | {"ddc_core"}
+    found = []
+    for module, (path, names) in modules.items():
+        if module != SOLVER and not module.startswith(SOLVER + "."):
+            continue
+        for name in names:
+            target = _core_module(name, modules)
+            if target is None or target in allowed:
+                continue
+            if target != SOLVER and not target.startswith(SOLVER + "."):
+                found.append(f"{path.relative_to(root)}: {target}")
     return sorted(set(found))
 
 
@@ -85,12 +139,40 @@ def test_no_import_points_upwards(package):
     assert upward_imports(package) == []
 
 
-def _loaded_after(code: str) -> dict:
-    """Run ``code`` in a fresh interpreter; the heavy and upward modules it loaded."""
-    probe = (
-        f"{code}\nimport json, sys\n"
-        "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
+def test_ddc_core_mpc_imports_nothing_above_config_levels_plants():
+    assert solver_imports_above() == []
+
+
+@pytest.mark.parametrize(
+    "planted, climbs_to",
+    [
+        ("from ..simulation import simulate\n", "ddc_core.simulation"),
+        ("def f():\n    from ddc_core.controllers import mpc\n", "ddc_core.controllers.mpc"),
+        ("from .. import metrics\n", "ddc_core.metrics"),
+    ],
+)
+def test_an_import_planted_in_the_solver_breaks_the_leaf_rule(tmp_path, planted, climbs_to):
+    shutil.copytree(
+        ROOT / "ddc_core", tmp_path / "ddc_core", ignore=shutil.ignore_patterns("__pycache__")
     )
+    cold = tmp_path / "ddc_core" / "mpc" / "cold.py"
+    cold.write_text(cold.read_text() + planted)
+    found = solver_imports_above(tmp_path)
+    assert f"ddc_core/mpc/cold.py: {climbs_to}" in found
+    assert all(line.startswith("ddc_core/mpc/cold.py: ") for line in found)
+
+
+def test_the_solver_base_is_what_the_rule_names():
+    modules = module_imports("ddc_core")
+    assert {"ddc_core.config", "ddc_core.levels", "ddc_core.plants"} <= below(SOLVER_BASE, modules)
+    assert below(SOLVER_BASE, modules).isdisjoint({"ddc_core.simulation", "ddc_core.engine"})
+
+
+def _loaded_after(code: str, full_names: bool = False) -> set[str]:
+    """Run ``code`` in a fresh interpreter; the modules it loaded (top-level names, or
+    every dotted name with ``full_names``)."""
+    names = "sys.modules" if full_names else "{m.split('.')[0] for m in sys.modules}"
+    probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted({names})))"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run(
         [sys.executable, "-c", probe],
@@ -113,6 +195,18 @@ def test_importing_every_core_module_loads_no_server_web_or_cli():
     loaded = _loaded_after(code)
     assert "numba" in loaded  # the walk really imported the kernels
     assert loaded & {"server", "web", "ddc_cli"} == set()
+
+
+def test_importing_the_solver_loads_no_core_module_above_its_base():
+    code = (
+        "import pkgutil, importlib, ddc_core.mpc\n"
+        "for m in pkgutil.walk_packages(ddc_core.mpc.__path__, 'ddc_core.mpc.'):\n"
+        "    importlib.import_module(m.name)"
+    )
+    loaded = {m for m in _loaded_after(code, full_names=True) if m.startswith("ddc_core.")}
+    assert "ddc_core.mpc.exact" in loaded  # the walk really imported the solver
+    allowed = below(SOLVER_BASE, module_imports("ddc_core"))
+    assert {m for m in loaded if not m.startswith(SOLVER)} <= allowed
 
 
 def test_importing_the_config_loads_nothing_heavy():

@@ -22,9 +22,8 @@ import numpy as np
 
 from ..config import PidFsaConfig, SimulationConfig
 from ..controllers.mpc import Mpc
+from ..mpc import VIOLATION_TIE_M, MpcProblem
 from ..simulation import simulate
-from .exact import VIOLATION_TIE_M
-from .problem import MpcProblem
 
 __all__ = ["CASES", "TARGETS", "run_benchmark", "format_table", "run_and_write", "default_out"]
 
@@ -332,11 +331,11 @@ def default_out(quick: bool = False, cold: bool = False) -> Path:
 def run_and_write(out: Path | None = None, quick: bool = False, cold: bool = False) -> int:
     """``ddc bench``: run, print the table, write JSON at ``out`` and Markdown beside it.
 
-    ``cold`` runs the real-time benchmark (:mod:`ddc_core.mpc.bench_realtime`) instead.
+    ``cold`` runs the real-time benchmark (:mod:`ddc_core.bench.realtime`) instead.
     The load average before and after goes into the JSON. Returns 0 when every target
     is met, else 1.
     """
-    from .bench_realtime import format_realtime_table, run_realtime_benchmark
+    from .realtime import format_realtime_table, run_realtime_benchmark
 
     def say(message: str) -> None:
         print(message, flush=True)

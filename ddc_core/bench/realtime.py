@@ -1,7 +1,7 @@
 """Real-time benchmark: cold steps, the N = 50 closed loop, the N = 5 closed-loop median.
 
-Behind ``ddc bench --cold`` and ``benchmarks/solver.py --cold``; every figure that
-issue 13 asks for comes out of one run (about 1-2 min; ``--quick``: seconds):
+Behind ``ddc bench --cold`` and ``benchmarks/solver.py --cold``; every figure below comes
+out of one run (``--quick``: smaller counts, for a smoke test):
 
 * **cold**: ``COLD_COUNT`` seeded random problems (:mod:`ddc_core.mpc.cold`, seed
   ``COLD_SEED``) per case, N = 10 and 20 at T_s = 0.1 s, each solved exactly from "hold
@@ -26,10 +26,10 @@ import time
 import numpy as np
 
 from ..config import Mpc1Config, Mpc2Config, SimulationConfig, SystemConfig
+from ..mpc import MpcModel
+from ..mpc.cold import cold_problems
+from ..mpc.scip import scip_available, solve_scip
 from ..simulation import simulate
-from .cold import cold_problems
-from .model import MpcModel
-from .scip import scip_available, solve_scip
 
 __all__ = [
     "COLD_CASES",
