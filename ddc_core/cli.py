@@ -17,6 +17,7 @@ from pathlib import Path
 
 from .errors import InputError
 from .simulate_args import add_simulate_args, config_from_args
+from .units import MM_PER_M
 
 __all__ = ["HelpFormatter", "add_commands", "config_from_args", "reach_warnings"]
 
@@ -59,8 +60,8 @@ def reach_warnings(config) -> list[str]:
     ):
         if (x - limit) * (1 if side == "largest" else -1) > 1e-12:
             warnings.append(
-                f"the reference reaches {x * 1e3:+.1f} mm at t = {t:g} s, beyond the "
-                f"{side} force's rest position {limit * 1e3:+.1f} mm (F/K): the drive cannot "
+                f"the reference reaches {x * MM_PER_M:+.1f} mm at t = {t:g} s, beyond the "
+                f"{side} force's rest position {limit * MM_PER_M:+.1f} mm (F/K): the drive cannot "
                 f"hold it there, expect a large tracking error"
             )
     return warnings

@@ -13,6 +13,7 @@ from .plant_kernels import (
     LEDGER_SHIFT_LOSS,
 )
 from .plants import Plant
+from .units import J_PER_KJ, MM_PER_M
 
 __all__ = ["Metrics", "EnergyBreakdown", "ErrorStats", "compute_metrics", "HEADLINE_METRICS"]
 
@@ -80,7 +81,7 @@ class ErrorStats:
     def add(self, error_m: np.ndarray) -> None:
         """Take more error samples (m)."""
         if error_m.size:
-            err_mm = np.asarray(error_m) * 1e3
+            err_mm = np.asarray(error_m) * MM_PER_M
             self.count += err_mm.size
             self.sum_sq_mm2 += float(np.sum(err_mm**2))
             self.max_abs_mm = max(self.max_abs_mm, float(np.max(np.abs(err_mm))))
@@ -121,7 +122,7 @@ def compute_metrics(
     fluid = plant.fluid_energy_j() - plant.initial_fluid_energy_j
     mech = plant.mechanical_energy_j() - plant.initial_mechanical_energy_j
     residual = net - (led[LEDGER_PISTON_WORK] + valve + fluid)
-    kj = 1e-3
+    kj = 1 / J_PER_KJ
     energy = EnergyBreakdown(
         line_drawn_kj=(drawn * kj).tolist(),
         line_returned_kj=(returned * kj).tolist(),

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .units import MM_PER_M
 
 __all__ = ["add_simulate_args", "config_from_args"]
 
@@ -52,7 +53,7 @@ _MPC1 = {
     "w2": _Flag("w2", "MPC1 weight on squared position error", "1/s^2"),
     **_MPC,
 }
-_MPC2 = {"delta_mm": _Flag("delta_m", "MPC2 tracking bound delta", "mm", 1e-3), **_MPC}
+_MPC2 = {"delta_mm": _Flag("delta_m", "MPC2 tracking bound delta", "mm", 1 / MM_PER_M), **_MPC}
 _CONTROLLER_FLAGS = {"pid": _PID, "mpc1": _MPC1, "mpc2": _MPC2}
 _RUN_FLAGS = {
     "plant_step": _Flag(

@@ -30,6 +30,7 @@ from ..mpc import MpcModel
 from ..mpc.cold import cold_problems
 from ..mpc.scip import scip_available, solve_scip
 from ..simulation import simulate
+from ..units import MS_PER_S
 
 __all__ = [
     "COLD_CASES",
@@ -287,7 +288,7 @@ def _targets(report: dict) -> list[dict]:
 
 
 def _ms(seconds: float | None) -> str:
-    return "-" if seconds is None else f"{seconds * 1e3:,.3f}"
+    return "-" if seconds is None else f"{seconds * MS_PER_S:,.3f}"
 
 
 def _overruns(row: dict) -> str:
@@ -324,9 +325,9 @@ def format_realtime_table(report: dict) -> str:
     ]
     for r in report["n50"]:
         budget = (
-            f"none (cap {report['exact_cap_s'] * 1e3:g} ms)"
+            f"none (cap {report['exact_cap_s'] * MS_PER_S:g} ms)"
             if r["time_budget_s"] is None
-            else f"{r['time_budget_s'] * 1e3:g} ms"
+            else f"{r['time_budget_s'] * MS_PER_S:g} ms"
         )
         lines.append(
             f"| {r['case']} | {r['plant']} | {budget} | {r['steps']} | "
@@ -358,12 +359,12 @@ def format_realtime_table(report: dict) -> str:
     for c in report["targets"]:
         value, limit = c["value"], c["limit"]
         shown = (
-            f"{value * 1e3:,.3f} ms"
+            f"{value * MS_PER_S:,.3f} ms"
             if isinstance(value, float) and isinstance(limit, float) and limit < 0.5
             else f"{value:g}"
         )
         limit_shown = (
-            f"{limit * 1e3:g} ms" if isinstance(limit, float) and limit < 0.5 else f"{limit:g}"
+            f"{limit * MS_PER_S:g} ms" if isinstance(limit, float) and limit < 0.5 else f"{limit:g}"
         )
         lines.append(f"| {c['what']} | {shown} | {limit_shown} | {'yes' if c['met'] else 'NO'} |")
     return "\n".join(lines)

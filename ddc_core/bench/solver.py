@@ -24,6 +24,7 @@ from ..config import PidFsaConfig, SimulationConfig
 from ..controllers.mpc import Mpc
 from ..mpc import VIOLATION_TIE_M, MpcProblem
 from ..simulation import simulate
+from ..units import MM_PER_M
 
 __all__ = ["CASES", "TARGETS", "run_benchmark", "format_table", "run_and_write", "default_out"]
 
@@ -172,7 +173,7 @@ def _hydraulic_run(duration_s: float | None) -> dict:
         "e_max_mm": m.e_max_mm,
         "p_used_kw": m.p_used_kw,
         "infeasible_steps": m.controller["infeasible_steps"],
-        "prediction_error_rms_mm": m.controller["prediction_error_rms_m"] * 1e3,
+        "prediction_error_rms_mm": m.controller["prediction_error_rms_m"] * MM_PER_M,
     }
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..levels import chamber_volumes
+from ..units import MM_PER_M
 from .problem import MpcProblem, SolveResult
 
 __all__ = ["solve_scip", "scip_available"]
@@ -70,16 +71,20 @@ def solve_scip(
     terms: list[tuple[float, Any]] = []
     picks: list[list[Any]] = []
     previous: list[Any] = [float(p) for p in mpa[problem.previous_level - 1]]
-    position: Any = 1e3 * float(problem.state[0])
-    velocity: Any = 1e3 * float(problem.state[1])
+    position: Any = MM_PER_M * float(problem.state[0])
+    velocity: Any = MM_PER_M * float(problem.state[1])
     for step in range(n):
         pick = [scip.addVar(vtype="B") for _ in range(levels)]
         picks.append(pick)
         scip.addCons(quicksum(pick) == 1)
         force = quicksum(float(m.forces_n[k]) * pick[k] for k in range(levels))
         x_next, v_next = scip.addVar(lb=None, ub=None), scip.addVar(lb=None, ub=None)
-        scip.addCons(x_next == m.a[0, 0] * position + m.a[0, 1] * velocity + 1e3 * m.b[0] * force)
-        scip.addCons(v_next == m.a[1, 0] * position + m.a[1, 1] * velocity + 1e3 * m.b[1] * force)
+        scip.addCons(
+            x_next == m.a[0, 0] * position + m.a[0, 1] * velocity + MM_PER_M * m.b[0] * force
+        )
+        scip.addCons(
+            v_next == m.a[1, 0] * position + m.a[1, 1] * velocity + MM_PER_M * m.b[1] * force
+        )
         position, velocity = x_next, v_next
         now = []
         for i, weight in enumerate(weights):
@@ -95,16 +100,16 @@ def solve_scip(
         scip.addCons(speed >= -velocity)
         scip.addCons(cube >= speed * speed * speed)
         terms.append((ct * 1e-9, cube))
-        miss = 1e3 * problem.x_ref_m[step] - position
+        miss = MM_PER_M * problem.x_ref_m[step] - position
         if m.kind == "mpc1":
             e_square, ev_square = scip.addVar(lb=0.0), scip.addVar(lb=0.0)
-            ev = 1e3 * problem.v_ref_m_s[step] - velocity
+            ev = MM_PER_M * problem.v_ref_m_s[step] - velocity
             scip.addCons(e_square >= miss * miss)
             scip.addCons(ev_square >= ev * ev)
             terms += [(wt * w2 * 1e-6, e_square), (wt * 1e-6, ev_square)]
         else:
-            scip.addCons(miss <= 1e3 * band)
-            scip.addCons(miss >= -1e3 * band)
+            scip.addCons(miss <= MM_PER_M * band)
+            scip.addCons(miss >= -MM_PER_M * band)
     scale = 1.0 / max(c for c, _ in terms if c > 0)
     scip.setObjective(quicksum(scale * c * var for c, var in terms if c > 0), "minimize")
     scip.optimize()

@@ -20,6 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from ..config import PidFsaConfig, SystemConfig  # noqa: E402
+from ..units import MS_PER_S  # noqa: E402
 
 __all__ = ["transfer_functions", "loop_margins", "write_control_figures", "bode", "OMEGA_RAD_S"]
 
@@ -142,7 +143,7 @@ def write_control_figures(
         grid,
         0,
         tfs["K G_p G_f"],
-        f"Fig. 4a: K G_p G_f, force lag tau_f = {tau_f_s * 1e3:g} ms",
+        f"Fig. 4a: K G_p G_f, force lag tau_f = {tau_f_s * MS_PER_S:g} ms",
     )
     _bode_axes(fig, grid, 1, tfs["G_c"], "Fig. 4b: PID G_c (eq. 19, Tab. 2)")
     _bode_axes(

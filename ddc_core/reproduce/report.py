@@ -9,6 +9,7 @@ import time
 from typing import TYPE_CHECKING
 
 from ..config import SystemConfig
+from ..units import L_PER_M3, MS_PER_S, PA_PER_GPA
 from .claims import SEVERAL, TRACKING_E_MAX_MM, TREND_THRESHOLD, TUNED_TOLERANCE, tradeoff
 from .paper_data import PAPER_SOLVE_TIME_S
 from .report_tables import (
@@ -88,7 +89,7 @@ def ladder_summary(ladder: dict) -> str:
     text = (
         f"{name} (N = {ladder['horizon_steps']}): from "
         f"{rungs[0]['optimum_share'] * 100:.0f} % of the problems at the optimum with "
-        f"{rungs[0]['de_time_median_s'] * 1e3:.3g} ms a step to "
+        f"{rungs[0]['de_time_median_s'] * MS_PER_S:.3g} ms a step to "
         f"{top['optimum_share'] * 100:.0f} % with {top['de_time_median_s']:.3g} s; "
     )
     if good:
@@ -129,8 +130,8 @@ def _differences(rep: Reproduction) -> list[str]:
         "- Chamber volumes (Vd = 2 L, L0 = 0.3 m), bulk modulus (1 GPa) and valve size "
         "(150 L/min at 5 bar) are assumed: the paper gives none of them, and shift losses "
         "scale with V / beta, so absolute energies differ. The calibration above fits them "
-        f"to Table 3: Vd = {vd * 1e3:.3g} L, beta = {beta / 1e9:.3g} GPa; the defaults stay "
-        "as they are.",
+        f"to Table 3: Vd = {vd * L_PER_M3:.3g} L, beta = {beta / PA_PER_GPA:.3g} GPa; the "
+        "defaults stay as they are.",
         "- W1 and W4 are the paper's values, but what they weigh (shift energy, "
         "0.5 dp^2 V / beta) scales with the assumed V / beta, so the same W1 or W4 is a "
         "different trade-off here than on the paper's rig (the calibrated chamber 1 has "
@@ -170,7 +171,7 @@ def _control(control: dict) -> list[str]:
         f"The load alone (eq. 18) rings: a force step overshoots by "
         f"{load['overshoot_pct']:.0f} % (peak after {load['peak_time_s']:.2f} s) and settles "
         f"in {load['settling_time_s']:.1f} s. With the force lag of eq. 20 (tau_f = "
-        f"{control['tau_f_s'] * 1e3:g} ms, the lag plant's default) and the PID of eq. 19 "
+        f"{control['tau_f_s'] * MS_PER_S:g} ms, the lag plant's default) and the PID of eq. 19 "
         f"with Tab. 2's constants, the open loop has a gain margin of "
         f"{m['gain_margin_db']:.1f} dB at {m['phase_crossover_rad_s']:.1f} rad/s and a phase "
         f"margin of {m['phase_margin_deg']:.1f} deg at {m['gain_crossover_rad_s']:.1f} rad/s; "

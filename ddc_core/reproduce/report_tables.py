@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from ..config import CONTROLLER_LABELS
+from ..units import MS_PER_S
+
 __all__ = [
     "NAMES",
     "setting",
@@ -13,7 +16,7 @@ __all__ = [
     "ratio",
 ]
 
-NAMES = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
+NAMES = CONTROLLER_LABELS  # the core's labels, by controller kind
 
 
 def setting(row: dict) -> str:
@@ -133,7 +136,7 @@ def ladder_lines(ladders: list[dict]) -> list[str]:
 
 
 def _seconds(t: float) -> str:
-    return f"{t:.3g} s" if t >= 1 else f"{t * 1e3:.3g} ms"
+    return f"{t:.3g} s" if t >= 1 else f"{t * MS_PER_S:.3g} ms"
 
 
 def residual_lines(rows: list[dict]) -> list[str]:

@@ -20,6 +20,7 @@ from ..config import (
 )
 from ..sweeps import apply_overrides
 from ..tuning import scan_grid
+from ..units import MM_PER_M
 from .paper_data import TABLE3
 
 __all__ = [
@@ -127,7 +128,10 @@ def studies(quick: bool) -> list[Study]:
         "delta",
         "mm",
         delta_mm,
-        [base_config({"kind": "mpc2", "delta_m": d * 1e-3}, "hydraulic", quick) for d in delta_mm],
+        [
+            base_config({"kind": "mpc2", "delta_m": d / MM_PER_M}, "hydraulic", quick)
+            for d in delta_mm
+        ],
     )
     fig8 = Study(
         "fig8",
@@ -147,7 +151,7 @@ def table3_overrides() -> list[dict[str, Any]]:
         if kind == "mpc1":
             rows.append({"controller.kind": kind, "controller.w1": w1})
         elif kind == "mpc2" and delta_mm is not None:
-            rows.append({"controller.kind": kind, "controller.delta_m": delta_mm * 1e-3})
+            rows.append({"controller.kind": kind, "controller.delta_m": delta_mm / MM_PER_M})
         else:
             rows.append({"controller.kind": kind, "controller.w4": w4})
     return rows
