@@ -46,7 +46,14 @@ from .bounds import (
     tracking_to_go,
 )
 from .clock import CHECK_WORK, expired
-from .primal import TWO_HOLDS_AFTER_NODES, hold_tails, path_value, stage, two_holds
+from .primal import (
+    TWO_HOLDS_AFTER_NODES,
+    best_hold_inline,
+    hold_tails,
+    path_value,
+    stage,
+    two_holds,
+)
 
 __all__ = [
     "MODE_TRACKING",
@@ -163,13 +170,10 @@ def _expand(
                 else:
                     bound += extra + (prm[0] * min_shift[k] if must_shift else 0.0)
         if bound < inc and not last and mode != MODE_TRACKING:  # MPC2: hold it to the end
-            xh, vh, gh = x1, v1, cost
-            for t in range(d + 1, n):
-                xh, vh, gh = stage(mode, xh, vh, f, k, k, xr[t], vr[t], shift, prm, gh, a, b)
-                if not gh < inc:
-                    break
-            if gh < inc:
-                inc = gh
+            held, inc = best_hold_inline(
+                mode, x1, v1, cost, k, d + 1, k, k + 1, -1, inc, xr, vr, forces, shift, prm, a, b
+            )
+            if held >= 0:
                 best[:d] = seq[:d]
                 best[d:] = k
         if bound < inc:

@@ -6,10 +6,10 @@ so an incumbent's value is exactly what the search would compute for it. The
 heuristics find good sequences early, which is what lets the search prune: they
 change how soon the optimum is met, never the answer (which the search still proves).
 
-The hold-to-the-end loop is written out in each heuristic (and in the search's per-child
-try): as a shared njit helper it was not inlined, and the call's array reference counting
-made the N = 5 kernel 2.4x slower (6.5 to 16 us); with ``inline="always"`` the N = 5
-closed-loop median solve was still 20-21 us against 11-12 us written out (side by side).
+:func:`best_hold` is the one "hold level k to the end, stop early" loop. It is compiled
+twice from one definition: ``best_hold``, called by the heuristics, and
+``best_hold_inline``, inlined into the search's per-child try (MPC2), which runs for every
+kept child of every node and so should not pay for a call each time.
 
 * :func:`hold_tails`: the warm start's first j levels, then one level held to the end.
 * :func:`two_holds`: one level held for m samples, then another to the end (the shape
@@ -25,7 +25,15 @@ import numpy as np
 from .bounds import MODE_TRACKING, MODE_VIOLATION
 from .clock import CHECK_WORK, expired
 
-__all__ = ["stage", "path_value", "hold_tails", "two_holds", "TWO_HOLDS_AFTER_NODES"]
+__all__ = [
+    "stage",
+    "path_value",
+    "best_hold",
+    "best_hold_inline",
+    "hold_tails",
+    "two_holds",
+    "TWO_HOLDS_AFTER_NODES",
+]
 
 # Nodes after which an unfinished search tries two_holds (once).
 TWO_HOLDS_AFTER_NODES = 512
@@ -61,6 +69,32 @@ def path_value(mode, s0, prev, seq, xr, vr, forces, shift, prm, a, b):
     return g
 
 
+def _best_hold(mode, x, v, g, kp, t0, first, last, skip, inc, xr, vr, forces, shift, prm, a, b):
+    """The best level in ``first..last-1`` (but ``skip``) to hold over samples ``t0..N-1``
+    after state (x, v), partial cost ``g`` and level ``kp``: (level, its cost), or (-1,
+    ``inc``) when none is below ``inc``. Each try stops as soon as its partial cost is not
+    below the best so far."""
+    best = -1
+    for k in range(first, last):
+        if k == skip:
+            continue
+        xk, vk, gk, kk = x, v, g, kp
+        for t in range(t0, xr.shape[0]):
+            xk, vk, gk = stage(mode, xk, vk, forces[k], kk, k, xr[t], vr[t], shift, prm, gk, a, b)
+            kk = k
+            if not gk < inc:
+                break
+        if gk < inc:
+            best, inc = k, gk
+    return best, inc
+
+
+# One definition, two compiled forms (see the module's docstring); the inlined one is never
+# compiled on its own, so the two never share a cache entry.
+best_hold = numba.njit(cache=True, nogil=True)(_best_hold)
+best_hold_inline = numba.njit(cache=True, nogil=True, inline="always")(_best_hold)
+
+
 @numba.njit(cache=True, nogil=True)
 def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b, deadline, stop):
     """The warm start, or a better sequence: its first j levels, then one level held.
@@ -76,19 +110,12 @@ def hold_tails(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b, deadline,
     inc = path_value(mode, s0, prev, warm, xr, vr, forces, shift, prm, a, b)
     x, v, g, kp = s0[0], s0[1], 0.0, prev
     for j in range(n):
-        for k in range(forces.shape[0]):
-            xk, vk, gk, kk = x, v, g, kp
-            for t in range(j, n):
-                xk, vk, gk = stage(
-                    mode, xk, vk, forces[k], kk, k, xr[t], vr[t], shift, prm, gk, a, b
-                )
-                kk = k
-                if not gk < inc:
-                    break
-            if gk < inc:
-                inc = gk
-                best[:j] = warm[:j]
-                best[j:] = k
+        k, inc = best_hold(
+            mode, x, v, g, kp, j, 0, forces.shape[0], -1, inc, xr, vr, forces, shift, prm, a, b
+        )
+        if k >= 0:
+            best[:j] = warm[:j]
+            best[j:] = k
         k = warm[j]
         x, v, g = stage(mode, x, v, forces[k], kp, k, xr[j], vr[j], shift, prm, g, a, b)
         kp = k
@@ -125,19 +152,10 @@ def two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b, deadl
             kp = k1
             if not g < inc:
                 break
-            for k2 in range(levels):
-                if k2 == k1:
-                    continue
-                xk, vk, gk, kk = x, v, g, k1
-                for t in range(m, n):
-                    xk, vk, gk = stage(
-                        mode, xk, vk, forces[k2], kk, k2, xr[t], vr[t], shift, prm, gk, a, b
-                    )
-                    kk = k2
-                    if not gk < inc:
-                        break
-                if gk < inc:
-                    inc = gk
-                    best[:m] = k1
-                    best[m:] = k2
+            k2, inc = best_hold(
+                mode, x, v, g, k1, m, 0, levels, k1, inc, xr, vr, forces, shift, prm, a, b
+            )
+            if k2 >= 0:
+                best[:m] = k1
+                best[m:] = k2
     return inc
