@@ -24,6 +24,8 @@ import shutil
 
 import pytest
 
+from tests.support.pytest_internals import fixture_definitions
+
 _NEEDS = {
     "browser": (lambda: shutil.which("chromium") is not None, "chromium is not installed"),
     "dask": (
@@ -92,8 +94,7 @@ def _worker_group(item: pytest.Item) -> str | None:
     if "browser" in item.keywords:
         return "browser"
     module = item.nodeid.split("::")[0]
-    fixtures = getattr(item, "_fixtureinfo", None)  # pytest's own record of the closure
-    for defs in fixtures.name2fixturedefs.values() if fixtures else ():
-        if any(d.scope != "function" and d.baseid == module for d in defs):
+    for scope, defined_in in fixture_definitions(item):
+        if scope != "function" and defined_in == module:
             return module
     return None
