@@ -37,8 +37,8 @@ def _pid_decide(
 
 
 # One fused kernel per plant rather than one taking the plant kernel as an argument:
-# numba cannot cache a kernel with a function argument (it recompiled it, about 1 s, in
-# every new process), and a flag would compile both plants on a cold start.
+# numba cannot cache a kernel with a function argument (it recompiled it in every new
+# process), and a flag would compile both plants on a cold start.
 @numba.njit(cache=True)
 def _pid_block_ideal(
     k0,

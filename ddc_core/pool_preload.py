@@ -2,10 +2,10 @@
 
 :func:`ddc_core.sweeps.pool_context` names this module as the forkserver's preload, so
 every worker of a local sweep pool and of ``ddc serve`` forks with numpy, pydantic, numba
-and the cached kernels already loaded, instead of loading them itself (about 1.1 s of CPU
-per worker, on every start and every restart after a crash or a cancel; the forked workers
-also share those pages). Kernels that are not cached yet are left for the workers to
-compile, as without this module.
+and the cached kernels already loaded, instead of loading them itself (CPU spent on every
+start and every restart after a crash or a cancel, which ``benchmarks/workers.py``
+measures; the forked workers also share those pages). Kernels that are not cached yet
+are left for the workers to compile, as without this module.
 """
 
 import logging

@@ -2,7 +2,7 @@
 
 The plants, the fused PID+FSA loops and the exact MPC solver are ``numba.njit(cache=True)``
 kernels: a process that finds them in numba's on-disk cache loads them in well under a
-second; one that does not compiles them first (10-35 s, depending on the machine). Each
+second; one that does not compiles them first, which takes many times longer. Each
 :class:`WarmupTask` is a short run that compiles one group of kernels, and names the kernels
 that Python calls directly.
 

@@ -13,7 +13,7 @@ What follows its deadline is bounded: every loop of the kernel looks at the cloc
 at most ``CHECK_WORK`` stage evaluations (microseconds), it returns in O(N), and the
 step's bookkeeping takes tens of microseconds, far inside the reserve. Python's garbage
 collector is held off during a budgeted step (a collection it would start there runs at
-the next allocation after the step: one of all objects took 0.1-0.2 s in this process).
+the next allocation after the step: a full collection can take longer than a whole budget).
 A step can still overrun when the operating system runs other work on its core:
 :meth:`Mpc.stats` counts the overruns and, apart, those whose own CPU time stayed within
 the budget (the thread was waiting).
@@ -36,8 +36,9 @@ from .base import ControlSetup, Reference
 __all__ = ["Mpc", "BUDGET_RESERVE", "BUDGET_RESERVE_MAX_S"]
 
 # Share of the time budget kept back for what follows the solver's deadline, at most
-# BUDGET_RESERVE_MAX_S: 1 ms of a 20 ms budget, against a stop latency of 20-30 us median
-# at N = 50 (every loop of the kernel looks at the clock) and the step's bookkeeping.
+# BUDGET_RESERVE_MAX_S: it covers the stop latency (every loop of the kernel looks at the
+# clock after at most CHECK_WORK stage evaluations) and the step's bookkeeping. Whether it
+# is enough shows as budget overruns in `ddc bench --cold` (benchmarks/solver.py --cold).
 BUDGET_RESERVE = 0.05
 BUDGET_RESERVE_MAX_S = 1e-3
 

@@ -2,9 +2,10 @@
 
 One closed-loop run with the exact solver collects the MPC problems of every
 ``every``-th step; each rung of :data:`DE_LADDER` (generations x population factor,
-about 10 ms to 10 s a step at N = 5) then solves the first problems of that set by DE
-(through :meth:`MpcProblem.solve_de` only) and is scored against the exact optimum:
-share of problems at the optimum, excess cost, band violations, time.
+from 10 x 5 to 1500 x 80, the longer rungs on fewer problems) then solves the first
+problems of that set by DE (through :meth:`MpcProblem.solve_de` only) and is scored
+against the exact optimum: share of problems at the optimum, excess cost, band
+violations, time.
 """
 
 from __future__ import annotations

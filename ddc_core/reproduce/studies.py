@@ -37,8 +37,8 @@ __all__ = [
 ]
 
 # Fig. 6b starts at 0.04 s, not the paper's 0.02 s: T_H = 1 s at T_s = 0.02 s needs
-# N = 50 steps; the exact solver accepts it, but one such run of the 38 s trajectory did
-# not finish within 5 minutes (the N = 25 run at 0.04 s took 75 s, both at load 10).
+# N = 50 steps; the exact solver accepts it, but a run of the 38 s trajectory at N = 50
+# costs more than the reproduction's time budget holds (the report says what was seen).
 FIG6B_SMALLEST_TS_S = 0.04
 
 
