@@ -1,16 +1,21 @@
-"""A monotonic wall clock readable inside numba kernels (``time.perf_counter``'s clock).
+"""A monotonic wall clock readable inside numba kernels, and the same clock from Python.
 
 numba's nopython mode has no ``time`` module, so :func:`monotonic_s` calls libc's
-``clock_gettime(CLOCK_MONOTONIC)`` directly (the clock behind ``time.perf_counter`` and
-``time.monotonic`` on Linux). The symbol is resolved by name, so kernels that use it
-stay cacheable. It costs about 20-30 ns a call (vDSO). :func:`expired` is the one test
-of a deadline and a stop flag that every loop of the solver makes.
+``clock_gettime(CLOCK_MONOTONIC)`` directly, with the platform's id for that clock
+(``time.CLOCK_MONOTONIC``); :func:`now_s` reads the very same clock from Python, so a
+deadline computed there is one the kernels can test. The symbol is resolved by name, so
+kernels that use it stay cacheable. A call costs no system call where the kernel answers
+it in user space (Linux's vDSO). POSIX only (Linux, macOS, the BSDs; a 64-bit
+``timespec``): elsewhere importing this module raises ``ImportError`` saying so.
+:func:`expired` is the one test of a deadline and a stop flag that every loop of the
+solver makes.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import time
 from collections.abc import Callable
 from typing import cast
 
@@ -22,9 +27,15 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["monotonic_s", "expired", "CLOCK_MONOTONIC", "CHECK_WORK"]
+__all__ = ["monotonic_s", "now_s", "expired", "CLOCK_MONOTONIC", "CHECK_WORK"]
 
-CLOCK_MONOTONIC = 1  # Linux's clock id
+try:
+    CLOCK_MONOTONIC = time.CLOCK_MONOTONIC  # the platform's id for it (1 on Linux)
+except AttributeError:  # no clock_gettime (Windows)
+    raise ImportError(
+        "the exact MPC solver's clock needs POSIX clock_gettime(CLOCK_MONOTONIC) "
+        "(Linux, macOS, BSD); this platform has none"
+    ) from None
 # Stage evaluations (one sample's prediction and cost, or a bound's per-sample term) after
 # which every loop of the solver calls expired(): a few microseconds of work.
 CHECK_WORK = 1024
@@ -36,7 +47,7 @@ llvm.add_symbol("clock_gettime", ctypes.cast(_libc.clock_gettime, ctypes.c_void_
 @intrinsic
 def _monotonic_s(typingctx):
     """``clock_gettime(CLOCK_MONOTONIC)`` in seconds, as float64 (callable in nopython code
-    only; compare with ``time.perf_counter()``)."""
+    only; compare with :func:`now_s`)."""
 
     def codegen(context, builder, signature, args):
         i64, i32 = ir.IntType(64), ir.IntType(32)
@@ -60,8 +71,13 @@ def _monotonic_s(typingctx):
 monotonic_s = cast(Callable[[], float], _monotonic_s)
 
 
+def now_s() -> float:
+    """The kernels' clock (:func:`monotonic_s`) read from Python, in seconds."""
+    return time.clock_gettime(CLOCK_MONOTONIC)
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def expired(deadline, stop):
     """True once ``stop[0]`` is non-zero or the clock has reached ``deadline`` (a
-    ``time.perf_counter()`` time; ``inf``: never, and the clock is not read)."""
+    :func:`now_s` time; ``inf``: never, and the clock is not read)."""
     return stop[0] != 0 or (deadline < np.inf and monotonic_s() >= deadline)

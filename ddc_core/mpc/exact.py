@@ -112,14 +112,14 @@ def _expand(
     For MPC2, each kept child also tries the sequence that holds its level to the end
     (the prefix ``seq[:d]``, then the child's level), stopped as soon as its partial
     cost is not below ``inc``; a better one becomes the incumbent (``best``). (For MPC1
-    it found nothing the search did not, at 6 % more time a node.) Returns the count of
-    kept children and the incumbent's value.
+    it finds nothing the search does not, and would cost time at every node.) Returns the
+    count of kept children and the incumbent's value.
     """
     count = 0
     last = d + 1 == n
     # MPC1's box bound costs O(R) a child and seldom prunes unless the reference leaves
     # what the drive can reach: computed for the children only when, from this node, it
-    # beats the quadratic bound (20 % less time a node on N = 50 closed-loop steps).
+    # beats the quadratic bound.
     box = (
         use_bound
         and mode == MODE_TRACKING
@@ -394,7 +394,8 @@ def solve_kernel(
     budget : int
         Node budget.
     deadline : float
-        Stop at this ``time.perf_counter()`` time (``inf``: never; the clock is not read).
+        Stop at this :func:`~ddc_core.mpc.clock.now_s` time (``inf``: never; the clock is
+        not read).
     stop : ndarray of int64, shape (1,)
         Stop as soon as it is non-zero (another thread may set it).
 

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from .clock import now_s
 from .exact import (
     BAD_WARM_START,
     MODE_ENERGY,
@@ -247,7 +247,7 @@ class MpcProblem:
             The search stops soon after another thread sets ``stop_flag[0]`` non-zero
             (microseconds).
         """
-        t0 = time.perf_counter()
+        t0 = now_s()  # the kernels' clock, so that they can test the deadline
         m = self.model
         n = m.horizon_steps
         if warm_start is None:
