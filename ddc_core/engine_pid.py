@@ -8,7 +8,6 @@ paths give the same run). Only the engine calls this module.
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import numba
@@ -18,7 +17,8 @@ from . import levels, plant_kernels
 from .controllers import pid
 from .controllers.base import Controller
 from .controllers.pid import PidFsa, fsa_select, pid_update
-from .plant_kernels import _BETA, _L0, _VD, advance_hydraulic, advance_ideal, advance_lag
+from .numba_cache import drop_stale
+from .plant_kernels import _BETA, _L0, _VD, advance_hydraulic, advance_ideal
 from .plants import Plant
 
 __all__ = ["is_fusable", "run_fused_samples"]
@@ -228,27 +228,6 @@ def run_fused_samples(
     return pos, begun
 
 
-def _drop_stale_kernel_cache(kernels, callee_modules) -> None:
-    """Empty the on-disk cache of ``kernels`` when a module they call into is newer.
-
-    numba checks a cached kernel against its own source file only, so after an edit of
-    plant_kernels.py or pid.py the fused kernels would load the old machine code of the plant and
-    PID they inline. (Uses numba's cache internals; where they differ, does nothing.)
-    """
-    newest = max(os.path.getmtime(module.__file__) for module in callee_modules)
-    for kernel in kernels:
-        cache = getattr(kernel, "_cache", None)
-        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-        try:
-            if index and os.path.exists(index) and os.path.getmtime(index) < newest:
-                cache.flush()  # type: ignore[union-attr]
-        except OSError:  # a read-only cache: numba will not write to it either
-            pass
-
-
-_drop_stale_kernel_cache(_PID_BLOCKS.values(), [levels, plant_kernels, pid])
-# The plant and FSA kernels inline levels.chamber_volume.
-_drop_stale_kernel_cache(
-    [advance_ideal, advance_lag, advance_hydraulic, plant_kernels._hydraulic_step, fsa_select],
-    [levels],
-)
+# The fused kernels inline the plant, PID and FSA kernels of other modules.
+drop_stale(_PID_BLOCKS.values(), [levels, plant_kernels, pid])
+drop_stale([fsa_select], [levels])

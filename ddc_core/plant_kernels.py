@@ -23,10 +23,14 @@ Integration
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
 
+from . import levels
 from .levels import chamber_volume
+from .numba_cache import drop_stale, kernels_of
 
 __all__ = [
     "advance_ideal",
@@ -585,3 +589,7 @@ def advance_hydraulic(
         target,
         np.empty((9, n)),
     )
+
+
+# They inline levels.chamber_volume.
+drop_stale(kernels_of(sys.modules[__name__]), [levels])

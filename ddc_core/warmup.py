@@ -8,7 +8,7 @@ that Python calls directly.
 
 A group is **cold** when one of its kernels has no valid entry in numba's cache index
 (the ``.nbi`` file is missing, was written by another numba version, or belongs to an older
-source file: numba's own test, read through its cache object). ``warm(tasks, stream)``
+source file: numba's own test, read through :mod:`ddc_core.numba_cache`). ``warm(tasks, stream)``
 runs the cold tasks, with one line of progress on ``stream``; ``ddc warmup`` runs them all;
 ``load_cached()`` runs only the warm ones (the worker pools' preload, see ``pool_preload``).
 With two cores or more the tasks run in two fresh processes, the solver's (by far the
@@ -22,10 +22,8 @@ warm and numba compiles silently, as it would without this module.
 
 from __future__ import annotations
 
-import hashlib
 import multiprocessing
 import os
-import sys
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -34,6 +32,8 @@ from functools import cache
 from importlib import import_module
 from pathlib import Path
 from typing import Any, TextIO
+
+from . import numba_cache
 
 __all__ = ["NOTICE", "TASKS", "WarmupTask", "cache_folder", "load_cached", "tasks_for", "warm"]
 
@@ -67,7 +67,7 @@ class WarmupTask:
 
     def is_cold(self) -> bool:
         """True when some kernel of the group would be compiled rather than loaded."""
-        return not all(_cached(kernel) for kernel in self.dispatchers())
+        return not all(numba_cache.is_cached(kernel) for kernel in self.dispatchers())
 
     def index_missing(self) -> bool:
         """True when the cache index of the group's first kernel is absent from the folder
@@ -75,19 +75,7 @@ class WarmupTask:
         folder is unclear."""
         module, _, name = self.kernels[0].partition(":")
         source = Path(__file__).parent.joinpath(*module.split(".")[1:]).with_suffix(".py")
-        folder = os.path.dirname(os.path.abspath(source))
-        root = os.environ.get("NUMBA_CACHE_DIR")
-        if root:  # numba's folder for a source folder: its name and the SHA-1 of its path
-            digest = hashlib.sha1(folder.encode()).hexdigest()
-            cache = Path(root) / f"{os.path.basename(folder)}_{digest}"
-        elif os.access(folder, os.W_OK):
-            cache = Path(folder) / "__pycache__"
-        else:  # numba falls back to a per-user folder
-            return False
-        if cache.exists() and not os.access(cache, os.W_OK):
-            return False
-        tag = f"py{sys.version_info.major}{sys.version_info.minor}"
-        return not any(cache.glob(f"{source.stem}.{name}-*.{tag}.nbi"))
+        return numba_cache.index_present(source, name) is False
 
     def run(self) -> float:
         """Run the task's short simulation, compiling or loading its kernels.
@@ -142,19 +130,6 @@ def _dispatcher(ref: str) -> Any:
     return getattr(import_module(module), name)
 
 
-def _cached(dispatcher: Any) -> bool:
-    try:
-        index = dispatcher._cache._cache_file
-    except AttributeError:  # not a caching numba dispatcher, or other internals
-        return True
-    try:
-        return bool(index._load_index())
-    except AttributeError:
-        return True
-    except Exception:  # an unreadable index: numba will compile
-        return False
-
-
 def load_cached(tasks: tuple[WarmupTask, ...] = TASKS) -> list[str]:
     """Load the kernels of each task that is not cold into this process; compile nothing.
 
@@ -172,7 +147,7 @@ def load_cached(tasks: tuple[WarmupTask, ...] = TASKS) -> list[str]:
 def cache_folder() -> str | None:
     """Where numba keeps this package's compiled kernels (None when unknown)."""
     kernel = TASKS[0].dispatchers()[0]
-    return getattr(getattr(kernel, "_cache", None), "_cache_path", None)
+    return numba_cache.cache_folder(kernel)
 
 
 def warm(

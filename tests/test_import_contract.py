@@ -95,14 +95,19 @@ def _core_module(name: str, modules) -> str | None:
 
 
 def below(bases: tuple[str, ...], modules) -> set[str]:
-    """``bases`` and every core module they import, directly or not."""
+    """``bases`` and every core module they import, directly or not (a module's own
+    parent packages, which ``from . import x`` names, are not followed: they have run
+    before the module, whatever it imports)."""
     seen, todo = set(), list(bases)
     while todo:
         module = todo.pop()
         if module in seen:
             continue
         seen.add(module)
-        todo.extend(m for n in modules[module][1] if (m := _core_module(n, modules)))
+        for name in modules[module][1]:
+            target = _core_module(name, modules)
+            if target and not module.startswith(target + "."):
+                todo.append(target)
     return seen
 
 

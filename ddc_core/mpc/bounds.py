@@ -23,9 +23,13 @@ bound never exceeds the true minimum by rounding.
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
 
+from ..numba_cache import drop_stale, kernels_of
+from . import clock
 from .clock import CHECK_WORK, expired
 
 __all__ = [
@@ -278,3 +282,8 @@ def hold_or_two_shifts(
     ex, ev, av = xr[n - 1] - xj, vr[n - 1] - vj, abs(vj)
     held += ct * av * av * av + wt * (w2 * ex * ex + ev * ev)
     return min(best, held * keep), evals + r
+
+
+# numba checks a cached kernel against this file only; these kernels compile in
+# kernels of the modules below.
+drop_stale(kernels_of(sys.modules[__name__]), [clock])

@@ -31,9 +31,13 @@ without a deadline the clock is never read.
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
 
+from ..numba_cache import drop_stale, kernels_of
+from . import bounds, clock, primal
 from .bounds import (
     MODE_ENERGY,
     MODE_TRACKING,
@@ -481,3 +485,8 @@ def solve_kernel(
             reason,
             infeasible,
         )
+
+
+# numba checks a cached kernel against this file only; these kernels compile in
+# kernels of the modules below.
+drop_stale(kernels_of(sys.modules[__name__]), [primal, bounds, clock])

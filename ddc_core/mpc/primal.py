@@ -19,9 +19,13 @@ kept child of every node and so should not pay for a call each time.
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
 
+from ..numba_cache import drop_stale, kernels_of
+from . import bounds, clock
 from .bounds import MODE_TRACKING, MODE_VIOLATION
 from .clock import CHECK_WORK, expired
 
@@ -159,3 +163,8 @@ def two_holds(mode, s0, prev, best, inc, xr, vr, forces, shift, prm, a, b, deadl
                 best[:m] = k1
                 best[m:] = k2
     return inc
+
+
+# numba checks a cached kernel against this file only; these kernels compile in
+# kernels of the modules below.
+drop_stale(kernels_of(sys.modules[__name__]), [bounds, clock])
