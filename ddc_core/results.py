@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import json
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TextIO
@@ -103,13 +102,6 @@ class SimulationResult:
             "message": self.message,
             "metrics": self.metrics.model_dump(mode="json"),
         }
-
-    def to_json(self, timeseries: bool = True) -> str:
-        """The whole result as JSON (config, summary and, optionally, the time series)."""
-        data = {"config": self.config.model_dump(mode="json"), **self.summary()}
-        if timeseries:
-            data["timeseries"] = {k: v.tolist() for k, v in self.timeseries.items()}
-        return json.dumps(data)
 
     def timeseries_csv(self) -> str:
         """The time series as CSV text with a header row."""

@@ -86,10 +86,6 @@ class RunsClient:
         self._check(response, "GET /v1/runs")
         return list(response.json().get("data", []))
 
-    def link(self, path: str) -> str:
-        """The absolute address of an API ``path`` such as ``/v1/runs/ID``."""
-        return f"{self.api_url}{path}"
-
 
 @dataclass(frozen=True)
 class RunsView:
