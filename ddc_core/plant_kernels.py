@@ -278,118 +278,6 @@ def _count_shift(current, level, level_lines):
     current[1] += 1
 
 
-def _record_loop(step):
-    """The one ``advance_*`` loop, around one plant's ``step``.
-
-    The loop runs ``n_steps`` steps, books each (a record row every ``stride`` steps) and
-    stops at the first step past the stroke; ``step(s, u, shifting, ledger, level, target,
-    sc, ad, bd, areas, dirs, line_p, level_p, scratch)`` advances the state by one step
-    (``scratch``: what that plant's step keeps across steps). Made once per plant, with
-    the step fixed at compile time, so a plant compiles only its own step; the loop is
-    inlined into that plant's ``advance_*`` kernel.
-    """
-
-    @numba.njit(cache=True, inline="always")
-    def loop(
-        s,
-        u,
-        shifting,
-        current,
-        ledger,
-        level,
-        n_steps,
-        stride,
-        rec,
-        rec_levels,
-        rec_pos,
-        sc,
-        ad,
-        bd,
-        areas,
-        dirs,
-        line_p,
-        level_p,
-        target,
-        scratch,
-    ):
-        for _ in range(n_steps):
-            step(
-                s,
-                u,
-                shifting,
-                ledger,
-                level,
-                target,
-                sc,
-                ad,
-                bd,
-                areas,
-                dirs,
-                line_p,
-                level_p,
-                scratch,
-            )
-            rec_pos = _book_step(
-                s,
-                ledger,
-                level,
-                current,
-                stride,
-                rec,
-                rec_levels,
-                rec_pos,
-                areas,
-                dirs,
-                line_p.shape[0],
-                sc[_LIMIT],
-            )
-            if rec_pos < 0:
-                return rec_pos
-        return rec_pos
-
-    return loop
-
-
-@numba.njit(cache=True, inline="always")
-def _ideal_tick(
-    s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p, force
-):
-    """One ideal-plant step under the level's ``force``."""
-    _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
-
-
-@numba.njit(cache=True, inline="always")
-def _lag_tick(s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p, lag):
-    """One lag-plant step; ``lag`` holds (decay, mean share, then each chamber's mean
-    pressure over the step)."""
-    n = areas.shape[0]
-    decay, mean_share = lag[0], lag[1]
-    force = 0.0
-    for i in range(n):
-        gap = s[2 + i] - level_p[level, i]
-        lag[2 + i] = level_p[level, i] + gap * mean_share
-        force += dirs[i] * areas[i] * lag[2 + i]
-        s[2 + i] = level_p[level, i] + gap * decay
-    x0 = s[0]
-    _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
-    for i in range(n):
-        drop = line_p[target[i]] - lag[2 + i]
-        ledger[LEDGER_MOTION_LOSS] += dirs[i] * areas[i] * drop * (s[0] - x0)
-
-
-@numba.njit(cache=True, inline="always")
-def _hydraulic_tick(
-    s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p, work
-):
-    """One hydraulic-plant step; ``work`` is its (9, n_chambers) work array."""
-    _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, work)
-
-
-_ideal_loop = _record_loop(_ideal_tick)
-_lag_loop = _record_loop(_lag_tick)
-_hydraulic_loop = _record_loop(_hydraulic_tick)
-
-
 @numba.njit(cache=True)
 def advance_ideal(
     s,
@@ -443,28 +331,25 @@ def advance_ideal(
     force = 0.0
     for i in range(n):
         force += dirs[i] * areas[i] * level_p[level, i]
-    return _ideal_loop(
-        s,
-        u,
-        shifting,
-        current,
-        ledger,
-        level,
-        n_steps,
-        stride,
-        rec,
-        rec_levels,
-        rec_pos,
-        sc,
-        ad,
-        bd,
-        areas,
-        dirs,
-        line_p,
-        level_p,
-        target,
-        force,
-    )
+    for _ in range(n_steps):
+        _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
+        rec_pos = _book_step(
+            s,
+            ledger,
+            level,
+            current,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            areas,
+            dirs,
+            line_p.shape[0],
+            sc[_LIMIT],
+        )
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
 
 
 @numba.njit(cache=True)
@@ -500,31 +385,38 @@ def advance_lag(
         _count_shift(current, level, level_lines)
     target = level_lines[level]
     h = sc[_H]
-    lag = np.empty(2 + n)
-    lag[0] = np.exp(-h / sc[_TAUF])  # decay over a step
-    lag[1] = sc[_TAUF] / h * (1.0 - lag[0])  # of the initial gap, averaged over a step
-    return _lag_loop(
-        s,
-        u,
-        shifting,
-        current,
-        ledger,
-        level,
-        n_steps,
-        stride,
-        rec,
-        rec_levels,
-        rec_pos,
-        sc,
-        ad,
-        bd,
-        areas,
-        dirs,
-        line_p,
-        level_p,
-        target,
-        lag,
-    )
+    decay = np.exp(-h / sc[_TAUF])
+    mean_share = sc[_TAUF] / h * (1.0 - decay)  # of the initial gap, averaged over a step
+    p_mean = np.empty(n)
+    for _ in range(n_steps):
+        force = 0.0
+        for i in range(n):
+            gap = s[2 + i] - level_p[level, i]
+            p_mean[i] = level_p[level, i] + gap * mean_share
+            force += dirs[i] * areas[i] * p_mean[i]
+            s[2 + i] = level_p[level, i] + gap * decay
+        x0 = s[0]
+        _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
+        for i in range(n):
+            drop = line_p[target[i]] - p_mean[i]
+            ledger[LEDGER_MOTION_LOSS] += dirs[i] * areas[i] * drop * (s[0] - x0)
+        rec_pos = _book_step(
+            s,
+            ledger,
+            level,
+            current,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            areas,
+            dirs,
+            line_p.shape[0],
+            sc[_LIMIT],
+        )
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
 
 
 @numba.njit(cache=True)
@@ -567,28 +459,26 @@ def advance_hydraulic(
                 shifting[i] = True
         _count_shift(current, level, level_lines)
     target = level_lines[level]
-    return _hydraulic_loop(
-        s,
-        u,
-        shifting,
-        current,
-        ledger,
-        level,
-        n_steps,
-        stride,
-        rec,
-        rec_levels,
-        rec_pos,
-        sc,
-        ad,
-        bd,
-        areas,
-        dirs,
-        line_p,
-        level_p,
-        target,
-        np.empty((9, n)),
-    )
+    work = np.empty((9, n))
+    for _ in range(n_steps):
+        _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, work)
+        rec_pos = _book_step(
+            s,
+            ledger,
+            level,
+            current,
+            stride,
+            rec,
+            rec_levels,
+            rec_pos,
+            areas,
+            dirs,
+            line_p.shape[0],
+            sc[_LIMIT],
+        )
+        if rec_pos < 0:
+            return rec_pos
+    return rec_pos
 
 
 # They inline levels.chamber_volume.
