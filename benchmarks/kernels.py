@@ -3,7 +3,9 @@
 A change to a hot kernel (the exact solver, the plants' ``advance_*`` loops) must keep its
 speed. This script copies ``ddc_core`` as it is at ``--baseline`` (``git archive``) into a
 temporary folder and times both trees in fresh interpreters, alternating baseline and
-current ``--rounds`` times so that a change in the machine's load hits both alike:
+current ``--rounds`` times so that a change in the machine's load hits both alike. Times
+are the thread's CPU time (``time.thread_time``: the kernels run on one thread), so that
+waiting for a core on a busy machine does not count:
 
 * ``solve ...``: the median over seeded cold problems (:mod:`ddc_core.mpc.cold`) of the
   best of five exact solves, in microseconds;
@@ -69,9 +71,9 @@ def measure() -> dict[str, float]:
         for problem in problems:
             times = []
             for _ in range(5):
-                t0 = time.perf_counter()
+                t0 = time.thread_time()
                 problem.solve_exact()
-                times.append(time.perf_counter() - t0)
+                times.append(time.thread_time() - t0)
             best.append(min(times))
         found[name] = statistics.median(best) * 1e6
     for name, (plant, duration_s) in PLANT_CASES.items():
@@ -81,9 +83,9 @@ def measure() -> dict[str, float]:
         simulate(config.model_copy(update={"duration_s": 0.1}))  # load the kernels
         times = []
         for _ in range(5):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             simulate(config)
-            times.append(time.perf_counter() - t0)
+            times.append(time.thread_time() - t0)
         found[name] = min(times) * MS_PER_S
     return found
 
