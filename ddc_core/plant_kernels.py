@@ -28,10 +28,14 @@ Integration
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
 
+from . import levels
 from .levels import chamber_volume
+from .numba_cache import drop_stale, kernels_of
 
 __all__ = [
     "advance_ideal",
@@ -528,3 +532,7 @@ def advance_hydraulic(
         if rec_pos < 0:
             return rec_pos
     return rec_pos
+
+
+# They inline levels.chamber_volume.
+drop_stale(kernels_of(sys.modules[__name__]), [levels])

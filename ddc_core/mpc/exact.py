@@ -31,9 +31,13 @@ without a deadline the clock is never read.
 
 from __future__ import annotations
 
+import sys
+
 import numba
 import numpy as np
 
+from ..numba_cache import drop_stale, kernels_of
+from . import bounds, clock, primal
 from .bounds import (
     MODE_ENERGY,
     MODE_TRACKING,
@@ -46,7 +50,14 @@ from .bounds import (
     tracking_to_go,
 )
 from .clock import CHECK_WORK, expired
-from .primal import TWO_HOLDS_AFTER_NODES, hold_tails, path_value, stage, two_holds
+from .primal import (
+    TWO_HOLDS_AFTER_NODES,
+    best_hold_inline,
+    hold_tails,
+    path_value,
+    stage,
+    two_holds,
+)
 
 __all__ = [
     "MODE_TRACKING",
@@ -105,14 +116,14 @@ def _expand(
     For MPC2, each kept child also tries the sequence that holds its level to the end
     (the prefix ``seq[:d]``, then the child's level), stopped as soon as its partial
     cost is not below ``inc``; a better one becomes the incumbent (``best``). (For MPC1
-    it found nothing the search did not, at 6 % more time a node.) Returns the count of
-    kept children and the incumbent's value.
+    it finds nothing the search does not, and would cost time at every node.) Returns the
+    count of kept children and the incumbent's value.
     """
     count = 0
     last = d + 1 == n
     # MPC1's box bound costs O(R) a child and seldom prunes unless the reference leaves
     # what the drive can reach: computed for the children only when, from this node, it
-    # beats the quadratic bound (20 % less time a node on N = 50 closed-loop steps).
+    # beats the quadratic bound.
     box = (
         use_bound
         and mode == MODE_TRACKING
@@ -163,13 +174,10 @@ def _expand(
                 else:
                     bound += extra + (prm[0] * min_shift[k] if must_shift else 0.0)
         if bound < inc and not last and mode != MODE_TRACKING:  # MPC2: hold it to the end
-            xh, vh, gh = x1, v1, cost
-            for t in range(d + 1, n):
-                xh, vh, gh = stage(mode, xh, vh, f, k, k, xr[t], vr[t], shift, prm, gh, a, b)
-                if not gh < inc:
-                    break
-            if gh < inc:
-                inc = gh
+            held, inc = best_hold_inline(
+                mode, x1, v1, cost, k, d + 1, k, k + 1, -1, inc, xr, vr, forces, shift, prm, a, b
+            )
+            if held >= 0:
                 best[:d] = seq[:d]
                 best[d:] = k
         if bound < inc:
@@ -390,7 +398,8 @@ def solve_kernel(
     budget : int
         Node budget.
     deadline : float
-        Stop at this ``time.perf_counter()`` time (``inf``: never; the clock is not read).
+        Stop at this :func:`~ddc_core.mpc.clock.now_s` time (``inf``: never; the clock is
+        not read).
     stop : ndarray of int64, shape (1,)
         Stop as soon as it is non-zero (another thread may set it).
 
@@ -478,3 +487,8 @@ def solve_kernel(
             reason,
             infeasible,
         )
+
+
+# numba checks a cached kernel against this file only; these kernels compile in
+# kernels of the modules below.
+drop_stale(kernels_of(sys.modules[__name__]), [primal, bounds, clock])

@@ -4,10 +4,10 @@ One closed-loop run with the exact solver collects the MPC problem of every step
 problem set stratified over the trajectory is drawn from them once (:func:`stratify`:
 holds, moves, and transitions where the reference starts, stops or turns within the
 horizon, evenly spaced in time within each stratum); every rung of :data:`DE_LADDER`
-(generations x population factor, about 10 ms to a few seconds a step at N = 5) solves
-that same set by DE (through :meth:`MpcProblem.solve_de` only) and is scored against the
-exact optimum: share of problems at the optimum (overall and per stratum), the spread of
-the excess cost, band violations, time.
+(generations x population factor) solves that same set by DE (through
+:meth:`MpcProblem.solve_de` only) and is scored against the exact optimum: share of
+problems at the optimum (overall and per stratum), the spread of the excess cost, band
+violations, time.
 """
 
 from __future__ import annotations

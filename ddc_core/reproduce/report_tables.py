@@ -3,6 +3,8 @@ ladder."""
 
 from __future__ import annotations
 
+from ..config import CONTROLLER_LABELS
+from ..units import MS_PER_S
 from .fronts import FrontReading, Run
 
 __all__ = [
@@ -16,7 +18,7 @@ __all__ = [
     "ratio",
 ]
 
-NAMES = {"mpc1": "MPC1", "mpc2": "MPC2", "pid": "PID+FSA"}
+NAMES = CONTROLLER_LABELS  # the core's labels, by controller kind
 TIED_CORRELATION = 0.9  # fitted fields correlated this much act only together
 
 
@@ -214,7 +216,7 @@ def _pct(share: float | None, digits: int = 1) -> str:
 
 
 def _seconds(t: float) -> str:
-    return f"{t:.3g} s" if t >= 1 else f"{t * 1e3:.3g} ms"
+    return f"{t:.3g} s" if t >= 1 else f"{t * MS_PER_S:.3g} ms"
 
 
 def residual_lines(rows: list[dict]) -> list[str]:

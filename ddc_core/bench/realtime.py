@@ -1,7 +1,7 @@
 """Real-time benchmark: cold steps, the N = 50 closed loop, the N = 5 closed-loop median.
 
-Behind ``ddc bench --cold`` and ``benchmarks/solver.py --cold``; every figure that
-issue 13 asks for comes out of one run (about 1-2 min; ``--quick``: seconds):
+Behind ``ddc bench --cold`` and ``benchmarks/solver.py --cold``; every figure below comes
+out of one run (``--quick``: smaller counts, for a smoke test):
 
 * **cold**: ``COLD_COUNT`` seeded random problems (:mod:`ddc_core.mpc.cold`, seed
   ``COLD_SEED``) per case, N = 10 and 20 at T_s = 0.1 s, each solved exactly from "hold
@@ -26,10 +26,11 @@ import time
 import numpy as np
 
 from ..config import Mpc1Config, Mpc2Config, SimulationConfig, SystemConfig
+from ..mpc import MpcModel
+from ..mpc.cold import cold_problems
+from ..mpc.scip import scip_available, solve_scip
 from ..simulation import simulate
-from .cold import cold_problems
-from .model import MpcModel
-from .scip import scip_available, solve_scip
+from ..units import MS_PER_S
 
 __all__ = [
     "COLD_CASES",
@@ -287,7 +288,7 @@ def _targets(report: dict) -> list[dict]:
 
 
 def _ms(seconds: float | None) -> str:
-    return "-" if seconds is None else f"{seconds * 1e3:,.3f}"
+    return "-" if seconds is None else f"{seconds * MS_PER_S:,.3f}"
 
 
 def _overruns(row: dict) -> str:
@@ -324,9 +325,9 @@ def format_realtime_table(report: dict) -> str:
     ]
     for r in report["n50"]:
         budget = (
-            f"none (cap {report['exact_cap_s'] * 1e3:g} ms)"
+            f"none (cap {report['exact_cap_s'] * MS_PER_S:g} ms)"
             if r["time_budget_s"] is None
-            else f"{r['time_budget_s'] * 1e3:g} ms"
+            else f"{r['time_budget_s'] * MS_PER_S:g} ms"
         )
         lines.append(
             f"| {r['case']} | {r['plant']} | {budget} | {r['steps']} | "
@@ -358,12 +359,12 @@ def format_realtime_table(report: dict) -> str:
     for c in report["targets"]:
         value, limit = c["value"], c["limit"]
         shown = (
-            f"{value * 1e3:,.3f} ms"
+            f"{value * MS_PER_S:,.3f} ms"
             if isinstance(value, float) and isinstance(limit, float) and limit < 0.5
             else f"{value:g}"
         )
         limit_shown = (
-            f"{limit * 1e3:g} ms" if isinstance(limit, float) and limit < 0.5 else f"{limit:g}"
+            f"{limit * MS_PER_S:g} ms" if isinstance(limit, float) and limit < 0.5 else f"{limit:g}"
         )
         lines.append(f"| {c['what']} | {shown} | {limit_shown} | {'yes' if c['met'] else 'NO'} |")
     return "\n".join(lines)
