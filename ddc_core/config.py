@@ -15,6 +15,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from ddc_core.units import BAR_PA
 
+from .config_mismatch import SensorConfig, SystemOverrides, ValveFault, check_mismatch, is_multiple
+
 __all__ = [
     "SystemConfig",
     "PlantConfig",
@@ -25,6 +27,9 @@ __all__ = [
     "TrajectorySegment",
     "TrajectoryConfig",
     "SimulationConfig",
+    "SystemOverrides",
+    "SensorConfig",
+    "ValveFault",
     "MAX_DURATION_S",
     "MAX_HORIZON_STEPS",
     "BAR_PA",
@@ -51,13 +56,6 @@ def snap_horizon_s(horizon_s: float, sample_time_s: float) -> float:
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-def _is_multiple(value: float, step: float) -> bool:
-    ratio = value / step
-    if not math.isfinite(ratio):
-        return False
-    return ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6
 
 
 class SystemConfig(_Model):
@@ -172,7 +170,7 @@ class PidFsaConfig(_Model):
 
     @model_validator(mode="after")
     def _check_periods(self) -> PidFsaConfig:
-        if not _is_multiple(self.fsa_period_s, self.sample_time_s):
+        if not is_multiple(self.fsa_period_s, self.sample_time_s):
             raise ValueError(
                 f"fsa_period_s: must be a whole multiple of sample_time_s "
                 f"({self.sample_time_s} s), got {self.fsa_period_s}"
@@ -201,7 +199,7 @@ class _MpcBase(_Model):
     @model_validator(mode="after")
     def _check_horizon(self):
         steps = self.horizon_s / self.sample_time_s
-        if not _is_multiple(self.horizon_s, self.sample_time_s):
+        if not is_multiple(self.horizon_s, self.sample_time_s):
             raise ValueError(
                 f"horizon_s: must be a whole multiple of sample_time_s "
                 f"({self.sample_time_s} s), got {self.horizon_s}"
@@ -318,6 +316,11 @@ class SimulationConfig(_Model):
     initial_level: int | None = Field(
         None, ge=1, description="Level at t = 0; default the one of least abs(force)."
     )
+    truth: SystemOverrides | None = Field(
+        None, description="The plant's own system fields; None: the controller's model is exact."
+    )
+    sensor: SensorConfig = SensorConfig()
+    fault: ValveFault | None = None
 
     @field_validator("duration_s")
     @classmethod
@@ -330,12 +333,12 @@ class SimulationConfig(_Model):
     def _check_run(self) -> SimulationConfig:
         step = self.plant.resolved_step_s
         ctrl = self.controller
-        if not _is_multiple(ctrl.sample_time_s, step):
+        if not is_multiple(ctrl.sample_time_s, step):
             raise ValueError(
                 f"controller.sample_time_s: must be a whole multiple of the plant step "
                 f"({step} s), got {ctrl.sample_time_s}"
             )
-        if not _is_multiple(1.0 / self.output_rate_hz, step):
+        if not is_multiple(1.0 / self.output_rate_hz, step):
             raise ValueError(
                 f"output_rate_hz: 1/output_rate_hz must be a whole multiple of the plant "
                 f"step ({step} s), got {self.output_rate_hz}"
@@ -345,11 +348,20 @@ class SimulationConfig(_Model):
                 f"duration_s: must be at least one plant step ({step} s), got {self.duration_s}"
             )
         self._check_trajectory()
+        check_mismatch(self)
         if self.initial_level is not None and self.initial_level > self.system.level_count:
             raise ValueError(
                 f"initial_level: must be 1..{self.system.level_count}, got {self.initial_level}"
             )
         return self
+
+    @property
+    def plant_system(self) -> SystemConfig:
+        """The system the plant runs: ``system`` with the ``truth`` fields replaced."""
+        if self.truth is None:
+            return self.system
+        fields = self.truth.model_dump(exclude_none=True)
+        return SystemConfig.model_validate({**self.system.model_dump(), **fields})
 
     def _check_trajectory(self) -> None:
         traj, limit = self.trajectory, self.system.stroke_limit_m

@@ -25,6 +25,8 @@ from .controllers.base import Controller, ControlSetup, Reference
 from .controllers.pid import PidFsa
 from .engine_pid import is_fusable, run_fused_samples
 from .engine_record import FullRecorder, Recorder
+from .levels import ForceLevels
+from .measurement import Sensor
 from .metrics import ErrorStats, Metrics, compute_metrics
 from .plants import Plant
 from .status import RunStatus
@@ -109,11 +111,19 @@ class ClosedLoop:
         self.reference = reference if reference is not None else Trajectory(config.trajectory)
         self._set_end()
         self.plant = Plant(
-            config.system, config.plant.kind, config.plant.resolved_step_s, config.plant.tau_f_s
+            config.plant_system,
+            config.plant.kind,
+            config.plant.resolved_step_s,
+            config.plant.tau_f_s,
         )
         levels = self.plant.levels
+        # The controllers know the nominal system's levels, whatever the plant's truth.
+        self.model_levels = (
+            levels if config.truth is None else ForceLevels.from_system(config.system)
+        )
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
+        self.sensor = Sensor(config.sensor, self.x0_m) if config.sensor.active else None
         self.plant.reset(self.initial_level, self.x0_m)
         self.t_base_s = 0.0
         self.status = RunStatus.RUNNING
@@ -145,7 +155,7 @@ class ClosedLoop:
 
     def _install(self, controller: Controller) -> None:
         """Hand ``controller`` the loop; it decides at the next plant step."""
-        controller.reset(ControlSetup(self.config.system, self.plant.levels, self.plant.state))
+        controller.reset(ControlSetup(self.config.system, self.model_levels, self.plant.state))
         self.controller = controller
         self._controller_t0_s = self.t_s
         self._per_control = self._steps_per(controller.sample_time_s)
@@ -182,7 +192,7 @@ class ClosedLoop:
         if new == old:
             return
         self._hand_over()
-        if new.system != old.system:
+        if _model_and_truth(new) != _model_and_truth(old):
             self._start(new, reference, None)
             return
         plant_changed = new.plant != old.plant
@@ -211,7 +221,7 @@ class ClosedLoop:
         state = old.state
         self.t_base_s = self.t_s
         plant = Plant(
-            self.config.system,
+            self.config.plant_system,
             self.config.plant.kind,
             self.config.plant.resolved_step_s,
             self.config.plant.tau_f_s,
@@ -294,6 +304,8 @@ class ClosedLoop:
     def _fusable(self) -> bool:
         return (
             self.fused
+            and self.sensor is None
+            and self.config.truth is None
             and is_fusable(self.controller)
             and self._per_control <= min(self._max_steps, _SCRATCH_ROWS * self._stride // 2)
         )
@@ -303,7 +315,10 @@ class ClosedLoop:
         n_levels = self.plant.levels.count
         t0 = time.perf_counter()
         with self._controller_errors("step"):
-            level = int(self.controller.step(self.t_s, self.plant.state, self.reference))
+            state = self.plant.state
+            if self.sensor is not None:
+                state = self.sensor.measured(state, state.level)
+            level = int(self.controller.step(self.t_s, state, self.reference))
             if not 1 <= level <= n_levels:
                 raise ValueError(f"controller returned level {level}, allowed 1..{n_levels}")
         self.recorder.add_step_time(time.perf_counter() - t0)
@@ -363,12 +378,17 @@ class ClosedLoop:
         self._after_kernel(pos, samples * steps, wall)
 
     def _after_kernel(self, pos: int, steps: int, wall_s: float) -> None:
-        """Book a kernel call: the record position, the stroke check, the call size."""
+        """Book a kernel call: the record position, the stroke check, the sensor's samples,
+        the call size."""
+        start = self._rec_pos
         if pos < 0:
             self._rec_pos = -1 - pos
             self.status = RunStatus.STROKE_EXCEEDED
         else:
             self._rec_pos = pos
+        if self.sensor is not None:
+            rows = self._rec[start : self._rec_pos]
+            self.sensor.feed(rows[:, 0], rows[:, 1])
         if wall_s > 1e-5:  # size the next call to about _CALL_WALL_S of wall time
             fit = int(steps / wall_s * _CALL_WALL_S)
             self._max_steps = max(1, min(fit, 4 * self._max_steps))
@@ -436,6 +456,11 @@ class ClosedLoop:
             wall_time_s,
             self.controller.stats(),
         )
+
+
+def _model_and_truth(config: SimulationConfig) -> tuple:
+    """The fields whose change restarts a run at t = 0."""
+    return (config.system, config.truth, config.sensor, config.fault)
 
 
 def _changed_fields(old: dict, new: dict) -> set[str]:
