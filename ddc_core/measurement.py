@@ -10,9 +10,9 @@ seed and ``i``, so every controller of one study draw meets the same noise seque
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .config_mismatch import SENSOR_PERIOD_S, SensorConfig
 from .plants import PlantState
@@ -45,55 +45,43 @@ class Sensor:
         self.delay_samples = int(round(config.delay_s / self.period_s))
         tau = 1.0 / (2 * math.pi * config.velocity_cutoff_hz)
         self._gain = self.period_s / (tau + self.period_s)
+        self._estimate = config.velocity == "estimated"
         self.count = 0
         self._block = (-1, np.empty(0))
-        x0 = self._position(np.array([x0_m]))
-        self._last_x = float(x0[0])
         self._v_filtered = 0.0
-        self._x_hist = x0
-        self._v_hist = np.zeros(1)
+        self._last_x = math.nan  # sample 0 starts the difference at zero velocity
+        x0, _ = self._sample(x0_m, 0.0)
+        self._history: deque[tuple[float, float]] = deque([(x0, 0.0)], self.delay_samples + 1)
 
     def feed(self, x_m: np.ndarray, v_m_s: np.ndarray) -> None:
-        """Take the next samples of the true position and velocity, in time order."""
-        if x_m.size == 0:
-            return
-        x = self._position(x_m)
-        if self.config.velocity == "estimated":
-            diff = np.diff(x, prepend=self._last_x) / self.period_s
-            a = self._gain
-            v, _ = lfilter([a], [1.0, a - 1.0], diff, zi=[(1.0 - a) * self._v_filtered])
-            self._v_filtered = float(v[-1])
-        else:
-            v = np.asarray(v_m_s, dtype=float)
-        self._last_x = float(x[-1])
-        keep = self.delay_samples + 1
-        self._x_hist = np.concatenate([self._x_hist, x])[-keep:]
-        self._v_hist = np.concatenate([self._v_hist, v])[-keep:]
+        """Take the next samples of the true position and velocity, in time order.
+
+        Sample by sample in plain floats, so how the samples are split into calls
+        changes no number.
+        """
+        for x_true, v_true in zip(x_m.tolist(), v_m_s.tolist(), strict=True):
+            self._history.append(self._sample(x_true, v_true))
 
     def measured(self, state: PlantState, level: int) -> PlantState:
         """The state a controller sees now: the delayed sample, with ``level`` applied."""
-        return PlantState(float(self._x_hist[0]), float(self._v_hist[0]), state.pressures_pa, level)
+        x, v = self._history[0]
+        return PlantState(x, v, state.pressures_pa, level)
 
-    def _position(self, x_m: np.ndarray) -> np.ndarray:
-        """Noisy, quantised samples ``count ..`` of the position; moves ``count`` on."""
+    def _sample(self, x_true: float, v_true: float) -> tuple[float, float]:
+        """Measure sample ``count``: noise, rounding to the resolution, velocity filter."""
         c = self.config
-        x = np.array(x_m, dtype=float)
+        x = x_true
         if c.position_noise_m > 0:
-            x += c.position_noise_m * self._noise(self.count, x.size)
-        self.count += x.size
-        if c.position_resolution_m > 0:
-            x = np.round(x / c.position_resolution_m) * c.position_resolution_m
-        return x
-
-    def _noise(self, start: int, size: int) -> np.ndarray:
-        """Standard normal noise of samples ``start .. start + size - 1``."""
-        out = np.empty(size)
-        i = 0
-        while i < size:
-            block, offset = divmod(start + i, NOISE_BLOCK)
+            block, offset = divmod(self.count, NOISE_BLOCK)
             if self._block[0] != block:
-                self._block = (block, noise_block(self.config.seed, block))
-            take = min(size - i, NOISE_BLOCK - offset)
-            out[i : i + take] = self._block[1][offset : offset + take]
-            i += take
-        return out
+                self._block = (block, noise_block(c.seed, block))
+            x = x + c.position_noise_m * float(self._block[1][offset])
+        self.count += 1
+        if c.position_resolution_m > 0:
+            x = round(x / c.position_resolution_m) * c.position_resolution_m
+        if self._estimate and self._last_x == self._last_x:  # not sample 0
+            diff = (x - self._last_x) / self.period_s
+            self._v_filtered += self._gain * (diff - self._v_filtered)
+            v_true = self._v_filtered
+        self._last_x = x
+        return x, v_true

@@ -7,8 +7,8 @@ from pydantic import ValidationError
 from ddc_core.config import SimulationConfig, SystemConfig
 from ddc_core.config_mismatch import SENSOR_PERIOD_S
 from ddc_core.engine import ClosedLoop
-from ddc_core.measurement import NOISE_BLOCK, Sensor, noise_block
 from ddc_core.levels import ForceLevels
+from ddc_core.measurement import NOISE_BLOCK, Sensor, noise_block
 from ddc_core.plants import Plant, PlantState
 from ddc_core.simulation import simulate
 
@@ -109,13 +109,13 @@ def test_the_noise_sequence_comes_from_the_seed_whatever_the_blocks():
         pieces.feed(np.zeros(hi - lo), np.zeros(hi - lo))
     assert whole.count == pieces.count == n + 1
     assert (
-        whole._x_hist[0]
-        == pieces._x_hist[0]
+        whole._history[0][0]
+        == pieces._history[0][0]
         == pytest.approx(1e-4 * noise_block(7, 1)[n - NOISE_BLOCK])
     )
     other = Sensor(config.sensor.model_copy(update={"seed": 8}), 0.0)
     other.feed(np.zeros(n), np.zeros(n))
-    assert other._x_hist[0] != whole._x_hist[0]
+    assert other._history[0][0] != whole._history[0][0]
 
 
 def _measured(controller, sensor):
