@@ -1,4 +1,4 @@
-"""The core's ``ddc`` subcommands: simulate, reproduce, bench, warmup.
+"""The core's ``ddc`` subcommands: simulate, reproduce, calibrate, bench, study, warmup.
 
 The ``ddc`` command itself (``ddc_cli``) composes these with ``serve`` and ``dashboard``.
 Building the parser imports pydantic and the config models only; numba, scipy and
@@ -245,6 +245,12 @@ def add_commands(sub, formatter: type[argparse.HelpFormatter] = HelpFormatter) -
         help="JSON file, Markdown written beside it (default bench-out/solver[_cold][_quick].json)",
     )
     p.set_defaults(func=_cmd_bench)
+    p = sub.add_parser(
+        "study", help="a paired Monte Carlo study of model mismatch", formatter_class=formatter
+    )
+    from .study.cli import add_study_args
+
+    add_study_args(p)
     from .warmup import TASKS
 
     p = sub.add_parser(

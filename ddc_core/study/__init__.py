@@ -6,9 +6,7 @@ controller on the same truth and noise, on any executor, resumable from its SQLi
 store; :func:`write_report` turns the store into a CSV, plots and a markdown report.
 """
 
-from .runner import StudyRun, run_study, run_study_point
-from .spec import Normal, StudySpec, Uniform, load_spec
-from .store import StudyStore
+from importlib import import_module
 
 __all__ = [
     "StudySpec",
@@ -20,3 +18,21 @@ __all__ = [
     "run_study",
     "run_study_point",
 ]
+
+_HOME = {
+    "StudySpec": "spec",
+    "Uniform": "spec",
+    "Normal": "spec",
+    "load_spec": "spec",
+    "StudyStore": "store",
+    "StudyRun": "runner",
+    "run_study": "runner",
+    "run_study_point": "runner",
+}
+
+
+def __getattr__(name: str):
+    """Load a submodule on first use (``ddc``'s parser imports only the CLI module)."""
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(f"{__name__}.{_HOME[name]}"), name)

@@ -87,6 +87,7 @@ def run_study(
     in_flight: int = 64,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    executor_name: str = "local",
 ) -> StudyRun:
     """Run the runs of ``spec`` not yet in ``out_dir``'s store, storing each as it ends.
 
@@ -104,6 +105,8 @@ def run_study(
         ``progress(stored, total)`` after each stored run (and once at the start).
     should_stop : callable, optional
         Polled between finished runs; True cancels what is queued and returns.
+    executor_name : str
+        How the report names the executor (``local, 2 workers``, ``dask://...``).
 
     Returns
     -------
@@ -152,6 +155,7 @@ def run_study(
         finally:
             for future in pending:
                 future.cancel()
+            store.end_session(stored - skipped, executor_name)
         return StudyRun(total, skipped, stored - skipped, cancelled, time.perf_counter() - start)
     finally:
         store.close()

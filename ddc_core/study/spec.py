@@ -97,7 +97,10 @@ class StudySpec(_Model):
     )
     parameters: dict[str, Distribution] = Field(default_factory=dict, max_length=50)
     controllers: dict[str, ControllerConfig] = Field(
-        default_factory=lambda: dict(DEFAULT_CONTROLLERS), min_length=1, max_length=10
+        default_factory=lambda: dict(DEFAULT_CONTROLLERS),
+        min_length=1,
+        max_length=10,
+        validate_default=True,
     )
     baseline: str = Field("PID+FSA", description="The controller the others are paired with.")
     band_m: float = Field(3e-3, gt=0, le=0.5, description="abs(e) beyond it is a violation.")

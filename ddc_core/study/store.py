@@ -8,7 +8,9 @@ The file holds the study it belongs to; another study in the same folder is refu
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
+import time
 from pathlib import Path
 
 from .spec import StudySpec
@@ -25,7 +27,14 @@ CREATE TABLE IF NOT EXISTS runs (
     result TEXT NOT NULL,
     PRIMARY KEY (draw, controller)
 );
-CREATE TABLE IF NOT EXISTS sessions (id INTEGER PRIMARY KEY AUTOINCREMENT, started TEXT);
+CREATE TABLE IF NOT EXISTS sessions (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    started_unix REAL NOT NULL,
+    ended_unix REAL,
+    ran INTEGER,
+    executor TEXT,
+    load_average TEXT
+);
 """
 
 
@@ -56,15 +65,33 @@ class StudyStore:
         row = self.db.execute("SELECT spec FROM study").fetchone()
         if row is None:
             self.db.execute("INSERT INTO study (id, spec) VALUES (1, ?)", (text,))
-        elif row[0] != text:
+        elif StudySpec.model_validate_json(row[0]) != spec:
             self.db.close()
             raise ValueError(
                 f"{self.path}: holds another study; give a new --out folder or delete it"
             )
         self.session = self.db.execute(
-            "INSERT INTO sessions (started) VALUES (datetime('now'))"
+            "INSERT INTO sessions (started_unix) VALUES (?)", (time.time(),)
         ).lastrowid
         self.db.commit()
+
+    def end_session(self, ran: int, executor: str) -> None:
+        """Note how this session ended: runs done, executor, the 1/5/15 min load average."""
+        self.db.execute(
+            "UPDATE sessions SET ended_unix = ?, ran = ?, executor = ?, load_average = ? "
+            "WHERE id = ?",
+            (time.time(), ran, executor, json.dumps(os.getloadavg()), self.session),
+        )
+        self.db.commit()
+
+    def sessions(self) -> list[dict]:
+        """Every session that stored runs: start, end, runs, executor, load average."""
+        cursor = self.db.execute(
+            "SELECT started_unix, ended_unix, ran, executor, load_average FROM sessions "
+            "WHERE ran > 0 ORDER BY id"
+        )
+        keys = ("started_unix", "ended_unix", "ran", "executor", "load_average")
+        return [dict(zip(keys, row, strict=True)) for row in cursor]
 
     def done(self) -> set[tuple[int, str]]:
         """The (draw, controller) pairs already stored."""
