@@ -25,10 +25,11 @@ from .controllers.base import Controller, ControlSetup, Reference
 from .controllers.pid import PidFsa
 from .engine_pid import is_fusable, run_fused_samples
 from .engine_record import FullRecorder, Recorder
+from .faults import Actuator, FaultAware
 from .levels import ForceLevels
 from .measurement import Sensor
 from .metrics import ErrorStats, Metrics, compute_metrics
-from .plants import Plant
+from .plants import Plant, PlantState
 from .status import RunStatus
 from .trajectory import Trajectory
 
@@ -124,6 +125,9 @@ class ClosedLoop:
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
         self.sensor = Sensor(config.sensor, self.x0_m) if config.sensor.active else None
+        self.actuator = None
+        if config.truth is not None or config.fault is not None:
+            self.actuator = Actuator(self.model_levels, levels, config.fault)
         self.plant.reset(self.initial_level, self.x0_m)
         self.t_base_s = 0.0
         self.status = RunStatus.RUNNING
@@ -155,7 +159,7 @@ class ClosedLoop:
 
     def _install(self, controller: Controller) -> None:
         """Hand ``controller`` the loop; it decides at the next plant step."""
-        controller.reset(ControlSetup(self.config.system, self.model_levels, self.plant.state))
+        controller.reset(ControlSetup(self.config.system, self.model_levels, self._seen_state()))
         self.controller = controller
         self._controller_t0_s = self.t_s
         self._per_control = self._steps_per(controller.sample_time_s)
@@ -305,7 +309,7 @@ class ClosedLoop:
         return (
             self.fused
             and self.sensor is None
-            and self.config.truth is None
+            and self.actuator is None
             and is_fusable(self.controller)
             and self._per_control <= min(self._max_steps, _SCRATCH_ROWS * self._stride // 2)
         )
@@ -314,17 +318,31 @@ class ClosedLoop:
         """One call of the controller's ``step``; its level applies until the next."""
         n_levels = self.plant.levels.count
         t0 = time.perf_counter()
+        actuator, t_s = self.actuator, self.t_s
         with self._controller_errors("step"):
-            state = self.plant.state
-            if self.sensor is not None:
-                state = self.sensor.measured(state, state.level)
-            level = int(self.controller.step(self.t_s, state, self.reference))
+            if actuator is not None and actuator.learns(t_s):
+                if not isinstance(self.controller, FaultAware):
+                    assert actuator.known_valve is not None
+                    self._install(FaultAware(self.controller, actuator.known_valve))
+            level = int(self.controller.step(t_s, self._seen_state(), self.reference))
             if not 1 <= level <= n_levels:
                 raise ValueError(f"controller returned level {level}, allowed 1..{n_levels}")
         self.recorder.add_step_time(time.perf_counter() - t0)
         self.controller_steps += 1
+        if actuator is not None:
+            level = actuator.to_plant(level, self.plant.state.level, t_s)
         self._level = level
         self._steps_to_control = self._per_control
+
+    def _seen_state(self) -> PlantState:
+        """The state as the controllers see it: measured, with their level number."""
+        state = self.plant.state
+        level = state.level if self.actuator is None else self.actuator.to_model(state.level)
+        if self.sensor is not None:
+            return self.sensor.measured(state, level)
+        if level != state.level:
+            return PlantState(state.x_m, state.v_m_s, state.pressures_pa, level)
+        return state
 
     @contextmanager
     def _controller_errors(self, what: str) -> Iterator[None]:

@@ -26,7 +26,7 @@ from .docs import add_offline_docs
 from .executors import JobExecutor, make_executor
 from .limits import BodySizeLimit
 from .metrics import ServerMetrics
-from .routes import runs_router, sweeps_router, system_router
+from .routes import runs_router, studies_router, sweeps_router, system_router
 from .settings import Settings
 from .store import Store
 from .strict_json import json_safe
@@ -109,7 +109,7 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)
-    for router in (runs_router, sweeps_router, system_router):
+    for router in (runs_router, sweeps_router, studies_router, system_router):
         app.include_router(router)
     add_offline_docs(app)
     return app

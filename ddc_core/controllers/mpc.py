@@ -58,8 +58,8 @@ class Mpc:
         self._stop = np.zeros(1, dtype=np.int64)  # read by the solver kernel, nogil
 
     def reset(self, setup: ControlSetup) -> None:
-        """Build the prediction model for ``setup``'s system and clear the counters."""
-        self.model = MpcModel(setup.system, self.config)
+        """Build the prediction model for ``setup``'s system and levels; clear the counters."""
+        self.model = MpcModel(setup.system, self.config, setup.levels)
         self._plan: np.ndarray | None = None
         self._predicted: np.ndarray | None = None
         self.last_problem: MpcProblem | None = None

@@ -63,13 +63,14 @@ class MpcModel:
 
     system: SystemConfig
     config: Mpc1Config | Mpc2Config
+    level_table: ForceLevels | None = None  # default: all levels of ``system``
     levels: ForceLevels = field(init=False)
     kind: str = field(init=False)
 
     def __post_init__(self):
         c, system = self.config, self.system
         self.kind = c.kind
-        self.levels = ForceLevels.from_system(system)
+        self.levels = self.level_table if self.level_table else ForceLevels.from_system(system)
         self.forces_n = np.ascontiguousarray(self.levels.forces_n, dtype=float)
         self.sample_time_s = float(c.sample_time_s)
         self.horizon_steps = c.horizon_steps

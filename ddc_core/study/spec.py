@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..config import ControllerConfig, SimulationConfig
+from ..config import ControllerConfig, SimulationConfig, SystemOverrides
 
 __all__ = [
     "Uniform",
@@ -155,6 +155,22 @@ class StudySpec(_Model):
             raise ValueError(
                 f"parameters: draw {draw} ({values}) is refused: {where} {error['msg']}"
             ) from None
+
+    def sweep_base(self) -> SimulationConfig:
+        """``base`` with an empty ``truth`` where truth fields are varied, so that every
+        path of :meth:`overrides` exists in it (for a server's sweep of points)."""
+        if self.base.truth is None and any(p.startswith("truth.") for p in self.parameters):
+            return self.base.model_copy(update={"truth": SystemOverrides()})
+        return self.base
+
+    def overrides(self, draw: int, controller: str) -> dict[str, Any]:
+        """Dotted-path overrides that make :meth:`sweep_base` into ``config(draw, controller)``."""
+        ctrl = self.controllers[controller].model_dump(mode="json")
+        return {
+            **{f"controller.{k}": v for k, v in ctrl.items()},
+            "sensor.seed": self.noise_seed(draw),
+            **self.values(draw),
+        }
 
 
 def _set_path(data: dict, path: str, value: float) -> None:

@@ -71,3 +71,13 @@ def test_a_toml_study_file_loads(tmp_path):
     spec = load_spec(path)
     assert spec.draws == 2 and spec.base.plant.kind == "hydraulic"
     assert list(spec.controllers) == ["PID+FSA", "MPC1", "MPC2"]
+
+
+def test_the_overrides_rebuild_every_run_of_the_study(tiny_spec):
+    from ddc_core.sweeps import apply_overrides
+
+    base = tiny_spec.sweep_base()
+    for draw in range(tiny_spec.draws):
+        for label in tiny_spec.controllers:
+            built = apply_overrides(base, tiny_spec.overrides(draw, label))
+            assert built == tiny_spec.config(draw, label)
