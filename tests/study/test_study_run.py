@@ -159,3 +159,43 @@ def test_the_same_numbers_on_a_real_dask_scheduler_with_two_workers(tiny_spec, t
     assert numbers(_rows(tiny_spec, tmp_path / "dask")) == numbers(
         _rows(tiny_spec, tmp_path / "local")
     )
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_after_the_runs_in_flight_and_the_rerun_finishes(tmp_path):
+    spec_data = TINY | {"draws": 6, "base": TINY["base"] | {"duration_s": 3.0}}
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps(spec_data))
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "ddc_cli", "study", str(path), "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(
+        [*command, "--workers", "1"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        end = time.monotonic() + 180
+        while time.monotonic() < end and process.poll() is None:
+            if (out / "study.sqlite").exists() and _count(out) >= 1:
+                break
+            time.sleep(0.05)
+        assert process.poll() is None, "the study ended before it could be stopped"
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 130, stderr
+    assert "stopped: run the same command again to resume" in stderr
+    assert "runs k/" not in stderr and "runs " in stderr  # progress was shown
+    stored = _count(out)
+    assert 1 <= stored < 18
+    assert not (out / "report.md").exists()
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"{18 - stored} runs now, {stored} stored before, of 18" in done.stdout
+    assert (out / "report.md").exists()
