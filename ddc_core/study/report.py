@@ -181,6 +181,21 @@ def _worst(spec: StudySpec, table: dict, out: Path) -> list[tuple[str, str, int,
     return saved
 
 
+def nominal_runs(spec: StudySpec) -> dict[str, dict]:
+    """Each controller on ``base`` with the exact model and an ideal sensor: the reference
+    the draws are read against (the paper's setting)."""
+    from ..config import SensorConfig
+    from .runner import run_study_point
+
+    exact = spec.base.model_copy(update={"truth": None, "sensor": SensorConfig(), "fault": None})
+    return {
+        label: run_study_point(
+            exact.model_copy(update={"controller": ctrl}).model_dump_json(), spec.band_m
+        )
+        for label, ctrl in spec.controllers.items()
+    }
+
+
 def write_report(spec: StudySpec, out_dir: Path) -> Path:
     """Write ``runs.csv``, the plots, ``worst/`` and ``report.md`` into ``out_dir``."""
     store = StudyStore(out_dir, spec)
@@ -193,13 +208,13 @@ def write_report(spec: StudySpec, out_dir: Path) -> Path:
         store.close()
     plots = _plot(spec, table, out_dir)
     worst = _worst(spec, table, out_dir)
-    lines = _report_lines(spec, table, sessions, stored, plots, worst)
+    lines = _report_lines(spec, table, sessions, stored, plots, worst, nominal_runs(spec))
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
-def _report_lines(spec, table, sessions, stored, plots, worst) -> list[str]:
+def _report_lines(spec, table, sessions, stored, plots, worst, nominal) -> list[str]:
     others = [c for c in spec.controllers if c != spec.baseline]
     lines = [f"# Study `{spec.name}`: {spec.draws} draws x {len(spec.controllers)} controllers", ""]
     lines += [
@@ -209,7 +224,22 @@ def _report_lines(spec, table, sessions, stored, plots, worst) -> list[str]:
         "",
     ]
     lines += [f"**{_sentence(spec, c, headline(spec, table, c))}**" for c in others] + [""]
-    lines += ["## Varied fields", "", "| field | distribution |", "|---|---|"]
+    lines += [
+        "## Reference: the exact model and an ideal sensor",
+        "",
+        "The base run without truth, sensor or fault (the paper's setting):",
+        "",
+        "| controller | P_used (kW) | e_mse (mm^2) | e_max (mm) | "
+        f"{spec.baseline} P_used / P_used |",
+        "|---|---|---|---|---|",
+    ]
+    base_kw = nominal[spec.baseline]["p_used_kw"]
+    for label, row in nominal.items():
+        lines.append(
+            f"| {label} | {row['p_used_kw']:.3g} | {row['e_mse_mm2']:.3g} | "
+            f"{row['e_max_mm']:.3g} | {base_kw / row['p_used_kw']:.2f} |"
+        )
+    lines += ["", "## Varied fields", "", "| field | distribution |", "|---|---|"]
     for path, dist in spec.parameters.items():
         lines.append(f"| `{path}` | {json.dumps(dist.model_dump())} |")
     lines += ["", f"Base run: `{spec.base.model_dump_json(exclude_none=True)}`", ""]
