@@ -173,11 +173,13 @@ def _worst(spec: StudySpec, table: dict, out: Path) -> list[tuple[str, str, int,
         if np.isfinite(table[c]["e_max_mm"]).any():
             picks.append(("largest e_max", int(np.nanargmax(table[c]["e_max_mm"]))))
         for why, draw in picks:
-            for label in (c, spec.baseline):
-                name = f"draw{draw:05d}-{label.replace('+', '')}.json"
+            names = [
+                f"draw{draw:05d}-{label.replace('+', '')}.json" for label in (c, spec.baseline)
+            ]
+            for label, name in zip((c, spec.baseline), names, strict=True):
                 config = spec.config(draw, label).model_dump(mode="json")
                 (folder / name).write_text(json.dumps(config, indent=2) + "\n")
-            saved.append((c, why, draw, name))
+            saved.append((c, why, draw, names[0]))
     return saved
 
 
