@@ -9,9 +9,10 @@ Side by side in one run, each measured ``--repeats`` times in turn (medians repo
   warmed (one run per worker) before the clock starts; the study's store is fresh.
 * the wall time of one run per plant (ideal, hydraulic), controller and sensor (ideal:
   the fused PID+FSA kernel; the study's sensor: the measured path), in this process;
-* a projection for 10,000 draws x 3 controllers on a 64-core Dask cluster: the CPU
-  seconds of one draw (the per-run medians of the study's case, summed) x 10,000 /
-  (64 x the 2-worker Dask efficiency measured here).
+* a projection for 10,000 draws x 3 controllers of the committed study (38 s runs) on a
+  64-core Dask cluster: the CPU seconds of one draw (the per-run medians of the study's
+  case per simulated second, summed, x 38 s) x 10,000 / (64 x the 2-worker Dask
+  efficiency measured here).
 
 Usage: ``python benchmarks/study.py [--draws 4] [--repeats 3] [--out
 benchmarks/results/study.json]`` from the repository root (kernels cached: ``ddc
@@ -40,6 +41,7 @@ from ddc_core.study.cli import study_executor  # noqa: E402
 
 EXECUTORS = (("local", 1), ("local", 2), ("dask", 1), ("dask", 2))
 PROJECTED_DRAWS, PROJECTED_CORES = 10_000, 64
+STUDY_SIMULATED_S = 38.0  # the committed study's trajectory
 
 
 @contextmanager
@@ -108,7 +110,7 @@ def per_run_cost(spec: StudySpec, repeats: int) -> list[dict]:
                         "sensor": sensor,
                         "controller": label,
                         "run_s": statistics.median(walls),
-                        "simulated_s": config.duration_s or 38.0,
+                        "simulated_s": config.duration_s or STUDY_SIMULATED_S,
                     }
                 )
     return rows
@@ -116,9 +118,12 @@ def per_run_cost(spec: StudySpec, repeats: int) -> list[dict]:
 
 def projection(spec: StudySpec, rates: dict, costs: list[dict]) -> dict:
     """10,000 draws on 64 cores from the figures measured here (see the module doc)."""
-    draw_cpu_s = sum(
-        r["run_s"] for r in costs if r["plant"] == spec.base.plant.kind and r["sensor"] == "study"
+    per_simulated_s = sum(
+        r["run_s"] / r["simulated_s"]
+        for r in costs
+        if r["plant"] == spec.base.plant.kind and r["sensor"] == "study"
     )
+    draw_cpu_s = per_simulated_s * STUDY_SIMULATED_S
     efficiency = rates["dask x2"]["runs_per_s"] / (2 * rates["dask x1"]["runs_per_s"])
     wall_s = PROJECTED_DRAWS * draw_cpu_s / (PROJECTED_CORES * min(efficiency, 1.0))
     return {
@@ -132,7 +137,8 @@ def projection(spec: StudySpec, rates: dict, costs: list[dict]) -> dict:
 
 def _markdown(result: dict) -> str:
     lines = [
-        f"# Study throughput ({result['draws']} draws x 3 controllers, hydraulic plant)",
+        f"# Study throughput ({result['draws']} draws x 3 controllers, hydraulic plant, "
+        f"{result['simulated_s']:g} s runs)",
         "",
         f"Command: `{result['command']}`; load average before/after "
         f"{result['load_before']} / {result['load_after']}; {result['machine']}.",
@@ -149,8 +155,8 @@ def _markdown(result: dict) -> str:
     p = result["projection"]
     lines += [
         "",
-        f"Projection: {p['draws']} draws on {p['cores']} cores: {p['draw_cpu_s']:.2f} CPU s per "
-        f"draw, 2-worker Dask efficiency {p['dask_2_worker_efficiency']:.2f}: about "
+        f"Projection: {p['draws']} draws of 38 s on {p['cores']} cores: {p['draw_cpu_s']:.2f} "
+        f"CPU s per draw, 2-worker Dask efficiency {p['dask_2_worker_efficiency']:.2f}: about "
         f"{p['wall_s'] / 60:.0f} min.",
     ]
     return "\n".join(lines) + "\n"
@@ -174,6 +180,7 @@ def main() -> int:
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}",
         "draws": args.draws,
+        "simulated_s": args.duration or STUDY_SIMULATED_S,
         "load_before": [round(v, 2) for v in load_before],
         "load_after": [round(v, 2) for v in os.getloadavg()],
         "throughput": rates,
