@@ -27,7 +27,7 @@ from .engine_pid import is_fusable, run_fused_samples
 from .engine_record import FullRecorder, Recorder
 from .faults import Actuator, FaultAware
 from .levels import ForceLevels
-from .measurement import Sensor
+from .measurement import Sensor, run_measured_samples
 from .metrics import ErrorStats, Metrics, compute_metrics
 from .plants import Plant, PlantState
 from .status import RunStatus
@@ -308,11 +308,16 @@ class ClosedLoop:
     def _fusable(self) -> bool:
         return (
             self.fused
-            and self.sensor is None
-            and self.actuator is None
+            and self._fusable_sensor_and_truth()
             and is_fusable(self.controller)
             and self._per_control <= min(self._max_steps, _SCRATCH_ROWS * self._stride // 2)
         )
+
+    def _fusable_sensor_and_truth(self) -> bool:
+        """The fused kernel reads the sensor and runs a truth that keeps the level
+        numbers; a fault needs the step-by-step path."""
+        truth = self.config.truth
+        return self.config.fault is None and (truth is None or truth.line_pressures_pa is None)
 
     def _control_step(self) -> None:
         """One call of the controller's ``step``; its level applies until the next."""
@@ -386,16 +391,36 @@ class ClosedLoop:
         times = self._controller_t0_s + (ctrl.steps + np.arange(samples)) * ctrl.sample_time_s
         x_ref = self.reference.sample(times)[0]
         t0 = time.perf_counter()
-        pos, begun = run_fused_samples(
-            ctrl, self.plant, x_ref, steps, self._stride, self._rec, self._rec_levels, self._rec_pos
-        )
+        if self.sensor is None:
+            pos, begun = run_fused_samples(
+                ctrl,
+                self.plant,
+                x_ref,
+                steps,
+                self._stride,
+                self._rec,
+                self._rec_levels,
+                self._rec_pos,
+            )
+        else:
+            pos, begun = run_measured_samples(
+                ctrl,
+                self.plant,
+                self.sensor,
+                x_ref,
+                steps,
+                self._stride,
+                self._rec,
+                self._rec_levels,
+                self._rec_pos,
+            )
         wall = time.perf_counter() - t0
         self.recorder.add_step_time(wall / samples)
         self.controller_steps += begun
         self._level = ctrl.level_index + 1
-        self._after_kernel(pos, samples * steps, wall)
+        self._after_kernel(pos, samples * steps, wall, sensed=True)
 
-    def _after_kernel(self, pos: int, steps: int, wall_s: float) -> None:
+    def _after_kernel(self, pos: int, steps: int, wall_s: float, sensed: bool = False) -> None:
         """Book a kernel call: the record position, the stroke check, the sensor's samples,
         the call size."""
         start = self._rec_pos
@@ -404,7 +429,7 @@ class ClosedLoop:
             self.status = RunStatus.STROKE_EXCEEDED
         else:
             self._rec_pos = pos
-        if self.sensor is not None:
+        if self.sensor is not None and not sensed:  # the fused kernel has fed it
             rows = self._rec[start : self._rec_pos]
             self.sensor.feed(rows[:, 0], rows[:, 1])
         if wall_s > 1e-5:  # size the next call to about _CALL_WALL_S of wall time

@@ -13,6 +13,7 @@ from ddc_core.plants import Plant, PlantState
 from ddc_core.simulation import simulate
 
 TRUTH = {"mass_kg": 500e3, "stiffness_n_per_m": 3000e3, "bulk_modulus_pa": 0.7e9}
+STATE = PlantState(0.0, 0.0, np.zeros(3), 1)
 SHORT = {"duration_s": 0.6, "plant": {"kind": "hydraulic"}}
 
 
@@ -109,13 +110,13 @@ def test_the_noise_sequence_comes_from_the_seed_whatever_the_blocks():
         pieces.feed(np.zeros(hi - lo), np.zeros(hi - lo))
     assert whole.count == pieces.count == n + 1
     assert (
-        whole._history[0][0]
-        == pieces._history[0][0]
+        whole.measured(STATE, 1).x_m
+        == pieces.measured(STATE, 1).x_m
         == pytest.approx(1e-4 * noise_block(7, 1)[n - NOISE_BLOCK])
     )
     other = Sensor(config.sensor.model_copy(update={"seed": 8}), 0.0)
     other.feed(np.zeros(n), np.zeros(n))
-    assert other._history[0][0] != whole._history[0][0]
+    assert other.measured(STATE, 1).x_m != whole.measured(STATE, 1).x_m
 
 
 def _measured(controller, sensor):
@@ -175,3 +176,31 @@ def test_an_ideal_sensor_changes_no_number_and_a_noisy_one_does():
         )
     )
     assert noisy.metrics.e_mse_mm2 != plain.metrics.e_mse_mm2
+
+
+@pytest.mark.parametrize("plant", ["ideal", "lag", "hydraulic"])
+def test_the_fused_pid_reads_the_sensor_as_the_step_by_step_path(plant):
+    config = SimulationConfig.model_validate(
+        {
+            "duration_s": 1.2,
+            "plant": {"kind": plant},
+            "controller": {"kind": "pid", "w4": 75.0},
+            "truth": TRUTH,
+            "sensor": {
+                "position_noise_m": 5e-5,
+                "position_resolution_m": 1e-6,
+                "velocity": "estimated",
+                "delay_s": 0.002,
+                "seed": 4,
+            },
+        }
+    )
+    fused, stepped = ClosedLoop(config), ClosedLoop(config, fused=False)
+    fused.advance(0.4037)  # in pieces, and across a sample
+    fused.advance(fused.end_t_s)
+    stepped.advance(stepped.end_t_s)
+    for a, b in zip(fused.recorder.table(), stepped.recorder.table(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(fused.sensor.history, stepped.sensor.history)
+    assert fused.metrics().e_mse_mm2 == stepped.metrics().e_mse_mm2
+    assert fused.controller_steps == stepped.controller_steps == 1200
