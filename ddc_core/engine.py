@@ -391,29 +391,11 @@ class ClosedLoop:
         times = self._controller_t0_s + (ctrl.steps + np.arange(samples)) * ctrl.sample_time_s
         x_ref = self.reference.sample(times)[0]
         t0 = time.perf_counter()
+        rest = (x_ref, steps, self._stride, self._rec, self._rec_levels, self._rec_pos)
         if self.sensor is None:
-            pos, begun = run_fused_samples(
-                ctrl,
-                self.plant,
-                x_ref,
-                steps,
-                self._stride,
-                self._rec,
-                self._rec_levels,
-                self._rec_pos,
-            )
+            pos, begun = run_fused_samples(ctrl, self.plant, *rest)
         else:
-            pos, begun = run_measured_samples(
-                ctrl,
-                self.plant,
-                self.sensor,
-                x_ref,
-                steps,
-                self._stride,
-                self._rec,
-                self._rec_levels,
-                self._rec_pos,
-            )
+            pos, begun = run_measured_samples(ctrl, self.plant, self.sensor, *rest)
         wall = time.perf_counter() - t0
         self.recorder.add_step_time(wall / samples)
         self.controller_steps += begun

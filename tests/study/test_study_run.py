@@ -106,16 +106,10 @@ def test_a_study_killed_mid_way_resumes_losing_and_repeating_nothing(tmp_path):
     out = tmp_path / "out"
     command = [sys.executable, "-m", "ddc_cli", "study", str(path), "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    process = subprocess.Popen(
-        [*command, "--workers", "1", "--no-report"], env=env, start_new_session=True
+    process = _start_until(
+        [*command, "--workers", "1", "--no-report"], env, out, rows=3, start_new_session=True
     )
     try:
-        end = time.monotonic() + 180
-        while time.monotonic() < end and process.poll() is None:
-            if (out / "study.sqlite").exists() and _count(out) >= 3:
-                break
-            time.sleep(0.05)
-        assert process.poll() is None, "the study ended before it could be killed"
         os.killpg(process.pid, signal.SIGKILL)
         process.wait(timeout=30)
     finally:
@@ -134,6 +128,19 @@ def test_a_study_killed_mid_way_resumes_losing_and_repeating_nothing(tmp_path):
     reference = tmp_path / "reference"
     _run(spec, reference)
     assert numbers(after) == numbers(_rows(spec, reference))
+
+
+def _start_until(command, env, out: Path, rows: int, **popen) -> subprocess.Popen:
+    """Start ``command`` and return once its store holds ``rows`` runs (it still running)."""
+    process = subprocess.Popen(command, env=env, **popen)
+    end = time.monotonic() + 180
+    while time.monotonic() < end and process.poll() is None:
+        if (out / "study.sqlite").exists() and _count(out) >= rows:
+            break
+        time.sleep(0.05)
+    if process.poll() is not None:
+        raise AssertionError("the study ended before it could be stopped")
+    return process
 
 
 def _count(folder: Path) -> int:
@@ -169,21 +176,17 @@ def test_ctrl_c_stops_after_the_runs_in_flight_and_the_rerun_finishes(tmp_path):
     out = tmp_path / "out"
     command = [sys.executable, "-m", "ddc_cli", "study", str(path), "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    process = subprocess.Popen(
+    process = _start_until(
         [*command, "--workers", "1"],
-        env=env,
+        env,
+        out,
+        rows=1,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
     )
     try:
-        end = time.monotonic() + 180
-        while time.monotonic() < end and process.poll() is None:
-            if (out / "study.sqlite").exists() and _count(out) >= 1:
-                break
-            time.sleep(0.05)
-        assert process.poll() is None, "the study ended before it could be stopped"
         process.send_signal(signal.SIGINT)
         stdout, stderr = process.communicate(timeout=120)
     finally:
