@@ -204,3 +204,17 @@ def test_the_fused_pid_reads_the_sensor_as_the_step_by_step_path(plant):
     np.testing.assert_array_equal(fused.sensor.history, stepped.sensor.history)
     assert fused.metrics().e_mse_mm2 == stepped.metrics().e_mse_mm2
     assert fused.controller_steps == stepped.controller_steps == 1200
+
+
+def test_a_truth_alone_runs_the_fused_pid_on_the_nominal_model():
+    config = SimulationConfig.model_validate(
+        {
+            "duration_s": 1.0,
+            "plant": {"kind": "hydraulic"},
+            "truth": TRUTH,
+            "controller": {"kind": "pid", "w4": 75.0},
+        }
+    )
+    fused, stepped = simulate(config), simulate(config, fused=False)
+    np.testing.assert_array_equal(fused.timeseries["x_m"], stepped.timeseries["x_m"])
+    assert fused.metrics.n_shift == stepped.metrics.n_shift > 0
