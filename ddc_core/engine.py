@@ -25,8 +25,11 @@ from .controllers.base import Controller, ControlSetup, Reference
 from .controllers.pid import PidFsa
 from .engine_pid import is_fusable, run_fused_samples
 from .engine_record import FullRecorder, Recorder
+from .faults import Actuator, FaultAware
+from .levels import ForceLevels
+from .measurement import Sensor, run_measured_samples
 from .metrics import ErrorStats, Metrics, compute_metrics
-from .plants import Plant
+from .plants import Plant, PlantState
 from .status import RunStatus
 from .trajectory import Trajectory
 
@@ -109,11 +112,25 @@ class ClosedLoop:
         self.reference = reference if reference is not None else Trajectory(config.trajectory)
         self._set_end()
         self.plant = Plant(
-            config.system, config.plant.kind, config.plant.resolved_step_s, config.plant.tau_f_s
+            config.plant_system,
+            config.plant.kind,
+            config.plant.resolved_step_s,
+            config.plant.tau_f_s,
         )
         levels = self.plant.levels
+        # The controllers know the nominal system's levels, whatever the plant's truth.
+        self.model_levels = (
+            levels if config.truth is None else ForceLevels.from_system(config.system)
+        )
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
+        # With a truth the fused PID+FSA must decide on its own model: the sensor path
+        # does (an ideal sensor reads the plant's state exactly).
+        sensed = config.sensor.active or config.truth is not None
+        self.sensor = Sensor(config.sensor, self.x0_m) if sensed else None
+        self.actuator = None
+        if config.truth is not None or config.fault is not None:
+            self.actuator = Actuator(self.model_levels, levels, config.fault)
         self.plant.reset(self.initial_level, self.x0_m)
         self.t_base_s = 0.0
         self.status = RunStatus.RUNNING
@@ -145,7 +162,7 @@ class ClosedLoop:
 
     def _install(self, controller: Controller) -> None:
         """Hand ``controller`` the loop; it decides at the next plant step."""
-        controller.reset(ControlSetup(self.config.system, self.plant.levels, self.plant.state))
+        controller.reset(ControlSetup(self.config.system, self.model_levels, self._seen_state()))
         self.controller = controller
         self._controller_t0_s = self.t_s
         self._per_control = self._steps_per(controller.sample_time_s)
@@ -182,7 +199,7 @@ class ClosedLoop:
         if new == old:
             return
         self._hand_over()
-        if new.system != old.system:
+        if _model_and_truth(new) != _model_and_truth(old):
             self._start(new, reference, None)
             return
         plant_changed = new.plant != old.plant
@@ -211,7 +228,7 @@ class ClosedLoop:
         state = old.state
         self.t_base_s = self.t_s
         plant = Plant(
-            self.config.system,
+            self.config.plant_system,
             self.config.plant.kind,
             self.config.plant.resolved_step_s,
             self.config.plant.tau_f_s,
@@ -294,22 +311,46 @@ class ClosedLoop:
     def _fusable(self) -> bool:
         return (
             self.fused
+            and self._fusable_sensor_and_truth()
             and is_fusable(self.controller)
             and self._per_control <= min(self._max_steps, _SCRATCH_ROWS * self._stride // 2)
         )
+
+    def _fusable_sensor_and_truth(self) -> bool:
+        """The fused kernel reads the sensor and runs a truth that keeps the level
+        numbers; a fault needs the step-by-step path."""
+        truth = self.config.truth
+        return self.config.fault is None and (truth is None or truth.line_pressures_pa is None)
 
     def _control_step(self) -> None:
         """One call of the controller's ``step``; its level applies until the next."""
         n_levels = self.plant.levels.count
         t0 = time.perf_counter()
+        actuator, t_s = self.actuator, self.t_s
         with self._controller_errors("step"):
-            level = int(self.controller.step(self.t_s, self.plant.state, self.reference))
+            if actuator is not None and actuator.learns(t_s):
+                if not isinstance(self.controller, FaultAware):
+                    assert actuator.known_valve is not None
+                    self._install(FaultAware(self.controller, actuator.known_valve))
+            level = int(self.controller.step(t_s, self._seen_state(), self.reference))
             if not 1 <= level <= n_levels:
                 raise ValueError(f"controller returned level {level}, allowed 1..{n_levels}")
         self.recorder.add_step_time(time.perf_counter() - t0)
         self.controller_steps += 1
+        if actuator is not None:
+            level = actuator.to_plant(level, self.plant.state.level, t_s)
         self._level = level
         self._steps_to_control = self._per_control
+
+    def _seen_state(self) -> PlantState:
+        """The state as the controllers see it: measured, with their level number."""
+        state = self.plant.state
+        level = state.level if self.actuator is None else self.actuator.to_model(state.level)
+        if self.sensor is not None:
+            return self.sensor.measured(state, level)
+        if level != state.level:
+            return PlantState(state.x_m, state.v_m_s, state.pressures_pa, level)
+        return state
 
     @contextmanager
     def _controller_errors(self, what: str) -> Iterator[None]:
@@ -353,22 +394,29 @@ class ClosedLoop:
         times = self._controller_t0_s + (ctrl.steps + np.arange(samples)) * ctrl.sample_time_s
         x_ref = self.reference.sample(times)[0]
         t0 = time.perf_counter()
-        pos, begun = run_fused_samples(
-            ctrl, self.plant, x_ref, steps, self._stride, self._rec, self._rec_levels, self._rec_pos
-        )
+        rest = (x_ref, steps, self._stride, self._rec, self._rec_levels, self._rec_pos)
+        if self.sensor is None:
+            pos, begun = run_fused_samples(ctrl, self.plant, *rest)
+        else:
+            pos, begun = run_measured_samples(ctrl, self.plant, self.sensor, *rest)
         wall = time.perf_counter() - t0
         self.recorder.add_step_time(wall / samples)
         self.controller_steps += begun
         self._level = ctrl.level_index + 1
-        self._after_kernel(pos, samples * steps, wall)
+        self._after_kernel(pos, samples * steps, wall, sensed=True)
 
-    def _after_kernel(self, pos: int, steps: int, wall_s: float) -> None:
-        """Book a kernel call: the record position, the stroke check, the call size."""
+    def _after_kernel(self, pos: int, steps: int, wall_s: float, sensed: bool = False) -> None:
+        """Book a kernel call: the record position, the stroke check, the sensor's samples,
+        the call size."""
+        start = self._rec_pos
         if pos < 0:
             self._rec_pos = -1 - pos
             self.status = RunStatus.STROKE_EXCEEDED
         else:
             self._rec_pos = pos
+        if self.sensor is not None and not sensed:  # the fused kernel has fed it
+            rows = self._rec[start : self._rec_pos]
+            self.sensor.feed(rows[:, 0], rows[:, 1])
         if wall_s > 1e-5:  # size the next call to about _CALL_WALL_S of wall time
             fit = int(steps / wall_s * _CALL_WALL_S)
             self._max_steps = max(1, min(fit, 4 * self._max_steps))
@@ -436,6 +484,11 @@ class ClosedLoop:
             wall_time_s,
             self.controller.stats(),
         )
+
+
+def _model_and_truth(config: SimulationConfig) -> tuple:
+    """The fields whose change restarts a run at t = 0."""
+    return (config.system, config.truth, config.sensor, config.fault)
 
 
 def _changed_fields(old: dict, new: dict) -> set[str]:
