@@ -77,6 +77,8 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
         settings.max_attempts,
         on_claim=metrics.dispatched,
         on_finish=metrics.finished,
+        time_limit_s=settings.max_run_seconds,
+        running_cap=settings.running_cap,
     )
 
     @asynccontextmanager

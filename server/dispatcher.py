@@ -1,8 +1,11 @@
 """The dispatcher: moves queued runs from the store onto the executor, stores outcomes.
 
-One thread claims the next queued run (fairly between keys, see ``server.fair_queue``)
-whenever the executor has a free slot, so the queue itself lives in SQLite and survives
-any crash. Finished futures are turned into final run states here (:func:`finish_state`).
+One thread claims the next queued run (fairly between keys, see ``server.fair_queue``,
+and never beyond a key's cap on running runs) whenever the executor has a free slot, so
+the queue itself lives in SQLite and survives any crash. The same thread stops a run past
+its wall-clock limit through the executor's cancel (a local worker that does not stop is
+killed); such a run ends ``timed_out``. Finished futures are turned into final run
+states here (:func:`finish_state`).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ddc_core.status import RunStatus
 
@@ -76,6 +79,12 @@ class Dispatcher:
     on_finish : callable, optional
         Called with (run row as claimed, final status, run seconds) after each stored
         outcome (the metrics' run durations).
+    time_limit_s : float, optional
+        Wall-clock limit of one attempt, from its dispatch.
+    running_cap : callable, optional
+        The executor's capacity -> runs one key may run at once.
+    clock : callable
+        Monotonic seconds (tests inject their own).
     """
 
     def __init__(
@@ -85,12 +94,20 @@ class Dispatcher:
         max_attempts: int,
         on_claim: Callable[[RunRow], None] | None = None,
         on_finish: Callable[[RunRow, ApiStatus, float], None] | None = None,
+        time_limit_s: float | None = None,
+        running_cap: Callable[[int], int] | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ):
         self.store = store
         self.executor = executor
         self.max_attempts = max_attempts
         self.on_claim = on_claim
         self.on_finish = on_finish
+        self.time_limit_s = time_limit_s
+        self.running_cap = running_cap
+        self.clock = clock
+        self._deadlines: dict[str, float] = {}
+        self._timed_out: set[str] = set()
         self._inflight: dict[str, int] = {}
         self._bases: dict[str, str] = {}
         self._lock = threading.Lock()
@@ -126,12 +143,33 @@ class Dispatcher:
 
     def _loop(self) -> None:
         while not self._stopping.is_set():
-            self._wake.wait(timeout=1.0)
+            self._wake.wait(timeout=self._next_wait_s())
             self._wake.clear()
             try:
+                self.stop_overdue()
                 self._fill()
             except Exception:  # keep dispatching whatever one bad moment did
                 log.exception("dispatch failed")
+
+    def _next_wait_s(self) -> float:
+        with self._lock:
+            first = min(self._deadlines.values(), default=None)
+        if first is None:
+            return 1.0
+        return min(1.0, max(0.0, first - self.clock()))
+
+    def stop_overdue(self) -> list[str]:
+        """Stop every run in flight past its wall-clock limit; the ids stopped now."""
+        now = self.clock()
+        with self._lock:
+            overdue = [r for r, t in self._deadlines.items() if t <= now]
+            for run_id in overdue:
+                del self._deadlines[run_id]
+                self._timed_out.add(run_id)
+        for run_id in overdue:
+            log.warning("run %s passed its limit of %g s; stopping it", run_id, self.time_limit_s)
+            self.executor.cancel(run_id)
+        return overdue
 
     def _base_json(self, sweep_id: str) -> str:
         if sweep_id not in self._bases:
@@ -146,13 +184,16 @@ class Dispatcher:
             with self._lock:
                 if len(self._inflight) >= self.executor.capacity():
                     return
-            run = self.store.claim_next()
+            cap = self.running_cap(self.executor.capacity()) if self.running_cap else None
+            run = self.store.claim_next(cap)
             if run is None:
                 return
             if self.on_claim is not None:
                 self.on_claim(run)
             with self._lock:
                 self._inflight[run.id] = run.attempt
+                if self.time_limit_s is not None:
+                    self._deadlines[run.id] = self.clock() + self.time_limit_s
             try:
                 future = self.executor.submit(job_of(run, self._base_json))
             except Exception as exc:
@@ -162,7 +203,7 @@ class Dispatcher:
 
     def _done(self, run: RunRow, future: Future) -> None:
         try:
-            state = finish_state(future.result())
+            state = self._timed_out_state(run, finish_state(future.result()))
             self.store.finish_run(
                 run.id,
                 run.attempt,
@@ -193,9 +234,21 @@ class Dispatcher:
         except BaseException as exc:
             self._finish_error(run, exc)
         finally:
-            with self._lock:
-                self._inflight.pop(run.id, None)
+            self._forget(run.id)
             self._wake.set()
+
+    def _timed_out_state(self, run: RunRow, state: FinishState) -> FinishState:
+        """A run stopped at its wall-clock limit ends timed_out, with what it computed."""
+        if run.id not in self._timed_out or state.status is not ApiStatus.CANCELLED:
+            return state
+        why = f"stopped at this server's wall-clock limit of {self.time_limit_s:g} s per run"
+        return replace(state, status=ApiStatus.TIMED_OUT, message=why, error=why)
+
+    def _forget(self, run_id: str) -> None:
+        with self._lock:
+            self._inflight.pop(run_id, None)
+            self._deadlines.pop(run_id, None)
+            self._timed_out.discard(run_id)
 
     def _finished(self, run: RunRow, status: ApiStatus) -> None:
         if self.on_finish is not None:
@@ -206,6 +259,5 @@ class Dispatcher:
             run.id, run.attempt, ApiStatus.FAILED, error=f"{type(exc).__name__}: {exc}"
         )
         self._finished(run, ApiStatus.FAILED)
-        with self._lock:
-            self._inflight.pop(run.id, None)
+        self._forget(run.id)
         self._wake.set()

@@ -81,6 +81,11 @@ class RunPublic(RunSummary):
     """One run as ``GET /v1/runs/{id}`` shows it: with its validated config."""
 
     config: SimulationConfig
+    time_limit_s: float | None = Field(
+        None,
+        description="This server's wall-clock limit of one attempt (DDC_MAX_RUN_SECONDS): "
+        "a run still going then is stopped and ends timed_out.",
+    )
 
 
 class RunsPublic(BaseModel):
@@ -178,7 +183,8 @@ class LimitsPublic(BaseModel):
     max_body_bytes: int
     max_plant_steps: int
     max_controller_steps: int
-    max_solver_work: int
+    max_run_seconds: float
+    max_run_work_s: float
     max_trajectory_samples: int
     max_run_memory_bytes: int
 

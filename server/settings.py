@@ -25,8 +25,9 @@ def _default_workers() -> int:
 class Settings(BaseSettings):
     """Everything the server can be told. Each field ``name`` reads ``DDC_NAME`` too.
 
-    The cost budget (``max_plant_steps`` .. ``max_run_memory_bytes``) is checked on every
-    submitted run and sweep point before it is stored; see ``server.cost``.
+    The cost budget (``max_plant_steps`` .. ``max_run_memory_bytes``, and the estimated
+    work against ``max_run_work_s``) is checked on every submitted run and sweep point before
+    it is stored; see ``server.cost``.
     """
 
     model_config = SettingsConfigDict(
@@ -57,8 +58,24 @@ class Settings(BaseSettings):
     max_controller_steps: int = Field(
         10_000_000, ge=1, le=10**12, description="controller samples of one run"
     )
-    max_solver_work: int = Field(
-        200_000_000, ge=1, le=10**15, description="MPC horizon-step evaluations of one run"
+    max_run_seconds: float = Field(
+        300.0,
+        ge=1.0,
+        le=86_400.0,
+        description="wall-clock limit of one run attempt (then it is stopped: timed_out)",
+    )
+    max_run_work_s: float = Field(
+        300.0,
+        ge=1e-3,
+        le=86_400.0,
+        description="estimated CPU seconds of one run (ddc_core.cost); above it: 422",
+    )
+    max_running_per_key: int = Field(
+        0,
+        ge=0,
+        le=10_000,
+        description="runs one key may have running at once; 0: every worker but one "
+        "(all of them when there is only one)",
     )
     max_trajectory_samples: int = Field(
         50_000, ge=2, le=200_000, description="(t, x) samples of one trajectory"
@@ -82,6 +99,12 @@ class Settings(BaseSettings):
         if value != "local" and not value.startswith(EXECUTOR_SCHEMES):
             raise ValueError("must be 'local', 'dask://HOST:PORT' or 'tls://HOST:PORT'")
         return value
+
+    def running_cap(self, capacity: int) -> int:
+        """Runs one key may run at once on an executor holding ``capacity`` runs."""
+        if self.max_running_per_key:
+            return self.max_running_per_key
+        return max(1, capacity - 1)
 
     @property
     def db_path(self) -> Path:

@@ -10,17 +10,18 @@ __all__ = ["ApiStatus", "ACTIVE", "FINAL", "from_core_status"]
 
 
 class ApiStatus(StrEnum):
-    """A run's state: queued -> running -> succeeded | failed | cancelled."""
+    """A run's state: queued -> running -> succeeded | failed | cancelled | timed_out."""
 
     QUEUED = "queued"
     RUNNING = "running"
     SUCCEEDED = "succeeded"
     FAILED = "failed"
     CANCELLED = "cancelled"
+    TIMED_OUT = "timed_out"
 
 
 ACTIVE = (ApiStatus.QUEUED, ApiStatus.RUNNING)
-FINAL = (ApiStatus.SUCCEEDED, ApiStatus.FAILED, ApiStatus.CANCELLED)
+FINAL = (ApiStatus.SUCCEEDED, ApiStatus.FAILED, ApiStatus.CANCELLED, ApiStatus.TIMED_OUT)
 
 _FROM_CORE = {
     RunStatus.COMPLETED: ApiStatus.SUCCEEDED,

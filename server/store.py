@@ -298,23 +298,28 @@ class Store:
         self._write("UPDATE runs SET cancel_requested = 1 WHERE id = ? AND status = ?", (run_id, R))
         return self.get_run(run_id)
 
-    def claim_next(self) -> RunRow | None:
+    def claim_next(self, max_running: int | None = None) -> RunRow | None:
         """Mark the next queued run running (attempt + 1) and return it, or None.
 
-        The next run is chosen fairly between owners (:class:`server.fair_queue.FairQueue`).
+        The next run is chosen fairly between owners (:class:`server.fair_queue.FairQueue`)
+        among those with fewer than ``max_running`` runs running (when given).
         """
         with self._transaction() as conn:
-            heads = conn.execute(
-                "SELECT owner, MIN(seq) FROM runs WHERE status = ? GROUP BY owner", (Q,)
-            ).fetchall()
-            if not heads:
-                return None
             running = dict(
                 conn.execute(
                     "SELECT owner, COUNT(*) FROM runs WHERE status = ? GROUP BY owner", (R,)
                 ).fetchall()
             )
-            owner, seq = self._fair.pick({o: s for o, s in heads}, running)
+            heads = {
+                o: s
+                for o, s in conn.execute(
+                    "SELECT owner, MIN(seq) FROM runs WHERE status = ? GROUP BY owner", (Q,)
+                ).fetchall()
+                if max_running is None or running.get(o, 0) < max_running
+            }
+            if not heads:
+                return None
+            owner, seq = self._fair.pick(heads, running)
             conn.execute(
                 "UPDATE runs SET status = ?, attempt = attempt + 1, started_at = ?, "
                 "progress = 0, worker = NULL WHERE seq = ?",

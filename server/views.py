@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime
 from functools import lru_cache
 from typing import Any
@@ -65,8 +66,6 @@ def config_json_of(store: Store, row: RunRow) -> str:
 
 @lru_cache(maxsize=256)
 def _point_config_json(store: Store, sweep_id: str, overrides_json: str) -> str:
-    import json
-
     from ddc_core.sweeps import apply_overrides
 
     sweep = store.get_sweep(sweep_id)
@@ -80,8 +79,10 @@ def run_response(
     config_json: str | None = None,
     status_code: int = 200,
     headers: dict[str, str] | None = None,
+    time_limit_s: float | None = None,
 ) -> Response:
-    """A :class:`RunPublic` answer spliced from the summary and the stored config JSON.
+    """A :class:`RunPublic` answer spliced from the summary, the stored config JSON and
+    the server's wall-clock limit.
 
     The config was validated when it was stored: parsing and re-serialising it for
     every answer would hold the interpreter for tens of ms with a large trajectory.
@@ -89,7 +90,7 @@ def run_response(
     summary = run_summary(row).model_dump_json()
     config = config_json if config_json is not None else config_json_of(store, row)
     return Response(
-        f'{summary[:-1]}, "config": {config}}}',
+        f'{summary[:-1]}, "config": {config}, "time_limit_s": {json.dumps(time_limit_s)}}}',
         status_code=status_code,
         media_type="application/json",
         headers=headers,

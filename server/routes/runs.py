@@ -18,6 +18,7 @@ from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
 from ..limits import check_queue
 from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
+from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import RunRow, Store
 from ..strict_json import StrictJsonRoute
@@ -58,25 +59,39 @@ async def submit_run(
     owner: OwnerDep,
     idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200)] = None,
 ) -> Response:
-    """Queue one simulation. The same ``Idempotency-Key`` returns the same run."""
+    """Queue one simulation. The same ``Idempotency-Key`` returns the same run.
+
+    The answer states ``time_limit_s``: an attempt still running after it is stopped and
+    ends ``timed_out``."""
     check_cost(config, settings, [])
     config_json = config.model_dump_json()
     if idempotency_key is not None:
         existing = store.find_idempotent(owner, idempotency_key)
         if existing is not None:
-            return _replay(store, existing, config_json)
+            return _replay(store, existing, config_json, settings)
     check_queue(store.count_active(owner), 1, settings.max_queued_per_key)
     row, created = store.create_run(owner, config_json, idempotency_key)
     if not created:
-        return _replay(store, row, config_json)
+        return _replay(store, row, config_json, settings)
     dispatcher.wake()
-    return run_response(store, row, config_json, 202, {"Location": f"/v1/runs/{row.id}"})
+    return _accepted(store, row, config_json, settings)
 
 
-def _replay(store: Store, row: RunRow, config_json: str) -> Response:
+def _accepted(store: Store, row: RunRow, config_json: str, settings: Settings) -> Response:
+    return run_response(
+        store,
+        row,
+        config_json,
+        202,
+        {"Location": f"/v1/runs/{row.id}"},
+        settings.max_run_seconds,
+    )
+
+
+def _replay(store: Store, row: RunRow, config_json: str, settings: Settings) -> Response:
     if row.config_json != config_json:
         raise HTTPException(409, "Idempotency-Key was already used with a different body")
-    return run_response(store, row, config_json, 202, {"Location": f"/v1/runs/{row.id}"})
+    return _accepted(store, row, config_json, settings)
 
 
 @router.get("", response_model=RunsPublic)
@@ -108,9 +123,10 @@ def list_runs(
 
 
 @router.get("/{run_id}", response_model=RunPublic, responses=_NOT_FOUND)
-def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> Response:
+def get_run(run_id: str, store: StoreDep, settings: SettingsDep, owner: OwnerDep) -> Response:
     """Status, progress, timestamps, error, config and (once finished) metrics of one run."""
-    return run_response(store, _owned_run(store, run_id, owner))
+    row = _owned_run(store, run_id, owner)
+    return run_response(store, row, time_limit_s=settings.max_run_seconds)
 
 
 @router.delete(
@@ -119,7 +135,7 @@ def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> Response:
     responses={**_NOT_FOUND, 409: {"description": "The run has already finished."}},
 )
 def cancel_run(
-    run_id: str, store: StoreDep, dispatcher: DispatcherDep, owner: OwnerDep
+    run_id: str, store: StoreDep, settings: SettingsDep, dispatcher: DispatcherDep, owner: OwnerDep
 ) -> Response:
     """Cancel: a queued run never starts; a running one stops within about a second."""
     row = _owned_run(store, run_id, owner)
@@ -127,7 +143,7 @@ def cancel_run(
         raise HTTPException(409, f"run {run_id!r} already {row.status}")
     row = store.request_cancel(run_id) or row
     dispatcher.cancel(run_id)
-    return run_response(store, row)
+    return run_response(store, row, time_limit_s=settings.max_run_seconds)
 
 
 @router.get(

@@ -12,7 +12,6 @@ from pydantic import ValidationError
 from ddc_core import SimulationConfig, simulate
 from ddc_core.status import RunStatus
 from server.app import create_app
-from server.cost import estimate_cost
 from server.fair_queue import FairQueue
 from server.settings import Settings
 from server.status import ApiStatus, from_core_status
@@ -120,19 +119,65 @@ def test_status_mapping_covers_every_final_core_status():
         from_core_status(RunStatus.RUNNING)
 
 
-def test_cost_estimates_follow_the_fields():
-    default = estimate_cost(SimulationConfig())
-    assert default.duration_s == 38 and default.plant_steps == pytest.approx(38_000)
-    assert default.controller_steps == pytest.approx(38_000) and default.solver_work == 0
-    de = estimate_cost(
-        SimulationConfig.model_validate(
-            {
-                "controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 9, "de_popsize": 4},
-                "duration_s": 1.0,
-            }
-        )
+def test_a_costly_run_is_refused_naming_the_field_and_the_wall_limit_stated(app_and_executor):
+    client, _ = app_and_executor
+    big = {
+        "system": {
+            "chamber_areas_m2": [0.02] * 6,
+            "chamber_directions": [1, -1] * 3,
+            "line_pressures_pa": [2e6, 8e6, 14e6, 18e6],
+        }
+    }
+    answer = client.post(
+        "/v1/runs",
+        headers=as_(client, "alice"),
+        json={**big, "controller": {"kind": "mpc1"}, "duration_s": 600},
     )
-    assert de.solver_work == pytest.approx(10 * (9 + 1) * 4 * 5 * 5)
+    assert answer.status_code == 422, answer.text
+    detail = answer.json()["detail"][0]
+    assert detail["loc"] == ["body", "system", "chamber_areas_m2"]
+    assert "4096 force levels" in detail["msg"] and detail["ctx"]["limit"] == 300
+    accepted = client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1})
+    assert accepted.status_code == 202 and accepted.json()["time_limit_s"] == 300
+
+
+def test_a_run_past_the_wall_limit_is_stopped_and_ends_timed_out(tmp_path, real_outcome):
+    executor = ControlledExecutor(slots=1)
+    settings = Settings(data_dir=tmp_path / "data", max_run_seconds=1)
+    with TestClient(create_app(settings, executor=executor)) as client:
+        run = client.post("/v1/runs", json={"duration_s": 1}).json()
+        assert run["time_limit_s"] == 1
+        executor.wait_jobs(1)
+        deadline = time.monotonic() + 10
+        while run["id"] not in executor.cancelled:  # the dispatcher's watch, within ~1 s
+            assert time.monotonic() < deadline, "never stopped"
+            time.sleep(0.01)
+        stopped = RunOutcome(RunStatus.CANCELLED, "cancelled", real_outcome.metrics_json, None)
+        executor.finish(run["id"], stopped)
+        deadline = time.monotonic() + 10
+        while (shown := client.get(f"/v1/runs/{run['id']}").json())["status"] != "timed_out":
+            assert time.monotonic() < deadline, shown
+            time.sleep(0.01)
+        assert "wall-clock limit of 1 s" in shown["error"] and shown["metrics"] is not None
+
+
+def test_no_key_takes_every_worker_while_another_key_waits(tmp_path, real_outcome):
+    executor = ControlledExecutor(slots=3)
+    keys = tmp_path / "keys.txt"
+    keys.write_text("\n".join(KEYS.values()) + "\n")
+    settings = Settings(data_dir=tmp_path / "data", api_keys=keys)
+    with TestClient(create_app(settings, executor=executor)) as client:
+        flood = [
+            client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1}).json()
+            for _ in range(4)
+        ]
+        executor.wait_jobs(2)
+        late = client.post("/v1/runs", headers=as_(client, "bob"), json={"duration_s": 1}).json()
+        assert [j.run_id for j in executor.wait_jobs(3)] == [r["id"] for r in flood[:2]] + [
+            late["id"]
+        ]
+        executor.finish(flood[0]["id"], real_outcome)
+        assert executor.wait_jobs(4)[3].run_id == flood[2]["id"]
 
 
 def test_fair_queue_prefers_fewest_running_then_longest_unserved():
@@ -144,10 +189,10 @@ def test_fair_queue_prefers_fewest_running_then_longest_unserved():
 
 def test_settings_read_the_environment_and_flags_win(monkeypatch):
     monkeypatch.setenv("DDC_WORKERS", "3")
-    monkeypatch.setenv("DDC_MAX_SOLVER_WORK", "12345")
+    monkeypatch.setenv("DDC_MAX_RUN_SECONDS", "12.5")
     assert Settings.from_env().workers == 3
     assert Settings.from_env(workers=1).workers == 1
-    assert Settings.from_env().max_solver_work == 12345
+    assert Settings.from_env().max_run_seconds == 12.5
 
 
 def test_the_dask_connect_timeout_is_read_and_bounded(monkeypatch):
