@@ -449,6 +449,29 @@ class Store:
         row = self._conn().execute(sql, args).fetchone()
         return None if row is None else SweepRow(**dict(row))
 
+    def cancel_sweep(self, sweep_id: str) -> list[str]:
+        """Cancel every queued point of a sweep and flag its running ones.
+
+        Returns
+        -------
+        list of str : the ids of the points running now (their workers must be told).
+        """
+        now = time.time()
+        with self._transaction() as conn:
+            conn.execute(
+                "UPDATE runs SET status = ?, finished_at = ?, "
+                "message = 'cancelled before it started' WHERE sweep_id = ? AND status = ?",
+                (C, now, sweep_id, Q),
+            )
+            conn.execute(
+                "UPDATE runs SET cancel_requested = 1 WHERE sweep_id = ? AND status = ?",
+                (sweep_id, R),
+            )
+            rows = conn.execute(
+                "SELECT id FROM runs WHERE sweep_id = ? AND status = ?", (sweep_id, R)
+            ).fetchall()
+        return [r[0] for r in rows]
+
     def sweep_points(self, sweep_id: str) -> list[RunRow]:
         """The run summaries of a sweep in grid order."""
         rows = (

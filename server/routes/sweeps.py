@@ -1,7 +1,8 @@
 """``/v1/sweeps``: a grid or list of points over a base config, each point one run.
 
-Every point is validated and priced at submission; the base is stored once and each
-point's run keeps only its overrides.
+Every point is validated and priced at submission, against the base validated once
+(:class:`server.sweep_points.PointChecker`); the base is stored once and each point's run
+keeps only its overrides. ``DELETE`` cancels every point.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from fastapi import APIRouter, HTTPException
 from pydantic import ValidationError
 
 from ddc_core.metrics import HEADLINE_METRICS
-from ddc_core.sweeps import apply_overrides, pareto_front
+from ddc_core.sweeps import pareto_front
 
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
@@ -26,6 +27,7 @@ from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import Store, SweepRow
 from ..strict_json import StrictJsonRoute
+from ..sweep_points import PointChecker
 
 __all__ = ["router"]
 
@@ -69,12 +71,14 @@ def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]
     return overrides
 
 
-def _check_point(body: SweepCreate, overrides: dict[str, Any], settings: Settings) -> None:
+def _check_point(
+    body: SweepCreate, checker: PointChecker, overrides: dict[str, Any], settings: Settings
+) -> None:
     """Validate and price one point; its config is dropped again (only overrides are kept,
     so a sweep over a large base never holds every point's config at once)."""
     source = "points" if body.points is not None else "grid"
     try:
-        config = apply_overrides(body.base, overrides)
+        config = checker.config(overrides)
     except ValidationError as exc:
         first = exc.errors()[0]
         raise limit_error(
@@ -105,8 +109,9 @@ def submit_sweep(
     check_cost(body.base, settings, ["base"])
     points = _point_overrides(body, settings.max_sweep_points)
     check_queue(store.count_active(owner), len(points), settings.max_queued_per_key)
+    checker = PointChecker(body.base)
     for overrides in points:
-        _check_point(body, overrides, settings)
+        _check_point(body, checker, overrides, settings)
     sweep_id = store.create_sweep(
         owner,
         body.base.model_dump_json(),
@@ -129,6 +134,23 @@ def get_sweep(sweep_id: str, store: StoreDep, owner: OwnerDep) -> SweepPublic:
     sweep = store.get_sweep(sweep_id, owner)
     if sweep is None:
         raise HTTPException(404, f"sweep {sweep_id!r} not found")
+    return _sweep_public(store, sweep)
+
+
+@router.delete(
+    "/{sweep_id}",
+    response_model=SweepPublic,
+    responses={404: {"description": "No such sweep for this key."}},
+)
+def cancel_sweep(
+    sweep_id: str, store: StoreDep, dispatcher: DispatcherDep, owner: OwnerDep
+) -> SweepPublic:
+    """Cancel every point: queued ones never start, running ones stop within a second."""
+    sweep = store.get_sweep(sweep_id, owner)
+    if sweep is None:
+        raise HTTPException(404, f"sweep {sweep_id!r} not found")
+    for run_id in store.cancel_sweep(sweep_id):
+        dispatcher.cancel(run_id)
     return _sweep_public(store, sweep)
 
 

@@ -199,16 +199,18 @@ def test_cancel_stops_a_running_run(alice, body):
     assert after["status"] == "succeeded"  # the slot serves again (a fresh worker if killed)
 
 
-def test_a_dead_worker_costs_only_its_own_run_an_attempt(alice):
+def test_a_dead_worker_costs_only_its_own_run_an_attempt(alice, bob):
     body = {
         "plant": {"kind": "hydraulic", "step_s": 1e-5},
         "duration_s": 40,
         "trajectory": {"segments": [{"duration_s": 40, "target_m": 0.0}]},
     }
-    victim, bystander = (alice.post("/v1/runs", json=body).json()["id"] for _ in range(2))
+    # Two keys: one key runs on every worker but one.
+    victim = alice.post("/v1/runs", json=body).json()["id"]
+    bystander = bob.post("/v1/runs", json=body).json()["id"]
     running = [
-        wait_run(alice, r, until=("running",), check=lambda r: r["worker"])
-        for r in (victim, bystander)
+        wait_run(client, r, until=("running",), check=lambda r: r["worker"])
+        for client, r in ((alice, victim), (bob, bystander))
     ]
     os.kill(worker_pid(running[0]), signal.SIGKILL)
     retried = wait_run(
@@ -217,11 +219,11 @@ def test_a_dead_worker_costs_only_its_own_run_an_attempt(alice):
     os.kill(worker_pid(retried), signal.SIGKILL)  # a second death: the victim fails
     failed = wait_run(alice, victim, timeout_s=30)
     assert failed["status"] == "failed" and "died on each of 2 attempts" in failed["error"]
-    untouched = alice.get(f"/v1/runs/{bystander}").json()
+    untouched = bob.get(f"/v1/runs/{bystander}").json()
     assert untouched["status"] == "running" and untouched["attempt"] == 1
     assert untouched["worker"] == running[1]["worker"]
-    alice.delete(f"/v1/runs/{bystander}")
-    assert wait_run(alice, bystander)["status"] == "cancelled"
+    bob.delete(f"/v1/runs/{bystander}")
+    assert wait_run(bob, bystander)["status"] == "cancelled"
     metrics = alice.get("/metrics").text
     assert "ddc_worker_deaths_total 2.0" in metrics
 

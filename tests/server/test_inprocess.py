@@ -201,3 +201,20 @@ def test_the_dask_connect_timeout_is_read_and_bounded(monkeypatch):
     monkeypatch.setenv("DDC_DASK_CONNECT_TIMEOUT_S", "0")
     with pytest.raises(ValidationError, match="dask_connect_timeout_s"):
         Settings.from_env()
+
+
+def test_deleting_a_sweep_cancels_every_point(app_and_executor, real_outcome):
+    client, executor = app_and_executor
+    sweep = client.post(
+        "/v1/sweeps",
+        headers=as_(client, "alice"),
+        json={"base": {"duration_s": 1}, "grid": {"controller.w4": [0, 1, 2, 3]}},
+    ).json()
+    running = executor.wait_jobs(1)[0].run_id
+    assert client.delete(f"/v1/sweeps/{sweep['id']}", headers=as_(client, "bob")).status_code == 404
+    answer = client.delete(f"/v1/sweeps/{sweep['id']}", headers=as_(client, "alice")).json()
+    assert answer["counts"]["cancelled"] == 3 and answer["counts"]["running"] == 1
+    assert executor.cancelled == [running]
+    executor.finish(running, RunOutcome(RunStatus.CANCELLED, "cancelled", None, None))
+    shown = wait_status(client, running, "alice", "cancelled")
+    assert shown["cancel_requested"] and len(executor.jobs) == 1  # nothing else started
