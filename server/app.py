@@ -7,6 +7,7 @@ lifespan starts and stops the dispatcher and checkpoints the WAL on a clean stop
 
 from __future__ import annotations
 
+import functools
 import gc
 import ipaddress
 import logging
@@ -26,6 +27,7 @@ from .docs import add_offline_docs
 from .executors import JobExecutor, make_executor
 from .limits import BodySizeLimit
 from .metrics import ServerMetrics
+from .quota import StorageQuota
 from .routes import runs_router, sweeps_router, system_router
 from .settings import Settings
 from .store import Store
@@ -78,7 +80,8 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
         on_claim=metrics.dispatched,
         on_finish=metrics.finished,
         time_limit_s=settings.max_run_seconds,
-        running_cap=settings.running_cap,
+        running_cap=functools.partial(settings.running_cap, keys=len(keys or ())),
+        retention_s=settings.retention_days * 86_400.0,
     )
 
     @asynccontextmanager
@@ -108,6 +111,7 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     app.state.settings, app.state.keys = settings, keys
     app.state.store, app.state.executor = store, executor
     app.state.dispatcher, app.state.metrics = dispatcher, metrics
+    app.state.quota = StorageQuota(store, settings.storage_quota_bytes)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)

@@ -1,4 +1,4 @@
-"""FastAPI dependencies as ``Annotated`` aliases: the store, settings, dispatcher, owner.
+"""FastAPI dependencies as ``Annotated`` aliases: store, settings, dispatcher, owner, quota.
 
 They are ``async`` because they only read ``app.state``: FastAPI would run a plain
 function in its thread pool, a hop per dependency per request.
@@ -12,10 +12,11 @@ from fastapi import Depends, Request
 
 from .auth import owner_of
 from .dispatcher import Dispatcher
+from .quota import StorageQuota
 from .settings import Settings
 from .store import Store
 
-__all__ = ["StoreDep", "SettingsDep", "DispatcherDep", "OwnerDep"]
+__all__ = ["StoreDep", "SettingsDep", "DispatcherDep", "OwnerDep", "QuotaDep"]
 
 
 async def _store(request: Request) -> Store:
@@ -30,7 +31,12 @@ async def _dispatcher(request: Request) -> Dispatcher:
     return request.app.state.dispatcher
 
 
+async def _quota(request: Request) -> StorageQuota:
+    return request.app.state.quota
+
+
 StoreDep = Annotated[Store, Depends(_store)]
+QuotaDep = Annotated[StorageQuota, Depends(_quota)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
 DispatcherDep = Annotated[Dispatcher, Depends(_dispatcher)]
 OwnerDep = Annotated[str, Depends(owner_of)]

@@ -29,6 +29,8 @@ __all__ = ["Dispatcher", "FinishState", "finish_state", "job_of"]
 
 log = logging.getLogger("ddc.server")
 
+RETENTION_PERIOD_S = 60.0
+
 
 @dataclass(frozen=True)
 class FinishState:
@@ -82,7 +84,10 @@ class Dispatcher:
     time_limit_s : float, optional
         Wall-clock limit of one attempt, from its dispatch.
     running_cap : callable, optional
-        The executor's capacity -> runs one key may run at once.
+        The executor's capacity -> runs one key may run at once (None: no cap).
+    retention_s : float
+        Delete runs and sweeps finished this long ago (checked every
+        ``RETENTION_PERIOD_S``); 0 keeps them.
     clock : callable
         Monotonic seconds (tests inject their own).
     """
@@ -95,7 +100,8 @@ class Dispatcher:
         on_claim: Callable[[RunRow], None] | None = None,
         on_finish: Callable[[RunRow, ApiStatus, float], None] | None = None,
         time_limit_s: float | None = None,
-        running_cap: Callable[[int], int] | None = None,
+        running_cap: Callable[[int], int | None] | None = None,
+        retention_s: float = 0.0,
         clock: Callable[[], float] = time.monotonic,
     ):
         self.store = store
@@ -106,6 +112,8 @@ class Dispatcher:
         self.time_limit_s = time_limit_s
         self.running_cap = running_cap
         self.clock = clock
+        self.retention_s = retention_s
+        self._purged_at = float("-inf")
         self._deadlines: dict[str, float] = {}
         self._timed_out: set[str] = set()
         self._inflight: dict[str, int] = {}
@@ -147,6 +155,7 @@ class Dispatcher:
             self._wake.clear()
             try:
                 self.stop_overdue()
+                self._purge_if_due()
                 self._fill()
             except Exception:  # keep dispatching whatever one bad moment did
                 log.exception("dispatch failed")
@@ -157,6 +166,14 @@ class Dispatcher:
         if first is None:
             return 1.0
         return min(1.0, max(0.0, first - self.clock()))
+
+    def _purge_if_due(self) -> None:
+        if not self.retention_s or self.clock() - self._purged_at < RETENTION_PERIOD_S:
+            return
+        self._purged_at = self.clock()
+        deleted = self.store.delete_finished_before(time.time() - self.retention_s)
+        if deleted:
+            log.info("deleted %d runs older than the retention age", deleted)
 
     def stop_overdue(self) -> list[str]:
         """Stop every run in flight past its wall-clock limit; the ids stopped now."""

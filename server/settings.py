@@ -70,12 +70,24 @@ class Settings(BaseSettings):
         le=86_400.0,
         description="estimated CPU seconds of one run (ddc_core.cost); above it: 422",
     )
+    storage_quota_bytes: int = Field(
+        2 << 30,
+        ge=0,
+        le=1 << 50,
+        description="bytes one key may store (runs, results, sweeps); 0: no quota",
+    )
+    retention_days: float = Field(
+        0.0,
+        ge=0,
+        le=36_500,
+        description="delete finished runs and sweeps this many days old; 0: keep them",
+    )
     max_running_per_key: int = Field(
         0,
         ge=0,
         le=10_000,
-        description="runs one key may have running at once; 0: every worker but one "
-        "(all of them when there is only one)",
+        description="runs one key may have running at once; 0: with two keys or more, "
+        "every worker but one (all of them when there is only one); without, no cap",
     )
     max_trajectory_samples: int = Field(
         50_000, ge=2, le=200_000, description="(t, x) samples of one trajectory"
@@ -100,11 +112,12 @@ class Settings(BaseSettings):
             raise ValueError("must be 'local', 'dask://HOST:PORT' or 'tls://HOST:PORT'")
         return value
 
-    def running_cap(self, capacity: int) -> int:
-        """Runs one key may run at once on an executor holding ``capacity`` runs."""
+    def running_cap(self, capacity: int, keys: int) -> int | None:
+        """Runs one key may run at once on an executor holding ``capacity`` runs, with
+        ``keys`` API keys configured (None: no cap; a lone owner may use every worker)."""
         if self.max_running_per_key:
             return self.max_running_per_key
-        return max(1, capacity - 1)
+        return max(1, capacity - 1) if keys > 1 else None
 
     @property
     def db_path(self) -> Path:

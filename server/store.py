@@ -15,7 +15,6 @@ data folder is made 0700 and the database files 0600.
 
 from __future__ import annotations
 
-import json
 import os
 import sqlite3
 import threading
@@ -23,18 +22,16 @@ import time
 import uuid
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 from .fair_queue import FairQueue
 from .rows import RunRow, SweepRow
 from .status import ApiStatus
+from .store_sweeps import _SUMMARY, C, Q, R, S, SweepsAndStorage
 
 __all__ = ["Store", "StoreError", "RunRow", "SweepRow"]
 
-Q, R = ApiStatus.QUEUED.value, ApiStatus.RUNNING.value
-S, F, C = ApiStatus.SUCCEEDED.value, ApiStatus.FAILED.value, ApiStatus.CANCELLED.value
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -85,9 +82,7 @@ class StoreError(OSError):
     """The database file cannot be used (corrupt, not SQLite, unreadable)."""
 
 
-_SUMMARY = ", ".join(f.name for f in fields(RunRow) if f.name != "config_json")
 _FULL = _SUMMARY + ", config_json"
-_SWEEP = ", ".join(f.name for f in fields(SweepRow))
 
 
 def _run(row: sqlite3.Row | None) -> RunRow | None:
@@ -104,7 +99,7 @@ def _private_folder(folder: Path, database: Path) -> None:
         os.chmod(folder, 0o700)
 
 
-class Store:
+class Store(SweepsAndStorage):
     """Typed access to the SQLite file at ``path``; one connection per thread.
 
     Parameters
@@ -414,71 +409,3 @@ class Store:
             .fetchone()
         )
         return bytes(row[0]) if row else None
-
-    # --- sweeps -----------------------------------------------------------------------
-
-    def create_sweep(
-        self, owner: str, base_json: str, grid: dict | list, overrides: list[dict]
-    ) -> str:
-        """Insert a sweep (its base once) and one queued run per point's ``overrides``."""
-        sweep_id = "swp_" + uuid.uuid4().hex
-        now = time.time()
-        with self._transaction() as conn:
-            conn.execute(
-                "INSERT INTO sweeps (id, owner, created_at, base_json, grid_json, total)"
-                " VALUES (?, ?, ?, ?, ?, ?)",
-                (sweep_id, owner, now, base_json, json.dumps(grid), len(overrides)),
-            )
-            conn.executemany(
-                "INSERT INTO runs (id, owner, status, created_at, sweep_id, sweep_index, "
-                "overrides_json) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                [
-                    ("run_" + uuid.uuid4().hex, owner, Q, now, sweep_id, i, json.dumps(ov))
-                    for i, ov in enumerate(overrides)
-                ],
-            )
-        return sweep_id
-
-    def get_sweep(self, sweep_id: str, owner: str | None = None) -> SweepRow | None:
-        """The sweep row (only if ``owner`` owns it, when given)."""
-        sql = f"SELECT {_SWEEP} FROM sweeps WHERE id = ?"
-        args: list[Any] = [sweep_id]
-        if owner is not None:
-            sql += " AND owner = ?"
-            args.append(owner)
-        row = self._conn().execute(sql, args).fetchone()
-        return None if row is None else SweepRow(**dict(row))
-
-    def cancel_sweep(self, sweep_id: str) -> list[str]:
-        """Cancel every queued point of a sweep and flag its running ones.
-
-        Returns
-        -------
-        list of str : the ids of the points running now (their workers must be told).
-        """
-        now = time.time()
-        with self._transaction() as conn:
-            conn.execute(
-                "UPDATE runs SET status = ?, finished_at = ?, "
-                "message = 'cancelled before it started' WHERE sweep_id = ? AND status = ?",
-                (C, now, sweep_id, Q),
-            )
-            conn.execute(
-                "UPDATE runs SET cancel_requested = 1 WHERE sweep_id = ? AND status = ?",
-                (sweep_id, R),
-            )
-            rows = conn.execute(
-                "SELECT id FROM runs WHERE sweep_id = ? AND status = ?", (sweep_id, R)
-            ).fetchall()
-        return [r[0] for r in rows]
-
-    def sweep_points(self, sweep_id: str) -> list[RunRow]:
-        """The run summaries of a sweep in grid order."""
-        rows = (
-            self._conn()
-            .execute(
-                f"SELECT {_SUMMARY} FROM runs WHERE sweep_id = ? ORDER BY sweep_index", (sweep_id,)
-            )
-            .fetchall()
-        )
-        return [RunRow(**dict(r)) for r in rows]

@@ -15,7 +15,7 @@ from fastapi import APIRouter, Header, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
 
 from ..cost import check_cost
-from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
+from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
 from ..limits import check_queue
 from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
 from ..settings import Settings
@@ -49,6 +49,7 @@ def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
         409: {"description": "Idempotency-Key reused with a different body."},
         422: {"description": "Invalid, or over this server's cost budget (the field named)."},
         429: {"description": "This key has too much queued work; see Retry-After."},
+        507: {"description": "This key stores its storage quota or more."},
     },
 )
 async def submit_run(
@@ -56,6 +57,7 @@ async def submit_run(
     store: StoreDep,
     settings: SettingsDep,
     dispatcher: DispatcherDep,
+    quota: QuotaDep,
     owner: OwnerDep,
     idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200)] = None,
 ) -> Response:
@@ -70,6 +72,7 @@ async def submit_run(
         if existing is not None:
             return _replay(store, existing, config_json, settings)
     check_queue(store.count_active(owner), 1, settings.max_queued_per_key)
+    quota.check(owner)
     row, created = store.create_run(owner, config_json, idempotency_key)
     if not created:
         return _replay(store, row, config_json, settings)
@@ -132,15 +135,33 @@ def get_run(run_id: str, store: StoreDep, settings: SettingsDep, owner: OwnerDep
 @router.delete(
     "/{run_id}",
     response_model=RunPublic,
-    responses={**_NOT_FOUND, 409: {"description": "The run has already finished."}},
+    responses={
+        **_NOT_FOUND,
+        204: {"description": "The finished run was deleted with its data."},
+        409: {"description": "A finished sweep point: delete its sweep."},
+    },
 )
-def cancel_run(
-    run_id: str, store: StoreDep, settings: SettingsDep, dispatcher: DispatcherDep, owner: OwnerDep
+def delete_run(
+    run_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    dispatcher: DispatcherDep,
+    quota: QuotaDep,
+    owner: OwnerDep,
 ) -> Response:
-    """Cancel: a queued run never starts; a running one stops within about a second."""
+    """Cancel an active run (a queued one never starts; a running one stops within about a
+    second); delete a finished one with its metrics and time series (204)."""
     row = _owned_run(store, run_id, owner)
     if row.status in FINAL:
-        raise HTTPException(409, f"run {run_id!r} already {row.status}")
+        if row.sweep_id is not None:
+            raise HTTPException(
+                409,
+                f"run {run_id!r} is a point of sweep {row.sweep_id!r}: delete the sweep "
+                f"(DELETE /v1/sweeps/{row.sweep_id})",
+            )
+        store.delete_run(run_id)
+        quota.forget(owner)
+        return Response(status_code=204)
     row = store.request_cancel(run_id) or row
     dispatcher.cancel(run_id)
     return run_response(store, row, time_limit_s=settings.max_run_seconds)

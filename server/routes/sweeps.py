@@ -13,14 +13,16 @@ import math
 from datetime import UTC, datetime
 from typing import Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Response
+from fastapi.encoders import jsonable_encoder
+from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 
 from ddc_core.metrics import HEADLINE_METRICS
 from ddc_core.sweeps import pareto_front
 
 from ..cost import check_cost
-from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
+from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
 from ..limits import check_queue, limit_error
 from ..models import SweepCreate, SweepPoint, SweepPublic
 from ..settings import Settings
@@ -96,6 +98,7 @@ def _check_point(
     responses={
         422: {"description": "Invalid, or a point over this server's cost budget."},
         429: {"description": "This key has too much queued work; see Retry-After."},
+        507: {"description": "This key stores its storage quota or more."},
     },
 )
 def submit_sweep(
@@ -103,12 +106,14 @@ def submit_sweep(
     store: StoreDep,
     settings: SettingsDep,
     dispatcher: DispatcherDep,
+    quota: QuotaDep,
     owner: OwnerDep,
 ) -> SweepPublic:
     """Queue every point of a sweep as its own run (at most ``max_sweep_points``)."""
     check_cost(body.base, settings, ["base"])
     points = _point_overrides(body, settings.max_sweep_points)
     check_queue(store.count_active(owner), len(points), settings.max_queued_per_key)
+    quota.check(owner)
     checker = PointChecker(body.base)
     for overrides in points:
         _check_point(body, checker, overrides, settings)
@@ -140,18 +145,25 @@ def get_sweep(sweep_id: str, store: StoreDep, owner: OwnerDep) -> SweepPublic:
 @router.delete(
     "/{sweep_id}",
     response_model=SweepPublic,
-    responses={404: {"description": "No such sweep for this key."}},
+    responses={
+        404: {"description": "No such sweep for this key."},
+        204: {"description": "Every point had finished: the sweep was deleted with its data."},
+    },
 )
-def cancel_sweep(
-    sweep_id: str, store: StoreDep, dispatcher: DispatcherDep, owner: OwnerDep
-) -> SweepPublic:
-    """Cancel every point: queued ones never start, running ones stop within a second."""
+def delete_sweep(
+    sweep_id: str, store: StoreDep, dispatcher: DispatcherDep, quota: QuotaDep, owner: OwnerDep
+) -> Response:
+    """Cancel every active point (queued ones never start, running ones stop within about
+    a second); once every point has finished, delete the sweep and its runs' data (204)."""
     sweep = store.get_sweep(sweep_id, owner)
     if sweep is None:
         raise HTTPException(404, f"sweep {sweep_id!r} not found")
+    if store.delete_sweep(sweep_id):
+        quota.forget(owner)
+        return Response(status_code=204)
     for run_id in store.cancel_sweep(sweep_id):
         dispatcher.cancel(run_id)
-    return _sweep_public(store, sweep)
+    return JSONResponse(jsonable_encoder(_sweep_public(store, sweep)))
 
 
 def _sweep_public(store: Store, sweep: SweepRow) -> SweepPublic:

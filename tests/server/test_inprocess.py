@@ -218,3 +218,54 @@ def test_deleting_a_sweep_cancels_every_point(app_and_executor, real_outcome):
     executor.finish(running, RunOutcome(RunStatus.CANCELLED, "cancelled", None, None))
     shown = wait_status(client, running, "alice", "cancelled")
     assert shown["cancel_requested"] and len(executor.jobs) == 1  # nothing else started
+
+
+def test_the_storage_quota_refuses_and_deleting_frees_the_bytes(tmp_path, real_outcome):
+    executor = ControlledExecutor(slots=1)
+    settings = Settings(data_dir=tmp_path / "data", storage_quota_bytes=3_000)
+    with TestClient(create_app(settings, executor=executor)) as client:
+        quota = client.app.state.quota
+        first = client.post("/v1/runs", json={"duration_s": 0.1}).json()
+        executor.finish(executor.wait_jobs(1)[0].run_id, real_outcome)
+        wait_status(client, first["id"], "alice", "succeeded")
+        used = client.app.state.store.owner_bytes("anonymous")
+        assert used > 3_000  # the config, metrics and series
+        quota.forget("anonymous")
+        refused = client.post("/v1/runs", json={"duration_s": 0.1})
+        assert refused.status_code == 507, refused.text
+        assert "quota of 3000 bytes" in refused.json()["detail"]
+        sweep = client.post("/v1/sweeps", json={"points": [{"controller.w4": 1}]})
+        assert sweep.status_code == 507
+        assert client.delete(f"/v1/runs/{first['id']}").status_code == 204
+        assert client.app.state.store.owner_bytes("anonymous") == 0
+        assert client.get(f"/v1/runs/{first['id']}").status_code == 404
+        again = client.post("/v1/runs", json={"duration_s": 0.1})
+        assert again.status_code == 202, again.text
+
+
+def test_a_finished_sweep_is_deleted_with_its_points(app_and_executor, real_outcome):
+    client, executor = app_and_executor
+    alice = as_(client, "alice")
+    sweep = client.post("/v1/sweeps", headers=alice, json={"points": [{"controller.w4": 1}]})
+    point = sweep.json()["points"][0]["run_id"]
+    executor.finish(executor.wait_jobs(1)[0].run_id, real_outcome)
+    wait_status(client, point, "alice", "succeeded")
+    assert client.delete(f"/v1/runs/{point}", headers=alice).status_code == 409
+    assert client.delete(f"/v1/sweeps/{sweep.json()['id']}", headers=alice).status_code == 204
+    assert client.get(f"/v1/runs/{point}", headers=alice).status_code == 404
+    assert client.get(f"/v1/sweeps/{sweep.json()['id']}", headers=alice).status_code == 404
+    assert client.app.state.store.timeseries_npz(point) is None
+
+
+def test_retention_deletes_what_finished_before_the_age(app_and_executor, real_outcome):
+    client, executor = app_and_executor
+    alice = as_(client, "alice")
+    run = client.post("/v1/runs", headers=alice, json={"duration_s": 0.1}).json()
+    executor.finish(executor.wait_jobs(1)[0].run_id, real_outcome)
+    wait_status(client, run["id"], "alice", "succeeded")
+    queued = client.post("/v1/runs", headers=alice, json={"duration_s": 0.1}).json()
+    store = client.app.state.store
+    assert store.delete_finished_before(time.time() - 3600) == 0  # finished just now
+    assert store.delete_finished_before(time.time() + 1) == 1
+    assert client.get(f"/v1/runs/{run['id']}", headers=alice).status_code == 404
+    assert client.get(f"/v1/runs/{queued['id']}", headers=alice).status_code == 200

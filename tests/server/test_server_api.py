@@ -116,8 +116,9 @@ def test_cancel_queued_and_running(client):
     never = client.get(f"/v1/runs/{queued['id']}").json()
     assert never["status"] == "cancelled" and never["attempt"] == 0
     assert never["started_at"] is None and never["metrics"] is None
-    assert client.delete(f"/v1/runs/{queued['id']}").status_code == 409
     assert client.get(f"/v1/runs/{queued['id']}/timeseries").status_code == 409
+    assert client.delete(f"/v1/runs/{queued['id']}").status_code == 204  # finished: deleted
+    assert client.get(f"/v1/runs/{queued['id']}").status_code == 404
 
 
 def test_stroke_exceeded_is_failed_with_the_message(client):
