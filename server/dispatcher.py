@@ -239,7 +239,7 @@ class Dispatcher:
                 log.warning(
                     "run %s lost its worker (attempt %d); queued again", run.id, run.attempt
                 )
-                self.store.requeue_run(run.id, run.attempt)
+                self.store.requeue_run(run.id, run.attempt, getattr(exc, "refund_attempt", False))
             else:
                 self.store.finish_run(
                     run.id,

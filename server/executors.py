@@ -36,6 +36,10 @@ class JobExecutor(ABC):
     def capacity(self) -> int:
         """How many runs to keep in flight (0: none can run now)."""
 
+    def live(self) -> int:
+        """Workers alive now (health shows it); by default the capacity."""
+        return self.capacity()
+
     @abstractmethod
     def submit(self, job: Job) -> Future:
         """Start ``job``; the future resolves to its :class:`RunOutcome`."""

@@ -6,7 +6,10 @@ over a pipe and writes what it reports (which worker started, progress) to the s
 this process stays the store's only writer. A cancel sets the slot's shared cancel token,
 which the worker reads between steps; a run still going ``cancel_grace_s`` later has its
 process killed and the slot starts a fresh one. A worker that dies costs only its own
-run an attempt (:class:`WorkerLost`); the other slots never notice.
+run an attempt (:class:`WorkerLost`); the other slots never notice. A worker found dead
+while idle is replaced before the next job is handed to it, and one that dies before it
+reported the job started (it died idle, just before) charges that run nothing
+(:class:`IdleWorkerLost`: queued again with its attempt given back).
 """
 
 from __future__ import annotations
@@ -25,13 +28,20 @@ from .executors import JobExecutor
 from .store import Store
 from .worker import Job, RunOutcome, local_worker_main
 
-__all__ = ["LocalWorkers", "WorkerLost"]
+__all__ = ["LocalWorkers", "WorkerLost", "IdleWorkerLost"]
 
 log = logging.getLogger("ddc.server")
 
 
 class WorkerLost(RuntimeError):
     """The worker process of a run died before it answered."""
+
+
+class IdleWorkerLost(WorkerLost):
+    """The worker process died before it started the run: the run is not charged."""
+
+    counts_as_attempt = False
+    refund_attempt = True
 
 
 class _Slot:
@@ -71,11 +81,14 @@ class _Slot:
             if item is None:
                 return
             job, future, token = item
+            if not self.process.is_alive():
+                self._replace_dead_idle()
+            started = [False]
             try:
                 self.conn.send((job, token))
-                outcome: RunOutcome | BaseException = self._follow(job)
+                outcome: RunOutcome | BaseException = self._follow(job, started)
             except (EOFError, OSError):
-                outcome = self._lost(job)
+                outcome = self._lost(job, started[0])
             with self._lock:
                 self.busy = None  # free before the future's callbacks dispatch again
             if isinstance(outcome, BaseException):
@@ -83,11 +96,23 @@ class _Slot:
             else:
                 future.set_result(outcome)
 
-    def _follow(self, job: Job) -> RunOutcome | BaseException:
+    def _replace_dead_idle(self) -> None:
+        process = self.process
+        process.join(timeout=5)
+        self.owner.idle_deaths += 1
+        log.warning(
+            "idle worker %s had died (exit code %s); starting a fresh one",
+            process.pid,
+            process.exitcode,
+        )
+        self._spawn()
+
+    def _follow(self, job: Job, started: list[bool]) -> RunOutcome | BaseException:
         store = self.owner.store
         while True:
             kind, value = self.conn.recv()
             if kind == "started":
+                started[0] = True
                 store.mark_worker(job.run_id, job.attempt, value)
             elif kind == "progress":
                 store.set_progress(job.run_id, job.attempt, value)
@@ -96,12 +121,15 @@ class _Slot:
             else:
                 return RuntimeError(value)
 
-    def _lost(self, job: Job) -> RunOutcome | BaseException:
+    def _lost(self, job: Job, started: bool) -> RunOutcome | BaseException:
         process = self.process
         process.join(timeout=5)
         code = process.exitcode
         if self.owner.closed:
             return WorkerLost("the server is stopping")
+        if not started and not self.killed_for_cancel:
+            self._replace_dead_idle()
+            return IdleWorkerLost(f"worker {process.pid} had died before it started the run")
         if self.killed_for_cancel:
             outcome: RunOutcome | BaseException = RunOutcome(
                 RunStatus.CANCELLED,
@@ -195,12 +223,17 @@ class LocalWorkers(JobExecutor):
         self.cancel_grace_s = cancel_grace_s
         self.closed = False
         self.deaths = 0
+        self.idle_deaths = 0
         self._slots = [_Slot(self, i) for i in range(workers)]
         for slot in self._slots:
             slot.thread.start()
 
     def capacity(self) -> int:
         return len(self._slots)
+
+    def live(self) -> int:
+        """Worker processes alive now (a dead idle one is replaced at its next job)."""
+        return sum(1 for slot in self._slots if slot.process and slot.process.is_alive())
 
     def state(self) -> str:
         return "ok"

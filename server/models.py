@@ -207,6 +207,6 @@ class HealthPublic(BaseModel):
     executor_state: Literal["ok", "no_workers", "disconnected"] | None = Field(
         None, description="ok; no_workers (nothing is dispatched); disconnected."
     )
-    workers: int | None = Field(None, description="Runs the executor can hold now.")
+    workers: int | None = Field(None, description="Live workers: runs the executor can hold now.")
     queued: int | None = Field(None, description="Queued runs, all keys.")
     running: int | None = Field(None, description="Running runs, all keys.")

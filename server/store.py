@@ -376,11 +376,13 @@ class Store(SweepsAndStorage):
                 )
         return bool(cur.rowcount)
 
-    def requeue_run(self, run_id: str, attempt: int) -> bool:
-        """Put a running ``attempt`` back in the queue (its worker died)."""
+    def requeue_run(self, run_id: str, attempt: int, refund: bool = False) -> bool:
+        """Put a running ``attempt`` back in the queue (its worker died); ``refund`` gives
+        the attempt back (the worker died before it started the run)."""
         cur = self._write(
-            "UPDATE runs SET status = ?, progress = 0 WHERE id = ? AND attempt = ? AND status = ?",
-            (Q, run_id, attempt, R),
+            "UPDATE runs SET status = ?, progress = 0, attempt = attempt - ?, worker = NULL, "
+            "started_at = NULL WHERE id = ? AND attempt = ? AND status = ?",
+            (Q, int(refund), run_id, attempt, R),
         )
         return bool(cur.rowcount)
 

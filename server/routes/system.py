@@ -62,7 +62,7 @@ async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -
         version=ddc_core.__version__,
         executor=settings.executor,
         executor_state=executor.state(),
-        workers=executor.capacity(),
+        workers=executor.live(),
         queued=counts["queued"],
         running=counts["running"],
     )

@@ -1,9 +1,12 @@
 """The bounds of one run and of one key on a real uvicorn server with two local workers:
 the wall-clock limit (``timed_out``), the per-key cap on running runs, a large sweep
-answered while health answers, and a sweep cancelled whole."""
+answered while health answers, a sweep cancelled whole, and a worker killed while idle
+that charges no run."""
 
 from __future__ import annotations
 
+import os
+import signal
 import threading
 import time
 
@@ -127,3 +130,41 @@ def test_a_2000_point_sweep_on_a_50000_sample_base_is_answered_and_cancelled(flo
             assert time.monotonic() < deadline, shown["counts"]
             time.sleep(0.1)
         assert shown["counts"]["cancelled"] >= 1990  # a few ran before the cancel
+
+
+@pytest.fixture(scope="module")
+def lone(tmp_path_factory):
+    """Two workers, no keys: one owner may use both."""
+    folder = tmp_path_factory.mktemp("lone")
+    with ServerProcess(folder / "data", ["--workers", "2"]) as server:
+        yield server
+
+
+def _both_workers(client: httpx.Client) -> list[dict]:
+    body = {
+        "plant": {"kind": "hydraulic", "step_s": 1e-5},
+        "duration_s": 10,
+        "trajectory": {"segments": [{"duration_s": 10, "target_m": 0.0}]},
+    }
+    ids = [client.post("/v1/runs", json=body).json()["id"] for _ in range(2)]
+    return [wait_run(client, run_id) for run_id in ids]
+
+
+def _live_workers(client: httpx.Client, count: int) -> None:
+    deadline = time.monotonic() + 30
+    while (health := client.get("/v1/health").json())["workers"] != count:
+        assert time.monotonic() < deadline, health
+        time.sleep(0.05)
+
+
+def test_a_worker_killed_while_idle_charges_no_run(lone):
+    with httpx.Client(base_url=lone.url, timeout=60) as client:
+        first = _both_workers(client)
+        pids = {int(run["worker"].rsplit(":", 1)[1]) for run in first}
+        assert len(pids) == 2 and all(run["status"] == "succeeded" for run in first)
+        os.kill(min(pids), signal.SIGKILL)
+        _live_workers(client, 1)  # health counts live workers
+        second = _both_workers(client)
+        assert [(r["status"], r["attempt"]) for r in second] == [("succeeded", 1)] * 2
+        assert min(pids) not in {int(r["worker"].rsplit(":", 1)[1]) for r in second}
+        _live_workers(client, 2)
