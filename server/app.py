@@ -22,6 +22,7 @@ import ddc_core
 
 from .allow import AllowAllMethods
 from .auth import load_keys
+from .data_lock import DataDirLock
 from .dispatcher import Dispatcher
 from .docs import add_offline_docs
 from .executors import JobExecutor, make_executor
@@ -60,7 +61,8 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     Raises
     ------
     server.store.StoreError, ValueError
-        One line each: a corrupt database, an unreachable scheduler, a bad key file.
+        One line each: a corrupt database, an unreachable scheduler, a bad key file, a
+        data dir another server holds.
     """
     settings = settings or Settings.from_env()
     keys = load_keys(settings.api_keys)
@@ -71,7 +73,12 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
             settings.host,
         )
     store = Store(settings.db_path)
-    executor = executor or make_executor(settings, store)
+    data_lock = DataDirLock(settings.data_dir)
+    try:
+        executor = executor or make_executor(settings, store)
+    except BaseException:
+        data_lock.release()
+        raise
     metrics = ServerMetrics(store, executor)
     dispatcher = Dispatcher(
         store,
@@ -98,6 +105,7 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
             dispatcher.stop()
             executor.shutdown()
             store.checkpoint()
+            data_lock.release()
 
     app = FastAPI(
         title="ddc job API",

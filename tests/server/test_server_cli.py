@@ -142,3 +142,12 @@ def test_non_loopback_without_keys_warns_and_docs_work_offline(tmp_path):
         assert bundle.status_code == 200 and len(bundle.content) > 100_000
         time.sleep(0.2)
     assert "without API keys" in server.log_path.read_text()
+
+
+def test_a_second_server_on_one_data_dir_exits_2_naming_the_holder(tmp_path):
+    with ServerProcess(tmp_path / "data", ["--workers", "1"]) as first:
+        second = serve(tmp_path, "--port", "0")
+        one_line_error(second, "in use by another ddc serve", f"pid {first.pid}")
+        assert httpx.get(first.url + "/v1/health").status_code == 200
+    again = ServerProcess(tmp_path / "data", ["--workers", "1"]).start()  # released at exit
+    again.stop()
