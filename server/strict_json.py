@@ -1,15 +1,18 @@
-"""Request bodies without NaN or Infinity, and error bodies that are always valid JSON.
+"""Request bodies without NaN, Infinity or lone surrogates; error bodies always valid JSON.
 
 Python's JSON reader takes ``NaN``, ``Infinity``, ``-Infinity`` and ``1e999`` (as inf),
-none of which is JSON. Routes of :class:`StrictJsonRoute` read bodies so that such a value
-is a 422 naming its place in the body; :func:`json_safe` turns any non-finite float left
-in an error body into its text, so an answer is never a 500 from the JSON encoder.
+none of which is JSON, and ``"\ud800"`` (a lone UTF-16 surrogate, which no UTF-8 text can
+hold). Routes of :class:`StrictJsonRoute` read bodies so that such a value (or a key) is a
+422 naming its place in the body; :func:`json_safe` turns any non-finite float left in an
+error body into its text and escapes any lone surrogate, so an answer is never a 500 from
+the JSON encoder.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable, Coroutine
 from typing import Any
 
@@ -31,19 +34,53 @@ def _number(text: str) -> float | _NonFinite:
     return value if math.isfinite(value) else _NonFinite(text)
 
 
-def _find(value: Any, path: list) -> tuple[list, str] | None:
-    if isinstance(value, _NonFinite):
-        return path, value.text
+_SURROGATE = re.compile("[\ud800-\udfff]")
+_ESCAPED_SURROGATE = re.compile(r"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
+
+
+def _bad(value: Any) -> bool:
+    return isinstance(value, _NonFinite) or (
+        isinstance(value, str) and _SURROGATE.search(value) is not None
+    )
+
+
+def _find(value: Any, path: list) -> tuple[list, Any] | None:
+    """The path to the first non-finite number or lone surrogate (in a value or a key)."""
+    if _bad(value):
+        return path, value
     items = (
         value.items()
         if isinstance(value, dict)
         else (enumerate(value) if isinstance(value, list) else ())
     )
     for key, item in items:
+        if _bad(key):
+            return [*path, key], key
         found = _find(item, [*path, key])
         if found is not None:
             return found
     return None
+
+
+def _escaped(text: str) -> str:
+    return _SURROGATE.sub(lambda m: f"\\u{ord(m.group()):04x}", text)
+
+
+def _unencodable(path: list, bad: str) -> HTTPException:
+    place = [_escaped(p) if isinstance(p, str) else p for p in path]
+    where = ".".join(str(p) for p in place)
+    return HTTPException(
+        422,
+        [
+            {
+                "type": "unicode",
+                "loc": ["body", *place],
+                "msg": f"{where}: text with a lone surrogate ({_escaped(bad)}) is not "
+                f"valid Unicode",
+                "input": _escaped(bad),
+            }
+        ],
+    )
 
 
 def parse_strict_json(body: bytes) -> Any:
@@ -65,8 +102,13 @@ def parse_strict_json(body: bytes) -> Any:
     except UnicodeDecodeError as exc:
         raise json.JSONDecodeError(f"the body is not UTF-8 ({exc.reason})", "", exc.start) from None
     data = json.loads(text, parse_constant=constant, parse_float=number)
+    if _ESCAPED_SURROGATE.search(text):
+        found = _find(data, [])
+        if found is not None and isinstance(found[1], str):
+            raise _unencodable(*found)
     if seen:
-        path, text = _find(data, []) or ([], "?")
+        path, value = _find(data, []) or ([], _NonFinite("?"))
+        text = value.text if isinstance(value, _NonFinite) else str(value)
         where = ".".join(str(p) for p in path)
         raise HTTPException(
             422,
@@ -102,11 +144,14 @@ class StrictJsonRoute(APIRoute):
 
 
 def json_safe(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by its text (``"nan"``, ``"inf"``)."""
+    """``value`` with every non-finite float replaced by its text (``"nan"``, ``"inf"``)
+    and every lone surrogate in a text escaped (``"\\ud800"``)."""
     if isinstance(value, float) and not math.isfinite(value):
         return repr(value)
+    if isinstance(value, str):
+        return _escaped(value)
     if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
+        return {json_safe(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
     return value

@@ -1,14 +1,19 @@
 """Property-based checks of every operation against the live OpenAPI document.
 
 Bounded: a few examples per operation, no deadline, one small server. Every answer must
-conform to the document (status codes, content types, bodies) and none may be a 5xx.
+conform to the document (status codes, content types, bodies) and none may be a 5xx;
+bodies with lone surrogates in values and keys get a 4xx.
 """
 
 from __future__ import annotations
 
+import json
+
+import httpx
 import pytest
 import schemathesis
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from schemathesis.checks import negative_data_rejection, positive_data_acceptance
 
 from tests.support.server_process import ServerProcess
@@ -20,11 +25,16 @@ ENV = {"DDC_MAX_DURATION_S": "1", "DDC_MAX_SWEEP_POINTS": "20"}
 
 
 @pytest.fixture(scope="module")
-def api_schema(tmp_path_factory):
+def server(tmp_path_factory):
     with ServerProcess(
         tmp_path_factory.mktemp("schema") / "data", ["--workers", "1"], env=ENV
     ) as srv:
-        yield schemathesis.openapi.from_url(srv.url + "/openapi.json")
+        yield srv
+
+
+@pytest.fixture(scope="module")
+def api_schema(server):
+    return schemathesis.openapi.from_url(server.url + "/openapi.json")
 
 
 schema = schemathesis.pytest.from_fixture("api_schema")
@@ -41,3 +51,31 @@ def test_every_operation_conforms_and_never_5xx(case):
     case.call_and_validate(
         timeout=20, excluded_checks=[negative_data_rejection, positive_data_acceptance]
     )
+
+
+# Text with lone UTF-16 surrogates, which JSON's \\u escapes can carry and UTF-8 cannot.
+_SURROGATES = st.text(st.characters(min_codepoint=0xD800, max_codepoint=0xDFFF), min_size=1)
+_TEXT = st.one_of(_SURROGATES, st.text(max_size=3).map(lambda t: t + "\ud800"))
+_BODIES = st.one_of(
+    st.builds(lambda v: {"plant": {"kind": v}}, _TEXT),
+    st.builds(lambda k: {"plant": {k: 1}}, _TEXT),
+    st.builds(lambda k: {k: {"kind": "ideal"}}, _TEXT),
+    st.builds(lambda k: {"grid": {k: [1.0]}}, _TEXT),
+    st.builds(lambda v: {"grid": {"controller.w4": [v]}}, _TEXT),
+    st.builds(lambda v: {"points": [{"controller.w4": v}]}, _TEXT),
+    st.builds(lambda v: {"base": {"controller": {"kind": v}}, "points": [{}]}, _TEXT),
+)
+
+
+@given(body=_BODIES, path=st.sampled_from(["/v1/runs", "/v1/sweeps"]))
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+def test_lone_surrogates_anywhere_in_a_body_are_4xx(server, body, path):
+    content = json.dumps(body)  # ASCII, the surrogates as \\u escapes
+    answer = httpx.post(
+        server.url + path,
+        content=content,
+        headers={"Content-Type": "application/json"},
+        timeout=20,
+    )
+    assert 400 <= answer.status_code < 500, (content, answer.status_code, answer.text)
+    answer.json()  # valid JSON, valid UTF-8
