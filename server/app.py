@@ -32,6 +32,7 @@ from .quota import StorageQuota
 from .routes import runs_router, sweeps_router, system_router
 from .settings import Settings
 from .store import Store
+from .streams import RunPoller
 from .strict_json import json_safe
 
 __all__ = ["create_app", "is_loopback"]
@@ -102,6 +103,7 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
         try:
             yield
         finally:
+            await poller.close()
             dispatcher.stop()
             executor.shutdown()
             store.checkpoint()
@@ -120,6 +122,7 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     app.state.store, app.state.executor = store, executor
     app.state.dispatcher, app.state.metrics = dispatcher, metrics
     app.state.quota = StorageQuota(store, settings.storage_quota_bytes)
+    app.state.poller = poller = RunPoller(store, settings.max_streams_per_key)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)

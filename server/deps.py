@@ -15,8 +15,9 @@ from .dispatcher import Dispatcher
 from .quota import StorageQuota
 from .settings import Settings
 from .store import Store
+from .streams import RunPoller
 
-__all__ = ["StoreDep", "SettingsDep", "DispatcherDep", "OwnerDep", "QuotaDep"]
+__all__ = ["StoreDep", "SettingsDep", "DispatcherDep", "OwnerDep", "QuotaDep", "PollerDep"]
 
 
 async def _store(request: Request) -> Store:
@@ -35,7 +36,12 @@ async def _quota(request: Request) -> StorageQuota:
     return request.app.state.quota
 
 
+async def _poller(request: Request) -> RunPoller:
+    return request.app.state.poller
+
+
 StoreDep = Annotated[Store, Depends(_store)]
+PollerDep = Annotated[RunPoller, Depends(_poller)]
 QuotaDep = Annotated[StorageQuota, Depends(_quota)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
 DispatcherDep = Annotated[Dispatcher, Depends(_dispatcher)]

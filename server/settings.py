@@ -82,6 +82,9 @@ class Settings(BaseSettings):
         le=36_500,
         description="delete finished runs and sweeps this many days old; 0: keep them",
     )
+    max_streams_per_key: int = Field(
+        32, ge=1, le=100_000, description="open /events streams one key may hold"
+    )
     max_running_per_key: int = Field(
         0,
         ge=0,

@@ -226,6 +226,19 @@ class Store(SweepsAndStorage):
             args.append(owner)
         return _run(self._conn().execute(sql, args).fetchone())
 
+    def states_of(self, run_ids: list[str]) -> dict[str, tuple[str, float]]:
+        """Run id -> (status, progress) of those of ``run_ids`` that exist."""
+        found: dict[str, tuple[str, float]] = {}
+        conn = self._conn()
+        for i in range(0, len(run_ids), 500):
+            chunk = run_ids[i : i + 500]
+            marks = ", ".join("?" for _ in chunk)
+            for run_id, status, progress in conn.execute(
+                f"SELECT id, status, progress FROM runs WHERE id IN ({marks})", chunk
+            ):
+                found[run_id] = (status, progress)
+        return found
+
     def list_runs(
         self,
         owner: str | None,

@@ -7,15 +7,13 @@ load. Showing one run (its config may be large), listing and time series stay in
 
 from __future__ import annotations
 
-import asyncio
-import json
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
 
 from ..cost import check_cost
-from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
+from ..deps import DispatcherDep, OwnerDep, PollerDep, QuotaDep, SettingsDep, StoreDep
 from ..limits import check_queue
 from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
 from ..settings import Settings
@@ -25,12 +23,10 @@ from ..strict_json import StrictJsonRoute
 from ..timeseries import decimated, json_chunks
 from ..views import run_response, run_summary
 
-__all__ = ["router", "SSE_POLL_S"]
+__all__ = ["router"]
 
 router = APIRouter(prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute)
 
-SSE_POLL_S = 0.25
-SSE_HEARTBEAT_S = 15.0
 _NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "No such run for this key."}}
 
 
@@ -206,41 +202,18 @@ def get_timeseries(
             "content": {"text/event-stream": {}},
             "description": "progress events, then one state event.",
         },
+        429: {"description": "This key holds its limit of open event streams."},
     },
 )
-async def stream_events(run_id: str, store: StoreDep, owner: OwnerDep) -> StreamingResponse:
-    """Server-sent events: ``progress`` while queued or running, then the final ``state``."""
+async def stream_events(
+    run_id: str, store: StoreDep, poller: PollerDep, owner: OwnerDep
+) -> StreamingResponse:
+    """Server-sent events: ``progress`` while queued or running, then the final ``state``
+    (at most ``DDC_MAX_STREAMS_PER_KEY`` open streams per key: 429 above)."""
     _owned_run(store, run_id, owner)
+    poller.check(owner)
     return StreamingResponse(
-        _events(store, run_id),
+        poller.events(run_id, owner),
         media_type="text/event-stream",
         headers={"Cache-Control": "no-cache"},
     )
-
-
-async def _events(store: Store, run_id: str):
-    last = None
-    quiet_s = 0.0
-    while True:
-        row = store.get_run(run_id)
-        if row is None:
-            return
-        if row.status in FINAL:
-            yield _sse("state", run_summary(row).model_dump_json())
-            return
-        now = (row.status, round(row.progress, 4))
-        if now != last:
-            last, quiet_s = now, 0.0
-            yield _sse(
-                "progress",
-                json.dumps({"id": run_id, "status": row.status, "progress": row.progress}),
-            )
-        elif quiet_s >= SSE_HEARTBEAT_S:
-            quiet_s = 0.0
-            yield ": keep-alive\n\n"
-        await asyncio.sleep(SSE_POLL_S)
-        quiet_s += SSE_POLL_S
-
-
-def _sse(event: str, data: str) -> str:
-    return f"event: {event}\ndata: {data}\n\n"

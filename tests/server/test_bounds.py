@@ -1,10 +1,11 @@
 """The bounds of one run and of one key on a real uvicorn server with two local workers:
 the wall-clock limit (``timed_out``), the per-key cap on running runs, a large sweep
-answered while health answers, a sweep cancelled whole, and a worker killed while idle
-that charges no run."""
+answered while health answers, a sweep cancelled whole, a worker killed while idle that
+charges no run, and the per-key cap on event streams."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
@@ -134,9 +135,10 @@ def test_a_2000_point_sweep_on_a_50000_sample_base_is_answered_and_cancelled(flo
 
 @pytest.fixture(scope="module")
 def lone(tmp_path_factory):
-    """Two workers, no keys: one owner may use both."""
+    """Two workers, no keys: one owner may use both; three event streams at most."""
     folder = tmp_path_factory.mktemp("lone")
-    with ServerProcess(folder / "data", ["--workers", "2"]) as server:
+    env = {"DDC_MAX_STREAMS_PER_KEY": "3"}
+    with ServerProcess(folder / "data", ["--workers", "2"], env=env) as server:
         yield server
 
 
@@ -168,3 +170,25 @@ def test_a_worker_killed_while_idle_charges_no_run(lone):
         assert [(r["status"], r["attempt"]) for r in second] == [("succeeded", 1)] * 2
         assert min(pids) not in {int(r["worker"].rsplit(":", 1)[1]) for r in second}
         _live_workers(client, 2)
+
+
+def test_event_streams_are_capped_per_key_and_freed_when_closed(lone):
+    with httpx.Client(base_url=lone.url, timeout=60) as client:
+        run = client.post("/v1/runs", json=LONG_RUN).json()["id"]
+        path = f"/v1/runs/{run}/events"
+        with contextlib.ExitStack() as streams:
+            for _ in range(3):
+                opened = streams.enter_context(client.stream("GET", path))
+                assert opened.status_code == 200
+            refused = client.get(path)
+            assert refused.status_code == 429 and "DDC_MAX_STREAMS_PER_KEY = 3" in refused.text
+        deadline = time.monotonic() + 30
+        while True:  # the server frees a stream once it sees the client gone
+            with client.stream("GET", path) as again:
+                if again.status_code == 200:
+                    client.delete(f"/v1/runs/{run}")
+                    events = [line for line in again.iter_lines() if line.startswith("event:")]
+                    break
+            assert time.monotonic() < deadline, "closed streams were never freed"
+            time.sleep(0.2)
+        assert events[-1] == "event: state"
