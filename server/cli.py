@@ -92,6 +92,7 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
     import uvicorn
 
     from .app import create_app
+    from .http_limits import http_protocol
 
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("httpx").setLevel(logging.WARNING)  # the dashboard's API polling
@@ -117,7 +118,9 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
     previous = {sig: signal.signal(sig, _stopped) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         started = sidecar(settings) if sidecar is not None else None
-        config = uvicorn.Config(app, log_level=args.log_level, access_log=False)
+        config = uvicorn.Config(
+            app, log_level=args.log_level, access_log=False, http=http_protocol(settings)
+        )
         uvicorn.Server(config).run(sockets=[sock])
     except _Stopped:
         pass  # uvicorn shut down (lifespan ended), then passed the signal on to us

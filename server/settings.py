@@ -82,6 +82,19 @@ class Settings(BaseSettings):
         le=36_500,
         description="delete finished runs and sweeps this many days old; 0: keep them",
     )
+    max_request_line_bytes: int = Field(
+        8192, ge=256, le=1 << 20, description="request target (path and query); 414 above"
+    )
+    max_header_bytes: int = Field(
+        16384, ge=1024, le=1 << 22, description="all request headers together; 431 above"
+    )
+    max_headers: int = Field(100, ge=8, le=10_000, description="request headers; 431 above")
+    header_timeout_s: float = Field(
+        10.0,
+        gt=0,
+        le=600,
+        description="a request's line and headers must arrive within this; 408 and close",
+    )
     max_streams_per_key: int = Field(
         32, ge=1, le=100_000, description="open /events streams one key may hold"
     )
