@@ -21,11 +21,12 @@ from fastapi.responses import JSONResponse
 import ddc_core
 
 from .allow import AllowAllMethods
-from .auth import load_keys
+from .auth import legacy_owner_ids, load_keys, server_secret
 from .data_lock import DataDirLock
 from .dispatcher import Dispatcher
 from .docs import add_offline_docs
 from .executors import JobExecutor, make_executor
+from .frame_headers import NoFraming
 from .limits import BodySizeLimit
 from .metrics import ServerMetrics
 from .quota import StorageQuota
@@ -66,14 +67,14 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
         data dir another server holds.
     """
     settings = settings or Settings.from_env()
-    keys = load_keys(settings.api_keys)
+    store = Store(settings.db_path)
+    keys = load_keys(settings.api_keys, server_secret(settings.data_dir))
     if keys is None and not is_loopback(settings.host):
         log.warning(
             "serving on %s without API keys: anyone who can reach it can submit "
             "and read every run; set DDC_API_KEYS",
             settings.host,
         )
-    store = Store(settings.db_path)
     data_lock = DataDirLock(settings.data_dir)
     try:
         executor = executor or make_executor(settings, store)
@@ -94,6 +95,9 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        renamed = store.rename_owners(legacy_owner_ids(keys or {}))
+        if renamed:
+            log.warning("moved %d runs and sweeps to keyed owner ids", renamed)
         requeued = store.recover()
         if requeued:
             log.warning("queued again %d runs left running by the last stop", requeued)
@@ -126,6 +130,7 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)
+    app.add_middleware(NoFraming)
     for router in (runs_router, sweeps_router, system_router):
         app.include_router(router)
     add_offline_docs(app)

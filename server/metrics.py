@@ -1,8 +1,9 @@
 """``/metrics`` in the Prometheus text format (prometheus-client), one registry per app.
 
-Counts (runs by status, queue depth per key, executor state and capacity) are read from
-the store and the executor at each scrape; durations and worker deaths are recorded as
-runs finish.
+Counts (runs by status over all keys, executor state and capacity) are read from the
+store and the executor at each scrape; durations and worker deaths are recorded as runs
+finish. Per-key detail is the caller's own only (:func:`own_queue_depth`): one key never
+sees another's owner id or queue.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from .executors import JobExecutor
 from .status import ApiStatus
 from .store import RunRow, Store
 
-__all__ = ["ServerMetrics"]
+__all__ = ["ServerMetrics", "own_queue_depth"]
 
 _RUN_BUCKETS = (0.1, 0.5, 1, 2, 5, 10, 30, 60, 120, 300, 600, 1800)
 _WAIT_BUCKETS = (0.01, 0.05, 0.1, 0.5, 1, 2, 3, 5, 10, 30, 60, 300, 3600)
@@ -57,12 +58,6 @@ class ServerMetrics:
         for status, count in self.store.status_counts().items():
             by_status.add_metric([status], count)
         yield by_status
-        queued = GaugeMetricFamily(
-            "ddc_queue_depth", "Queued runs per API key (owner id)", labels=["owner"]
-        )
-        for owner, count in self.store.queued_by_owner().items():
-            queued.add_metric([owner], count)
-        yield queued
         state = GaugeMetricFamily(
             "ddc_executor_state", "1 for the executor's current state", labels=["state"]
         )
@@ -80,3 +75,21 @@ class ServerMetrics:
             "Local worker processes that died while running a run",
             value=self.executor.deaths,
         )
+
+
+def own_queue_depth(store: Store, owner: str) -> bytes:
+    """The ``ddc_queue_depth{owner}`` gauge of ``owner`` alone, in the text format."""
+    from prometheus_client import generate_latest
+
+    registry = CollectorRegistry()
+
+    class _Own:
+        def collect(self):
+            gauge = GaugeMetricFamily(
+                "ddc_queue_depth", "Queued runs of the calling API key", labels=["owner"]
+            )
+            gauge.add_metric([owner], store.queued_by_owner().get(owner, 0))
+            yield gauge
+
+    registry.register(_Own())
+    return generate_latest(registry)

@@ -38,6 +38,17 @@ class SweepsAndStorage:
 
     # --- storage ----------------------------------------------------------------------
 
+    def rename_owners(self, renames: dict[str, str]) -> int:
+        """Give ``old`` owner's runs and sweeps to ``new``, for each pair; rows moved."""
+        moved = 0
+        with self._transaction() as conn:
+            for old, new in renames.items():
+                for table in ("runs", "sweeps"):
+                    moved += conn.execute(
+                        f"UPDATE {table} SET owner = ? WHERE owner = ?", (new, old)
+                    ).rowcount
+        return moved
+
     def owner_bytes(self, owner: str) -> int:
         """What ``owner`` stores: configs, overrides, metrics, series and sweep bases."""
         conn = self._conn()

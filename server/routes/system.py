@@ -13,6 +13,7 @@ from ddc_core.config import ControllerConfig
 
 from ..auth import known_owner
 from ..deps import OwnerDep, SettingsDep, StoreDep
+from ..metrics import own_queue_depth
 from ..models import ForceLevelPublic, HealthPublic, LimitsPublic, SystemPublic
 
 __all__ = ["router", "controller_kinds"]
@@ -53,7 +54,7 @@ def get_system(settings: SettingsDep, owner: OwnerDep) -> SystemPublic:
 @router.get("/v1/health", response_model=HealthPublic, response_model_exclude_none=True)
 async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -> HealthPublic:
     """Liveness for anyone; version, executor state and queue only with a valid key."""
-    if known_owner(request) is None:
+    if await known_owner(request) is None:
         return HealthPublic(status="ok")
     executor = request.app.state.executor
     counts = store.status_counts()
@@ -70,9 +71,10 @@ async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -
 
 @router.get("/metrics", response_class=Response, responses={200: {"content": {"text/plain": {}}}})
 def get_metrics(request: Request, owner: OwnerDep) -> Response:
-    """Prometheus text format: runs by status, queue depth per key, durations, workers."""
+    """Prometheus text format: runs by status, durations, workers (all keys); the queue
+    depth of the calling key only."""
     from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-    return Response(
-        generate_latest(request.app.state.metrics.registry), media_type=CONTENT_TYPE_LATEST
-    )
+    text = generate_latest(request.app.state.metrics.registry)
+    text += own_queue_depth(request.app.state.store, owner)
+    return Response(text, media_type=CONTENT_TYPE_LATEST)
