@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from .errors import InputError
-from .simulate_args import add_simulate_args, config_from_args
+from .simulate_args import add_simulate_args, config_from_args, price_run
 
 __all__ = ["HelpFormatter", "add_commands", "config_from_args", "reach_warnings"]
 
@@ -111,6 +111,9 @@ class _ProgressBar:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     config = config_from_args(args)
+    long_run = price_run(config, args.force)
+    if long_run:
+        print(f"warning: {long_run}", file=sys.stderr)
     _check_output_file("--csv", args.csv, {".csv"})
     if args.plot is not None:
         _check_output_file("--plot", args.plot, _plot_suffixes())

@@ -34,11 +34,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from .config import PidFsaConfig, SimulationConfig
-from .simulation import RECORD_PERIOD_S
 
 __all__ = [
     "RunCost",
     "Budget",
+    "DEFAULT_BUDGET",
     "Excess",
     "estimate_cost",
     "first_excess",
@@ -104,6 +104,15 @@ class Budget:
     max_memory_bytes: float | None = None
 
 
+DEFAULT_BUDGET = Budget(
+    max_plant_steps=100_000_000,
+    max_controller_steps=10_000_000,
+    max_work_s=300.0,
+    max_memory_bytes=1 << 30,
+)
+"""The job API's default limits (``ddc serve``), which ``ddc simulate`` applies too."""
+
+
 @dataclass(frozen=True)
 class Excess:
     """The first figure of a run over its budget: the field that drives it, and why."""
@@ -152,6 +161,8 @@ def _solver_step_s(config: SimulationConfig) -> float:
 
 def estimate_cost(config: SimulationConfig) -> RunCost:
     """The CPU seconds, step counts and memory ``config`` would take (module docstring)."""
+    from .engine import RECORD_PERIOD_S  # the engine loads numba: only when pricing
+
     duration = _duration_s(config)
     step = config.plant.resolved_step_s
     ctrl = config.controller

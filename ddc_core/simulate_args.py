@@ -17,7 +17,18 @@ from typing import Any
 
 from .errors import InputError
 
-__all__ = ["add_simulate_args", "config_from_args"]
+__all__ = ["add_simulate_args", "config_from_args", "price_run", "LONG_RUN_WARNING_S"]
+
+LONG_RUN_WARNING_S = 30.0
+"""``ddc simulate`` warns when a run is priced above this many CPU seconds."""
+_COUNTABLE = 2.0**53  # steps beyond this cannot be counted in a float: no run, forced or not
+_FLAG_OF_FIELD = {
+    "plant.step_s": "--plant-step",
+    "duration_s": "--duration",
+    "controller.horizon_s": "--th",
+    "system.chamber_areas_m2": "--config's system",
+    "controller.de_maxiter": "--config's controller.de_maxiter",
+}
 
 
 @dataclass(frozen=True)
@@ -136,6 +147,12 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
         help="write a figure of position, level, pressures and power (.png, .pdf, .svg, ...)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="run even when the estimate is above the job API's default budget "
+        "(plant and controller steps, CPU seconds, memory)",
+    )
 
 
 _BOUNDS = {
@@ -252,3 +269,44 @@ def config_from_args(args: argparse.Namespace):
         except ValueError as exc:
             raise InputError(f"--trajectory {exc}") from exc
     return SimulationConfig.model_validate(data)
+
+
+def _flag_of(config, field: str) -> str:
+    if field == "controller.sample_time_s":
+        return "--pid-ts" if config.controller.kind == "pid" else "--ts"
+    return _FLAG_OF_FIELD.get(field, field)
+
+
+def price_run(config, force: bool) -> str | None:
+    """Price ``config`` like the job API does (its default budget), before any work.
+
+    Returns
+    -------
+    str or None
+        A warning when the run is priced above :data:`LONG_RUN_WARNING_S` of CPU.
+
+    Raises
+    ------
+    InputError
+        One line naming the flag, the estimate and the limit, when the run is over the
+        budget and ``force`` is not set, or has too many steps to run at all.
+    """
+    from .cost import DEFAULT_BUDGET, estimate_cost, first_excess
+
+    cost = estimate_cost(config)
+    if max(cost.plant_steps, cost.controller_steps) > _COUNTABLE:
+        flag = _flag_of(config, "plant.step_s")
+        raise InputError(
+            f"{flag}: this run needs about {cost.plant_steps:.3g} plant steps and "
+            f"{cost.controller_steps:.3g} controller steps, too many to run at all"
+        )
+    excess = first_excess(config, cost, DEFAULT_BUDGET)
+    if excess is not None and not force:
+        flag = _flag_of(config, excess.field)
+        raise InputError(
+            f"{flag}: {excess.message.partition(': ')[2]} of the job API's default "
+            f"budget (--force runs it anyway)"
+        )
+    if cost.work_s > LONG_RUN_WARNING_S:
+        return f"this run is estimated at about {cost.work_s:.0f} s of CPU"
+    return None

@@ -10,6 +10,7 @@ from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from ddc_core.config import MAX_DURATION_S
+from ddc_core.cost import DEFAULT_BUDGET
 from ddc_core.sweeps import MAX_SWEEP_POINTS
 
 __all__ = ["Settings", "DEFAULT_DATA_DIR", "EXECUTOR_SCHEMES"]
@@ -53,10 +54,16 @@ class Settings(BaseSettings):
     worker_niceness: int = Field(10, ge=0, le=19)
     dashboard_port: int = Field(8080, ge=0, le=65535)
     max_plant_steps: int = Field(
-        100_000_000, ge=1, le=10**12, description="plant integration steps of one run"
+        int(DEFAULT_BUDGET.max_plant_steps or 0),
+        ge=1,
+        le=10**12,
+        description="plant integration steps of one run",
     )
     max_controller_steps: int = Field(
-        10_000_000, ge=1, le=10**12, description="controller samples of one run"
+        int(DEFAULT_BUDGET.max_controller_steps or 0),
+        ge=1,
+        le=10**12,
+        description="controller samples of one run",
     )
     max_run_seconds: float = Field(
         300.0,
@@ -65,7 +72,7 @@ class Settings(BaseSettings):
         description="wall-clock limit of one run attempt (then it is stopped: timed_out)",
     )
     max_run_work_s: float = Field(
-        300.0,
+        DEFAULT_BUDGET.max_work_s or 0.0,
         ge=1e-3,
         le=86_400.0,
         description="estimated CPU seconds of one run (ddc_core.cost); above it: 422",
@@ -109,7 +116,10 @@ class Settings(BaseSettings):
         50_000, ge=2, le=200_000, description="(t, x) samples of one trajectory"
     )
     max_run_memory_bytes: int = Field(
-        1 << 30, ge=1 << 20, le=1 << 40, description="estimated memory of one run's result"
+        int(DEFAULT_BUDGET.max_memory_bytes or 0),
+        ge=1 << 20,
+        le=1 << 40,
+        description="estimated memory of one run's result",
     )
     worker_memory_bytes: int = Field(
         4 << 30, ge=0, le=1 << 44, description="address-space limit of a local worker; 0: none"

@@ -1,6 +1,10 @@
-"""The cost model against measured work, over a grid of levels, horizons, solvers, plants."""
+"""The cost model against measured work, over a grid of levels, horizons, solvers, plants;
+and ``ddc simulate`` pricing a run like the job API."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import pytest
 
@@ -16,6 +20,8 @@ from ddc_core.cost import (
     warm_up,
 )
 from ddc_core.cost import SYSTEMS_BY_LEVELS as SYSTEMS
+from ddc_core.errors import InputError
+from ddc_core.simulate_args import price_run
 
 
 def test_the_estimate_stays_within_the_stated_factor_of_the_measured_work():
@@ -83,3 +89,36 @@ def test_a_tiny_step_is_a_huge_estimate_not_an_overflow():
 def test_a_run_within_every_limit_has_no_excess(kind):
     config = _config({"controller": {"kind": kind}, "duration_s": 1})
     assert first_excess(config, estimate_cost(config), Budget(1e8, 1e7, 300, 1 << 30)) is None
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "ddc_cli", "simulate", "--no-progress", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--plant-step", "1e-300"], "too many to run at all"),
+        (["--plant-step", "1e-9", "--duration", "1"], "1e+09 plant steps, more than the limit"),
+    ],
+)
+def test_ddc_simulate_refuses_a_run_over_the_budget_in_one_line(args, words):
+    result = _cli(*args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: --plant-step: ") and words in lines[0]
+
+
+def test_force_lifts_the_budget_knowingly_and_a_long_run_is_warned_about():
+    over = _config({"plant": {"step_s": 1e-9}, "duration_s": 1})
+    with pytest.raises(InputError, match="--force runs it anyway"):
+        price_run(over, force=False)
+    assert "estimated at about 500 s of CPU" in (price_run(over, force=True) or "")
+    assert price_run(_config({"duration_s": 1}), force=False) is None
+    with pytest.raises(InputError, match="too many to run at all"):
+        price_run(_config({"plant": {"step_s": 1e-300}}), force=True)
