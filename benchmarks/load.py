@@ -9,6 +9,10 @@ with 2 local workers and a fresh data dir:
 - **paced**: the same 1000 runs at 200 submissions/s; submit p99 (target <= 20 ms).
 - **noisy neighbour**: key A floods the queue with sweeps of ~0.5 s runs while key B
   submits a 1 s run every 0.5 s; B's queue wait (dispatch - submission) p99 (<= 3 s).
+- **side by side**: the closed loop again, ``--pairs`` times alternating the server of
+  ``--baseline`` (default ``main``, exported by ``benchmarks/baseline.py``) and this
+  tree's; the median ratio of their throughputs (target >= 0.9: hardening must not cost
+  throughput).
 
 Also: every run finished exactly once, peak RSS, the data dir's size. Writes
 ``--out`` (default ``bench-out/load.json``; pass ``benchmarks/results/load.json`` to
@@ -34,16 +38,12 @@ import psutil
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from load_report import TARGETS, print_table, verdicts  # noqa: E402
 
 from tests.support.server_process import ServerProcess, wait_run  # noqa: E402
 
-TARGETS = {
-    "closed_submits_per_s": 1000.0,
-    "paced_submit_p99_ms": 20.0,
-    "neighbour_wait_p99_s": 3.0,
-    "rss_server_and_workers_mb": 800.0,
-    "data_dir_mb": 200.0,
-}
 NEIGHBOUR_RUN = {
     "plant": {"kind": "hydraulic", "step_s": 1e-5},
     "duration_s": 10.0,
@@ -263,12 +263,19 @@ def one_run_bytes(db_path: Path, run_id: str) -> dict:
 
 
 def measure_submits(
-    runs: int, clients: int, workers: int, rate_per_s: float, processes: int, timeout_s: float
+    runs: int,
+    clients: int,
+    workers: int,
+    rate_per_s: float,
+    processes: int,
+    timeout_s: float,
+    server_class: type = ServerProcess,
 ) -> dict:
-    """Submit ``runs`` default runs from ``clients`` (closed loop, or paced); the figures."""
+    """Submit ``runs`` default runs from ``clients`` (closed loop, or paced); the figures.
+    ``server_class`` is the ``ServerProcess`` of the tree to serve (another commit's)."""
     with tempfile.TemporaryDirectory(prefix="ddc-load-") as tmp:
         data = Path(tmp) / "data"
-        server = ServerProcess(data, ["--workers", str(workers)]).start()
+        server = server_class(data, ["--workers", str(workers)]).start()
         try:
             with (
                 httpx.Client(base_url=server.url, timeout=60) as http,
@@ -365,6 +372,39 @@ def measure_noisy_neighbour(
     }
 
 
+def side_by_side(args: argparse.Namespace) -> dict:
+    """Closed-loop throughput of ``args.baseline`` and of this tree, alternated in pairs
+    (baseline first, then this tree) so that both see the same machine; the median ratio."""
+    from baseline import baseline_server_class
+
+    baseline, commit, folder = baseline_server_class(args.baseline)
+    pairs = []
+    try:
+        for _ in range(args.pairs):
+            figures = [
+                measure_submits(
+                    args.runs,
+                    args.clients,
+                    args.workers,
+                    0.0,
+                    args.client_processes,
+                    args.timeout_s,
+                    server_class,
+                )["submit_throughput_per_s"]
+                for server_class in (baseline, ServerProcess)
+            ]
+            pairs.append({"baseline_per_s": figures[0], "this_per_s": figures[1]})
+    finally:
+        folder.cleanup()
+    ratios = [p["this_per_s"] / p["baseline_per_s"] for p in pairs]
+    return {
+        "baseline": f"{args.baseline} ({commit})",
+        "pairs": pairs,
+        "ratio_median": float(np.median(ratios)),
+        "load_average_1min": psutil.getloadavg()[0],
+    }
+
+
 def _epoch(stamp: str) -> float:
     from datetime import datetime
 
@@ -388,6 +428,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--client-processes", type=int, default=2)
     parser.add_argument("--timeout-s", type=float, default=600.0)
     parser.add_argument("--out", type=Path, default=ROOT / "bench-out" / "load.json")
+    parser.add_argument(
+        "--baseline",
+        default="main",
+        help="git ref whose server runs the closed loop side by side ('' for none)",
+    )
+    parser.add_argument("--pairs", type=int, default=2, help="baseline/this pairs, alternated")
     args = parser.parse_args(argv)
     if not (1 <= args.runs <= 5000 and 1 <= args.clients <= 200):
         parser.error("--runs must be 1..5000 and --clients 1..200 (bounded load)")
@@ -400,6 +446,8 @@ def main(argv: list[str] | None = None) -> int:
         result["closed"] = measure_submits(
             args.runs, args.clients, args.workers, 0.0, args.client_processes, args.timeout_s
         )
+        if args.baseline:
+            result["closed_side_by_side"] = side_by_side(args)
     if args.scenario in ("all", "paced"):
         result["paced"] = measure_submits(
             args.runs,
@@ -417,83 +465,6 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print_table(result)
     return 0 if all(result["meets_targets"].values()) else 1
-
-
-def verdicts(r: dict) -> dict[str, bool]:
-    """Each target met or not, from the measured figures."""
-    found: dict[str, bool] = {}
-    for name in ("closed", "paced"):
-        if name in r:
-            found[f"{name}_none_lost_or_duplicated"] = (
-                r[name]["lost"] == 0
-                and r[name]["duplicated"] == 0
-                and r[name]["statuses"].get("succeeded") == r[name]["runs"]
-            )
-            found[f"{name}_rss"] = (
-                r[name]["rss_server_and_workers_mb"] <= TARGETS["rss_server_and_workers_mb"]
-            )
-    if "closed" in r:
-        found["closed_submits_per_s"] = (
-            r["closed"]["submit_throughput_per_s"] >= TARGETS["closed_submits_per_s"]
-        )
-    if "paced" in r:
-        found["paced_submit_p99_ms"] = r["paced"]["submit_p99_ms"] <= TARGETS["paced_submit_p99_ms"]
-    if "neighbour" in r:
-        n = r["neighbour"]
-        found["neighbour_wait_p99_s"] = (
-            n["b_wait_p99_s"] <= TARGETS["neighbour_wait_p99_s"] and n["b_succeeded"] == n["b_runs"]
-        )
-    return found
-
-
-def print_table(r: dict) -> None:
-    print(
-        f"load average (1 min) before / after: {r['load_average_1min_before']:.2f} / "
-        f"{r['load_average_1min_after']:.2f} on {r['cpu_count']} cores"
-    )
-    print("| figure | measured | target | met |\n|---|---|---|---|")
-    met = r["meets_targets"]
-    if "closed" in r:
-        c = r["closed"]
-        print(
-            f"| closed loop, {c['clients']} clients: submits/s | "
-            f"{c['submit_throughput_per_s']:.0f} | >= 1000 | {met['closed_submits_per_s']} |"
-        )
-        print(
-            f"| closed loop: submit p50 / p99 (bound clients/throughput) | "
-            f"{c['submit_p50_ms']:.1f} / {c['submit_p99_ms']:.1f} ms "
-            f"({c['latency_bound_ms']:.1f} ms) | | |"
-        )
-    if "paced" in r:
-        p = r["paced"]
-        print(
-            f"| {p['mode']}: submit p50 / p99 | {p['submit_p50_ms']:.1f} / "
-            f"{p['submit_p99_ms']:.1f} ms | p99 <= 20 ms | {met['paced_submit_p99_ms']} |"
-        )
-    for name in ("closed", "paced"):
-        if name in r:
-            x = r[name]
-            print(
-                f"| {name}: lost / duplicated / succeeded | {x['lost']} / {x['duplicated']}"
-                f" / {x['statuses'].get('succeeded', 0)} | 0 / 0 / {x['runs']} | "
-                f"{met[f'{name}_none_lost_or_duplicated']} |"
-            )
-            print(
-                f"| {name}: peak RSS server + workers | {x['rss_server_and_workers_mb']:.0f} MB"
-                f" | <= 800 MB | {met[f'{name}_rss']} |"
-            )
-    if "neighbour" in r:
-        n = r["neighbour"]
-        print(
-            f"| noisy neighbour ({n['a_sweeps']}x{n['a_points_each']} A points, "
-            f"{n['workers']} workers): B queue wait p50 / p99 / max | "
-            f"{n['b_wait_p50_s']:.2f} / {n['b_wait_p99_s']:.2f} / {n['b_wait_max_s']:.2f} s"
-            f" | p99 <= 3 s | {met['neighbour_wait_p99_s']} |"
-        )
-        print(
-            f"| noisy neighbour: one A run's wall time (median; B waits for at most the "
-            f"rest of one) | {n['a_run_wall_median_s'] or float('nan'):.2f} s | | |"
-        )
 
 
 if __name__ == "__main__":

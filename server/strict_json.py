@@ -17,6 +17,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 from fastapi import HTTPException, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from fastapi.routing import APIRoute
 
 __all__ = ["StrictJsonRoute", "parse_strict_json", "json_safe"]
@@ -34,6 +35,9 @@ def _number(text: str) -> float | _NonFinite:
     return value if math.isfinite(value) else _NonFinite(text)
 
 
+# A float literal that may be too large for a double: a three-digit exponent, or 309 or
+# more digits in a row. Only a body holding one is parsed with a check of every float.
+_MAY_OVERFLOW = re.compile(r"[eE]\+?[0-9]{3}|[0-9]{309}")
 _SURROGATE = re.compile("[\ud800-\udfff]")
 _ESCAPED_SURROGATE = re.compile(r"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
 
@@ -101,7 +105,10 @@ def parse_strict_json(body: bytes) -> Any:
         text = body.decode("utf-8") if isinstance(body, bytes) else body
     except UnicodeDecodeError as exc:
         raise json.JSONDecodeError(f"the body is not UTF-8 ({exc.reason})", "", exc.start) from None
-    data = json.loads(text, parse_constant=constant, parse_float=number)
+    if _MAY_OVERFLOW.search(text):
+        data = json.loads(text, parse_constant=constant, parse_float=number)
+    else:  # no number in it can overflow to inf: floats parse natively (a 100x faster)
+        data = json.loads(text, parse_constant=constant)
     if _ESCAPED_SURROGATE.search(text):
         found = _find(data, [])
         if found is not None and isinstance(found[1], str):
@@ -124,10 +131,18 @@ def parse_strict_json(body: bytes) -> Any:
     return data
 
 
+OFF_LOOP_BYTES = 64 * 1024
+"""Bodies larger than this are parsed in a worker thread, not on the event loop."""
+
+
 class _StrictJsonRequest(Request):
     async def json(self) -> Any:
         if not hasattr(self, "_json"):
-            self._json = parse_strict_json(await self.body())
+            body = await self.body()
+            if len(body) > OFF_LOOP_BYTES:
+                self._json = await run_in_threadpool(parse_strict_json, body)
+            else:
+                self._json = parse_strict_json(body)
         return self._json
 
 
