@@ -10,6 +10,9 @@ Each scenario runs on a fresh server (2 local workers, loopback) while a prober 
   p99 meanwhile (target p99 <= 100 ms);
 - **idle**: health p50 / p99 over 10 s with nothing else going on, for comparison.
 
+With ``--baseline REF`` (default ``main``) every scenario runs on that commit's server
+too, just before this tree's (``benchmarks/baseline.py``), so both see the same machine.
+
 Usage: ``python benchmarks/bounds.py [--out benchmarks/results/bounds.json]`` from the
 repository root. The verdicts are computed from the figures; the 1-minute load average
 before and after is recorded beside them.
@@ -32,6 +35,7 @@ import psutil
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from tests.support.server_process import ServerProcess  # noqa: E402
 
@@ -131,14 +135,32 @@ def streams(server: ServerProcess, count: int = 300, seconds: float = 10.0) -> d
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "bench-out" / "bounds.json")
+    parser.add_argument(
+        "--baseline", default="main", help="git ref measured side by side ('' for none)"
+    )
     args = parser.parse_args()
     result: dict = {"load_average_1min_before": psutil.getloadavg()[0], "targets": TARGETS}
+    servers: list[tuple[str, type]] = [("this", ServerProcess)]
+    folder = None
+    if args.baseline:
+        from baseline import baseline_server_class
+
+        baseline, commit, folder = baseline_server_class(args.baseline)
+        servers.insert(0, (f"{args.baseline} ({commit})", baseline))
     env = {"DDC_MAX_STREAMS_PER_KEY": "400"}
-    for name, scenario in (("idle", idle), ("sweep", sweep), ("streams", streams)):
-        with tempfile.TemporaryDirectory(prefix=f"ddc-bounds-{name}-") as tmp:
-            with ServerProcess(Path(tmp) / "data", ["--workers", "2"], env=env) as server:
-                result[name] = scenario(server)
-        print(name, json.dumps(result[name]), flush=True)
+    try:
+        for name, scenario in (("idle", idle), ("sweep", sweep), ("streams", streams)):
+            for label, server_class in servers:
+                with tempfile.TemporaryDirectory(prefix=f"ddc-bounds-{name}-") as tmp:
+                    data = Path(tmp) / "data"
+                    with server_class(data, ["--workers", "2"], env=env) as server:
+                        figures = scenario(server)
+                key = name if label == "this" else f"{name}_baseline"
+                result[key] = {"server": label, **figures}
+                print(key, json.dumps(result[key]), flush=True)
+    finally:
+        if folder is not None:
+            folder.cleanup()
     result["load_average_1min_after"] = psutil.getloadavg()[0]
     result["meets_targets"] = {
         "sweep_answered_within_2_s": result["sweep"]["answer_s"] <= TARGETS["sweep_answer_s"],

@@ -12,9 +12,15 @@ from fastapi import HTTPException
 
 from .strict_json import json_safe
 
-__all__ = ["BodySizeLimit", "limit_error", "check_queue", "RETRY_AFTER_S"]
+__all__ = ["BodySizeLimit", "limit_error", "check_queue", "RETRY_AFTER_S", "SUBMIT_LIMITS"]
 
 RETRY_AFTER_S = 5
+
+SUBMIT_LIMITS: dict[int | str, dict[str, str]] = {
+    429: {"description": "This key has too much queued work; see Retry-After."},
+    507: {"description": "This key stores its storage quota or more."},
+}
+"""The OpenAPI answers of a submit (a run or a sweep) refused by a per-key limit."""
 
 
 def limit_error(loc: list, message: str, value, limit) -> HTTPException:

@@ -14,7 +14,7 @@ from fastapi.responses import StreamingResponse
 
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, PollerDep, QuotaDep, SettingsDep, StoreDep
-from ..limits import check_queue
+from ..limits import SUBMIT_LIMITS, check_queue
 from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
 from ..settings import Settings
 from ..status import FINAL, ApiStatus
@@ -44,8 +44,7 @@ def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
     responses={
         409: {"description": "Idempotency-Key reused with a different body."},
         422: {"description": "Invalid, or over this server's cost budget (the field named)."},
-        429: {"description": "This key has too much queued work; see Retry-After."},
-        507: {"description": "This key stores its storage quota or more."},
+        **SUBMIT_LIMITS,
     },
 )
 async def submit_run(

@@ -23,7 +23,7 @@ from ddc_core.sweeps import pareto_front
 
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
-from ..limits import check_queue, limit_error
+from ..limits import SUBMIT_LIMITS, check_queue, limit_error
 from ..models import SweepCreate, SweepPoint, SweepPublic
 from ..settings import Settings
 from ..status import FINAL, ApiStatus
@@ -97,8 +97,7 @@ def _check_point(
     response_model=SweepPublic,
     responses={
         422: {"description": "Invalid, or a point over this server's cost budget."},
-        429: {"description": "This key has too much queued work; see Retry-After."},
-        507: {"description": "This key stores its storage quota or more."},
+        **SUBMIT_LIMITS,
     },
 )
 def submit_sweep(
