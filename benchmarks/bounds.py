@@ -5,7 +5,8 @@ Each scenario runs on a fresh server (2 local workers, loopback) while a prober 
 
 - **sweep**: one 2,000-point sweep over a base with a 50,000-sample trajectory
   (``controller.w4`` grid, 0.1 s runs), answered 202, then cancelled whole; the answer
-  time and health p50 / p99 during it (target: answered within 2 s, health p99 <= 100 ms);
+  time and health p50 / p99 during it (target: answered within 2 s, health p99 <= 100 ms;
+  the baseline gets 200 points, its check being O(points x base));
 - **streams**: 300 ``/events`` streams held open on one long run for 10 s; health p50 /
   p99 meanwhile (target p99 <= 100 ms);
 - **idle**: health p50 / p99 over 10 s with nothing else going on, for comparison.
@@ -80,11 +81,11 @@ def idle(server: ServerProcess, seconds: float = 10.0) -> dict:
     return prober.figures()
 
 
-def sweep(server: ServerProcess) -> dict:
+def sweep(server: ServerProcess, points: int = 2000) -> dict:
     samples = [[i * 0.01, 0.0] for i in range(50_000)]
     body = {
         "base": {"trajectory": {"samples": samples}, "duration_s": 0.1},
-        "grid": {"controller.w4": [float(i) for i in range(2000)]},
+        "grid": {"controller.w4": [float(i) for i in range(points)]},
     }
     content = json.dumps(body).encode()
     with httpx.Client(base_url=server.url, timeout=300) as client:
@@ -98,7 +99,7 @@ def sweep(server: ServerProcess) -> dict:
         figures = prober.figures()
         answer.raise_for_status()
         client.delete(f"/v1/sweeps/{answer.json()['id']}").raise_for_status()
-    return {"body_mb": len(content) / 2**20, "points": 2000, "answer_s": answered_s, **figures}
+    return {"body_mb": len(content) / 2**20, "points": points, "answer_s": answered_s, **figures}
 
 
 async def _hold_streams(url: str, path: str, count: int, seconds: float) -> int:
@@ -154,7 +155,9 @@ def main() -> int:
                 with tempfile.TemporaryDirectory(prefix=f"ddc-bounds-{name}-") as tmp:
                     data = Path(tmp) / "data"
                     with server_class(data, ["--workers", "2"], env=env) as server:
-                        figures = scenario(server)
+                        # The baseline checks a sweep in O(points x base): 200 points.
+                        baseline_sweep = scenario is sweep and label != "this"
+                        figures = sweep(server, 200) if baseline_sweep else scenario(server)
                 key = name if label == "this" else f"{name}_baseline"
                 result[key] = {"server": label, **figures}
                 print(key, json.dumps(result[key]), flush=True)
