@@ -185,6 +185,9 @@ class LimitsPublic(BaseModel):
     max_controller_steps: int
     max_run_seconds: float
     max_run_work_s: float
+    max_running_per_key: int = Field(description="0: every worker but one, with 2+ keys.")
+    max_streams_per_key: int
+    storage_quota_bytes: int = Field(description="0: no quota.")
     max_trajectory_samples: int
     max_run_memory_bytes: int
 
