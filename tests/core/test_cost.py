@@ -93,7 +93,7 @@ def test_a_run_within_every_limit_has_no_excess(kind):
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "ddc_cli", "simulate", "--no-progress", *args],
+        [sys.executable, "-m", "ddc_cli", "simulate", *args],
         capture_output=True,
         text=True,
         timeout=120,
