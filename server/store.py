@@ -28,7 +28,7 @@ from typing import Any
 from .fair_queue import FairQueue
 from .rows import RunRow, SweepRow
 from .status import ApiStatus
-from .store_sweeps import _SUMMARY, C, Q, R, S, SweepsAndStorage
+from .store_sweeps import _SUMMARY, C, Q, R, S, SweepsAndStorage, add_usage, backfill_usage
 
 __all__ = ["Store", "StoreError", "RunRow", "SweepRow"]
 
@@ -65,6 +65,10 @@ CREATE INDEX IF NOT EXISTS runs_sweep ON runs (sweep_id, sweep_index);
 CREATE TABLE IF NOT EXISTS timeseries (
     run_id TEXT PRIMARY KEY,
     npz BLOB NOT NULL
+);
+CREATE TABLE IF NOT EXISTS usage (
+    owner TEXT PRIMARY KEY,
+    bytes INTEGER NOT NULL
 );
 CREATE TABLE IF NOT EXISTS sweeps (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -128,6 +132,8 @@ class Store(SweepsAndStorage):
                 raise sqlite3.DatabaseError(check)
             with self._write_lock:
                 conn.executescript(_SCHEMA)
+            with self._transaction() as tx:
+                backfill_usage(tx)
         except sqlite3.DatabaseError as exc:
             self.close()
             raise StoreError(
@@ -193,11 +199,13 @@ class Store(SweepsAndStorage):
         """
         run_id = "run_" + uuid.uuid4().hex
         try:
-            self._write(
-                "INSERT INTO runs (id, owner, status, config_json, created_at, idempotency_key)"
-                " VALUES (?, ?, ?, ?, ?, ?)",
-                (run_id, owner, Q, config_json, time.time(), idempotency_key),
-            )
+            with self._transaction() as conn:
+                conn.execute(
+                    "INSERT INTO runs (id, owner, status, config_json, created_at, "
+                    "idempotency_key) VALUES (?, ?, ?, ?, ?, ?)",
+                    (run_id, owner, Q, config_json, time.time(), idempotency_key),
+                )
+                add_usage(conn, owner, len(config_json))
         except sqlite3.IntegrityError:
             found = self.find_idempotent(owner, idempotency_key or "")
             assert found is not None
@@ -386,6 +394,12 @@ class Store(SweepsAndStorage):
             if cur.rowcount and npz is not None:
                 conn.execute(
                     "INSERT OR REPLACE INTO timeseries (run_id, npz) VALUES (?, ?)", (run_id, npz)
+                )
+            if cur.rowcount:
+                conn.execute(
+                    "INSERT INTO usage (owner, bytes) SELECT owner, ? FROM runs WHERE id = ? "
+                    "ON CONFLICT (owner) DO UPDATE SET bytes = bytes + excluded.bytes",
+                    (len(metrics_json or "") + len(npz or b""), run_id),
                 )
         return bool(cur.rowcount)
 

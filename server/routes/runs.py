@@ -141,7 +141,6 @@ def delete_run(
     store: StoreDep,
     settings: SettingsDep,
     dispatcher: DispatcherDep,
-    quota: QuotaDep,
     owner: OwnerDep,
 ) -> Response:
     """Cancel an active run (a queued one never starts; a running one stops within about a
@@ -155,7 +154,6 @@ def delete_run(
                 f"(DELETE /v1/sweeps/{row.sweep_id})",
             )
         store.delete_run(run_id)
-        quota.forget(owner)
         return Response(status_code=204)
     row = store.request_cancel(run_id) or row
     dispatcher.cancel(run_id)

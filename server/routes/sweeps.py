@@ -150,7 +150,7 @@ def get_sweep(sweep_id: str, store: StoreDep, owner: OwnerDep) -> SweepPublic:
     },
 )
 def delete_sweep(
-    sweep_id: str, store: StoreDep, dispatcher: DispatcherDep, quota: QuotaDep, owner: OwnerDep
+    sweep_id: str, store: StoreDep, dispatcher: DispatcherDep, owner: OwnerDep
 ) -> Response:
     """Cancel every active point (queued ones never start, running ones stop within about
     a second); once every point has finished, delete the sweep and its runs' data (204)."""
@@ -158,7 +158,6 @@ def delete_sweep(
     if sweep is None:
         raise HTTPException(404, f"sweep {sweep_id!r} not found")
     if store.delete_sweep(sweep_id):
-        quota.forget(owner)
         return Response(status_code=204)
     for run_id in store.cancel_sweep(sweep_id):
         dispatcher.cancel(run_id)

@@ -3,6 +3,7 @@ with an executor whose runs end when the test says so (no worker processes, no s
 
 from __future__ import annotations
 
+import sqlite3
 import time
 
 import pytest
@@ -15,6 +16,7 @@ from server.app import create_app
 from server.fair_queue import FairQueue
 from server.settings import Settings
 from server.status import ApiStatus, from_core_status
+from server.store import Store
 from server.worker import RunOutcome
 from tests.support.fake_executor import ControlledExecutor
 
@@ -224,13 +226,11 @@ def test_the_storage_quota_refuses_and_deleting_frees_the_bytes(tmp_path, real_o
     executor = ControlledExecutor(slots=1)
     settings = Settings(data_dir=tmp_path / "data", storage_quota_bytes=3_000)
     with TestClient(create_app(settings, executor=executor)) as client:
-        quota = client.app.state.quota
         first = client.post("/v1/runs", json={"duration_s": 0.1}).json()
         executor.finish(executor.wait_jobs(1)[0].run_id, real_outcome)
         wait_status(client, first["id"], "alice", "succeeded")
         used = client.app.state.store.owner_bytes("anonymous")
         assert used > 3_000  # the config, metrics and series
-        quota.forget("anonymous")
         refused = client.post("/v1/runs", json={"duration_s": 0.1})
         assert refused.status_code == 507, refused.text
         assert "quota of 3000 bytes" in refused.json()["detail"]
@@ -269,3 +269,24 @@ def test_retention_deletes_what_finished_before_the_age(app_and_executor, real_o
     assert store.delete_finished_before(time.time() + 1) == 1
     assert client.get(f"/v1/runs/{run['id']}", headers=alice).status_code == 404
     assert client.get(f"/v1/runs/{queued['id']}", headers=alice).status_code == 200
+
+
+def test_the_usage_kept_per_key_equals_a_fresh_sum(tmp_path, real_outcome):
+    store = Store(tmp_path / "data" / "ddc.sqlite3")
+    run, _ = store.create_run("alice", '{"duration_s": 1}')
+    claimed = store.claim_next()
+    assert claimed is not None and claimed.id == run.id
+    store.finish_run(
+        run.id, 1, ApiStatus.SUCCEEDED, metrics_json=real_outcome.metrics_json, npz=b"x" * 999
+    )
+    sweep = store.create_sweep("alice", '{"duration_s": 1}', {"controller.w4": [1, 2]}, [{}, {}])
+    store.create_run("bob", "{}")
+    kept = {o: store.owner_bytes(o) for o in ("alice", "bob")}
+    with sqlite3.connect(tmp_path / "data" / "ddc.sqlite3") as conn:
+        conn.execute("DELETE FROM usage")
+    assert {o: Store(tmp_path / "data" / "ddc.sqlite3").owner_bytes(o) for o in kept} == kept
+    assert kept["alice"] > 999 + len(real_outcome.metrics_json or "")
+    store.request_cancel(store.sweep_points(sweep)[0].id)
+    store.request_cancel(store.sweep_points(sweep)[1].id)
+    assert store.delete_sweep(sweep) and store.delete_run(run.id)
+    assert store.owner_bytes("alice") == 0
