@@ -32,6 +32,7 @@ __all__ = [
     "legacy_owner_ids",
     "ANONYMOUS",
     "SECRET_NAME",
+    "UNAUTHORIZED",
 ]
 
 log = logging.getLogger("ddc.server")
@@ -40,6 +41,11 @@ ANONYMOUS = "anonymous"
 SECRET_NAME = "server.secret"
 
 bearer = HTTPBearer(auto_error=False, description="An API key from the DDC_API_KEYS file.")
+
+UNAUTHORIZED: dict[int | str, dict[str, str]] = {
+    401: {"description": "A key file is set and the request has no or an unknown key."}
+}
+"""The OpenAPI answer of every route that needs a key."""
 
 
 def server_secret(folder: Path) -> bytes:

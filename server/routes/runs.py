@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Header, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
 
+from ..auth import UNAUTHORIZED
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, PollerDep, QuotaDep, SettingsDep, StoreDep
 from ..limits import SUBMIT_LIMITS, check_queue
@@ -25,7 +26,9 @@ from ..views import run_response, run_summary
 
 __all__ = ["router"]
 
-router = APIRouter(prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute)
+router = APIRouter(
+    prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute, responses=UNAUTHORIZED
+)
 
 _NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "No such run for this key."}}
 

@@ -21,6 +21,7 @@ from pydantic import ValidationError
 from ddc_core.metrics import HEADLINE_METRICS
 from ddc_core.sweeps import pareto_front
 
+from ..auth import UNAUTHORIZED
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
 from ..limits import SUBMIT_LIMITS, check_queue, limit_error
@@ -33,7 +34,9 @@ from ..sweep_points import PointChecker
 
 __all__ = ["router"]
 
-router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonRoute)
+router = APIRouter(
+    prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonRoute, responses=UNAUTHORIZED
+)
 
 
 def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]:

@@ -11,7 +11,7 @@ import ddc_core
 from ddc_core import ForceLevels, SimulationConfig
 from ddc_core.config import ControllerConfig
 
-from ..auth import known_owner
+from ..auth import UNAUTHORIZED, known_owner
 from ..deps import OwnerDep, SettingsDep, StoreDep
 from ..metrics import own_queue_depth
 from ..models import ForceLevelPublic, HealthPublic, LimitsPublic, SystemPublic
@@ -27,7 +27,7 @@ def controller_kinds() -> list[str]:
     return [model.model_fields["kind"].default for model in typing.get_args(union)]
 
 
-@router.get("/v1/system", response_model=SystemPublic)
+@router.get("/v1/system", response_model=SystemPublic, responses=UNAUTHORIZED)
 def get_system(settings: SettingsDep, owner: OwnerDep) -> SystemPublic:
     """The default system's force-level table, the default run config and the limits."""
     defaults = SimulationConfig()
@@ -69,7 +69,11 @@ async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -
     )
 
 
-@router.get("/metrics", response_class=Response, responses={200: {"content": {"text/plain": {}}}})
+@router.get(
+    "/metrics",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {}}}, **UNAUTHORIZED},
+)
 def get_metrics(request: Request, owner: OwnerDep) -> Response:
     """Prometheus text format: runs by status, durations, workers (all keys); the queue
     depth of the calling key only."""

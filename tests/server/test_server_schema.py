@@ -24,11 +24,18 @@ pytestmark = pytest.mark.slow  # every API operation fuzzed against a real serve
 ENV = {"DDC_MAX_DURATION_S": "1", "DDC_MAX_SWEEP_POINTS": "20"}
 
 
+KEY = "key-schema-fuzz"
+AUTH = {"Authorization": f"Bearer {KEY}"}
+
+
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with ServerProcess(
-        tmp_path_factory.mktemp("schema") / "data", ["--workers", "1"], env=ENV
-    ) as srv:
+    folder = tmp_path_factory.mktemp("schema")
+    keys = folder / "keys.txt"
+    keys.write_text(KEY + "\n")
+    keys.chmod(0o600)
+    env = {**ENV, "DDC_API_KEYS": str(keys)}
+    with ServerProcess(folder / "data", ["--workers", "1"], env=env) as srv:
         yield srv
 
 
@@ -48,8 +55,12 @@ def test_every_operation_conforms_and_never_5xx(case):
     # positive_data_acceptance: JSON Schema cannot state the cross-field rules (the
     # output period must be a multiple of the plant step, grid xor points) nor this
     # server's limits, so some schema-valid bodies are rightly answered 422.
+    # With a key, like a real client: the document declares the bearer scheme, and the
+    # checks also send each case without it (401 expected).
     case.call_and_validate(
-        timeout=20, excluded_checks=[negative_data_rejection, positive_data_acceptance]
+        headers=AUTH,
+        timeout=20,
+        excluded_checks=[negative_data_rejection, positive_data_acceptance],
     )
 
 
@@ -74,7 +85,7 @@ def test_lone_surrogates_anywhere_in_a_body_are_4xx(server, body, path):
     answer = httpx.post(
         server.url + path,
         content=content,
-        headers={"Content-Type": "application/json"},
+        headers={"Content-Type": "application/json", **AUTH},
         timeout=20,
     )
     assert 400 <= answer.status_code < 500, (content, answer.status_code, answer.text)
