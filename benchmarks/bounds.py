@@ -98,7 +98,7 @@ def sweep(server: ServerProcess, points: int = 2000) -> dict:
         answered_s = time.perf_counter() - t0
         figures = prober.figures()
         answer.raise_for_status()
-        client.delete(f"/v1/sweeps/{answer.json()['id']}").raise_for_status()
+        client.delete(f"/v1/sweeps/{answer.json()['id']}")  # a baseline may lack it: 405
     return {"body_mb": len(content) / 2**20, "points": points, "answer_s": answered_s, **figures}
 
 
