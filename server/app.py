@@ -7,6 +7,7 @@ lifespan starts and stops the dispatcher and checkpoints the WAL on a clean stop
 
 from __future__ import annotations
 
+import functools
 import gc
 import ipaddress
 import logging
@@ -20,15 +21,19 @@ from fastapi.responses import JSONResponse
 import ddc_core
 
 from .allow import AllowAllMethods
-from .auth import load_keys
+from .auth import legacy_owner_ids, load_keys, server_secret
+from .data_lock import DataDirLock
 from .dispatcher import Dispatcher
 from .docs import add_offline_docs
 from .executors import JobExecutor, make_executor
+from .frame_headers import NoFraming
 from .limits import BodySizeLimit
 from .metrics import ServerMetrics
+from .quota import StorageQuota
 from .routes import runs_router, studies_router, sweeps_router, system_router
 from .settings import Settings
 from .store import Store
+from .streams import RunPoller
 from .strict_json import json_safe
 
 __all__ = ["create_app", "is_loopback"]
@@ -58,18 +63,24 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     Raises
     ------
     server.store.StoreError, ValueError
-        One line each: a corrupt database, an unreachable scheduler, a bad key file.
+        One line each: a corrupt database, an unreachable scheduler, a bad key file, a
+        data dir another server holds.
     """
     settings = settings or Settings.from_env()
-    keys = load_keys(settings.api_keys)
+    store = Store(settings.db_path)
+    keys = load_keys(settings.api_keys, server_secret(settings.data_dir))
     if keys is None and not is_loopback(settings.host):
         log.warning(
             "serving on %s without API keys: anyone who can reach it can submit "
             "and read every run; set DDC_API_KEYS",
             settings.host,
         )
-    store = Store(settings.db_path)
-    executor = executor or make_executor(settings, store)
+    data_lock = DataDirLock(settings.data_dir)
+    try:
+        executor = executor or make_executor(settings, store)
+    except BaseException:
+        data_lock.release()
+        raise
     metrics = ServerMetrics(store, executor)
     dispatcher = Dispatcher(
         store,
@@ -77,10 +88,16 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
         settings.max_attempts,
         on_claim=metrics.dispatched,
         on_finish=metrics.finished,
+        time_limit_s=settings.max_run_seconds,
+        running_cap=functools.partial(settings.running_cap, keys=len(keys or ())),
+        retention_s=settings.retention_days * 86_400.0,
     )
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        renamed = store.rename_owners(legacy_owner_ids(keys or {}))
+        if renamed:
+            log.warning("moved %d runs and sweeps to keyed owner ids", renamed)
         requeued = store.recover()
         if requeued:
             log.warning("queued again %d runs left running by the last stop", requeued)
@@ -90,9 +107,11 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
         try:
             yield
         finally:
+            await poller.close()
             dispatcher.stop()
             executor.shutdown()
             store.checkpoint()
+            data_lock.release()
 
     app = FastAPI(
         title="ddc job API",
@@ -106,9 +125,12 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     app.state.settings, app.state.keys = settings, keys
     app.state.store, app.state.executor = store, executor
     app.state.dispatcher, app.state.metrics = dispatcher, metrics
+    app.state.quota = StorageQuota(store, settings.storage_quota_bytes)
+    app.state.poller = poller = RunPoller(store, settings.max_streams_per_key)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)
+    app.add_middleware(NoFraming)
     for router in (runs_router, sweeps_router, studies_router, system_router):
         app.include_router(router)
     add_offline_docs(app)

@@ -128,6 +128,7 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
     import uvicorn
 
     from .app import create_app
+    from .http_limits import http_protocol
 
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("httpx").setLevel(logging.WARNING)  # the dashboard's API polling
@@ -155,7 +156,9 @@ def run_serve(args: argparse.Namespace, sidecar: Sidecar | None = None) -> int:
     previous = stops.install()
     try:
         started = sidecar(settings) if sidecar is not None else None
-        config = uvicorn.Config(app, log_level=args.log_level, access_log=False)
+        config = uvicorn.Config(
+            app, log_level=args.log_level, access_log=False, http=http_protocol(settings)
+        )
         server = uvicorn.Server(config)
         _announce_when_started(server, settings, started)
         server.run(sockets=[sock])

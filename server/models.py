@@ -81,6 +81,11 @@ class RunPublic(RunSummary):
     """One run as ``GET /v1/runs/{id}`` shows it: with its validated config."""
 
     config: SimulationConfig
+    time_limit_s: float | None = Field(
+        None,
+        description="This server's wall-clock limit of one attempt (DDC_MAX_RUN_SECONDS): "
+        "a run still going then is stopped and ends timed_out.",
+    )
 
 
 class RunsPublic(BaseModel):
@@ -178,7 +183,11 @@ class LimitsPublic(BaseModel):
     max_body_bytes: int
     max_plant_steps: int
     max_controller_steps: int
-    max_solver_work: int
+    max_run_seconds: float
+    max_run_work_s: float
+    max_running_per_key: int = Field(description="0: every worker but one, with 2+ keys.")
+    max_streams_per_key: int
+    storage_quota_bytes: int = Field(description="0: no quota.")
     max_trajectory_samples: int
     max_run_memory_bytes: int
 
@@ -201,6 +210,6 @@ class HealthPublic(BaseModel):
     executor_state: Literal["ok", "no_workers", "disconnected"] | None = Field(
         None, description="ok; no_workers (nothing is dispatched); disconnected."
     )
-    workers: int | None = Field(None, description="Runs the executor can hold now.")
+    workers: int | None = Field(None, description="Live workers: runs the executor can hold now.")
     queued: int | None = Field(None, description="Queued runs, all keys.")
     running: int | None = Field(None, description="Running runs, all keys.")

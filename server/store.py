@@ -15,7 +15,6 @@ data folder is made 0700 and the database files 0600.
 
 from __future__ import annotations
 
-import json
 import os
 import sqlite3
 import threading
@@ -23,18 +22,16 @@ import time
 import uuid
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 from .fair_queue import FairQueue
 from .rows import RunRow, SweepRow
 from .status import ApiStatus
+from .store_sweeps import _SUMMARY, C, Q, R, S, SweepsAndStorage, add_usage, backfill_usage
 
 __all__ = ["Store", "StoreError", "RunRow", "SweepRow"]
 
-Q, R = ApiStatus.QUEUED.value, ApiStatus.RUNNING.value
-S, F, C = ApiStatus.SUCCEEDED.value, ApiStatus.FAILED.value, ApiStatus.CANCELLED.value
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -69,6 +66,10 @@ CREATE TABLE IF NOT EXISTS timeseries (
     run_id TEXT PRIMARY KEY,
     npz BLOB NOT NULL
 );
+CREATE TABLE IF NOT EXISTS usage (
+    owner TEXT PRIMARY KEY,
+    bytes INTEGER NOT NULL
+);
 CREATE TABLE IF NOT EXISTS sweeps (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     id TEXT NOT NULL UNIQUE,
@@ -85,9 +86,7 @@ class StoreError(OSError):
     """The database file cannot be used (corrupt, not SQLite, unreadable)."""
 
 
-_SUMMARY = ", ".join(f.name for f in fields(RunRow) if f.name != "config_json")
 _FULL = _SUMMARY + ", config_json"
-_SWEEP = ", ".join(f.name for f in fields(SweepRow))
 
 
 def _run(row: sqlite3.Row | None) -> RunRow | None:
@@ -104,7 +103,7 @@ def _private_folder(folder: Path, database: Path) -> None:
         os.chmod(folder, 0o700)
 
 
-class Store:
+class Store(SweepsAndStorage):
     """Typed access to the SQLite file at ``path``; one connection per thread.
 
     Parameters
@@ -133,6 +132,8 @@ class Store:
                 raise sqlite3.DatabaseError(check)
             with self._write_lock:
                 conn.executescript(_SCHEMA)
+            with self._transaction() as tx:
+                backfill_usage(tx)
         except sqlite3.DatabaseError as exc:
             self.close()
             raise StoreError(
@@ -198,11 +199,13 @@ class Store:
         """
         run_id = "run_" + uuid.uuid4().hex
         try:
-            self._write(
-                "INSERT INTO runs (id, owner, status, config_json, created_at, idempotency_key)"
-                " VALUES (?, ?, ?, ?, ?, ?)",
-                (run_id, owner, Q, config_json, time.time(), idempotency_key),
-            )
+            with self._transaction() as conn:
+                conn.execute(
+                    "INSERT INTO runs (id, owner, status, config_json, created_at, "
+                    "idempotency_key) VALUES (?, ?, ?, ?, ?, ?)",
+                    (run_id, owner, Q, config_json, time.time(), idempotency_key),
+                )
+                add_usage(conn, owner, len(config_json))
         except sqlite3.IntegrityError:
             found = self.find_idempotent(owner, idempotency_key or "")
             assert found is not None
@@ -230,6 +233,19 @@ class Store:
             sql += " AND owner = ?"
             args.append(owner)
         return _run(self._conn().execute(sql, args).fetchone())
+
+    def states_of(self, run_ids: list[str]) -> dict[str, tuple[str, float]]:
+        """Run id -> (status, progress) of those of ``run_ids`` that exist."""
+        found: dict[str, tuple[str, float]] = {}
+        conn = self._conn()
+        for i in range(0, len(run_ids), 500):
+            chunk = run_ids[i : i + 500]
+            marks = ", ".join("?" for _ in chunk)
+            for run_id, status, progress in conn.execute(
+                f"SELECT id, status, progress FROM runs WHERE id IN ({marks})", chunk
+            ):
+                found[run_id] = (status, progress)
+        return found
 
     def list_runs(
         self,
@@ -298,23 +314,28 @@ class Store:
         self._write("UPDATE runs SET cancel_requested = 1 WHERE id = ? AND status = ?", (run_id, R))
         return self.get_run(run_id)
 
-    def claim_next(self) -> RunRow | None:
+    def claim_next(self, max_running: int | None = None) -> RunRow | None:
         """Mark the next queued run running (attempt + 1) and return it, or None.
 
-        The next run is chosen fairly between owners (:class:`server.fair_queue.FairQueue`).
+        The next run is chosen fairly between owners (:class:`server.fair_queue.FairQueue`)
+        among those with fewer than ``max_running`` runs running (when given).
         """
         with self._transaction() as conn:
-            heads = conn.execute(
-                "SELECT owner, MIN(seq) FROM runs WHERE status = ? GROUP BY owner", (Q,)
-            ).fetchall()
-            if not heads:
-                return None
             running = dict(
                 conn.execute(
                     "SELECT owner, COUNT(*) FROM runs WHERE status = ? GROUP BY owner", (R,)
                 ).fetchall()
             )
-            owner, seq = self._fair.pick({o: s for o, s in heads}, running)
+            heads = {
+                o: s
+                for o, s in conn.execute(
+                    "SELECT owner, MIN(seq) FROM runs WHERE status = ? GROUP BY owner", (Q,)
+                ).fetchall()
+                if max_running is None or running.get(o, 0) < max_running
+            }
+            if not heads:
+                return None
+            owner, seq = self._fair.pick(heads, running)
             conn.execute(
                 "UPDATE runs SET status = ?, attempt = attempt + 1, started_at = ?, "
                 "progress = 0, worker = NULL WHERE seq = ?",
@@ -374,13 +395,21 @@ class Store:
                 conn.execute(
                     "INSERT OR REPLACE INTO timeseries (run_id, npz) VALUES (?, ?)", (run_id, npz)
                 )
+            if cur.rowcount:
+                conn.execute(
+                    "INSERT INTO usage (owner, bytes) SELECT owner, ? FROM runs WHERE id = ? "
+                    "ON CONFLICT (owner) DO UPDATE SET bytes = bytes + excluded.bytes",
+                    (len(metrics_json or "") + len(npz or b""), run_id),
+                )
         return bool(cur.rowcount)
 
-    def requeue_run(self, run_id: str, attempt: int) -> bool:
-        """Put a running ``attempt`` back in the queue (its worker died)."""
+    def requeue_run(self, run_id: str, attempt: int, refund: bool = False) -> bool:
+        """Put a running ``attempt`` back in the queue (its worker died); ``refund`` gives
+        the attempt back (the worker died before it started the run)."""
         cur = self._write(
-            "UPDATE runs SET status = ?, progress = 0 WHERE id = ? AND attempt = ? AND status = ?",
-            (Q, run_id, attempt, R),
+            "UPDATE runs SET status = ?, progress = 0, attempt = attempt - ?, worker = NULL, "
+            "started_at = NULL WHERE id = ? AND attempt = ? AND status = ?",
+            (Q, int(refund), run_id, attempt, R),
         )
         return bool(cur.rowcount)
 
@@ -409,48 +438,3 @@ class Store:
             .fetchone()
         )
         return bytes(row[0]) if row else None
-
-    # --- sweeps -----------------------------------------------------------------------
-
-    def create_sweep(
-        self, owner: str, base_json: str, grid: dict | list, overrides: list[dict]
-    ) -> str:
-        """Insert a sweep (its base once) and one queued run per point's ``overrides``."""
-        sweep_id = "swp_" + uuid.uuid4().hex
-        now = time.time()
-        with self._transaction() as conn:
-            conn.execute(
-                "INSERT INTO sweeps (id, owner, created_at, base_json, grid_json, total)"
-                " VALUES (?, ?, ?, ?, ?, ?)",
-                (sweep_id, owner, now, base_json, json.dumps(grid), len(overrides)),
-            )
-            conn.executemany(
-                "INSERT INTO runs (id, owner, status, created_at, sweep_id, sweep_index, "
-                "overrides_json) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                [
-                    ("run_" + uuid.uuid4().hex, owner, Q, now, sweep_id, i, json.dumps(ov))
-                    for i, ov in enumerate(overrides)
-                ],
-            )
-        return sweep_id
-
-    def get_sweep(self, sweep_id: str, owner: str | None = None) -> SweepRow | None:
-        """The sweep row (only if ``owner`` owns it, when given)."""
-        sql = f"SELECT {_SWEEP} FROM sweeps WHERE id = ?"
-        args: list[Any] = [sweep_id]
-        if owner is not None:
-            sql += " AND owner = ?"
-            args.append(owner)
-        row = self._conn().execute(sql, args).fetchone()
-        return None if row is None else SweepRow(**dict(row))
-
-    def sweep_points(self, sweep_id: str) -> list[RunRow]:
-        """The run summaries of a sweep in grid order."""
-        rows = (
-            self._conn()
-            .execute(
-                f"SELECT {_SUMMARY} FROM runs WHERE sweep_id = ? ORDER BY sweep_index", (sweep_id,)
-            )
-            .fetchall()
-        )
-        return [RunRow(**dict(r)) for r in rows]

@@ -7,29 +7,29 @@ load. Showing one run (its config may be large), listing and time series stay in
 
 from __future__ import annotations
 
-import asyncio
-import json
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Response
 from fastapi.responses import StreamingResponse
 
+from ..auth import UNAUTHORIZED
 from ..cost import check_cost
-from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
-from ..limits import check_queue
+from ..deps import DispatcherDep, OwnerDep, PollerDep, QuotaDep, SettingsDep, StoreDep
+from ..limits import SUBMIT_LIMITS, check_queue
 from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
+from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import RunRow, Store
 from ..strict_json import StrictJsonRoute
 from ..timeseries import decimated, json_chunks
 from ..views import run_response, run_summary
 
-__all__ = ["router", "SSE_POLL_S"]
+__all__ = ["router"]
 
-router = APIRouter(prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute)
+router = APIRouter(
+    prefix="/v1/runs", tags=["runs"], route_class=StrictJsonRoute, responses=UNAUTHORIZED
+)
 
-SSE_POLL_S = 0.25
-SSE_HEARTBEAT_S = 15.0
 _NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"description": "No such run for this key."}}
 
 
@@ -47,7 +47,7 @@ def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
     responses={
         409: {"description": "Idempotency-Key reused with a different body."},
         422: {"description": "Invalid, or over this server's cost budget (the field named)."},
-        429: {"description": "This key has too much queued work; see Retry-After."},
+        **SUBMIT_LIMITS,
     },
 )
 async def submit_run(
@@ -55,28 +55,44 @@ async def submit_run(
     store: StoreDep,
     settings: SettingsDep,
     dispatcher: DispatcherDep,
+    quota: QuotaDep,
     owner: OwnerDep,
     idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200)] = None,
 ) -> Response:
-    """Queue one simulation. The same ``Idempotency-Key`` returns the same run."""
+    """Queue one simulation. The same ``Idempotency-Key`` returns the same run.
+
+    The answer states ``time_limit_s``: an attempt still running after it is stopped and
+    ends ``timed_out``."""
     check_cost(config, settings, [])
     config_json = config.model_dump_json()
     if idempotency_key is not None:
         existing = store.find_idempotent(owner, idempotency_key)
         if existing is not None:
-            return _replay(store, existing, config_json)
+            return _replay(store, existing, config_json, settings)
     check_queue(store.count_active(owner), 1, settings.max_queued_per_key)
+    quota.check(owner)
     row, created = store.create_run(owner, config_json, idempotency_key)
     if not created:
-        return _replay(store, row, config_json)
+        return _replay(store, row, config_json, settings)
     dispatcher.wake()
-    return run_response(store, row, config_json, 202, {"Location": f"/v1/runs/{row.id}"})
+    return _accepted(store, row, config_json, settings)
 
 
-def _replay(store: Store, row: RunRow, config_json: str) -> Response:
+def _accepted(store: Store, row: RunRow, config_json: str, settings: Settings) -> Response:
+    return run_response(
+        store,
+        row,
+        config_json,
+        202,
+        {"Location": f"/v1/runs/{row.id}"},
+        settings.max_run_seconds,
+    )
+
+
+def _replay(store: Store, row: RunRow, config_json: str, settings: Settings) -> Response:
     if row.config_json != config_json:
         raise HTTPException(409, "Idempotency-Key was already used with a different body")
-    return run_response(store, row, config_json, 202, {"Location": f"/v1/runs/{row.id}"})
+    return _accepted(store, row, config_json, settings)
 
 
 @router.get("", response_model=RunsPublic)
@@ -108,26 +124,43 @@ def list_runs(
 
 
 @router.get("/{run_id}", response_model=RunPublic, responses=_NOT_FOUND)
-def get_run(run_id: str, store: StoreDep, owner: OwnerDep) -> Response:
+def get_run(run_id: str, store: StoreDep, settings: SettingsDep, owner: OwnerDep) -> Response:
     """Status, progress, timestamps, error, config and (once finished) metrics of one run."""
-    return run_response(store, _owned_run(store, run_id, owner))
+    row = _owned_run(store, run_id, owner)
+    return run_response(store, row, time_limit_s=settings.max_run_seconds)
 
 
 @router.delete(
     "/{run_id}",
     response_model=RunPublic,
-    responses={**_NOT_FOUND, 409: {"description": "The run has already finished."}},
+    responses={
+        **_NOT_FOUND,
+        204: {"description": "The finished run was deleted with its data."},
+        409: {"description": "A finished sweep point: delete its sweep."},
+    },
 )
-def cancel_run(
-    run_id: str, store: StoreDep, dispatcher: DispatcherDep, owner: OwnerDep
+def delete_run(
+    run_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    dispatcher: DispatcherDep,
+    owner: OwnerDep,
 ) -> Response:
-    """Cancel: a queued run never starts; a running one stops within about a second."""
+    """Cancel an active run (a queued one never starts; a running one stops within about a
+    second); delete a finished one with its metrics and time series (204)."""
     row = _owned_run(store, run_id, owner)
     if row.status in FINAL:
-        raise HTTPException(409, f"run {run_id!r} already {row.status}")
+        if row.sweep_id is not None:
+            raise HTTPException(
+                409,
+                f"run {run_id!r} is a point of sweep {row.sweep_id!r}: delete the sweep "
+                f"(DELETE /v1/sweeps/{row.sweep_id})",
+            )
+        store.delete_run(run_id)
+        return Response(status_code=204)
     row = store.request_cancel(run_id) or row
     dispatcher.cancel(run_id)
-    return run_response(store, row)
+    return run_response(store, row, time_limit_s=settings.max_run_seconds)
 
 
 @router.get(
@@ -169,41 +202,18 @@ def get_timeseries(
             "content": {"text/event-stream": {}},
             "description": "progress events, then one state event.",
         },
+        429: {"description": "This key holds its limit of open event streams."},
     },
 )
-async def stream_events(run_id: str, store: StoreDep, owner: OwnerDep) -> StreamingResponse:
-    """Server-sent events: ``progress`` while queued or running, then the final ``state``."""
+async def stream_events(
+    run_id: str, store: StoreDep, poller: PollerDep, owner: OwnerDep
+) -> StreamingResponse:
+    """Server-sent events: ``progress`` while queued or running, then the final ``state``
+    (at most ``DDC_MAX_STREAMS_PER_KEY`` open streams per key: 429 above)."""
     _owned_run(store, run_id, owner)
+    poller.check(owner)
     return StreamingResponse(
-        _events(store, run_id),
+        poller.events(run_id, owner),
         media_type="text/event-stream",
         headers={"Cache-Control": "no-cache"},
     )
-
-
-async def _events(store: Store, run_id: str):
-    last = None
-    quiet_s = 0.0
-    while True:
-        row = store.get_run(run_id)
-        if row is None:
-            return
-        if row.status in FINAL:
-            yield _sse("state", run_summary(row).model_dump_json())
-            return
-        now = (row.status, round(row.progress, 4))
-        if now != last:
-            last, quiet_s = now, 0.0
-            yield _sse(
-                "progress",
-                json.dumps({"id": run_id, "status": row.status, "progress": row.progress}),
-            )
-        elif quiet_s >= SSE_HEARTBEAT_S:
-            quiet_s = 0.0
-            yield ": keep-alive\n\n"
-        await asyncio.sleep(SSE_POLL_S)
-        quiet_s += SSE_POLL_S
-
-
-def _sse(event: str, data: str) -> str:
-    return f"event: {event}\ndata: {data}\n\n"

@@ -1,7 +1,8 @@
 """``/v1/sweeps``: a grid or list of points over a base config, each point one run.
 
-Every point is validated and priced at submission; the base is stored once and each
-point's run keeps only its overrides.
+Every point is validated and priced at submission, against the base validated once
+(:class:`server.sweep_points.PointChecker`); the base is stored once and each point's run
+keeps only its overrides. ``DELETE`` cancels every point.
 """
 
 from __future__ import annotations
@@ -12,24 +13,30 @@ import math
 from datetime import UTC, datetime
 from typing import Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Response
+from fastapi.encoders import jsonable_encoder
+from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 
 from ddc_core.metrics import HEADLINE_METRICS
-from ddc_core.sweeps import apply_overrides, pareto_front
+from ddc_core.sweeps import pareto_front
 
+from ..auth import UNAUTHORIZED
 from ..cost import check_cost
-from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
-from ..limits import check_queue, limit_error
+from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
+from ..limits import SUBMIT_LIMITS, check_queue, limit_error
 from ..models import SweepCreate, SweepPoint, SweepPublic
 from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import Store, SweepRow
 from ..strict_json import StrictJsonRoute
+from ..sweep_points import PointChecker
 
 __all__ = ["router"]
 
-router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonRoute)
+router = APIRouter(
+    prefix="/v1/sweeps", tags=["sweeps"], route_class=StrictJsonRoute, responses=UNAUTHORIZED
+)
 
 
 def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]:
@@ -69,12 +76,14 @@ def _point_overrides(body: SweepCreate, max_points: int) -> list[dict[str, Any]]
     return overrides
 
 
-def _check_point(body: SweepCreate, overrides: dict[str, Any], settings: Settings) -> None:
+def _check_point(
+    body: SweepCreate, checker: PointChecker, overrides: dict[str, Any], settings: Settings
+) -> None:
     """Validate and price one point; its config is dropped again (only overrides are kept,
     so a sweep over a large base never holds every point's config at once)."""
     source = "points" if body.points is not None else "grid"
     try:
-        config = apply_overrides(body.base, overrides)
+        config = checker.config(overrides)
     except ValidationError as exc:
         first = exc.errors()[0]
         raise limit_error(
@@ -91,7 +100,7 @@ def _check_point(body: SweepCreate, overrides: dict[str, Any], settings: Setting
     response_model=SweepPublic,
     responses={
         422: {"description": "Invalid, or a point over this server's cost budget."},
-        429: {"description": "This key has too much queued work; see Retry-After."},
+        **SUBMIT_LIMITS,
     },
 )
 def submit_sweep(
@@ -99,14 +108,17 @@ def submit_sweep(
     store: StoreDep,
     settings: SettingsDep,
     dispatcher: DispatcherDep,
+    quota: QuotaDep,
     owner: OwnerDep,
 ) -> SweepPublic:
     """Queue every point of a sweep as its own run (at most ``max_sweep_points``)."""
     check_cost(body.base, settings, ["base"])
     points = _point_overrides(body, settings.max_sweep_points)
     check_queue(store.count_active(owner), len(points), settings.max_queued_per_key)
+    quota.check(owner)
+    checker = PointChecker(body.base)
     for overrides in points:
-        _check_point(body, overrides, settings)
+        _check_point(body, checker, overrides, settings)
     sweep_id = store.create_sweep(
         owner,
         body.base.model_dump_json(),
@@ -130,6 +142,29 @@ def get_sweep(sweep_id: str, store: StoreDep, owner: OwnerDep) -> SweepPublic:
     if sweep is None:
         raise HTTPException(404, f"sweep {sweep_id!r} not found")
     return _sweep_public(store, sweep)
+
+
+@router.delete(
+    "/{sweep_id}",
+    response_model=SweepPublic,
+    responses={
+        404: {"description": "No such sweep for this key."},
+        204: {"description": "Every point had finished: the sweep was deleted with its data."},
+    },
+)
+def delete_sweep(
+    sweep_id: str, store: StoreDep, dispatcher: DispatcherDep, owner: OwnerDep
+) -> Response:
+    """Cancel every active point (queued ones never start, running ones stop within about
+    a second); once every point has finished, delete the sweep and its runs' data (204)."""
+    sweep = store.get_sweep(sweep_id, owner)
+    if sweep is None:
+        raise HTTPException(404, f"sweep {sweep_id!r} not found")
+    if store.delete_sweep(sweep_id):
+        return Response(status_code=204)
+    for run_id in store.cancel_sweep(sweep_id):
+        dispatcher.cancel(run_id)
+    return JSONResponse(jsonable_encoder(_sweep_public(store, sweep)))
 
 
 def _sweep_public(store: Store, sweep: SweepRow) -> SweepPublic:

@@ -11,8 +11,9 @@ import ddc_core
 from ddc_core import ForceLevels, SimulationConfig
 from ddc_core.config import ControllerConfig
 
-from ..auth import known_owner
+from ..auth import UNAUTHORIZED, known_owner
 from ..deps import OwnerDep, SettingsDep, StoreDep
+from ..metrics import own_queue_depth
 from ..models import ForceLevelPublic, HealthPublic, LimitsPublic, SystemPublic
 
 __all__ = ["router", "controller_kinds"]
@@ -26,7 +27,7 @@ def controller_kinds() -> list[str]:
     return [model.model_fields["kind"].default for model in typing.get_args(union)]
 
 
-@router.get("/v1/system", response_model=SystemPublic)
+@router.get("/v1/system", response_model=SystemPublic, responses=UNAUTHORIZED)
 def get_system(settings: SettingsDep, owner: OwnerDep) -> SystemPublic:
     """The default system's force-level table, the default run config and the limits."""
     defaults = SimulationConfig()
@@ -53,7 +54,7 @@ def get_system(settings: SettingsDep, owner: OwnerDep) -> SystemPublic:
 @router.get("/v1/health", response_model=HealthPublic, response_model_exclude_none=True)
 async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -> HealthPublic:
     """Liveness for anyone; version, executor state and queue only with a valid key."""
-    if known_owner(request) is None:
+    if await known_owner(request) is None:
         return HealthPublic(status="ok")
     executor = request.app.state.executor
     counts = store.status_counts()
@@ -62,17 +63,22 @@ async def get_health(request: Request, store: StoreDep, settings: SettingsDep) -
         version=ddc_core.__version__,
         executor=settings.executor,
         executor_state=executor.state(),
-        workers=executor.capacity(),
+        workers=executor.live(),
         queued=counts["queued"],
         running=counts["running"],
     )
 
 
-@router.get("/metrics", response_class=Response, responses={200: {"content": {"text/plain": {}}}})
+@router.get(
+    "/metrics",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {}}}, **UNAUTHORIZED},
+)
 def get_metrics(request: Request, owner: OwnerDep) -> Response:
-    """Prometheus text format: runs by status, queue depth per key, durations, workers."""
+    """Prometheus text format: runs by status, durations, workers (all keys); the queue
+    depth of the calling key only."""
     from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-    return Response(
-        generate_latest(request.app.state.metrics.registry), media_type=CONTENT_TYPE_LATEST
-    )
+    text = generate_latest(request.app.state.metrics.registry)
+    text += own_queue_depth(request.app.state.store, owner)
+    return Response(text, media_type=CONTENT_TYPE_LATEST)

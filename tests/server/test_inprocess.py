@@ -3,6 +3,7 @@ with an executor whose runs end when the test says so (no worker processes, no s
 
 from __future__ import annotations
 
+import sqlite3
 import time
 
 import pytest
@@ -12,10 +13,10 @@ from pydantic import ValidationError
 from ddc_core import SimulationConfig, simulate
 from ddc_core.status import RunStatus
 from server.app import create_app
-from server.cost import estimate_cost
 from server.fair_queue import FairQueue
 from server.settings import Settings
 from server.status import ApiStatus, from_core_status
+from server.store import Store
 from server.worker import RunOutcome
 from tests.support.fake_executor import ControlledExecutor
 
@@ -120,19 +121,65 @@ def test_status_mapping_covers_every_final_core_status():
         from_core_status(RunStatus.RUNNING)
 
 
-def test_cost_estimates_follow_the_fields():
-    default = estimate_cost(SimulationConfig())
-    assert default.duration_s == 38 and default.plant_steps == pytest.approx(38_000)
-    assert default.controller_steps == pytest.approx(38_000) and default.solver_work == 0
-    de = estimate_cost(
-        SimulationConfig.model_validate(
-            {
-                "controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 9, "de_popsize": 4},
-                "duration_s": 1.0,
-            }
-        )
+def test_a_costly_run_is_refused_naming_the_field_and_the_wall_limit_stated(app_and_executor):
+    client, _ = app_and_executor
+    big = {
+        "system": {
+            "chamber_areas_m2": [0.02] * 6,
+            "chamber_directions": [1, -1] * 3,
+            "line_pressures_pa": [2e6, 8e6, 14e6, 18e6],
+        }
+    }
+    answer = client.post(
+        "/v1/runs",
+        headers=as_(client, "alice"),
+        json={**big, "controller": {"kind": "mpc1"}, "duration_s": 600},
     )
-    assert de.solver_work == pytest.approx(10 * (9 + 1) * 4 * 5 * 5)
+    assert answer.status_code == 422, answer.text
+    detail = answer.json()["detail"][0]
+    assert detail["loc"] == ["body", "system", "chamber_areas_m2"]
+    assert "4096 force levels" in detail["msg"] and detail["ctx"]["limit"] == 300
+    accepted = client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1})
+    assert accepted.status_code == 202 and accepted.json()["time_limit_s"] == 300
+
+
+def test_a_run_past_the_wall_limit_is_stopped_and_ends_timed_out(tmp_path, real_outcome):
+    executor = ControlledExecutor(slots=1)
+    settings = Settings(data_dir=tmp_path / "data", max_run_seconds=1)
+    with TestClient(create_app(settings, executor=executor)) as client:
+        run = client.post("/v1/runs", json={"duration_s": 1}).json()
+        assert run["time_limit_s"] == 1
+        executor.wait_jobs(1)
+        deadline = time.monotonic() + 10
+        while run["id"] not in executor.cancelled:  # the dispatcher's watch, within ~1 s
+            assert time.monotonic() < deadline, "never stopped"
+            time.sleep(0.01)
+        stopped = RunOutcome(RunStatus.CANCELLED, "cancelled", real_outcome.metrics_json, None)
+        executor.finish(run["id"], stopped)
+        deadline = time.monotonic() + 10
+        while (shown := client.get(f"/v1/runs/{run['id']}").json())["status"] != "timed_out":
+            assert time.monotonic() < deadline, shown
+            time.sleep(0.01)
+        assert "wall-clock limit of 1 s" in shown["error"] and shown["metrics"] is not None
+
+
+def test_no_key_takes_every_worker_while_another_key_waits(tmp_path, real_outcome):
+    executor = ControlledExecutor(slots=3)
+    keys = tmp_path / "keys.txt"
+    keys.write_text("\n".join(KEYS.values()) + "\n")
+    settings = Settings(data_dir=tmp_path / "data", api_keys=keys)
+    with TestClient(create_app(settings, executor=executor)) as client:
+        flood = [
+            client.post("/v1/runs", headers=as_(client, "alice"), json={"duration_s": 1}).json()
+            for _ in range(4)
+        ]
+        executor.wait_jobs(2)
+        late = client.post("/v1/runs", headers=as_(client, "bob"), json={"duration_s": 1}).json()
+        assert [j.run_id for j in executor.wait_jobs(3)] == [r["id"] for r in flood[:2]] + [
+            late["id"]
+        ]
+        executor.finish(flood[0]["id"], real_outcome)
+        assert executor.wait_jobs(4)[3].run_id == flood[2]["id"]
 
 
 def test_fair_queue_prefers_fewest_running_then_longest_unserved():
@@ -144,10 +191,10 @@ def test_fair_queue_prefers_fewest_running_then_longest_unserved():
 
 def test_settings_read_the_environment_and_flags_win(monkeypatch):
     monkeypatch.setenv("DDC_WORKERS", "3")
-    monkeypatch.setenv("DDC_MAX_SOLVER_WORK", "12345")
+    monkeypatch.setenv("DDC_MAX_RUN_SECONDS", "12.5")
     assert Settings.from_env().workers == 3
     assert Settings.from_env(workers=1).workers == 1
-    assert Settings.from_env().max_solver_work == 12345
+    assert Settings.from_env().max_run_seconds == 12.5
 
 
 def test_the_dask_connect_timeout_is_read_and_bounded(monkeypatch):
@@ -156,3 +203,90 @@ def test_the_dask_connect_timeout_is_read_and_bounded(monkeypatch):
     monkeypatch.setenv("DDC_DASK_CONNECT_TIMEOUT_S", "0")
     with pytest.raises(ValidationError, match="dask_connect_timeout_s"):
         Settings.from_env()
+
+
+def test_deleting_a_sweep_cancels_every_point(app_and_executor, real_outcome):
+    client, executor = app_and_executor
+    sweep = client.post(
+        "/v1/sweeps",
+        headers=as_(client, "alice"),
+        json={"base": {"duration_s": 1}, "grid": {"controller.w4": [0, 1, 2, 3]}},
+    ).json()
+    running = executor.wait_jobs(1)[0].run_id
+    assert client.delete(f"/v1/sweeps/{sweep['id']}", headers=as_(client, "bob")).status_code == 404
+    answer = client.delete(f"/v1/sweeps/{sweep['id']}", headers=as_(client, "alice")).json()
+    assert answer["counts"]["cancelled"] == 3 and answer["counts"]["running"] == 1
+    assert executor.cancelled == [running]
+    executor.finish(running, RunOutcome(RunStatus.CANCELLED, "cancelled", None, None))
+    shown = wait_status(client, running, "alice", "cancelled")
+    assert shown["cancel_requested"] and len(executor.jobs) == 1  # nothing else started
+
+
+def test_the_storage_quota_refuses_and_deleting_frees_the_bytes(tmp_path, real_outcome):
+    executor = ControlledExecutor(slots=1)
+    settings = Settings(data_dir=tmp_path / "data", storage_quota_bytes=3_000)
+    with TestClient(create_app(settings, executor=executor)) as client:
+        first = client.post("/v1/runs", json={"duration_s": 0.1}).json()
+        executor.finish(executor.wait_jobs(1)[0].run_id, real_outcome)
+        wait_status(client, first["id"], "alice", "succeeded")
+        used = client.app.state.store.owner_bytes("anonymous")
+        assert used > 3_000  # the config, metrics and series
+        refused = client.post("/v1/runs", json={"duration_s": 0.1})
+        assert refused.status_code == 507, refused.text
+        assert "quota of 3000 bytes" in refused.json()["detail"]
+        sweep = client.post("/v1/sweeps", json={"points": [{"controller.w4": 1}]})
+        assert sweep.status_code == 507
+        assert client.delete(f"/v1/runs/{first['id']}").status_code == 204
+        assert client.app.state.store.owner_bytes("anonymous") == 0
+        assert client.get(f"/v1/runs/{first['id']}").status_code == 404
+        again = client.post("/v1/runs", json={"duration_s": 0.1})
+        assert again.status_code == 202, again.text
+
+
+def test_a_finished_sweep_is_deleted_with_its_points(app_and_executor, real_outcome):
+    client, executor = app_and_executor
+    alice = as_(client, "alice")
+    sweep = client.post("/v1/sweeps", headers=alice, json={"points": [{"controller.w4": 1}]})
+    point = sweep.json()["points"][0]["run_id"]
+    executor.finish(executor.wait_jobs(1)[0].run_id, real_outcome)
+    wait_status(client, point, "alice", "succeeded")
+    assert client.delete(f"/v1/runs/{point}", headers=alice).status_code == 409
+    assert client.delete(f"/v1/sweeps/{sweep.json()['id']}", headers=alice).status_code == 204
+    assert client.get(f"/v1/runs/{point}", headers=alice).status_code == 404
+    assert client.get(f"/v1/sweeps/{sweep.json()['id']}", headers=alice).status_code == 404
+    assert client.app.state.store.timeseries_npz(point) is None
+
+
+def test_retention_deletes_what_finished_before_the_age(app_and_executor, real_outcome):
+    client, executor = app_and_executor
+    alice = as_(client, "alice")
+    run = client.post("/v1/runs", headers=alice, json={"duration_s": 0.1}).json()
+    executor.finish(executor.wait_jobs(1)[0].run_id, real_outcome)
+    wait_status(client, run["id"], "alice", "succeeded")
+    queued = client.post("/v1/runs", headers=alice, json={"duration_s": 0.1}).json()
+    store = client.app.state.store
+    assert store.delete_finished_before(time.time() - 3600) == 0  # finished just now
+    assert store.delete_finished_before(time.time() + 1) == 1
+    assert client.get(f"/v1/runs/{run['id']}", headers=alice).status_code == 404
+    assert client.get(f"/v1/runs/{queued['id']}", headers=alice).status_code == 200
+
+
+def test_the_usage_kept_per_key_equals_a_fresh_sum(tmp_path, real_outcome):
+    store = Store(tmp_path / "data" / "ddc.sqlite3")
+    run, _ = store.create_run("alice", '{"duration_s": 1}')
+    claimed = store.claim_next()
+    assert claimed is not None and claimed.id == run.id
+    store.finish_run(
+        run.id, 1, ApiStatus.SUCCEEDED, metrics_json=real_outcome.metrics_json, npz=b"x" * 999
+    )
+    sweep = store.create_sweep("alice", '{"duration_s": 1}', {"controller.w4": [1, 2]}, [{}, {}])
+    store.create_run("bob", "{}")
+    kept = {o: store.owner_bytes(o) for o in ("alice", "bob")}
+    with sqlite3.connect(tmp_path / "data" / "ddc.sqlite3") as conn:
+        conn.execute("DELETE FROM usage")
+    assert {o: Store(tmp_path / "data" / "ddc.sqlite3").owner_bytes(o) for o in kept} == kept
+    assert kept["alice"] > 999 + len(real_outcome.metrics_json or "")
+    store.request_cancel(store.sweep_points(sweep)[0].id)
+    store.request_cancel(store.sweep_points(sweep)[1].id)
+    assert store.delete_sweep(sweep) and store.delete_run(run.id)
+    assert store.owner_bytes("alice") == 0
