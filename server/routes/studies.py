@@ -22,8 +22,8 @@ from ddc_core.study.spec import StudySpec
 from ddc_core.sweeps import apply_overrides
 
 from ..cost import check_cost
-from ..deps import DispatcherDep, OwnerDep, SettingsDep, StoreDep
-from ..limits import check_queue, limit_error
+from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
+from ..limits import SUBMIT_LIMITS, check_queue, limit_error
 from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import Store, SweepRow
@@ -102,7 +102,7 @@ def _priced_runs(spec: StudySpec, settings: Settings) -> list[dict[str, Any]]:
     response_model=StudyPublic,
     responses={
         422: {"description": "Invalid, too many runs, or a run over the cost budget."},
-        429: {"description": "This key has too much queued work; see Retry-After."},
+        **SUBMIT_LIMITS,
     },
 )
 def submit_study(
@@ -110,6 +110,7 @@ def submit_study(
     store: StoreDep,
     settings: SettingsDep,
     dispatcher: DispatcherDep,
+    quota: QuotaDep,
     owner: OwnerDep,
 ) -> StudyPublic:
     """Queue every draw x controller of a study (at most ``max_sweep_points`` runs)."""
@@ -123,6 +124,7 @@ def submit_study(
             settings.max_sweep_points,
         )
     check_queue(store.count_active(owner), body.run_count, settings.max_queued_per_key)
+    quota.check(owner)
     points = _priced_runs(body, settings)
     study_id = store.create_sweep(
         owner,

@@ -18,6 +18,7 @@ from server.settings import Settings
 from server.status import ApiStatus, from_core_status
 from server.store import Store
 from server.worker import RunOutcome
+from tests.study.conftest import TINY
 from tests.support.fake_executor import ControlledExecutor
 
 KEYS = {"alice": "key-alice-in", "bob": "key-bob-in"}
@@ -236,6 +237,8 @@ def test_the_storage_quota_refuses_and_deleting_frees_the_bytes(tmp_path, real_o
         assert "quota of 3000 bytes" in refused.json()["detail"]
         sweep = client.post("/v1/sweeps", json={"points": [{"controller.w4": 1}]})
         assert sweep.status_code == 507
+        study = client.post("/v1/studies", json=TINY)
+        assert study.status_code == 507, study.text
         assert client.delete(f"/v1/runs/{first['id']}").status_code == 204
         assert client.app.state.store.owner_bytes("anonymous") == 0
         assert client.get(f"/v1/runs/{first['id']}").status_code == 404
