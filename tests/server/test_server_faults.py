@@ -108,7 +108,7 @@ def test_graceful_stop_requeues_the_running_run(tmp_path):
         run_id = client.post("/v1/runs", json=RUN).json()["id"]
         running = wait_run(client, run_id, until=("running",), check=lambda r: r["worker"])
         server.stop()
-        assert server.process.returncode in (0, -15)
+        assert server.process.returncode == 143  # 128 + SIGTERM, as shells expect
         assert wait_gone(worker_pid(running), timeout_s=5)
     with (
         ServerProcess(data, ["--workers", "1"]) as again,
