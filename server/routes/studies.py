@@ -21,6 +21,7 @@ from ddc_core.config import SimulationConfig
 from ddc_core.study.spec import StudySpec
 from ddc_core.sweeps import apply_overrides
 
+from ..auth import UNAUTHORIZED
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
 from ..limits import SUBMIT_LIMITS, check_queue, limit_error
@@ -31,7 +32,9 @@ from ..strict_json import StrictJsonRoute
 
 __all__ = ["router"]
 
-router = APIRouter(prefix="/v1/studies", tags=["studies"], route_class=StrictJsonRoute)
+router = APIRouter(
+    prefix="/v1/studies", tags=["studies"], route_class=StrictJsonRoute, responses=UNAUTHORIZED
+)
 _FIGURES = ("p_used_kw", "e_mse_mm2", "e_max_mm", "n_shift")
 
 
