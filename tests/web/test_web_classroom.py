@@ -94,7 +94,9 @@ def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, c
         page.get_by_text(f"in effect: {kind}").first.wait_for(timeout=30000)
         wait_until(lambda: session.scene is not None, 60, "scene built")
         for text in ("e_rms", "in effect:", "tracking error e = x_ref - x", "Speed"):
-            assert in_viewport(page, page.get_by_text(text).first, 768), text
+            shown = page.get_by_text(text).first
+            shown.wait_for(timeout=30000)  # the charts' notes come after the first readout
+            assert in_viewport(page, shown, 768), text
         controls = page.evaluate(_VISIBLE_CONTROLS)
         labels = {c[1] for c in controls if c[0] == "LABEL"}
         expected = {
