@@ -21,12 +21,14 @@ import ddc_core
 
 from .allow import AllowAllMethods
 from .auth import load_keys
+from .class_store import ClassStore
 from .dispatcher import Dispatcher
 from .docs import add_offline_docs
 from .executors import JobExecutor, make_executor
 from .limits import BodySizeLimit
 from .metrics import ServerMetrics
-from .routes import runs_router, studies_router, sweeps_router, system_router
+from .roles import roster_of
+from .routes import runs_router, studies_router, sweeps_router, system_router, tries_router
 from .settings import Settings
 from .store import Store
 from .strict_json import json_safe
@@ -106,10 +108,11 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     app.state.settings, app.state.keys = settings, keys
     app.state.store, app.state.executor = store, executor
     app.state.dispatcher, app.state.metrics = dispatcher, metrics
+    app.state.roster, app.state.class_store = roster_of(settings.api_keys, keys), ClassStore(store)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)
-    for router in (runs_router, sweeps_router, studies_router, system_router):
+    for router in (runs_router, sweeps_router, studies_router, system_router, tries_router):
         app.include_router(router)
     add_offline_docs(app)
     return app

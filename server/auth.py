@@ -1,6 +1,7 @@
 """API keys: ``DDC_API_KEYS`` names a file of keys; each key sees only its own work.
 
 The file holds one key per line; blank lines and lines starting with ``#`` are skipped.
+A key may be followed by its role and a display name (:mod:`server.roles`).
 The store keeps a short hash of the key as the owner, never the key itself. Without a
 key file every request acts as the single owner ``anonymous``.
 """
@@ -22,8 +23,9 @@ def load_keys(path: Path | None) -> dict[str, str] | None:
     """Map each key in ``path`` to its owner id; None when no file is set."""
     if path is None:
         return None
-    keys = [line.strip() for line in Path(path).read_text().splitlines()]
-    keys = [k for k in keys if k and not k.startswith("#")]
+    from .roles import read_key_file
+
+    keys = [entry.key for entry in read_key_file(path)]
     if not keys:
         raise ValueError(f"DDC_API_KEYS: {path} holds no keys")
     return {k: "key_" + hashlib.sha256(k.encode()).hexdigest()[:16] for k in keys}
