@@ -40,6 +40,7 @@ from .panels import ControlPanel
 from .readouts import LivePanel, PlotsPanel
 from .runs import RunsClient, RunsPoller
 from .runs_panel import RunsPanel
+from .saved_tries import SavedTries
 from .scene import DdcScene
 from .trials import TrialTracker
 from .viser_private import element_uuid
@@ -171,6 +172,7 @@ class DashboardSession:
         self.frame_times: deque[float] = deque(maxlen=600)
         self.latencies_s: deque[float] = deque(maxlen=200)
         self.trials = TrialTracker()
+        self.saved = SavedTries(runs_client.api_url) if runs_client is not None else None
         self._values_of: dict[int, ControlValues] = {0: ControlValues()}
         self._step_pending = False
         self._requested_at: dict[int, float] = {}
@@ -367,6 +369,8 @@ class DashboardSession:
         if threading.current_thread() is not self._thread:
             self._thread.join(timeout=5)
         self.runs.close()
+        if self.saved is not None:
+            self.saved.close()
 
     def end_idle(self, idle_timeout_s: float) -> None:
         """End the session after ``idle_timeout_s`` without input; the tab says so."""
@@ -465,7 +469,9 @@ class DashboardSession:
                 self.trials.observe(frame, history, values, (reference.t0_s, reference.period_s))
                 self.live.update_error(frame, history, list(self.simulation.spans))
                 self.plots.update(history)
-                if len(self.trials.trials) != n_trials:
+                key = self.runs.key if self.runs.keys_required else None
+                loaded = self.saved is not None and self.saved.sync(key, self.trials, n_trials)
+                if loaded or len(self.trials.trials) != n_trials:
                     self.tries.show(self.trials.trials)
             current = self.trials.current()
             since = f"since t = {self.trials.since_s:.1f} s ({self.trials.reason})"

@@ -197,6 +197,12 @@ class TrialTracker:
             n_shift=self._shifts - self._start_shifts,
         )
 
+    def prepend(self, earlier: list[Trial]) -> None:
+        """Put ``earlier`` tries (kept by the job API) before this session's ones; all
+        are numbered anew."""
+        tries = [*earlier, *self.trials][-MAX_TRIALS:]
+        self.trials = [replace(t, number=i) for i, t in enumerate(tries, start=1)]
+
     def _finish(self, whole: bool = False) -> None:
         if self._config is not None and self.duration_s >= MIN_TRIAL_S and self._n:
             trial = self.current()

@@ -1,0 +1,91 @@
+"""A student's dashboard tries are kept by the job API: a new tab with the same key gets
+them back; another student's tab does not (real ``ddc serve`` with keys, its dashboard
+sidecar, headless websocket clients)."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+import pytest
+
+from tests.support.dashboard_probe import ProbeClient
+from tests.support.server_process import ServerProcess, free_port
+
+pytestmark = pytest.mark.slow  # a real job API with keys and its dashboard
+
+KEY_A, KEY_B = "key-ada-0123456789", "key-bo-9876543210"
+TABLE_HEAD = "| # | settings | span s |"
+
+
+def _tries(server, key):
+    answer = httpx.get(f"{server.url}/v1/tries", headers={"Authorization": f"Bearer {key}"})
+    return answer.raise_for_status().json()
+
+
+def _tab(port, key):
+    probe = ProbeClient(f"ws://127.0.0.1:{port}")
+    probe.wait_for_gui("Submit run", timeout_s=60)
+    probe.wait_for_markdown("enter your API key", timeout_s=30)
+    probe.set_value("API key", key)
+    probe.set_value("Use key", True)
+    probe.wait_for_markdown(f"key accepted (ending `{key[-4:]}`)")
+    return probe
+
+
+@pytest.fixture(scope="module")
+def serve(tmp_path_factory):
+    root = tmp_path_factory.mktemp("saved")
+    keys = root / "keys.txt"
+    keys.write_text(f"{KEY_A} student Ada\n{KEY_B} student Bo\nkey-lee lecturer Lee\n")
+    port = free_port()
+    server = ServerProcess(
+        root / "data",
+        args=["--dashboard-port", str(port), "--workers", "1"],
+        env={"DDC_API_KEYS": str(keys)},
+    )
+    server.start(timeout_s=300)
+    try:
+        yield server, port
+    finally:
+        server.stop()
+
+
+def _finish_a_try(probe, server, key) -> list[dict]:
+    """Change W4 now and then until the API holds a try of ``key`` (a change of settings
+    ends the try under way, kept from 2 s of simulated time); the key's tries."""
+    deadline, w4 = time.monotonic() + 120, 1.0
+    while not (kept := _tries(server, key)):
+        assert time.monotonic() < deadline, "no try reached the job API"
+        time.sleep(3.0)
+        probe.set_value("W4 slider", w4)
+        w4 = 2.0 if w4 == 1.0 else 1.0
+    return kept
+
+
+def _rows(table: str) -> list[str]:
+    return [line for line in table.splitlines() if line.startswith("| ") and "#" not in line]
+
+
+def test_a_try_survives_a_new_tab_and_stays_with_its_key(serve):
+    server, port = serve
+    first = _tab(port, KEY_A)
+    try:
+        kept = _finish_a_try(first, server, KEY_A)
+        assert kept[0]["settings"]["controller"] == "PID+FSA"
+        assert kept[0]["end_s"] - kept[0]["start_s"] >= 2.0
+    finally:
+        first.close()
+    again = _tab(port, KEY_A)  # a reload: a new session with the same key
+    other = _tab(port, KEY_B)
+    try:
+        table = again.wait_for_markdown(TABLE_HEAD, timeout_s=30)
+        assert f"| {kept[0]['e_rms_mm']:.2f} |" in table
+        mine = _finish_a_try(other, server, KEY_B)
+        assert [t["id"] for t in mine] == [mine[0]["id"]]
+        # Bo's table holds Bo's tries only (one, or two if a second ended meanwhile).
+        rows = _rows(other.wait_for_markdown(TABLE_HEAD, timeout_s=30))
+        assert 1 <= len(rows) == len(_tries(server, KEY_B)), rows
+    finally:
+        again.close()
+        other.close()
