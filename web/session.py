@@ -30,6 +30,7 @@ from ddc_core.config import SimulationConfig, SystemConfig
 from ddc_core.errors import format_validation_error
 
 from .bridge import ClientBridge
+from .class_panel import ClassFeed, ClassPanel
 from .controls import ControlValues, config_from_controls
 from .export import last_loop, recent, trials_csv, trials_json, window_csv, window_json
 from .geometry import CylinderLayout, framed_camera
@@ -69,6 +70,7 @@ TAB_ICONS = (
     ("Tries", viser.Icon.LIST),
     ("Runs", viser.Icon.SEND),
     ("Lab", viser.Icon.INFO_CIRCLE),
+    ("Class", viser.Icon.USERS),
 )
 PANEL_WIDTH_PX = 420.0
 # The charts show the last CHART_WINDOW_S; the session keeps KEPT_WINDOW_S of samples,
@@ -203,6 +205,9 @@ class DashboardSession:
                 )
             with tabs.add_tab("Lab", icons["Lab"]):
                 self.lab = LabPanel(gui, self._apply_preset, self._export_window)
+            with tabs.add_tab("Class", icons["Class"]):
+                feed = ClassFeed(runs_client.api_url) if runs_client is not None else None
+                self.class_panel = ClassPanel(gui, feed, self.touch, self._send_file)
             self.bridge = ClientBridge(
                 gui,
                 self._on_info,
@@ -371,6 +376,11 @@ class DashboardSession:
         self.runs.close()
         if self.saved is not None:
             self.saved.close()
+        if self.class_panel.feed is not None:
+            self.class_panel.feed.stop()
+
+    def _send_file(self, name: str, content: bytes) -> None:
+        self.client.send_file_download(name, content, save_immediately=True)
 
     def end_idle(self, idle_timeout_s: float) -> None:
         """End the session after ``idle_timeout_s`` without input; the tab says so."""
@@ -471,6 +481,7 @@ class DashboardSession:
                 self.plots.update(history)
                 key = self.runs.key if self.runs.keys_required else None
                 loaded = self.saved is not None and self.saved.sync(key, self.trials, n_trials)
+                self.class_panel.refresh(key)
                 if loaded or len(self.trials.trials) != n_trials:
                     self.tries.show(self.trials.trials)
             current = self.trials.current()

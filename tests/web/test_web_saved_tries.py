@@ -9,7 +9,7 @@ import time
 import httpx
 import pytest
 
-from tests.support.dashboard_probe import ProbeClient
+from tests.support.dashboard_probe import ProbeClient, wait_until
 from tests.support.server_process import ServerProcess, free_port
 
 pytestmark = pytest.mark.slow  # a real job API with keys and its dashboard
@@ -64,7 +64,8 @@ def _finish_a_try(probe, server, key) -> list[dict]:
 
 
 def _rows(table: str) -> list[str]:
-    return [line for line in table.splitlines() if line.startswith("| ") and "#" not in line]
+    """The data rows of a Markdown table (its header row left out)."""
+    return [line for line in table.splitlines() if line.startswith("| ")][1:]
 
 
 def test_a_try_survives_a_new_tab_and_stays_with_its_key(serve):
@@ -84,8 +85,44 @@ def test_a_try_survives_a_new_tab_and_stays_with_its_key(serve):
         mine = _finish_a_try(other, server, KEY_B)
         assert [t["id"] for t in mine] == [mine[0]["id"]]
         # Bo's table holds Bo's tries only (one, or two if a second ended meanwhile).
-        rows = _rows(other.wait_for_markdown(TABLE_HEAD, timeout_s=30))
-        assert 1 <= len(rows) == len(_tries(server, KEY_B)), rows
+        other.wait_for_markdown(TABLE_HEAD, timeout_s=30)
+        wait_until(
+            lambda: len(_rows(other.markdown_containing(TABLE_HEAD))) == len(_tries(server, KEY_B)),
+            what="Bo's table and Bo's kept tries alike",
+        )
+        _lecturer_sees_the_class(port, again, server)
     finally:
         again.close()
         other.close()
+
+
+def _lecturer_sees_the_class(port, student, server):
+    """The lecturer's Class tab: every try by name, none in projector mode, a challenge
+    that the student's Class tab then ranks."""
+    n = len(_tries(server, KEY_A)) + len(_tries(server, KEY_B))
+    lee = _tab(port, "key-lee")
+    try:
+        wait_until(
+            lambda: len(_rows(lee.markdown_containing("| student | controller |") or "")) == n,
+            what="the class table with every try",
+        )
+        table = lee.markdown_containing("| student | controller |")
+        assert "| Ada |" in table and "| Bo |" in table
+        lee.set_value("Projector mode (hide names)", True)
+        shown = lee.wait_for_markdown("| # | controller |")
+        assert "Ada" not in shown and "Bo" not in shown and len(_rows(shown)) == n
+        lee.set_value("Challenge plant", "ideal")
+        lee.set_value("Challenge e_max (mm)", 1000.0)
+        lee.set_value("Challenge: whole loops only", False)
+        lee.wait_for_gui("Challenge")
+        wait_until(lambda: lee.set_value("Challenge", "Set") and _challenge(server)["challenge"])
+        assert f"{n} tries meet it" in lee.wait_for_markdown("**Challenge:** ideal plant")
+        assert "your rank: " in student.wait_for_markdown(f"{n} tries meet it", timeout_s=30)
+        assert "none of your tries" not in student.markdown_containing(f"{n} tries meet it")
+    finally:
+        lee.close()
+
+
+def _challenge(server):
+    answer = httpx.get(f"{server.url}/v1/challenge", headers={"Authorization": f"Bearer {KEY_A}"})
+    return answer.raise_for_status().json()
