@@ -14,6 +14,7 @@ controller family; projector mode hides the names in the table.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,10 +24,16 @@ import httpx
 import numpy as np
 import viser
 
-__all__ = ["ClassFeed", "ClassPanel", "ClassView", "class_table", "FAMILIES"]
+from ddc_core.reproduce.paper_data import TABLE3
+
+__all__ = ["ClassFeed", "ClassPanel", "ClassView", "class_table", "chart_data", "FAMILIES", "STARS"]
 
 FAMILIES = ("PID+FSA", "MPC1", "MPC2")
-_COLOURS = ("#1f77b4", "#d62728", "#2ca02c")
+_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#000000")
+# The paper's starred settings (Table 3 of "Energy Optimal Tracking Control with
+# Discrete Fluid Power Systems using Model Predictive Control", hydraulic plant): the
+# chart's references, at (e_rms mm, P_used kW); the table gives the mean squared error.
+STARS = tuple((math.sqrt(row[5]), row[4]) for row in TABLE3 if row[8])
 SORTS = {"P_used": "p_used_kw", "e_rms": "e_rms_mm", "e_max": "e_max_mm", "N_shift": "n_shift"}
 _TABLE_ROWS = 40
 
@@ -112,6 +119,20 @@ class ClassFeed:
             self._wake.clear()
 
 
+def chart_data(tries: list[dict]) -> tuple[np.ndarray, ...]:
+    """The chart's (e_rms, then P_used of each family and of the paper's stars; NaN
+    where a point belongs to another series), in order of e_rms."""
+    points = [
+        (t["e_rms_mm"], FAMILIES.index(t["settings"]["controller"]), t["p_used_kw"]) for t in tries
+    ]
+    points += [(x, len(FAMILIES), y) for x, y in STARS]
+    points.sort()
+    ys = np.full((len(FAMILIES) + 1, len(points)), np.nan)
+    for i, (_, series, y) in enumerate(points):
+        ys[series, i] = y
+    return (np.array([x for x, _, _ in points]), *ys)
+
+
 def challenge_text(status: dict) -> str:
     """The challenge and the reader's standing, in Markdown."""
     c = status.get("challenge")
@@ -190,10 +211,10 @@ class ClassPanel:
                     "width": 0,
                     "points": {"show": True, "size": 8, "fill": colour},
                 }
-                for name, colour in zip(FAMILIES, _COLOURS, strict=True)
+                for name, colour in zip((*FAMILIES, "paper *"), _COLOURS, strict=True)
             )
             self.chart = gui.add_uplot(
-                (empty,) + (empty,) * len(FAMILIES),
+                (empty,) + (empty,) * (len(FAMILIES) + 1),
                 series,
                 title="class: energy against error",
                 scales={"x": {"time": False}},
@@ -236,16 +257,7 @@ class ClassPanel:
         if not view.lecturer:
             return
         tries = list(view.tries)
-        ordered = sorted(tries, key=lambda t: t["e_rms_mm"])
-        x = np.array([t["e_rms_mm"] for t in ordered] or [0.0])
-        ys = tuple(
-            np.array(
-                [t["p_used_kw"] if t["settings"]["controller"] == f else np.nan for t in ordered]
-                or [np.nan]
-            )
-            for f in FAMILIES
-        )
-        self.chart.data = (x, *ys)
+        self.chart.data = chart_data(tries)
         projector = self.projector.value
         self.table.content = class_table(tries, self.sort.value, projector)
         self.ranking.content = "**Ranking** (tries that meet the challenge)\n\n" + class_table(

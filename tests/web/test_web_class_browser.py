@@ -62,7 +62,9 @@ def test_the_lecturer_sees_three_students_tries(dashboard, tmp_path):
                     page.get_by_role("cell", name=name, exact=True).first.wait_for(timeout=10000)
                 tries = _class_tries(server)
                 chart = session.class_panel.chart.data
-                assert np.count_nonzero(np.isfinite(np.stack(chart[1:]))) >= len(tries) >= 3
+                pid, stars = chart[1], chart[-1]  # the students tune PID+FSA here
+                assert np.count_nonzero(np.isfinite(pid)) >= len(STUDENTS) and len(tries) >= 3
+                assert np.count_nonzero(np.isfinite(stars)) == 3  # the paper's starred points
                 input_of(page, session.class_panel.projector).check()
                 wait_until(
                     lambda: page.get_by_role("cell", name="Ada", exact=True).count() == 0,
