@@ -21,7 +21,9 @@ class TrySettings(_Strict):
 
     controller: Controller
     plant: Plant
-    trajectory: str = Field(min_length=1, max_length=64)
+    # A name as the dashboard's trajectory menu shows it; no character a spreadsheet
+    # would read as the start of a formula (the CSV export carries it).
+    trajectory: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][\w .,()+-]*$")
     w1: float = Field(0.0, ge=0, le=1e9, description="MPC1 weight, m^-2")
     delta_mm: float = Field(3.0, ge=0, le=1e3, description="MPC2 error band, mm")
     sample_time_s: float = Field(0.1, gt=0, le=10, description="MPC sample time, s")

@@ -112,6 +112,11 @@ def test_bad_try_is_422_naming_the_field(server):
         answer = bo.post("/v1/tries", json={**a_try(), "e_max_mm": -1})
         assert answer.status_code == 422
         assert answer.json()["detail"][0]["loc"][-1] == "e_max_mm"
+        formula = a_try()
+        formula["settings"]["trajectory"] = "=HYPERLINK(0)"
+        answer = bo.post("/v1/tries", json=formula)
+        assert answer.status_code == 422
+        assert answer.json()["detail"][0]["loc"][-1] == "trajectory"
         answer = bo.put("/v1/tries", json=a_try())
         assert answer.status_code == 405
 
