@@ -1,12 +1,15 @@
 """Tries and the challenge in the server's SQLite file, beside the runs.
 
 Each key keeps its last :data:`MAX_TRIES_PER_OWNER` tries (the oldest go first), so one
-key cannot fill the disk. There is at most one challenge, set by a lecturer.
+key cannot fill the disk. There is at most one challenge, set by a lecturer. Every
+dashboard session reads the class's standing every few seconds, so the tries are parsed
+once and kept in memory until the next write (this process is the only writer).
 """
 
 from __future__ import annotations
 
 import json
+import threading
 import time
 import uuid
 
@@ -38,6 +41,8 @@ class ClassStore:
 
     def __init__(self, store: Store):
         self.store = store
+        self._cache: list[tuple[str, TryPublic]] | None = None
+        self._cache_lock = threading.Lock()
         with store._write_lock:
             store._conn().executescript(_SCHEMA)
 
@@ -45,7 +50,8 @@ class ClassStore:
         """Store ``entry`` for ``owner``; drop that owner's tries beyond the cap."""
         stored = TryPublic(id="try_" + uuid.uuid4().hex, created_at=time.time(), **dict(entry))
         body = entry.model_dump_json()
-        with self.store._transaction() as conn:
+        with self._cache_lock, self.store._transaction() as conn:
+            self._cache = None
             conn.execute(
                 "INSERT INTO tries (id, owner, created_at, try_json) VALUES (?, ?, ?, ?)",
                 (stored.id, owner, stored.created_at, body),
@@ -59,11 +65,15 @@ class ClassStore:
 
     def tries(self, owner: str | None = None) -> list[tuple[str, TryPublic]]:
         """(owner, try) of ``owner`` (None: everyone), oldest first."""
-        sql = "SELECT id, owner, created_at, try_json FROM tries"
-        args: tuple = ()
-        if owner is not None:
-            sql, args = sql + " WHERE owner = ?", (owner,)
-        rows = self.store._conn().execute(sql + " ORDER BY seq", args).fetchall()
+        with self._cache_lock:
+            if self._cache is None:
+                self._cache = self._read()
+            every = self._cache
+        return every if owner is None else [pair for pair in every if pair[0] == owner]
+
+    def _read(self) -> list[tuple[str, TryPublic]]:
+        sql = "SELECT id, owner, created_at, try_json FROM tries ORDER BY seq"
+        rows = self.store._conn().execute(sql).fetchall()
         return [
             (
                 row["owner"],
