@@ -22,6 +22,7 @@ import ddc_core
 
 from .allow import AllowAllMethods
 from .auth import legacy_owner_ids, load_keys, server_secret
+from .class_store import ClassStore
 from .data_lock import DataDirLock
 from .dispatcher import Dispatcher
 from .docs import add_offline_docs
@@ -30,7 +31,8 @@ from .frame_headers import NoFraming
 from .limits import BodySizeLimit
 from .metrics import ServerMetrics
 from .quota import StorageQuota
-from .routes import runs_router, studies_router, sweeps_router, system_router
+from .roles import roster_of
+from .routes import runs_router, studies_router, sweeps_router, system_router, tries_router
 from .settings import Settings
 from .store import Store
 from .streams import RunPoller
@@ -127,11 +129,12 @@ def create_app(settings: Settings | None = None, executor: JobExecutor | None = 
     app.state.dispatcher, app.state.metrics = dispatcher, metrics
     app.state.quota = StorageQuota(store, settings.storage_quota_bytes)
     app.state.poller = poller = RunPoller(store, settings.max_streams_per_key)
+    app.state.roster, app.state.class_store = roster_of(settings.api_keys, keys), ClassStore(store)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowAllMethods, routes_app=app)
     app.add_middleware(NoFraming)
-    for router in (runs_router, sweeps_router, studies_router, system_router):
+    for router in (runs_router, sweeps_router, studies_router, system_router, tries_router):
         app.include_router(router)
     add_offline_docs(app)
     return app

@@ -5,7 +5,8 @@ A key file that others may read is loudly warned about at start. The store keeps
 keyed hash of each key as its owner id (HMAC-SHA256 with the server's secret, a random
 file ``server.secret`` in the data dir made on first start), never the key itself, so
 an owner id seen in a log or a backup cannot be checked against guessed keys without
-the secret. Without a key file every request acts as the single owner ``anonymous``.
+the secret. Without a key file every request acts as the single owner ``anonymous``. A key may be
+followed by its role and a display name (:mod:`server.roles`).
 
 The bearer scheme is declared with FastAPI's :class:`~fastapi.security.HTTPBearer`, so
 the OpenAPI document carries it and ``/docs`` offers "Authorize".
@@ -71,8 +72,9 @@ def _read_keys(path: Path) -> list[str]:
             mode & 0o777,
             path,
         )
-    keys = [line.strip() for line in path.read_text().splitlines()]
-    keys = [k for k in keys if k and not k.startswith("#")]
+    from .roles import read_key_file
+
+    keys = [entry.key for entry in read_key_file(path)]
     if not keys:
         raise ValueError(f"DDC_API_KEYS: {path} holds no keys")
     return keys
