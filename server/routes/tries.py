@@ -7,6 +7,7 @@ from typing import Any
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
+from ..auth import UNAUTHORIZED
 from ..class_models import Challenge, ChallengeStatus, ClassTryPublic, TryIn, TryPublic
 from ..class_store import ClassStore
 from ..deps import OwnerDep
@@ -16,7 +17,7 @@ from ..strict_json import StrictJsonRoute
 
 __all__ = ["router"]
 
-router = APIRouter(tags=["class"], route_class=StrictJsonRoute)
+router = APIRouter(tags=["class"], route_class=StrictJsonRoute, responses=UNAUTHORIZED)
 _LECTURER: dict[int | str, dict[str, Any]] = {
     403: {"description": "Not a lecturer key (or no key file, so no lecturer)."}
 }
