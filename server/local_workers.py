@@ -57,6 +57,7 @@ class _Slot:
         self.killed_for_cancel = False
         self.process: Any = None
         self._lock = threading.Lock()
+        self._spawned = threading.Event()  # the first spawn is over (or was skipped)
         self.thread = threading.Thread(target=self._serve, name=f"ddc-slot-{index}", daemon=True)
 
     def _spawn(self) -> None:
@@ -75,7 +76,12 @@ class _Slot:
         self.conn = parent
 
     def _serve(self) -> None:
-        self._spawn()
+        try:
+            if self.owner.closed:
+                return
+            self._spawn()
+        finally:
+            self._spawned.set()
         while not self.owner.closed:
             item = self.jobs.get()
             if item is None:
@@ -186,6 +192,9 @@ class _Slot:
 
     def stop(self) -> None:
         self.jobs.put(None)
+        # A process half started when the server exits leaves its child reading
+        # preparation data from a closed pipe (a traceback on stderr): let it finish.
+        self._spawned.wait(timeout=30)
         if self.process is not None and self.process.is_alive():
             self.process.kill()
             self.process.join(timeout=5)

@@ -152,3 +152,16 @@ def test_a_second_server_on_one_data_dir_exits_2_naming_the_holder(tmp_path):
         assert httpx.get(first.url + "/v1/health").status_code == 200
     again = ServerProcess(tmp_path / "data", ["--workers", "1"]).start()  # released at exit
     again.stop()
+
+
+def test_workers_shut_down_while_starting_leave_no_traceback(tmp_path):
+    # A server that fails right after creating its pool (a busy dashboard port) shuts the
+    # slots down while their processes may still be starting.
+    script = (
+        "import sys; from pathlib import Path; from server.store import Store; "
+        "from server.local_workers import LocalWorkers; "
+        "LocalWorkers(Store(Path(sys.argv[1])), 2).shutdown()"
+    )
+    for attempt in range(3):
+        result = run_cli("-c", script, str(tmp_path / f"db{attempt}.sqlite3"))
+        assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
