@@ -9,7 +9,8 @@ to students); ``PUT``/``DELETE /v1/class/challenge`` set and clear the target an
 A :class:`ClassFeed` thread fetches these every ``period_s`` with the session's key; the
 session thread shows what it fetched (:meth:`ClassPanel.refresh`), so no frame waits on
 the network. The chart puts every try of the class at (e_rms, P_used), one series per
-controller family; projector mode hides the names in the table.
+controller family, over two references: the paper's starred points and the project's
+fronts (:mod:`web.class_fronts`); projector mode hides the names in the table.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ import numpy as np
 import viser
 
 from ddc_core.reproduce.paper_data import TABLE3
+
+from .class_fronts import FRONTS_CAPTION, TUNING_HISTORY, project_fronts
 
 __all__ = ["ClassFeed", "ClassPanel", "ClassView", "class_table", "chart_data", "FAMILIES", "STARS"]
 
@@ -119,15 +122,23 @@ class ClassFeed:
             self._wake.clear()
 
 
-def chart_data(tries: list[dict]) -> tuple[np.ndarray, ...]:
-    """The chart's (e_rms, then P_used of each family and of the paper's stars; NaN
-    where a point belongs to another series), in order of e_rms."""
+def chart_data(
+    tries: list[dict], fronts: dict[str, tuple[tuple[float, float], ...]]
+) -> tuple[np.ndarray, ...]:
+    """The chart's e_rms, then P_used of each family's tries, of the paper's stars and
+    of each family's front in ``fronts`` (FAMILIES order; NaN where a point belongs to
+    another series), in order of e_rms."""
     points = [
         (t["e_rms_mm"], FAMILIES.index(t["settings"]["controller"]), t["p_used_kw"]) for t in tries
     ]
     points += [(x, len(FAMILIES), y) for x, y in STARS]
+    points += [
+        (x, len(FAMILIES) + 1 + i, y)
+        for i, family in enumerate(FAMILIES)
+        for x, y in fronts.get(family, ())
+    ]
     points.sort()
-    ys = np.full((len(FAMILIES) + 1, len(points)), np.nan)
+    ys = np.full((2 * len(FAMILIES) + 1, len(points)), np.nan)
     for i, (_, series, y) in enumerate(points):
         ys[series, i] = y
     return (np.array([x for x, _, _ in points]), *ys)
@@ -202,6 +213,7 @@ class ClassPanel:
             if feed
             else "_job API not connected_"
         )
+        self.fronts = project_fronts()
         with gui.add_folder("Lecturer", visible=False) as self.lecturer:
             empty = np.zeros(1)
             series: Any = ({"label": "e_rms (mm)"},) + tuple(
@@ -213,10 +225,24 @@ class ClassPanel:
                 }
                 for name, colour in zip((*FAMILIES, "paper *"), _COLOURS, strict=True)
             )
+            series += tuple(
+                {
+                    "label": f"{name} project front (kW)",
+                    "stroke": colour,
+                    "width": 1.5,
+                    "dash": [6, 4],
+                    "spanGaps": True,
+                    "points": {"show": False},
+                }
+                for name, colour in zip(FAMILIES, _COLOURS, strict=False)
+            )
+            references = (
+                FRONTS_CAPTION if self.fronts else f"project's fronts: no {TUNING_HISTORY.name}"
+            )
             self.chart = gui.add_uplot(
-                (empty,) + (empty,) * (len(FAMILIES) + 1),
+                (empty,) * len(series),
                 series,
-                title="class: energy against error",
+                title=f"class: energy against error ({references})",
                 scales={"x": {"time": False}},
                 axes=({"label": "e_rms (mm)"}, {"label": "P_used (kW)"}),
                 aspect=2.0,
@@ -257,7 +283,7 @@ class ClassPanel:
         if not view.lecturer:
             return
         tries = list(view.tries)
-        self.chart.data = chart_data(tries)
+        self.chart.data = chart_data(tries, self.fronts)
         projector = self.projector.value
         self.table.content = class_table(tries, self.sort.value, projector)
         self.ranking.content = "**Ranking** (tries that meet the challenge)\n\n" + class_table(

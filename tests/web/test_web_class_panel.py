@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import csv
 import math
 
 import numpy as np
 
+from ddc_core.reproduce.fronts import energy_front, runs_from_history
+from web.class_fronts import TUNING_HISTORY, project_fronts
 from web.class_panel import FAMILIES, STARS, challenge_text, chart_data, class_table
 
 
@@ -28,21 +31,46 @@ TRIES = [
 ]
 
 
+def _series(x, y):
+    """The (x, y) points of one chart series (its finite entries)."""
+    return sorted(zip(x[np.isfinite(y)], y[np.isfinite(y)], strict=True))
+
+
 def test_chart_has_one_series_per_family_and_the_papers_stars():
-    x, *ys = chart_data(TRIES)
-    assert len(ys) == len(FAMILIES) + 1
+    x, *ys = chart_data(TRIES, {})
+    assert len(ys) == 2 * len(FAMILIES) + 1
+    assert all(np.isnan(y).all() for y in ys[len(FAMILIES) + 1 :])  # no fronts given
     assert np.all(np.diff(x) >= 0)  # in order of e_rms
     for family, series in zip(FAMILIES, ys, strict=False):
         mine = sorted(
             (t["e_rms_mm"], t["p_used_kw"]) for t in TRIES if t["settings"]["controller"] == family
         )
-        assert sorted(zip(x[np.isfinite(series)], series[np.isfinite(series)], strict=True)) == mine
-    stars = ys[-1]
-    assert sorted(zip(x[np.isfinite(stars)], stars[np.isfinite(stars)], strict=True)) == sorted(
-        STARS
-    )
+        assert _series(x, series) == mine
+    assert _series(x, ys[len(FAMILIES)]) == sorted(STARS)
     # Table 3's starred PID+FSA row: W4 = 75 N/J, P_used 13.86 kW, e_mse 2.84 mm^2.
     assert (math.sqrt(2.84), 13.86) in STARS
+
+
+def test_chart_carries_the_projects_fronts_from_the_committed_tuning():
+    fronts = project_fronts()
+    with open(TUNING_HISTORY, newline="") as f:
+        rows = list(csv.DictReader(f))
+    keys = {"PID+FSA": "pid", "MPC1": "mpc1", "MPC2": "mpc2"}
+    x, *ys = chart_data(TRIES, fronts)
+    for i, family in enumerate(FAMILIES):
+        history = [
+            (r["value"], r["e_mse_mm2"], r["p_used_kw"], r["n_shift"])
+            for r in rows
+            if r["controller"] == keys[family]
+        ]
+        front = energy_front(runs_from_history(history))
+        assert 2 <= len(front) < len(history)  # a front, not every run
+        expected = [(math.sqrt(r.e_mse_mm2), r.p_used_kw) for r in front]
+        assert list(fronts[family]) == expected
+        assert _series(x, ys[len(FAMILIES) + 1 + i]) == sorted(expected)
+    # The tries and the stars are still there beside the fronts.
+    assert _series(x, ys[len(FAMILIES)]) == sorted(STARS)
+    assert np.count_nonzero(np.isfinite(np.array(ys[: len(FAMILIES)]))) == len(TRIES)
 
 
 def test_table_sorts_and_projector_mode_hides_names():
