@@ -333,6 +333,7 @@ class DashboardSession:
         asked = settings_from_url(str(info.get("href", "")))
         self.controls.set_view(asked.speed, asked.graphics)
         if asked.values is not None:
+            self.trials.drop_before(self.simulation.settings_version + 1)
             self.controls.set_values(asked.values)
         if asked.notes:
             self.lab.notes.content = "**URL parameters:** " + "; ".join(asked.notes)

@@ -96,6 +96,14 @@ class TrialTracker:
         self._energy_kj = 0.0
         self._shifts = 0
         self._loop: tuple[float, float] | None = None
+        self._drop_before = 0
+
+    def drop_before(self, version: int) -> None:
+        """Keep nothing of a try run with settings older than ``version`` when settings
+        ``version`` (or newer) end it: the settings a page's address asks for replace
+        the defaults, and the span before them is nobody's try. Call before requesting
+        ``version``; safe from another thread than :meth:`observe`."""
+        self._drop_before = version
 
     def observe(
         self,
@@ -113,7 +121,8 @@ class TrialTracker:
         restarted = frame.t_s < self._now_s - 1e-9
         changed = frame.settings_version != self._version
         if restarted or changed:
-            self._finish()
+            if not (changed and self._version < self._drop_before <= frame.settings_version):
+                self._finish()
             old = self._config
             reason = (
                 "reset"

@@ -33,6 +33,30 @@ def test_each_whole_loop_is_one_try_that_matches_a_batch_run_of_the_trajectory()
     assert first.p_used_kw == pytest.approx(batch.p_used_kw, rel=0.05)
 
 
+def test_a_dropped_try_is_not_kept_and_the_next_change_keeps_one_again():
+    sim, tracker = LiveSimulation(SimulationConfig()), TrialTracker()
+    run(sim, tracker, 3.0, ControlValues())
+    tracker.drop_before(sim.settings_version + 1)  # a page's address asks for these
+    sim.request(SimulationConfig(controller=PidFsaConfig(w4=10.0)))
+    run(sim, tracker, 6.0, ControlValues(w4=10.0))
+    assert tracker.trials == [] and tracker.since_s == pytest.approx(3.0, abs=0.15)
+    sim.request(SimulationConfig(controller=PidFsaConfig(w4=20.0)))
+    run(sim, tracker, 9.0, ControlValues(w4=20.0))
+    (kept,) = tracker.trials  # only the span between the two changes
+    assert kept.values.w4 == 10.0 and kept.end_s == pytest.approx(6.0, abs=0.15)
+
+
+def test_settings_asked_before_the_first_frame_drop_no_later_try():
+    sim, tracker = LiveSimulation(SimulationConfig()), TrialTracker()
+    tracker.drop_before(sim.settings_version + 1)
+    sim.request(SimulationConfig(controller=PidFsaConfig(w4=10.0)))
+    run(sim, tracker, 3.0, ControlValues(w4=10.0))
+    sim.request(SimulationConfig(controller=PidFsaConfig(w4=20.0)))
+    run(sim, tracker, 6.0, ControlValues(w4=20.0))
+    (kept,) = tracker.trials
+    assert kept.values.w4 == 10.0 and kept.start_s == 0.0
+
+
 def test_a_change_mid_loop_leaves_two_partial_tries_then_whole_ones_again():
     sim, tracker = LiveSimulation(SimulationConfig()), TrialTracker()
     run(sim, tracker, 10.0, ControlValues())
