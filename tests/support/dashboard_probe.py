@@ -15,12 +15,20 @@ import threading
 import time
 
 import msgspec
+import numpy as np
 import viser
 import zstandard
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-__all__ = ["ProbeClient", "CHROMIUM_ARGS", "launch_chromium", "newest_session", "wait_until"]
+__all__ = [
+    "ProbeClient",
+    "CHROMIUM_ARGS",
+    "decode_frame",
+    "launch_chromium",
+    "newest_session",
+    "wait_until",
+]
 
 
 def wait_until(predicate, timeout_s: float = 30.0, what: str = "condition") -> None:
@@ -31,6 +39,36 @@ def wait_until(predicate, timeout_s: float = 30.0, what: str = "condition") -> N
             return
         time.sleep(0.02)
     raise TimeoutError(f"{what} not reached within {timeout_s} s")
+
+
+def decode_frame(raw: bytes, zstd: zstandard.ZstdDecompressor) -> list[dict]:
+    """The messages of one websocket frame from a viser server, numpy arrays in place.
+
+    The frame: decompressed and compressed msgpack sizes (8 bytes each, little-endian),
+    the zstd-compressed msgpack, then the arrays' raw bytes, each 8-byte aligned, that
+    ``{"__binary_index": i, "dtype": ...}`` placeholders in the messages point at.
+    """
+    inner_len = int.from_bytes(raw[:8], "little")
+    packed_len = int.from_bytes(raw[8:16], "little")
+    batch = msgspec.msgpack.decode(
+        zstd.decompress(raw[16 : 16 + packed_len], max_output_size=inner_len)
+    )
+    buffers, offset = [], 16 + packed_len
+    for length in batch.get("binaryBufferLengths", ()):
+        offset += (8 - offset % 8) % 8
+        buffers.append(raw[offset : offset + length])
+        offset += length
+
+    def resolve(value):
+        if isinstance(value, dict):
+            if "__binary_index" in value:
+                return np.frombuffer(buffers[value["__binary_index"]], dtype=value["dtype"])
+            return {k: resolve(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [resolve(v) for v in value]
+        return value
+
+    return [resolve(message) for message in batch["messages"]] if buffers else batch["messages"]
 
 
 def newest_session(dashboard):
@@ -161,12 +199,9 @@ class ProbeClient:
         try:
             for raw in self._ws:
                 now = time.perf_counter()
-                inner_len = int.from_bytes(raw[:8], "little")
-                packed_len = int.from_bytes(raw[8:16], "little")
-                inner = self._zstd.decompress(raw[16 : 16 + packed_len], max_output_size=inner_len)
-                batch = msgspec.msgpack.decode(inner)
+                messages = decode_frame(raw, self._zstd)
                 self.frames.append(now)
-                for message in batch["messages"]:
+                for message in messages:
                     self._track(message)
                     if self.on_message is not None:
                         self.on_message(message, now)

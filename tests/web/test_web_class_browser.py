@@ -1,16 +1,26 @@
-"""The lecturer's Class tab in headless chromium: three students' tries (headless
-websocket tabs, each with its own key) arrive on the lecturer's chart and table; the
-projector mode hides the names; the CSV export has one row per try, units in the header.
-A real job API (uvicorn, SQLite, keys with roles) behind a real dashboard."""
+"""A class on one ``ddc serve`` in headless chromium: three students and a lecturer.
+
+One real ``ddc serve`` subprocess (job API, SQLite, a key file with roles, and its
+dashboard); one chromium, one browser context per person so they share nothing. Each
+student opens the lab link (the shortest trajectory a student can choose, low graphics),
+enters their key and lets the simulation run one whole loop: that completes a try. The
+lecturer's page shows all three on the chart (read from the websocket frames the page
+receives) and in the table, with the project's fronts and the paper's stars beside them;
+projector mode hides the names; the CSV export has exactly three rows, units in the header.
+A reload keeps a student's try; a student's Class tab shows nobody else's.
+"""
 
 from __future__ import annotations
 
 import csv
+import math
+import re
 import shutil
 
 import httpx
 import numpy as np
 import pytest
+import zstandard
 
 pytestmark = pytest.mark.browser
 
@@ -18,70 +28,189 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
-from tests.support.dashboard_probe import launch_chromium, wait_until  # noqa: E402
-from tests.support.server_process import ServerProcess  # noqa: E402
-from tests.web.test_web_classroom import input_of, open_page  # noqa: E402
-from tests.web.test_web_saved_tries import _finish_a_try, _tab  # noqa: E402
+from ddc_core.trajectory import Trajectory  # noqa: E402
+from tests.support.dashboard_probe import decode_frame, launch_chromium, wait_until  # noqa: E402
+from tests.support.server_process import ServerProcess, free_port  # noqa: E402
+from web.class_fronts import project_fronts  # noqa: E402
+from web.class_panel import FAMILIES, STARS  # noqa: E402
+from web.presets import TRAJECTORY_PRESETS  # noqa: E402
 
 STUDENTS = {"key-ada-0001": "Ada", "key-bo-0002": "Bo", "key-cy-0003": "Cy"}
 LECTURER = "key-lee-0004"
+# The shortest trajectory a student can choose, as the lab link's 1-based number (a
+# whole loop of it is one try).
+_LOOPS = [Trajectory(t).duration_s for t in TRAJECTORY_PRESETS.values()]
+SHORTEST = 1 + _LOOPS.index(min(_LOOPS))
+TITLE = "class: energy against error"
 
 
-def _class_tries(server):
-    headers = {"Authorization": f"Bearer {LECTURER}"}
-    return httpx.get(f"{server.url}/v1/class/tries", headers=headers).raise_for_status().json()
+def _get(server, key, path):
+    answer = httpx.get(f"{server.url}{path}", headers={"Authorization": f"Bearer {key}"})
+    return answer.raise_for_status()
 
 
-def test_the_lecturer_sees_three_students_tries(dashboard, tmp_path):
+def _input(page, label):
+    """The input element of the GUI element labelled ``label``."""
+    text = page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$"))
+    return page.locator(".mantine-Flex-root", has=text).last.locator("input").first
+
+
+def _open(browser):
+    context = browser.new_context(viewport={"width": 1366, "height": 768}, accept_downloads=True)
+    page = context.new_page()
+    return context, page
+
+
+def _go(page, url):
+    page.goto(url)
+    page.get_by_text("in effect:").first.wait_for(timeout=120000)
+
+
+def _use_key(page, key):
+    page.get_by_role("tab", name="Runs").click()
+    box = _input(page, "API key")
+    box.fill(key)
+    box.press("Enter")
+    page.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
+
+
+def _pause(page):
+    """Pause the simulation with the Tune tab's Pause button."""
+    page.get_by_role("tab", name="Tune").click()
+    page.get_by_role("button", name="Pause", exact=True).click()
+    page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30000)
+
+
+def _row_shown(page, kept):
+    """The student's Tries tab shows the kept try (its e_rms and P_used cells)."""
+    page.get_by_role("tab", name="Tries").click()
+    for text in (f"{kept['e_rms_mm']:.2f}", f"{kept['p_used_kw']:.2f}"):
+        page.get_by_role("cell", name=text, exact=True).first.wait_for(timeout=30000)
+
+
+class ChartWatch:
+    """The class chart as one page's websocket frames carry it (its newest data)."""
+
+    def __init__(self, page):
+        self.uuid: str | None = None
+        self.title = ""
+        self.labels: list[str] = []
+        self.data: list[np.ndarray] = []
+        page.on("websocket", self._watch)
+
+    def _watch(self, ws) -> None:
+        zstd = zstandard.ZstdDecompressor()
+        ws.on("framereceived", lambda raw: self._frame(raw, zstd))
+
+    def _frame(self, raw, zstd) -> None:
+        if isinstance(raw, str):
+            return
+        for m in decode_frame(raw, zstd):
+            props = m.get("props") or {}
+            if m.get("type") == "GuiUplotMessage" and str(props.get("title")).startswith(TITLE):
+                self.uuid, self.title = m["uuid"], props["title"]
+                self.labels = [s.get("label", "") for s in props["series"]]
+                self.data = list(props["data"])
+            elif m.get("type") == "GuiUpdateMessage" and m.get("uuid") == self.uuid:
+                if "data" in m["updates"]:
+                    self.data = list(m["updates"]["data"])
+
+    def points(self, series: int) -> list[tuple[float, float]]:
+        """The (x, y) points of one series (its finite entries)."""
+        if not self.data:
+            return []
+        x, y = np.asarray(self.data[0]), np.asarray(self.data[series])
+        return sorted(zip(x[np.isfinite(y)].tolist(), y[np.isfinite(y)].tolist(), strict=True))
+
+
+def test_three_students_and_a_lecturer_on_one_ddc_serve(tmp_path):
     keys = tmp_path / "keys.txt"
     lines = [f"{k} student {name}" for k, name in STUDENTS.items()]
     keys.write_text("\n".join([*lines, f"{LECTURER} lecturer Lee"]) + "\n")
-    server = ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)})
-    server.start(timeout_s=300)
-    tabs = []
+    port = free_port()
+    server = ServerProcess(
+        tmp_path / "data",
+        args=["--dashboard-port", str(port), "--workers", "1"],
+        env={"DDC_API_KEYS": str(keys)},
+    )
+    server.start(timeout_s=300)  # a first start compiles the numba kernels
+    dashboard = f"http://127.0.0.1:{port}"
     try:
-        d = dashboard(api_url=server.url, runs_period_s=0.5)
-        ws = d.url.replace("http://", "ws://")
-        port = int(ws.rsplit(":", 1)[1].strip("/"))
-        for key in STUDENTS:
-            tabs.append(_tab(port, key))
-            _finish_a_try(tabs[-1], server, key)
         with playwright_api.sync_playwright() as p:
             browser = launch_chromium(p)
-            page = open_page(browser, d.url)
             try:
-                wait_until(lambda: len(d.sessions) == len(STUDENTS) + 1, what="lecturer tab")
-                session = d.sessions[max(d.sessions)]
-                page.get_by_role("tab", name="Runs").click()
-                box = input_of(page, session.runs.key_box)
-                box.fill(LECTURER)
-                box.press("Enter")
-                page.get_by_text("key accepted (ending").first.wait_for(timeout=20000)
-                page.get_by_role("tab", name="Class").click()
-                for name in STUDENTS.values():  # within a few seconds of the key
-                    page.get_by_role("cell", name=name, exact=True).first.wait_for(timeout=10000)
-                tries = _class_tries(server)
-                chart = session.class_panel.chart.data
-                pid, stars = chart[1], chart[-1]  # the students tune PID+FSA here
-                assert np.count_nonzero(np.isfinite(pid)) >= len(STUDENTS) and len(tries) >= 3
-                assert np.count_nonzero(np.isfinite(stars)) == 3  # the paper's starred points
-                input_of(page, session.class_panel.projector).check()
-                wait_until(
-                    lambda: page.get_by_role("cell", name="Ada", exact=True).count() == 0,
-                    what="names hidden",
-                )
-                shown = page.get_by_role("cell").all_inner_texts()
-                assert not set(STUDENTS.values()) & set(shown)
-                with page.expect_download(timeout=20000) as info:
-                    page.get_by_role("button", name="Export class CSV").click()
-                rows = list(csv.DictReader(open(info.value.path())))
-                assert {"e_rms_mm", "e_max_mm", "p_used_kw", "w4_n_per_j"} <= set(rows[0])
-                assert len(rows) == len(_class_tries(server)) >= 3
-                assert {r["student"] for r in rows} == set(STUDENTS.values())
+                _class(browser, server, dashboard)
             finally:
-                page.close()
                 browser.close()
     finally:
-        for tab in tabs:
-            tab.close()
         server.stop()
+
+
+def _class(browser, server, dashboard):
+    lee_context, lee = _open(browser)
+    chart = ChartWatch(lee)
+    _go(lee, dashboard + "/?graphics=low")
+    _pause(lee)  # the projector's page tunes nothing: it keeps no tries of its own
+    _use_key(lee, LECTURER)
+    lee.get_by_role("tab", name="Class").click()
+    lee.get_by_text("no tries in the class yet").first.wait_for(timeout=30000)
+    link = f"{dashboard}/?trajectory={SHORTEST}&graphics=low"
+    kept = {}
+    for key, name in STUDENTS.items():
+        context, page = _open(browser)
+        _go(page, link)
+        _use_key(page, key)
+        # One whole loop of the shortest trajectory, then the dashboard keeps the try.
+        wait_until(lambda k=key: _get(server, k, "/v1/tries").json(), 180, f"{name}'s try")
+        (kept[key],) = _get(server, key, "/v1/tries").json()
+        _pause(page)  # the try is done: no further loop makes another
+        assert kept[key]["whole_loop"], kept[key]
+        assert kept[key]["settings"]["controller"] == "PID+FSA"
+        assert kept[key]["settings"]["trajectory"] == list(TRAJECTORY_PRESETS)[SHORTEST - 1]
+        _row_shown(page, kept[key])
+        if key == "key-ada-0001":
+            page.reload()  # the key is kept for this browser session, the try by the API
+            page.get_by_text("in effect:").first.wait_for(timeout=120000)
+            _pause(page)
+            page.get_by_role("tab", name="Runs").click()
+            page.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
+            _row_shown(page, kept[key])
+            # A student's Class tab: the challenge line, nobody's names or settings.
+            page.get_by_role("tab", name="Class").click()
+            page.get_by_text("no challenge set").first.wait_for(timeout=30000)
+            assert not page.get_by_role("button", name="Export class CSV").is_visible()
+            assert not page.get_by_role("cell", name=name, exact=True).count()
+        context.close()  # the student leaves: no further try is kept
+        # The lecturer's table has it within a few seconds (a generous liveness bound).
+        lee.get_by_role("cell", name=name, exact=True).first.wait_for(timeout=30000)
+
+    # The lecturer's chart carries all three, beside the paper's stars and our fronts.
+    expected = sorted((t["e_rms_mm"], t["p_used_kw"]) for t in kept.values())
+    pid = 1 + FAMILIES.index("PID+FSA")
+    assert len(_get(server, LECTURER, "/v1/class/tries").json()) == 3
+    wait_until(lambda: len(chart.points(pid)) == 3, 30, "three tries on the lecturer's chart")
+    for (x, y), (ex, ey) in zip(chart.points(pid), expected, strict=True):
+        assert math.isclose(x, ex, rel_tol=1e-9) and math.isclose(y, ey, rel_tol=1e-9)
+    assert chart.points(len(FAMILIES) + 1) == sorted(STARS)
+    fronts = project_fronts()
+    for i, family in enumerate(FAMILIES):
+        assert chart.points(len(FAMILIES) + 2 + i) == sorted(fronts[family])
+        assert chart.labels[len(FAMILIES) + 2 + i] == f"{family} project front (kW)"
+    assert "hydraulic plant, default model" in chart.title
+
+    # Projector mode hides the names; the CSV is the class, units in its header.
+    _input(lee, "Projector mode (hide names)").check()
+    wait_until(
+        lambda: lee.get_by_role("cell", name="Ada", exact=True).count() == 0, 30, "names hidden"
+    )
+    cells = lee.get_by_role("cell").all_inner_texts()
+    assert not set(STUDENTS.values()) & set(cells)
+    assert {f"{t['p_used_kw']:.3f}" for t in kept.values()} <= set(cells)
+    with lee.expect_download(timeout=30000) as info:
+        lee.get_by_role("button", name="Export class CSV").click()
+    with open(info.value.path(), newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 3
+    assert {"e_rms_mm", "e_max_mm", "p_used_kw", "w4_n_per_j"} <= set(rows[0])
+    assert sorted(r["student"] for r in rows) == sorted(STUDENTS.values())
+    lee_context.close()
