@@ -102,8 +102,19 @@ def test_a_student_never_receives_another_students_settings(server):
         ada.put("/v1/class/challenge", json={"e_max_mm": 3.0})  # refused: a student
         seen = [bo.get("/v1/tries").text, bo.get("/v1/challenge").text]
         seen += [bo.request(m, p).text for m, p in LECTURER_ROUTES if m == "GET"]
+        # Under a challenge that Ada's try leads, Bo sees the best value, not whose or how.
+        with client_for(server, "key-lee") as lee:
+            lee.put("/v1/class/challenge", json={"e_max_mm": 3.0}).raise_for_status()
+            try:
+                status = bo.get("/v1/challenge")
+                assert status.json()["best_p_used_kw"] == 0.01
+                assert status.json()["your_rank"] is None
+                seen.append(status.text)
+            finally:
+                lee.delete("/v1/class/challenge")
     for text in seen:
         assert "123.25" not in text and secret.json()["id"] not in text
+        assert "owner" not in text and "student" not in text
     assert all("settings" not in text for text in seen[1:])  # status and 403s only
 
 

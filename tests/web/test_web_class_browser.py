@@ -2,12 +2,16 @@
 
 One real ``ddc serve`` subprocess (job API, SQLite, a key file with roles, and its
 dashboard); one chromium, one browser context per person so they share nothing. Each
-student opens the lab link (the shortest trajectory a student can choose, low graphics),
-enters their key and lets the simulation run one whole loop: that completes a try. The
-lecturer's page shows all three on the chart (read from the websocket frames the page
-receives) and in the table, with the project's fronts and the paper's stars beside them;
-projector mode hides the names; the CSV export has exactly three rows, units in the header.
-A reload keeps a student's try; a student's Class tab shows nobody else's.
+student opens the dashboard (low graphics), enters their key, lets the simulation run one
+whole loop of the default trajectory (a try), then pauses. The lecturer's page shows all
+three on the chart (read from the websocket frames the page receives) and in the table,
+beside the paper's stars and the project's fronts; projector mode hides the names; the
+CSV export has exactly three rows, units in the header. A reload keeps a student's try; a
+student's Class tab gives a rank under a challenge and nobody's names.
+
+The default trajectory, not a shorter preset: switching trajectory restarts the loop, and
+on a loaded machine the frame that sees the switch can come later than the tracker's
+loop-start tolerance, which makes the first loop partial.
 """
 
 from __future__ import annotations
@@ -28,19 +32,14 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
-from ddc_core.trajectory import Trajectory  # noqa: E402
 from tests.support.dashboard_probe import decode_frame, launch_chromium, wait_until  # noqa: E402
 from tests.support.server_process import ServerProcess, free_port  # noqa: E402
 from web.class_fronts import project_fronts  # noqa: E402
 from web.class_panel import FAMILIES, STARS  # noqa: E402
-from web.presets import TRAJECTORY_PRESETS  # noqa: E402
+from web.presets import DEFAULT_TRAJECTORY  # noqa: E402
 
 STUDENTS = {"key-ada-0001": "Ada", "key-bo-0002": "Bo", "key-cy-0003": "Cy"}
 LECTURER = "key-lee-0004"
-# The shortest trajectory a student can choose, as the lab link's 1-based number (a
-# whole loop of it is one try).
-_LOOPS = [Trajectory(t).duration_s for t in TRAJECTORY_PRESETS.values()]
-SHORTEST = 1 + _LOOPS.index(min(_LOOPS))
 TITLE = "class: energy against error"
 
 
@@ -154,35 +153,47 @@ def _class(browser, server, dashboard):
     _use_key(lee, LECTURER)
     lee.get_by_role("tab", name="Class").click()
     lee.get_by_text("no tries in the class yet").first.wait_for(timeout=30000)
-    link = f"{dashboard}/?trajectory={SHORTEST}&graphics=low"
+    students = {}
+    for key in STUDENTS:  # the class arrives; each student's loop starts with the page
+        context, page = _open(browser)
+        _go(page, dashboard + "/?graphics=low")
+        _use_key(page, key)
+        students[key] = (context, page)
     kept = {}
     for key, name in STUDENTS.items():
-        context, page = _open(browser)
-        _go(page, link)
-        _use_key(page, key)
-        # One whole loop of the shortest trajectory, then the dashboard keeps the try.
-        wait_until(lambda k=key: _get(server, k, "/v1/tries").json(), 180, f"{name}'s try")
-        (kept[key],) = _get(server, key, "/v1/tries").json()
+        _, page = students[key]
+        # One whole loop from the page's start, then the dashboard keeps the try.
+        wait_until(lambda k=key: _get(server, k, "/v1/tries").json(), 240, f"{name}'s try")
         _pause(page)  # the try is done: no further loop makes another
+        (kept[key],) = _get(server, key, "/v1/tries").json()
         assert kept[key]["whole_loop"], kept[key]
         assert kept[key]["settings"]["controller"] == "PID+FSA"
-        assert kept[key]["settings"]["trajectory"] == list(TRAJECTORY_PRESETS)[SHORTEST - 1]
+        assert kept[key]["settings"]["trajectory"] == DEFAULT_TRAJECTORY
         _row_shown(page, kept[key])
-        if key == "key-ada-0001":
-            page.reload()  # the key is kept for this browser session, the try by the API
-            page.get_by_text("in effect:").first.wait_for(timeout=120000)
-            _pause(page)
-            page.get_by_role("tab", name="Runs").click()
-            page.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
-            _row_shown(page, kept[key])
-            # A student's Class tab: the challenge line, nobody's names or settings.
-            page.get_by_role("tab", name="Class").click()
-            page.get_by_text("no challenge set").first.wait_for(timeout=30000)
-            assert not page.get_by_role("button", name="Export class CSV").is_visible()
-            assert not page.get_by_role("cell", name=name, exact=True).count()
-        context.close()  # the student leaves: no further try is kept
         # The lecturer's table has it within a few seconds (a generous liveness bound).
         lee.get_by_role("cell", name=name, exact=True).first.wait_for(timeout=30000)
+    _, ada = students["key-ada-0001"]
+    ada.reload()  # the key is kept for this browser session, the try by the API
+    ada.get_by_text("in effect:").first.wait_for(timeout=120000)
+    _pause(ada)
+    ada.get_by_role("tab", name="Runs").click()
+    ada.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
+    _row_shown(ada, kept["key-ada-0001"])
+    # Under a challenge all three meet, Cy's Class tab gives a rank and nobody's names.
+    lecturer = {"Authorization": f"Bearer {LECTURER}"}
+    challenge = {"plant": kept["key-cy-0003"]["settings"]["plant"], "e_max_mm": 1000.0}
+    answer = httpx.put(f"{server.url}/v1/class/challenge", json=challenge, headers=lecturer)
+    answer.raise_for_status()
+    _, cy = students["key-cy-0003"]
+    cy.get_by_role("tab", name="Class").click()
+    cy.get_by_text("3 tries meet it").first.wait_for(timeout=30000)
+    cy.get_by_text("your rank: ").first.wait_for(timeout=30000)
+    assert not cy.get_by_role("button", name="Export class CSV").is_visible()
+    for other in ("Ada", "Bo"):
+        assert cy.get_by_text(other, exact=True).count() == 0
+    assert not cy.get_by_role("cell").count()
+    for context, _ in students.values():
+        context.close()  # the students leave: no further try is kept
 
     # The lecturer's chart carries all three, beside the paper's stars and our fronts.
     expected = sorted((t["e_rms_mm"], t["p_used_kw"]) for t in kept.values())
