@@ -105,6 +105,12 @@ class Settings(BaseSettings):
         le=600,
         description="a request's line and headers must arrive within this; 408 and close",
     )
+    body_timeout_s: float = Field(
+        30.0,
+        gt=0,
+        le=3600,
+        description="a request's body must arrive within this of its headers; 408 and close",
+    )
     max_streams_per_key: int = Field(
         32, ge=1, le=100_000, description="open /events streams one key may hold"
     )

@@ -14,11 +14,12 @@ from tests.support.server_process import ServerProcess
 pytestmark = pytest.mark.slow  # a real uvicorn server, raw sockets
 
 HEADER_TIMEOUT_S = 1.0
+BODY_TIMEOUT_S = 1.0
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    env = {"DDC_HEADER_TIMEOUT_S": str(HEADER_TIMEOUT_S)}
+    env = {"DDC_HEADER_TIMEOUT_S": str(HEADER_TIMEOUT_S), "DDC_BODY_TIMEOUT_S": str(BODY_TIMEOUT_S)}
     folder = tmp_path_factory.mktemp("http-limits")
     with ServerProcess(folder / "data", ["--workers", "1"], env=env) as srv:
         yield srv
@@ -56,15 +57,30 @@ def test_oversized_requests_are_refused_before_the_app(server, request_bytes, st
     assert httpx.get(server.url + "/v1/health").status_code == 200
 
 
-def test_slow_drip_connections_are_dropped_by_the_header_timeout(server):
+SLOW_STARTS = {  # what is sent at once, then the byte dripped (a header name, JSON space)
+    "headers": (b"GET /v1/health HTTP/1.1\r\nHost: x\r\n", b"X"),
+    "body": (
+        b"POST /v1/runs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        b"Content-Length: 1000\r\n\r\n{",
+        b" ",
+    ),
+}
+
+
+@pytest.mark.parametrize("part", sorted(SLOW_STARTS))
+def test_slow_drip_connections_are_dropped_by_the_timeout(server, part):
     dropped: list[bytes] = []
+    health: list[int] = []
+    dripping = threading.Barrier(21)
 
     def drip() -> None:
         with socket.create_connection(("127.0.0.1", server.port), timeout=30) as sock:
-            sock.sendall(b"GET /v1/health HTTP/1.1\r\nHost: x\r\n")
+            start, byte = SLOW_STARTS[part]
+            sock.sendall(start)
+            dripping.wait(timeout=30)
             try:
-                for _ in range(200):  # a header byte every 0.1 s: 20 s if never dropped
-                    sock.sendall(b"X")
+                for _ in range(200):  # a byte every 0.1 s: 20 s if never dropped
+                    sock.sendall(byte)
                     time.sleep(0.1)
             except OSError:
                 pass
@@ -73,7 +89,13 @@ def test_slow_drip_connections_are_dropped_by_the_header_timeout(server):
     threads = [threading.Thread(target=drip) for _ in range(20)]
     for thread in threads:
         thread.start()
-    assert httpx.get(server.url + "/v1/health", timeout=30).status_code == 200
+    dripping.wait(timeout=30)  # all 20 connections hold a started request
+    while any(thread.is_alive() for thread in threads):
+        health.append(httpx.get(server.url + "/v1/health", timeout=30).status_code)
+        time.sleep(0.05)
     for thread in threads:
         thread.join(timeout=60)
-    assert len(dropped) == 20 and all(d.startswith(b"HTTP/1.1 408") for d in dropped), dropped
+    assert health and set(health) == {200}
+    assert len(dropped) == 20, dropped
+    assert all(d.startswith(b"HTTP/1.1 408") and part.encode() in d for d in dropped), dropped
+    assert httpx.get(server.url + "/v1/health", timeout=30).status_code == 200
