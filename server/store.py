@@ -9,8 +9,10 @@ worker writes carry it, so a stale worker can never overwrite a newer attempt. S
 are always bound as parameters (:class:`server.status.ApiStatus`), never written in SQL.
 
 A sweep's base config is stored once, in its sweep row; its runs keep only their
-overrides (``config_json`` is NULL). The files are private to the service's user: the
-data folder is made 0700 and the database files 0600.
+overrides (``config_json`` is NULL). What each owner stores is kept in ``usage``; a single
+run's config is counted there by a trigger, so that its submit is one statement. The
+files are private to the service's user: the data folder is made 0700 and the database
+files 0600.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any
 from .fair_queue import FairQueue
 from .rows import RunRow, SweepRow
 from .status import ApiStatus
-from .store_sweeps import _SUMMARY, C, Q, R, S, SweepsAndStorage, add_usage, backfill_usage
+from .store_sweeps import _SUMMARY, C, Q, R, S, SweepsAndStorage, backfill_usage
 
 __all__ = ["Store", "StoreError", "RunRow", "SweepRow"]
 
@@ -70,6 +72,11 @@ CREATE TABLE IF NOT EXISTS usage (
     owner TEXT PRIMARY KEY,
     bytes INTEGER NOT NULL
 );
+CREATE TRIGGER IF NOT EXISTS runs_usage AFTER INSERT ON runs
+    WHEN NEW.config_json IS NOT NULL BEGIN
+    INSERT INTO usage (owner, bytes) VALUES (NEW.owner, length(NEW.config_json))
+        ON CONFLICT (owner) DO UPDATE SET bytes = bytes + excluded.bytes;
+END;
 CREATE TABLE IF NOT EXISTS sweeps (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
     id TEXT NOT NULL UNIQUE,
@@ -199,20 +206,21 @@ class Store(SweepsAndStorage):
         """
         run_id = "run_" + uuid.uuid4().hex
         try:
-            with self._transaction() as conn:
-                conn.execute(
-                    "INSERT INTO runs (id, owner, status, config_json, created_at, "
-                    "idempotency_key) VALUES (?, ?, ?, ?, ?, ?)",
-                    (run_id, owner, Q, config_json, time.time(), idempotency_key),
+            with self._write_lock:  # one statement: its trigger adds the config's bytes
+                row = (
+                    self._conn()
+                    .execute(
+                        "INSERT INTO runs (id, owner, status, config_json, created_at, "
+                        f"idempotency_key) VALUES (?, ?, ?, ?, ?, ?) RETURNING {_FULL}",
+                        (run_id, owner, Q, config_json, time.time(), idempotency_key),
+                    )
+                    .fetchall()
                 )
-                add_usage(conn, owner, len(config_json))
         except sqlite3.IntegrityError:
             found = self.find_idempotent(owner, idempotency_key or "")
             assert found is not None
             return found, False
-        found = self.get_run(run_id)
-        assert found is not None
-        return found, True
+        return RunRow(**dict(row[0])), True
 
     def find_idempotent(self, owner: str, idempotency_key: str) -> RunRow | None:
         """The run ``owner`` submitted with ``idempotency_key``, if any."""
@@ -278,15 +286,18 @@ class Store(SweepsAndStorage):
         ).fetchall()
         return [RunRow(**dict(r)) for r in rows], count
 
-    def count_active(self, owner: str) -> int:
-        """Queued plus running runs of ``owner``."""
-        return (
+    def active_and_bytes(self, owner: str) -> tuple[int, int]:
+        """Queued plus running runs of ``owner``, and the bytes it stores (one read)."""
+        active, stored = (
             self._conn()
             .execute(
-                "SELECT COUNT(*) FROM runs WHERE owner = ? AND status IN (?, ?)", (owner, Q, R)
+                "SELECT (SELECT COUNT(*) FROM runs WHERE owner = ? AND status IN (?, ?)), "
+                "(SELECT bytes FROM usage WHERE owner = ?)",
+                (owner, Q, R, owner),
             )
-            .fetchone()[0]
+            .fetchone()
         )
+        return active, stored or 0
 
     def status_counts(self, owner: str | None = None) -> dict[str, int]:
         """Runs per status (of ``owner``, when given)."""

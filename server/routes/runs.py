@@ -1,21 +1,23 @@
 """``/v1/runs``: submit, list, show, stream, time series and cancel single runs.
 
-Submit and cancel are ``async``: each is one or two short SQLite statements, and running
+Submit and cancel are ``async``: each is a few short SQLite statements, and running
 them on the event loop saves the thread-pool hop that dominated their latency under
-load. Showing one run (its config may be large), listing and time series stay in the pool.
+load. Submit, the busiest route, reads the store, settings, dispatcher and quota from
+``app.state`` itself: each FastAPI dependency costs a resolution on every request.
+Showing one run (its config may be large), listing and time series stay in the pool.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Header, HTTPException, Query, Response
+from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
 
 from ..auth import UNAUTHORIZED
 from ..cost import check_cost
-from ..deps import DispatcherDep, OwnerDep, PollerDep, QuotaDep, SettingsDep, StoreDep
-from ..limits import SUBMIT_LIMITS, check_queue
+from ..deps import DispatcherDep, OwnerDep, PollerDep, SettingsDep, StoreDep
+from ..limits import SUBMIT_LIMITS
 from ..models import RunPublic, RunsPublic, SimulationRequest, TimeseriesPublic
 from ..settings import Settings
 from ..status import FINAL, ApiStatus
@@ -52,10 +54,7 @@ def _owned_run(store: Store, run_id: str, owner: str) -> RunRow:
 )
 async def submit_run(
     config: SimulationRequest,
-    store: StoreDep,
-    settings: SettingsDep,
-    dispatcher: DispatcherDep,
-    quota: QuotaDep,
+    request: Request,
     owner: OwnerDep,
     idempotency_key: Annotated[str | None, Header(min_length=1, max_length=200)] = None,
 ) -> Response:
@@ -63,18 +62,20 @@ async def submit_run(
 
     The answer states ``time_limit_s``: an attempt still running after it is stopped and
     ends ``timed_out``."""
+    state = request.app.state
+    store: Store = state.store
+    settings: Settings = state.settings
     check_cost(config, settings, [])
     config_json = config.model_dump_json()
     if idempotency_key is not None:
         existing = store.find_idempotent(owner, idempotency_key)
         if existing is not None:
             return _replay(store, existing, config_json, settings)
-    check_queue(store.count_active(owner), 1, settings.max_queued_per_key)
-    quota.check(owner)
+    state.quota.check_submit(owner, 1, settings.max_queued_per_key)
     row, created = store.create_run(owner, config_json, idempotency_key)
     if not created:
         return _replay(store, row, config_json, settings)
-    dispatcher.wake()
+    state.dispatcher.wake()
     return _accepted(store, row, config_json, settings)
 
 

@@ -24,7 +24,7 @@ from ddc_core.sweeps import apply_overrides
 from ..auth import UNAUTHORIZED
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
-from ..limits import SUBMIT_LIMITS, check_queue, limit_error
+from ..limits import SUBMIT_LIMITS, limit_error
 from ..settings import Settings
 from ..status import FINAL, ApiStatus
 from ..store import Store, SweepRow
@@ -126,8 +126,7 @@ def submit_study(
             body.run_count,
             settings.max_sweep_points,
         )
-    check_queue(store.count_active(owner), body.run_count, settings.max_queued_per_key)
-    quota.check(owner)
+    quota.check_submit(owner, body.run_count, settings.max_queued_per_key)
     points = _priced_runs(body, settings)
     study_id = store.create_sweep(
         owner,

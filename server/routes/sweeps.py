@@ -24,7 +24,7 @@ from ddc_core.sweeps import pareto_front
 from ..auth import UNAUTHORIZED
 from ..cost import check_cost
 from ..deps import DispatcherDep, OwnerDep, QuotaDep, SettingsDep, StoreDep
-from ..limits import SUBMIT_LIMITS, check_queue, limit_error
+from ..limits import SUBMIT_LIMITS, limit_error
 from ..models import SweepCreate, SweepPoint, SweepPublic
 from ..settings import Settings
 from ..status import FINAL, ApiStatus
@@ -114,8 +114,7 @@ def submit_sweep(
     """Queue every point of a sweep as its own run (at most ``max_sweep_points``)."""
     check_cost(body.base, settings, ["base"])
     points = _point_overrides(body, settings.max_sweep_points)
-    check_queue(store.count_active(owner), len(points), settings.max_queued_per_key)
-    quota.check(owner)
+    quota.check_submit(owner, len(points), settings.max_queued_per_key)
     checker = PointChecker(body.base)
     for overrides in points:
         _check_point(body, checker, overrides, settings)
