@@ -134,8 +134,12 @@ class Dispatcher:
         self._thread.join(timeout=5)
 
     def wake(self) -> None:
-        """Look at the queue now (after a submit or a finished run)."""
-        self._wake.set()
+        """Look at the queue now (after a submit), unless every slot is busy: a finished
+        run wakes the loop itself, so a burst of submits does not wake it for nothing."""
+        with self._lock:
+            busy = len(self._inflight) >= self.executor.capacity()
+        if not busy:
+            self._wake.set()
 
     def inflight(self) -> int:
         """Runs handed to the executor and not finished."""
