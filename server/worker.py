@@ -76,11 +76,30 @@ def _config(job: Job):
 def execute(
     job: Job, progress: Callable[[float], None], should_stop: Callable[[], bool]
 ) -> RunOutcome:
-    """Simulate ``job``'s config; its outcome with metrics JSON and npz bytes."""
-    from ddc_core import simulate
+    """Simulate ``job``'s config; its outcome with metrics JSON and npz bytes.
 
-    stop = _throttled(should_stop, CANCEL_POLL_PERIOD_S)
-    result = simulate(_config(job), progress=_progress_writer(progress), should_stop=stop)
+    A thread polls ``should_stop`` every ``CANCEL_POLL_PERIOD_S``: the loop sees a stop
+    between steps, and an MPC controller's solve in progress is cut short at once
+    (``Mpc.cancel``), so a run inside one long solve stops with what it computed, on a
+    Dask worker too (which cannot be killed like a local worker process).
+    """
+    from ddc_core import simulate
+    from ddc_core.engine import build_controller
+
+    config = _config(job)
+    controller = None if config.controller.kind == "pid" else build_controller(config)
+    stopped, done = threading.Event(), threading.Event()
+    watcher = threading.Thread(
+        target=_watch_stop, args=(should_stop, stopped, done, controller), daemon=True
+    )
+    watcher.start()
+    try:
+        result = simulate(
+            config, controller, progress=_progress_writer(progress), should_stop=stopped.is_set
+        )
+    finally:
+        done.set()
+        watcher.join(timeout=1.0)
     return RunOutcome(
         RunStatus(result.status),
         result.message,
@@ -89,17 +108,19 @@ def execute(
     )
 
 
-def _throttled(check: Callable[[], bool], period_s: float) -> Callable[[], bool]:
-    last = [float("-inf")]
-
-    def throttled() -> bool:
-        now = time.monotonic()
-        if now - last[0] < period_s:
-            return False
-        last[0] = now
-        return check()
-
-    return throttled
+def _watch_stop(
+    should_stop: Callable[[], bool],
+    stopped: threading.Event,
+    done: threading.Event,
+    controller: Any,
+) -> None:
+    """Until ``done``: once ``should_stop()``, set ``stopped`` and cancel the solve."""
+    while not done.wait(CANCEL_POLL_PERIOD_S):
+        if should_stop():
+            stopped.set()
+            if controller is not None:
+                controller.cancel()
+            return
 
 
 def _progress_writer(send: Callable[[float], None]) -> Callable[[float], None]:
@@ -200,13 +221,15 @@ def cancel_event_name(run_id: str) -> str:
 
 def run_in_dask_worker(job: Job) -> RunOutcome:
     """Dask entry point: progress as worker events, cancellation as a Dask ``Event``."""
-    from distributed import Event, get_worker
+    from distributed import Event, get_client, get_worker
 
     worker = get_worker()
     worker.log_event(
         PROGRESS_TOPIC, {"run_id": job.run_id, "attempt": job.attempt, "started_on": worker.address}
     )
-    cancel = Event(cancel_event_name(job.run_id))
+    # The client is bound here, in the task's thread: the thread that polls the event
+    # could not find the worker's client by itself.
+    cancel = Event(cancel_event_name(job.run_id), client=get_client())
 
     def send(fraction: float) -> None:
         worker.log_event(

@@ -16,6 +16,13 @@ distributed = pytest.importorskip("distributed")
 
 pytestmark = pytest.mark.dask
 
+FINAL = ("succeeded", "failed", "cancelled", "timed_out")
+
+# One DE solve priced at about a minute of CPU: no step boundary for a long while.
+LONG_SOLVE = {
+    "controller": {"kind": "mpc1", "solver": "de", "de_maxiter": 10000, "de_popsize": 100},
+    "duration_s": 0.2,
+}
 LONG = {
     "duration_s": 600.0,
     "plant": {"kind": "hydraulic", "step_s": 1e-5},
@@ -63,6 +70,41 @@ def test_sweep_progress_and_cancel_through_dask(cluster, tmp_path):
         stopped = wait_run(client, long_run, timeout_s=15)
         assert stopped["status"] == "cancelled"
         assert stopped["metrics"]["simulated_s"] < 600
+
+
+def test_the_per_key_cap_and_the_wall_limit_hold_on_dask(cluster, tmp_path):
+    """Two Dask workers, two keys: A floods with long runs yet holds one worker, B's
+    short run starts beside it, and A's runs end ``timed_out`` at the wall limit, a run
+    inside one long solve too (the solve is cut short: a Dask worker is never killed)."""
+    address = cluster.scheduler_address.removeprefix("tcp://")
+    keys = tmp_path / "keys.txt"
+    keys.write_text("key-a-dask\nkey-b-dask\n")
+    env = {"DDC_API_KEYS": str(keys), "DDC_MAX_RUN_SECONDS": "4"}
+    with ServerProcess(tmp_path / "data", ["--executor", f"dask://{address}"], env=env) as server:
+        a, b = (
+            httpx.Client(base_url=server.url, timeout=30, headers={"Authorization": f"Bearer {k}"})
+            for k in ("key-a-dask", "key-b-dask")
+        )
+        with a, b:
+            flood = [a.post("/v1/runs", json=LONG).json()["id"] for _ in range(3)]
+            wait_run(a, flood[0], until=("running",), check=lambda r: r["worker"], timeout_s=60)
+            short = b.post("/v1/runs", json={"duration_s": 0.5}).json()["id"]
+            started = wait_run(
+                b, short, until=("running", "succeeded"), check=lambda r: r["worker"]
+            )
+            assert a.get("/v1/runs", params={"status": "running"}).json()["count"] == 1
+            assert started["worker"] in set(cluster.scheduler_info["workers"])
+            assert wait_run(b, short)["status"] == "succeeded"
+            first = wait_run(a, flood[0], until=("timed_out",), timeout_s=60)
+            assert "wall-clock limit of 4 s" in first["error"]
+            assert 0 < first["metrics"]["simulated_s"] < 600
+            for run_id in flood[1:]:
+                a.delete(f"/v1/runs/{run_id}")
+                wait_run(a, run_id, until=("cancelled", "timed_out"), timeout_s=60)
+            solve = a.post("/v1/runs", json=LONG_SOLVE).json()["id"]
+            cut = wait_run(a, solve, until=FINAL, timeout_s=45)  # the whole solve: minutes
+            assert cut["status"] == "timed_out", cut
+            assert cut["metrics"] is not None  # stopped with what it computed, not killed
 
 
 def _listening(port: int) -> bool:
