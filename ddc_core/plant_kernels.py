@@ -128,7 +128,9 @@ def _valve_power(p, u, line_p, sc, ledger, valve, h):
 
 
 @numba.njit(cache=True)
-def _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, w):
+def _hydraulic_step(
+    s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p, w
+):
     """One implicit-trapezoid step of eq. 1-4; updates ``s = (x, v, p...)`` in place.
 
     ``w`` is a (9, n_chambers) work array, so that the step allocates nothing.
@@ -218,7 +220,9 @@ def _throttle(area, sc, v0, v1):
 
 
 @numba.njit(cache=True, inline="always")
-def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
+def _ideal_step(
+    s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p, force
+):
     """One exact ZOH step of the load under constant ``force``, with modelled losses."""
     n = areas.shape[0]
     m = line_p.shape[0]
@@ -230,7 +234,7 @@ def _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, lines):
     dx = x1 - x0
     net = np.zeros(m)
     for i in range(n):
-        j = lines[i]
+        j = target[i]
         throttle = _throttle(areas[i], sc, v0, v1)
         e = dirs[i] * areas[i] * line_p[j] * dx + throttle
         net[j] += e
@@ -284,16 +288,29 @@ def _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines):
 
 
 @numba.njit(cache=True, inline="always")
-def _book_step(
-    s, ledger, level, current, stride, rec, rec_levels, rec_pos, areas, dirs, n_lines, limit
-):
-    """Count a step and record a row when due; the next free row, negative past the stroke."""
-    current[2] += 1
-    if current[2] % stride == 0 and rec_pos < rec.shape[0]:
-        _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines)
-        rec_pos += 1
-    if abs(s[0]) > limit:
-        return -1 - rec_pos
+def _advance_steps(
+    step, scratch, s, u, shifting, current, ledger, level, target, n_steps, stride, rec,
+    rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+):  # fmt: skip
+    """The one ``advance_*`` loop: ``n_steps`` calls of the plant's ``step``, each counted,
+    a row recorded every ``stride`` steps; see :func:`advance_hydraulic` for the result.
+
+    ``step(s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p,
+    scratch)`` advances the state by one step (``scratch``: what the plant's step keeps
+    across steps). numba inlines this loop into each ``advance_*`` kernel, so ``step`` is
+    fixed at compile time and each kernel compiles its own plant's step only.
+    """
+    n_lines = line_p.shape[0]
+    for _ in range(n_steps):
+        step(
+            s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p, scratch
+        )
+        current[2] += 1
+        if current[2] % stride == 0 and rec_pos < rec.shape[0]:
+            _record(s, ledger, level, rec, rec_levels, rec_pos, areas, dirs, n_lines)
+            rec_pos += 1
+        if abs(s[0]) > sc[_LIMIT]:
+            return -1 - rec_pos
     return rec_pos
 
 
@@ -305,6 +322,27 @@ def _count_shift(current, level, level_lines):
             current[3] += 2
     current[0] = level
     current[1] += 1
+
+
+@numba.njit(cache=True, inline="always")
+def _lag_step(s, u, shifting, ledger, level, target, sc, ad, bd, areas, dirs, line_p, level_p, lag):
+    """One lag-plant step (eq. 20); ``lag`` holds the decay and mean share over a step and the
+    work arrays of the mean pressures, pressure changes and ideal step's booking."""
+    decay, mean_share, p_mean, dp, motion = lag
+    force = 0.0
+    for i in range(areas.shape[0]):
+        gap = s[2 + i] - level_p[level, i]
+        p_mean[i] = level_p[level, i] + gap * mean_share
+        force += dirs[i] * areas[i] * p_mean[i]
+        dp[i] = gap * (decay - 1.0)
+        s[2 + i] = level_p[level, i] + gap * decay
+    x0, v0 = s[0], s[1]
+    motion[:LEDGER_LINES] = 0.0
+    _ideal_step(
+        s, u, shifting, motion, level, target, sc, ad, bd, areas, dirs, line_p, level_p, force
+    )
+    ledger[:LEDGER_LINES] += motion[:LEDGER_LINES]
+    _lag_lines(s, x0, v0, p_mean, dp, ledger, sc, areas, dirs, line_p, target, line_p.shape[0])
 
 
 @numba.njit(cache=True)
@@ -360,25 +398,11 @@ def advance_ideal(
     force = 0.0
     for i in range(n):
         force += dirs[i] * areas[i] * level_p[level, i]
-    for _ in range(n_steps):
-        _ideal_step(s, force, ledger, sc, ad, bd, areas, dirs, line_p, target)
-        rec_pos = _book_step(
-            s,
-            ledger,
-            level,
-            current,
-            stride,
-            rec,
-            rec_levels,
-            rec_pos,
-            areas,
-            dirs,
-            line_p.shape[0],
-            sc[_LIMIT],
-        )
-        if rec_pos < 0:
-            return rec_pos
-    return rec_pos
+    return _advance_steps(
+        _ideal_step, force,
+        s, u, shifting, current, ledger, level, target, n_steps, stride, rec, rec_levels,
+        rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+    )  # fmt: skip
 
 
 @numba.njit(cache=True, inline="always")
@@ -430,7 +454,6 @@ def advance_lag(
     compression and motion flows as the module docstring says.
     """
     n = areas.shape[0]
-    m = line_p.shape[0]
     if level != current[0]:
         _count_shift(current, level, level_lines)
     target = level_lines[level]
@@ -440,36 +463,11 @@ def advance_lag(
     p_mean = np.empty(n)
     dp = np.empty(n)
     motion = np.zeros(ledger.shape[0])  # the ideal step's booking, of which the lag keeps part
-    for _ in range(n_steps):
-        force = 0.0
-        for i in range(n):
-            gap = s[2 + i] - level_p[level, i]
-            p_mean[i] = level_p[level, i] + gap * mean_share
-            force += dirs[i] * areas[i] * p_mean[i]
-            dp[i] = gap * (decay - 1.0)
-            s[2 + i] = level_p[level, i] + gap * decay
-        x0, v0 = s[0], s[1]
-        motion[:LEDGER_LINES] = 0.0
-        _ideal_step(s, force, motion, sc, ad, bd, areas, dirs, line_p, target)
-        ledger[:LEDGER_LINES] += motion[:LEDGER_LINES]
-        _lag_lines(s, x0, v0, p_mean, dp, ledger, sc, areas, dirs, line_p, target, m)
-        rec_pos = _book_step(
-            s,
-            ledger,
-            level,
-            current,
-            stride,
-            rec,
-            rec_levels,
-            rec_pos,
-            areas,
-            dirs,
-            line_p.shape[0],
-            sc[_LIMIT],
-        )
-        if rec_pos < 0:
-            return rec_pos
-    return rec_pos
+    return _advance_steps(
+        _lag_step, (decay, mean_share, p_mean, dp, motion),
+        s, u, shifting, current, ledger, level, target, n_steps, stride, rec, rec_levels,
+        rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+    )  # fmt: skip
 
 
 @numba.njit(cache=True)
@@ -512,26 +510,11 @@ def advance_hydraulic(
                 shifting[i] = True
         _count_shift(current, level, level_lines)
     target = level_lines[level]
-    work = np.empty((9, n))
-    for _ in range(n_steps):
-        _hydraulic_step(s, u, target, shifting, ledger, sc, areas, dirs, line_p, work)
-        rec_pos = _book_step(
-            s,
-            ledger,
-            level,
-            current,
-            stride,
-            rec,
-            rec_levels,
-            rec_pos,
-            areas,
-            dirs,
-            line_p.shape[0],
-            sc[_LIMIT],
-        )
-        if rec_pos < 0:
-            return rec_pos
-    return rec_pos
+    return _advance_steps(
+        _hydraulic_step, np.empty((9, n)),
+        s, u, shifting, current, ledger, level, target, n_steps, stride, rec, rec_levels,
+        rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+    )  # fmt: skip
 
 
 # They inline levels.chamber_volume.
