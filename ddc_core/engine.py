@@ -27,7 +27,7 @@ from .engine_pid import is_fusable, run_fused_samples
 from .engine_record import FullRecorder, Recorder
 from .faults import Actuator, FaultAware
 from .levels import ForceLevels
-from .measurement import Sensor, run_measured_samples
+from .measurement import Sensor
 from .metrics import ErrorStats, Metrics, compute_metrics
 from .plants import Plant, PlantState
 from .status import RunStatus
@@ -395,10 +395,7 @@ class ClosedLoop:
         x_ref = self.reference.sample(times)[0]
         t0 = time.perf_counter()
         rest = (x_ref, steps, self._stride, self._rec, self._rec_levels, self._rec_pos)
-        if self.sensor is None:
-            pos, begun = run_fused_samples(ctrl, self.plant, *rest)
-        else:
-            pos, begun = run_measured_samples(ctrl, self.plant, self.sensor, *rest)
+        pos, begun = run_fused_samples(ctrl, self.plant, *rest, sensor=self.sensor)
         wall = time.perf_counter() - t0
         self.recorder.add_step_time(wall / samples)
         self.controller_steps += begun

@@ -13,10 +13,11 @@ from typing import Any
 import numba
 import numpy as np
 
-from . import levels, plant_kernels
+from . import levels, measurement, plant_kernels
 from .controllers import pid
 from .controllers.base import Controller
 from .controllers.pid import PidFsa, fsa_select, pid_update
+from .measurement import Sensor, sensor_seen, sensor_take
 from .numba_cache import drop_stale
 from .plant_kernels import _BETA, _L0, _VD, advance_hydraulic, advance_ideal
 from .plants import Plant
@@ -36,45 +37,47 @@ def _pid_decide(
         )
 
 
-# One fused kernel per plant rather than one taking the plant kernel as an argument:
-# numba cannot cache a kernel with a function argument (it recompiled it in every new
-# process), and a flag would compile both plants on a cold start.
-@numba.njit(cache=True)
-def _pid_block_ideal(
-    k0,
-    k1,
-    s,
-    u,
-    shifting,
-    current,
-    ledger,
-    memory,
-    level_box,
-    x_ref,
-    gains,
-    w4,
-    fsa_every,
-    plant_steps,
-    stride,
-    rec,
-    rec_levels,
-    rec_pos,
-    sc,
-    ad,
-    bd,
-    areas,
-    dirs,
-    line_p,
-    level_p,
-    level_lines,
-    forces,
-):
-    """PID samples ``k0..k1-1`` with FSA and the ideal plant in one kernel."""
+@numba.njit(cache=True, inline="always")
+def _pid_samples(
+    advance,
+    k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref, gains, w4, fsa_every,
+    plant_steps, stride, rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+    level_lines, forces, reading,
+):  # fmt: skip
+    """PID samples ``k0..k1-1`` with FSA and the plant's ``advance`` kernel in one loop.
+
+    ``reading`` is ``(model_sc, model_level_p, sensed, sensor_state, history,
+    sensor_params, noise)``: the PID+FSA decides with the controller's own model
+    (``model_sc``'s volumes and bulk modulus, ``model_level_p``) on the plant's position
+    or, when ``sensed``, on the one the sensor measured; the sensor then takes every row
+    the plant records (its noise from ``noise``, in order), as
+    :meth:`~ddc_core.measurement.Sensor.feed` does on the step-by-step path. numba
+    inlines this loop into each plant's kernel below, so ``advance`` is fixed at compile
+    time (one tuple for the reading keeps the call under CPython's 30 positional
+    arguments, past which numba cannot inline it).
+    """
+    model_sc, model_level_p, sensed, sensor_state, history, sensor_params, noise = reading
+    seen = np.empty(1)
+    taken = 0
     for k in range(k0, k1):
+        seen[0] = history[sensor_seen(sensor_state, history), 0] if sensed else s[0]
         _pid_decide(
-            k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs, level_p, forces
+            k,
+            seen,
+            memory,
+            level_box,
+            x_ref,
+            gains,
+            w4,
+            fsa_every,
+            model_sc,
+            areas,
+            dirs,
+            model_level_p,
+            forces,
         )
-        rec_pos = advance_ideal(
+        start = rec_pos
+        rec_pos = advance(
             s,
             u,
             shifting,
@@ -95,70 +98,53 @@ def _pid_block_ideal(
             level_p,
             level_lines,
         )
+        if sensed:
+            end = rec_pos if rec_pos >= 0 else -1 - rec_pos
+            for r in range(start, end):
+                x, v = rec[r, 0], rec[r, 1]
+                sensor_take(sensor_state, history, sensor_params, x, v, noise[taken])
+                taken += 1
         if rec_pos < 0:
             return rec_pos
     return rec_pos
+
+
+# One cached kernel per plant around the one inlined loop, rather than one kernel taking
+# the plant kernel as an argument: numba cannot cache a kernel with a function argument
+# (it recompiled it in every new process), and a flag would compile both plants on a
+# cold start.
+@numba.njit(cache=True)
+def _pid_block_ideal(
+    k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref, gains, w4, fsa_every,
+    plant_steps, stride, rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+    level_lines, forces, model_sc, model_level_p, sensed, sensor_state, history,
+    sensor_params, noise,
+):  # fmt: skip
+    """:func:`_pid_samples` with the ideal (and lag) plant."""
+    return _pid_samples(
+        advance_ideal,
+        k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref, gains, w4, fsa_every,
+        plant_steps, stride, rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+        level_lines, forces,
+        (model_sc, model_level_p, sensed, sensor_state, history, sensor_params, noise),
+    )  # fmt: skip
 
 
 @numba.njit(cache=True)
 def _pid_block_hydraulic(
-    k0,
-    k1,
-    s,
-    u,
-    shifting,
-    current,
-    ledger,
-    memory,
-    level_box,
-    x_ref,
-    gains,
-    w4,
-    fsa_every,
-    plant_steps,
-    stride,
-    rec,
-    rec_levels,
-    rec_pos,
-    sc,
-    ad,
-    bd,
-    areas,
-    dirs,
-    line_p,
-    level_p,
-    level_lines,
-    forces,
-):
-    """PID samples ``k0..k1-1`` with FSA and the hydraulic plant in one kernel."""
-    for k in range(k0, k1):
-        _pid_decide(
-            k, s, memory, level_box, x_ref, gains, w4, fsa_every, sc, areas, dirs, level_p, forces
-        )
-        rec_pos = advance_hydraulic(
-            s,
-            u,
-            shifting,
-            current,
-            ledger,
-            level_box[0],
-            plant_steps,
-            stride,
-            rec,
-            rec_levels,
-            rec_pos,
-            sc,
-            ad,
-            bd,
-            areas,
-            dirs,
-            line_p,
-            level_p,
-            level_lines,
-        )
-        if rec_pos < 0:
-            return rec_pos
-    return rec_pos
+    k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref, gains, w4, fsa_every,
+    plant_steps, stride, rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+    level_lines, forces, model_sc, model_level_p, sensed, sensor_state, history,
+    sensor_params, noise,
+):  # fmt: skip
+    """:func:`_pid_samples` with the hydraulic plant."""
+    return _pid_samples(
+        advance_hydraulic,
+        k0, k1, s, u, shifting, current, ledger, memory, level_box, x_ref, gains, w4, fsa_every,
+        plant_steps, stride, rec, rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p,
+        level_lines, forces,
+        (model_sc, model_level_p, sensed, sensor_state, history, sensor_params, noise),
+    )  # fmt: skip
 
 
 _PID_BLOCKS: dict[Any, Any] = {
@@ -172,6 +158,9 @@ def is_fusable(controller: Controller) -> bool:
     return type(controller) is PidFsa
 
 
+_NO_SENSOR = (np.zeros(3), np.zeros((1, 2)), np.zeros(5), np.zeros(0))
+
+
 def run_fused_samples(
     ctrl: PidFsa,
     plant: Plant,
@@ -181,12 +170,15 @@ def run_fused_samples(
     rec: np.ndarray,
     rec_levels: np.ndarray,
     rec_pos: int,
+    sensor: Sensor | None = None,
 ) -> tuple[int, int]:
     """Run ``len(x_ref)`` PID+FSA samples of ``plant_steps`` plant steps in one kernel.
 
     ``x_ref`` holds the reference at each sample; rows are recorded as by
     :meth:`Plant.advance`. The controller's sample counter and level move on as
-    ``PidFsa.step`` would move them.
+    ``PidFsa.step`` would move them. With a ``sensor`` the PID+FSA decides on the
+    measured position with its own (nominal) model's volumes, bulk modulus and level
+    pressures, and the sensor takes every recorded row.
 
     Returns
     -------
@@ -199,8 +191,22 @@ def run_fused_samples(
     padded = np.empty(k0 + samples)
     padded[k0:] = x_ref
     level_box = np.array([ctrl.level_index], dtype=np.int64)
+    if sensor is None:
+        model_sc, model_level_p, sensor_arrays = plant.sc, plant.level_p, _NO_SENSOR
+    else:
+        model_sc = plant.sc.copy()
+        system = ctrl.system
+        model_sc[[_VD, _L0, _BETA]] = [
+            system.dead_volume_m3,
+            system.half_length_m,
+            system.bulk_modulus_pa,
+        ]
+        model_level_p = ctrl.level_p
+        noise = sensor.noise(sensor.count, samples * plant_steps // stride + 2)
+        sensor_arrays = (sensor.state, sensor.history, sensor.params, noise)
     steps_before = plant.steps
-    pos = _PID_BLOCKS[plant.kernel](
+    kernel: Any = _PID_BLOCKS[plant.kernel]  # numba's Dispatcher is not typed for 34 arguments
+    pos = kernel(
         k0,
         k0 + samples,
         plant.s,
@@ -221,6 +227,10 @@ def run_fused_samples(
         rec_pos,
         *plant.kernel_params(),
         ctrl.forces,
+        model_sc,
+        model_level_p,
+        sensor is not None,
+        *sensor_arrays,
     )
     begun = -(-(plant.steps - steps_before) // plant_steps)
     ctrl.steps += begun
@@ -228,6 +238,6 @@ def run_fused_samples(
     return pos, begun
 
 
-# The fused kernels inline the plant, PID and FSA kernels of other modules.
-drop_stale(_PID_BLOCKS.values(), [levels, plant_kernels, pid])
+# The fused kernels inline the plant, PID, FSA and sensor kernels of other modules.
+drop_stale(_PID_BLOCKS.values(), [levels, plant_kernels, pid, measurement])
 drop_stale([fsa_select], [levels])

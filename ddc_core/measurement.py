@@ -12,23 +12,18 @@ the fused PID+FSA kernel alike, so both paths give the same numbers bit for bit.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numba
 import numpy as np
 
 from .config_mismatch import SENSOR_PERIOD_S, SensorConfig
-from .controllers.pid import PidFsa
-from .engine_pid import _pid_decide
-from .plant_kernels import _BETA, _L0, _VD, advance_hydraulic, advance_ideal
-from .plants import Plant, PlantState
+from .plants import PlantState
 
 __all__ = [
     "Sensor",
     "noise_block",
     "sensor_take",
     "sensor_seen",
-    "run_measured_samples",
     "NOISE_BLOCK",
 ]
 
@@ -134,149 +129,3 @@ class Sensor:
             out[i : i + take] = self._block[1][offset : offset + take]
             i += take
         return out
-
-
-@numba.njit(cache=True)
-def _measured_pid_block(
-    hydraulic,
-    k0,
-    k1,
-    s,
-    u,
-    shifting,
-    current,
-    ledger,
-    memory,
-    level_box,
-    x_ref,
-    gains,
-    w4,
-    fsa_every,
-    plant_steps,
-    stride,
-    rec,
-    rec_levels,
-    rec_pos,
-    sc,
-    ad,
-    bd,
-    areas,
-    dirs,
-    line_p,
-    level_p,
-    level_lines,
-    forces,
-    model_sc,
-    model_level_p,
-    sensor_state,
-    history,
-    sensor_params,
-    noise,
-):
-    """PID samples ``k0..k1-1`` deciding on the measured position; the sensor takes
-    every row the plant records (its noise from ``noise``, in order)."""
-    seen = np.empty(1)
-    taken = 0
-    for k in range(k0, k1):
-        seen[0] = history[sensor_seen(sensor_state, history), 0]
-        _pid_decide(
-            k,
-            seen,
-            memory,
-            level_box,
-            x_ref,
-            gains,
-            w4,
-            fsa_every,
-            model_sc,
-            areas,
-            dirs,
-            model_level_p,
-            forces,
-        )
-        start = rec_pos
-        if hydraulic:
-            rec_pos = advance_hydraulic(
-                s, u, shifting, current, ledger, level_box[0], plant_steps, stride, rec,
-                rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines,
-            )  # fmt: skip
-        else:
-            rec_pos = advance_ideal(
-                s, u, shifting, current, ledger, level_box[0], plant_steps, stride, rec,
-                rec_levels, rec_pos, sc, ad, bd, areas, dirs, line_p, level_p, level_lines,
-            )  # fmt: skip
-        end = rec_pos if rec_pos >= 0 else -1 - rec_pos
-        for r in range(start, end):
-            sensor_take(sensor_state, history, sensor_params, rec[r, 0], rec[r, 1], noise[taken])
-            taken += 1
-        if rec_pos < 0:
-            return rec_pos
-    return rec_pos
-
-
-def run_measured_samples(
-    ctrl: PidFsa,
-    plant: Plant,
-    sensor: Sensor,
-    x_ref: np.ndarray,
-    plant_steps: int,
-    stride: int,
-    rec: np.ndarray,
-    rec_levels: np.ndarray,
-    rec_pos: int,
-) -> tuple[int, int]:
-    """:func:`~ddc_core.engine_pid.run_fused_samples` with the PID+FSA reading ``sensor``.
-
-    The controller decides on the measured position with its own (nominal) model's
-    volumes, bulk modulus and level pressures; the sensor takes every recorded row, as
-    :meth:`Sensor.feed` does on the step-by-step path.
-    """
-    samples = len(x_ref)
-    k0 = ctrl.steps % ctrl.fsa_every
-    padded = np.empty(k0 + samples)
-    padded[k0:] = x_ref
-    level_box = np.array([ctrl.level_index], dtype=np.int64)
-    model_sc = plant.sc.copy()
-    system = ctrl.system
-    model_sc[[_VD, _L0, _BETA]] = [
-        system.dead_volume_m3,
-        system.half_length_m,
-        system.bulk_modulus_pa,
-    ]
-    rows = samples * plant_steps // stride + 2
-    noise = sensor.noise(sensor.count, rows)
-    steps_before = plant.steps
-    kernel: Any = _measured_pid_block  # numba's Dispatcher is not typed for 35 arguments
-    pos = kernel(
-        plant.kernel is advance_hydraulic,
-        k0,
-        k0 + samples,
-        plant.s,
-        plant.u,
-        plant.shifting,
-        plant.current,
-        plant.ledger,
-        ctrl.memory,
-        level_box,
-        padded,
-        ctrl.gains,
-        ctrl.w4,
-        ctrl.fsa_every,
-        plant_steps,
-        stride,
-        rec,
-        rec_levels,
-        rec_pos,
-        *plant.kernel_params(),
-        ctrl.forces,
-        model_sc,
-        ctrl.level_p,
-        sensor.state,
-        sensor.history,
-        sensor.params,
-        noise,
-    )
-    begun = -(-(plant.steps - steps_before) // plant_steps)
-    ctrl.steps += begun
-    ctrl.level_index = int(level_box[0])
-    return pos, begun
