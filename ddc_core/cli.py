@@ -142,7 +142,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         _check_output_file("--plot", args.plot, _plot_suffixes())
     from .warmup import tasks_for, warm
 
-    warm(tasks_for(config.plant.kind, config.controller.kind), sys.stderr)
+    warm(tasks_for(config.plant.kind, config.controller.kind, config.sensed), sys.stderr)
     warnings = reach_warnings(config)
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)

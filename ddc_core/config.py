@@ -363,6 +363,12 @@ class SimulationConfig(_Model):
         fields = self.truth.model_dump(exclude_none=True)
         return SystemConfig.model_validate({**self.system.model_dump(), **fields})
 
+    @property
+    def sensed(self) -> bool:
+        """Whether the controllers read a position sensor: an active one, or an ideal one
+        under a ``truth`` (so that the fused PID+FSA decides on its own model)."""
+        return self.sensor.active or self.truth is not None
+
     def _check_trajectory(self) -> None:
         traj, limit = self.trajectory, self.system.stroke_limit_m
         if traj.samples is not None:

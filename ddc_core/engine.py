@@ -124,10 +124,8 @@ class ClosedLoop:
         )
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
-        # With a truth the fused PID+FSA must decide on its own model: the sensor path
-        # does (an ideal sensor reads the plant's state exactly).
-        sensed = config.sensor.active or config.truth is not None
-        self.sensor = Sensor(config.sensor, self.x0_m) if sensed else None
+        # An ideal sensor reads the plant's state exactly.
+        self.sensor = Sensor(config.sensor, self.x0_m) if config.sensed else None
         self.actuator = None
         if config.truth is not None or config.fault is not None:
             self.actuator = Actuator(self.model_levels, levels, config.fault)

@@ -108,7 +108,10 @@ class Sensor:
         """Take the next samples of the true position and velocity, in time order."""
         if x_m.size:
             noise = self.noise(self.count, x_m.size)
-            _feed(self.state, self.history, self.params, x_m, v_m_s, noise)
+            # Contiguous, so that one compiled _feed serves every call: a column of the
+            # record is strided, except when it holds one row.
+            x, v = np.ascontiguousarray(x_m), np.ascontiguousarray(v_m_s)
+            _feed(self.state, self.history, self.params, x, v, noise)
 
     def measured(self, state: PlantState, level: int) -> PlantState:
         """The state a controller sees now: the delayed sample, with ``level`` applied."""

@@ -1,8 +1,9 @@
 """Compiling the numba kernels ahead, and saying so when a first run has to.
 
-The plants, the fused PID+FSA loops and the exact MPC solver are ``numba.njit(cache=True)``
-kernels: a process that finds them in numba's on-disk cache loads them in well under a
-second; one that does not compiles them first, which takes many times longer. Each
+The plants, the fused PID+FSA loops, the position sensor and the exact MPC solver are
+``numba.njit(cache=True)`` kernels: a process that finds them in numba's on-disk cache loads
+them in well under a second; one that does not compiles them first, which takes many times
+longer. Each
 :class:`WarmupTask` is a short run that compiles one group of kernels, and names the kernels
 that Python calls directly.
 
@@ -94,34 +95,45 @@ class WarmupTask:
 
 
 _PID = ("ddc_core.controllers.pid:pid_update", "ddc_core.controllers.pid:fsa_select")
-TASKS = (
-    WarmupTask(
-        "ideal plant + PID+FSA",
-        {"plant": {"kind": "ideal"}, "duration_s": 0.1},
-        ("ddc_core.engine_pid:_pid_block_ideal", "ddc_core.plant_kernels:advance_ideal", *_PID),
-    ),
-    WarmupTask(
-        "hydraulic plant + PID+FSA",
-        {"plant": {"kind": "hydraulic"}, "duration_s": 0.1},
-        (
-            "ddc_core.engine_pid:_pid_block_hydraulic",
-            "ddc_core.plant_kernels:advance_hydraulic",
-            *_PID,
-        ),
-    ),
-    WarmupTask(
-        "MPC exact solver",
-        {"controller": {"kind": "mpc1"}, "duration_s": 0.2},
-        ("ddc_core.mpc.exact:solve_kernel", "ddc_core.plant_kernels:advance_ideal"),
+_IDEAL = WarmupTask(
+    "ideal plant + PID+FSA",
+    {"plant": {"kind": "ideal"}, "duration_s": 0.1},
+    ("ddc_core.engine_pid:_pid_block_ideal", "ddc_core.plant_kernels:advance_ideal", *_PID),
+)
+_HYDRAULIC = WarmupTask(
+    "hydraulic plant + PID+FSA",
+    {"plant": {"kind": "hydraulic"}, "duration_s": 0.1},
+    (
+        "ddc_core.engine_pid:_pid_block_hydraulic",
+        "ddc_core.plant_kernels:advance_hydraulic",
+        *_PID,
     ),
 )
+# The fused loops read the sensor inside their own kernels; the step-by-step path (every
+# controller but the fused PID+FSA) calls the sensor's kernels from Python.
+_SENSOR = WarmupTask(
+    "position sensor",
+    {"sensor": {"position_noise_m": 1e-5}, "duration_s": 0.1},
+    ("ddc_core.measurement:_feed", "ddc_core.measurement:sensor_seen"),
+    fused=False,
+)
+_SOLVER = WarmupTask(
+    "MPC exact solver",
+    {"controller": {"kind": "mpc1"}, "duration_s": 0.2},
+    ("ddc_core.mpc.exact:solve_kernel", "ddc_core.plant_kernels:advance_ideal"),
+)
+TASKS = (_IDEAL, _HYDRAULIC, _SENSOR, _SOLVER)
 
 
-def tasks_for(plant_kind: str, controller_kind: str) -> tuple[WarmupTask, ...]:
-    """The tasks a run of ``plant_kind`` under ``controller_kind`` needs."""
+def tasks_for(
+    plant_kind: str, controller_kind: str, sensed: bool = False
+) -> tuple[WarmupTask, ...]:
+    """The tasks a run of ``plant_kind`` under ``controller_kind`` needs, with the
+    sensor's when it is ``sensed`` (:attr:`~ddc_core.config.SimulationConfig.sensed`)."""
     # The lag plant runs through the ideal plant's kernel (advance_ideal hands over to it).
-    plant = TASKS[1] if plant_kind == "hydraulic" else TASKS[0]
-    return (plant,) if controller_kind == "pid" else (plant, TASKS[2])
+    plant = _HYDRAULIC if plant_kind == "hydraulic" else _IDEAL
+    sensor = (_SENSOR,) if sensed else ()
+    return (plant, *sensor) if controller_kind == "pid" else (plant, *sensor, _SOLVER)
 
 
 @cache
@@ -214,7 +226,7 @@ def _run_all(tasks: list[WarmupTask], jobs: int) -> Iterator[tuple[WarmupTask, f
     # Fresh interpreters ("spawn"): the calling process may hold threads (the API's).
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=context) as pool:
-        # Last first: TASKS ends with the solver; the plants share one process after it.
+        # Last first: TASKS ends with the solver; the other groups share one process after it.
         running = {pool.submit(task.run): task for task in reversed(tasks)}
         for done in as_completed(running):
             yield running[done], done.result()
