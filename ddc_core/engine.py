@@ -27,7 +27,7 @@ from .engine_pid import is_fusable, run_fused_samples
 from .engine_record import FullRecorder, Recorder
 from .faults import Actuator, FaultAware
 from .levels import ForceLevels
-from .measurement import Sensor, run_measured_samples
+from .measurement import Sensor
 from .metrics import ErrorStats, Metrics, compute_metrics
 from .plants import Plant, PlantState
 from .status import RunStatus
@@ -124,10 +124,8 @@ class ClosedLoop:
         )
         self.initial_level = config.initial_level or levels.nearest_zero_level()
         self.x0_m = float(self.reference.sample(0.0)[0][0])
-        # With a truth the fused PID+FSA must decide on its own model: the sensor path
-        # does (an ideal sensor reads the plant's state exactly).
-        sensed = config.sensor.active or config.truth is not None
-        self.sensor = Sensor(config.sensor, self.x0_m) if sensed else None
+        # An ideal sensor reads the plant's state exactly.
+        self.sensor = Sensor(config.sensor, self.x0_m) if config.sensed else None
         self.actuator = None
         if config.truth is not None or config.fault is not None:
             self.actuator = Actuator(self.model_levels, levels, config.fault)
@@ -395,10 +393,7 @@ class ClosedLoop:
         x_ref = self.reference.sample(times)[0]
         t0 = time.perf_counter()
         rest = (x_ref, steps, self._stride, self._rec, self._rec_levels, self._rec_pos)
-        if self.sensor is None:
-            pos, begun = run_fused_samples(ctrl, self.plant, *rest)
-        else:
-            pos, begun = run_measured_samples(ctrl, self.plant, self.sensor, *rest)
+        pos, begun = run_fused_samples(ctrl, self.plant, *rest, sensor=self.sensor)
         wall = time.perf_counter() - t0
         self.recorder.add_step_time(wall / samples)
         self.controller_steps += begun
