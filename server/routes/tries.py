@@ -27,6 +27,16 @@ def _class(request: Request) -> ClassStore:
     return request.app.state.class_store
 
 
+def _students_tries(request: Request) -> list[tuple[str, TryPublic]]:
+    """Every (owner, try) but the lecturers': a lecturer's demo is not the class's work."""
+    roster = request.app.state.roster
+    return [
+        pair
+        for pair in _class(request).tries()
+        if pair[0] not in roster or roster[pair[0]].role != "lecturer"
+    ]
+
+
 def _with_names(request: Request, pairs: list[tuple[str, TryPublic]]) -> list[ClassTryPublic]:
     roster = request.app.state.roster
     return [
@@ -52,14 +62,13 @@ def get_tries(request: Request, owner: OwnerDep) -> list[TryPublic]:
 @router.get("/v1/challenge", response_model=ChallengeStatus)
 def get_challenge(request: Request, owner: OwnerDep) -> ChallengeStatus:
     """The challenge, the best value so far and this key's rank (no one's settings)."""
-    store = _class(request)
-    return status_for(owner, store.tries(), store.challenge())
+    return status_for(owner, _students_tries(request), _class(request).challenge())
 
 
 @router.get("/v1/class/tries", response_model=list[ClassTryPublic], responses=_LECTURER)
 def get_class_tries(request: Request, lecturer: LecturerDep) -> list[ClassTryPublic]:
-    """Every key's tries with the student's name, oldest first (lecturer keys only)."""
-    return _with_names(request, _class(request).tries())
+    """Every student's tries with their name, oldest first (lecturer keys only)."""
+    return _with_names(request, _students_tries(request))
 
 
 @router.get(
@@ -69,7 +78,7 @@ def get_class_tries(request: Request, lecturer: LecturerDep) -> list[ClassTryPub
 )
 def get_class_csv(request: Request, lecturer: LecturerDep) -> Response:
     """The class's tries as CSV, units in the header (lecturer keys only)."""
-    body = class_csv(_with_names(request, _class(request).tries()))
+    body = class_csv(_with_names(request, _students_tries(request)))
     return Response(
         body,
         media_type="text/csv",
@@ -94,6 +103,5 @@ def delete_challenge(request: Request, lecturer: LecturerDep) -> Response:
 @router.get("/v1/class/ranking", response_model=list[ClassTryPublic], responses=_LECTURER)
 def get_ranking(request: Request, lecturer: LecturerDep) -> list[ClassTryPublic]:
     """The tries that meet the challenge, best first; empty without one (lecturer only)."""
-    store = _class(request)
-    challenge = store.challenge()
-    return _with_names(request, ranked(store.tries(), challenge) if challenge else [])
+    challenge = _class(request).challenge()
+    return _with_names(request, ranked(_students_tries(request), challenge) if challenge else [])

@@ -132,7 +132,7 @@ def test_bad_try_is_422_naming_the_field(server):
         assert answer.status_code == 405
 
 
-def test_the_challenge_ranks_exactly_the_tries_that_meet_it(tmp_path):
+def test_the_challenge_ranks_exactly_the_students_tries_that_meet_it(tmp_path):
     keys = tmp_path / "keys.txt"
     keys.write_text(KEYS)
     with ServerProcess(
@@ -157,6 +157,8 @@ def test_the_challenge_ranks_exactly_the_tries_that_meet_it(tmp_path):
             post(bo, e_max_mm=1.0, p_used_kw=0.2, whole=False)  # not a whole loop
             meet_b = post(bo, e_max_mm=3.0, p_used_kw=0.9)  # at the limit: meets it
             meet_c = post(ada, e_max_mm=1.0, p_used_kw=1.4)
+            demo = post(lee, e_max_mm=0.5, p_used_kw=0.1)  # the lecturer's: not the class's
+            assert [t["id"] for t in lee.get("/v1/tries").json()] == [demo]
 
             ranking = lee.get("/v1/class/ranking").json()
             assert [t["id"] for t in ranking] == [meet_b, meet_a, meet_c]
