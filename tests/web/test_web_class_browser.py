@@ -159,13 +159,23 @@ def _class(browser, server, dashboard):
         _go(page, dashboard + "/?graphics=low")
         _use_key(page, key)
         students[key] = (context, page)
+    waiting = list(STUDENTS)
+
+    def pause_each_on_its_try() -> bool:
+        """One whole loop from the page's start, then the dashboard keeps the try: pause
+        that page at once, so that no further loop makes another."""
+        for key in [k for k in waiting if _get(server, k, "/v1/tries").json()]:
+            _pause(students[key][1])
+            waiting.remove(key)
+        return not waiting
+
+    wait_until(pause_each_on_its_try, 240, "each student's try")
     kept = {}
     for key, name in STUDENTS.items():
         _, page = students[key]
-        # One whole loop from the page's start, then the dashboard keeps the try.
-        wait_until(lambda k=key: _get(server, k, "/v1/tries").json(), 240, f"{name}'s try")
-        _pause(page)  # the try is done: no further loop makes another
-        (kept[key],) = _get(server, key, "/v1/tries").json()
+        tries = _get(server, key, "/v1/tries").json()
+        assert len(tries) == 1, tries
+        kept[key] = tries[0]
         assert kept[key]["whole_loop"], kept[key]
         assert kept[key]["settings"]["controller"] == "PID+FSA"
         assert kept[key]["settings"]["trajectory"] == DEFAULT_TRAJECTORY

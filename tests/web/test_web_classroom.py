@@ -96,7 +96,13 @@ def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, c
         for text in ("e_rms", "in effect:", "tracking error e = x_ref - x", "Speed"):
             shown = page.get_by_text(text).first
             shown.wait_for(timeout=30000)  # the charts' notes come after the first readout
-            assert in_viewport(page, shown, 768), text
+            # The panels settle as their charts arrive: the layout that stays must fit.
+            wait_until(lambda s=shown: in_viewport(page, s, 768), 30, f"{text!r} inside 768 px")
+
+        def inside():
+            return all(0 <= c[2] and c[3] <= 768 for c in page.evaluate(_VISIBLE_CONTROLS))
+
+        wait_until(inside, 30, "every control inside 768 px")
         controls = page.evaluate(_VISIBLE_CONTROLS)
         labels = {c[1] for c in controls if c[0] == "LABEL"}
         expected = {
