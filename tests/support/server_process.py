@@ -25,6 +25,20 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
+def keyed_with_dashboard(folder: Path, key_file: str) -> tuple[ServerProcess, int]:
+    """A one-worker server in ``folder`` (not started) with ``key_file`` as its key file's
+    text and its dashboard on a free port: the server and that port."""
+    keys = folder / "keys.txt"
+    keys.write_text(key_file)
+    port = free_port()
+    server = ServerProcess(
+        folder / "data",
+        args=["--dashboard-port", str(port), "--workers", "1"],
+        env={"DDC_API_KEYS": str(keys)},
+    )
+    return server, port
+
+
 class ServerProcess:
     """``python -m server`` on 127.0.0.1 with ``data_dir``, extra flags and ``DDC_*`` env.
 

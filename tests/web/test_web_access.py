@@ -11,7 +11,7 @@ import httpx
 import pytest
 
 from tests.support.dashboard_probe import ProbeClient, wait_until
-from tests.support.server_process import ServerProcess, free_port
+from tests.support.server_process import keyed_with_dashboard
 from web.app import Dashboard
 
 pytestmark = pytest.mark.slow  # a real job API with keys beside real dashboards
@@ -23,14 +23,7 @@ KEY_A, KEY_B = "key-alpha-0123456789", "key-bravo-9876543210"
 def api_with_keys(tmp_path_factory):
     """The job API with two keys and its dashboard sidecar on a free port."""
     root = tmp_path_factory.mktemp("keys")
-    keys = root / "keys.txt"
-    keys.write_text(f"# two students\n{KEY_A}\n{KEY_B}\n")
-    dashboard_port = free_port()
-    server = ServerProcess(
-        root / "data",
-        args=["--dashboard-port", str(dashboard_port), "--workers", "1"],
-        env={"DDC_API_KEYS": str(keys)},
-    )
+    server, dashboard_port = keyed_with_dashboard(root, f"# two students\n{KEY_A}\n{KEY_B}\n")
     server.start(timeout_s=300)  # a first start compiles the numba kernels
     try:
         wait_until(lambda: _listening(dashboard_port), timeout_s=90, what="dashboard sidecar")

@@ -33,7 +33,7 @@ if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
 from tests.support.dashboard_probe import decode_frame, launch_chromium, wait_until  # noqa: E402
-from tests.support.server_process import ServerProcess, free_port  # noqa: E402
+from tests.support.server_process import keyed_with_dashboard  # noqa: E402
 from web.class_fronts import project_fronts  # noqa: E402
 from web.class_panel import FAMILIES, STARS  # noqa: E402
 from web.presets import DEFAULT_TRAJECTORY  # noqa: E402
@@ -123,15 +123,9 @@ class ChartWatch:
 
 
 def test_three_students_and_a_lecturer_on_one_ddc_serve(tmp_path):
-    keys = tmp_path / "keys.txt"
     lines = [f"{k} student {name}" for k, name in STUDENTS.items()]
-    keys.write_text("\n".join([*lines, f"{LECTURER} lecturer Lee"]) + "\n")
-    port = free_port()
-    server = ServerProcess(
-        tmp_path / "data",
-        args=["--dashboard-port", str(port), "--workers", "1"],
-        env={"DDC_API_KEYS": str(keys)},
-    )
+    keys = "\n".join([*lines, f"{LECTURER} lecturer Lee"]) + "\n"
+    server, port = keyed_with_dashboard(tmp_path, keys)
     server.start(timeout_s=300)  # a first start compiles the numba kernels
     dashboard = f"http://127.0.0.1:{port}"
     try:

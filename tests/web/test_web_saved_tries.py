@@ -10,7 +10,7 @@ import httpx
 import pytest
 
 from tests.support.dashboard_probe import ProbeClient, wait_until
-from tests.support.server_process import ServerProcess, free_port
+from tests.support.server_process import keyed_with_dashboard
 
 pytestmark = pytest.mark.slow  # a real job API with keys and its dashboard
 
@@ -36,14 +36,8 @@ def _tab(port, key):
 @pytest.fixture(scope="module")
 def serve(tmp_path_factory):
     root = tmp_path_factory.mktemp("saved")
-    keys = root / "keys.txt"
-    keys.write_text(f"{KEY_A} student Ada\n{KEY_B} student Bo\nkey-lee lecturer Lee\n")
-    port = free_port()
-    server = ServerProcess(
-        root / "data",
-        args=["--dashboard-port", str(port), "--workers", "1"],
-        env={"DDC_API_KEYS": str(keys)},
-    )
+    keys = f"{KEY_A} student Ada\n{KEY_B} student Bo\nkey-lee lecturer Lee\n"
+    server, port = keyed_with_dashboard(root, keys)
     server.start(timeout_s=300)
     try:
         yield server, port
