@@ -77,7 +77,8 @@ def test_a_try_survives_a_new_tab_and_stays_with_its_key(serve):
         table = again.wait_for_markdown(TABLE_HEAD, timeout_s=30)
         assert f"| {kept[0]['e_rms_mm']:.2f} |" in table
         mine = _finish_a_try(other, server, KEY_B)
-        assert [t["id"] for t in mine] == [mine[0]["id"]]
+        # Bo's own: none of Ada's (two of Bo's when the last change ended another).
+        assert mine and not {t["id"] for t in mine} & {t["id"] for t in _tries(server, KEY_A)}
         # Bo's table holds Bo's tries only (one, or two if a second ended meanwhile).
         other.wait_for_markdown(TABLE_HEAD, timeout_s=30)
         wait_until(
