@@ -17,7 +17,7 @@ CSV_COLUMNS: tuple[tuple[str, str], ...] = (
     ("controller", "controller"),
     ("plant", "plant"),
     ("trajectory", "trajectory"),
-    ("w1_per_m2", "w1"),
+    ("w1_per_j", "w1"),
     ("delta_mm", "delta_mm"),
     ("sample_time_s", "sample_time_s"),
     ("horizon_s", "horizon_s"),

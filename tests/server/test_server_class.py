@@ -173,7 +173,8 @@ def test_the_challenge_ranks_exactly_the_students_tries_that_meet_it(tmp_path):
             assert table.headers["content-type"].startswith("text/csv")
             rows = list(csv.DictReader(io.StringIO(table.text)))
             assert len(rows) == 6
-            assert {"e_max_mm", "p_used_kw", "w4_n_per_j", "stored_at_unix_s"} <= set(rows[0])
+            units = {"e_max_mm", "p_used_kw", "w1_per_j", "w4_n_per_j", "stored_at_unix_s"}
+            assert units <= set(rows[0])
             assert {r["student"] for r in rows} == {"Bo Ek", ada_owner}
 
             assert lee.delete("/v1/class/challenge").status_code == 204
