@@ -24,6 +24,8 @@ from ddc_core.config import (
 from .presets import DEFAULT_TRAJECTORY, TRAJECTORY_PRESETS
 
 __all__ = [
+    "SPEEDS",
+    "GRAPHICS",
     "CONTROLLER_LABELS",
     "PLANT_KINDS",
     "LogSlider",
@@ -35,6 +37,10 @@ __all__ = [
     "format_weight",
     "snap_horizon_s",
 ]
+
+# The view's choices: simulation speed against wall time, and the 3D view's graphics.
+SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
+GRAPHICS = ("auto", "full", "low")
 
 CONTROLLER_LABELS = {label: kind for kind, label in CORE_LABELS.items()}  # label -> kind
 # Every plant model the config allows, in its order.

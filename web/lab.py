@@ -27,7 +27,15 @@ from dataclasses import dataclass, replace
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
-from .controls import CONTROLLER_LABELS, PLANT_KINDS, TUNING_FIELDS, ControlValues, format_weight
+from .controls import (
+    CONTROLLER_LABELS,
+    GRAPHICS,
+    PLANT_KINDS,
+    SPEEDS,
+    TUNING_FIELDS,
+    ControlValues,
+    format_weight,
+)
 from .presets import TRAJECTORY_PRESETS
 
 __all__ = ["LabPreset", "LAB_PRESETS", "UrlSettings", "settings_from_url", "LEGEND"]
@@ -84,8 +92,6 @@ LAB_PRESETS: dict[str, LabPreset] = {
     ),
 }
 
-_SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
-_GRAPHICS = ("auto", "full", "low")
 # parameter -> (ControlValues field, low, high, unit); 0 is allowed for the weights.
 _NUMBERS = {
     "w1": ("w1", 1e-8, 1e-2, " 1/J"),
@@ -167,12 +173,12 @@ def settings_from_url(href: str) -> UrlSettings:
         else:
             notes.append(f"trajectory={wanted[:30]!r}: not a preset (1..{len(names)})")
     speed = query.get("speed")
-    if speed is not None and speed not in _SPEEDS:
-        notes.append(f"speed={speed[:10]!r} is not one of {list(_SPEEDS)}")
+    if speed is not None and speed not in SPEEDS:
+        notes.append(f"speed={speed[:10]!r} is not one of {list(SPEEDS)}")
         speed = None
     graphics = query.get("graphics")
-    if graphics is not None and graphics not in _GRAPHICS:
-        notes.append(f"graphics={graphics[:10]!r} is not one of {list(_GRAPHICS)}")
+    if graphics is not None and graphics not in GRAPHICS:
+        notes.append(f"graphics={graphics[:10]!r} is not one of {list(GRAPHICS)}")
         graphics = None
     return UrlSettings(values if asked else None, speed, graphics, tuple(notes))
 

@@ -18,7 +18,9 @@ import viser
 
 from .controls import (
     CONTROLLER_LABELS,
+    GRAPHICS,
     PLANT_KINDS,
+    SPEEDS,
     W1_SLIDER,
     W4_SLIDER,
     ControlValues,
@@ -29,11 +31,9 @@ from .controls import (
 from .presets import TRAJECTORY_PRESETS
 from .viser_private import element_uuid
 
-__all__ = ["ControlPanel", "SPEEDS", "EXAGGERATIONS", "GRAPHICS"]
+__all__ = ["ControlPanel", "EXAGGERATIONS"]
 
-SPEEDS = ("0.05x", "0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 EXAGGERATIONS = ("1:1", "x2", "x5", "x10")
-GRAPHICS = ("auto", "full", "low")
 
 
 class ControlPanel:
