@@ -16,9 +16,8 @@ fronts (:mod:`web.class_fronts`); projector mode hides the names in the table.
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import httpx
@@ -28,6 +27,7 @@ import viser
 from ddc_core.reproduce.paper_data import TABLE3
 
 from .class_fronts import FRONTS_CAPTION, TUNING_HISTORY, project_fronts
+from .poller import Poller
 
 __all__ = ["ClassFeed", "ClassPanel", "ClassView", "class_table", "chart_data", "FAMILIES", "STARS"]
 
@@ -53,19 +53,16 @@ class ClassView:
     version: int = 0
 
 
-class ClassFeed:
+class ClassFeed(Poller):
     """Fetches the class's state for one key in its own thread."""
 
     def __init__(self, api_url: str, period_s: float = 2.0, timeout_s: float = 3.0):
+        super().__init__(period_s, "ddc-class-feed")
         self.api_url = api_url.rstrip("/")
-        self.period_s = period_s
         self.timeout_s = timeout_s
         self.key: str | None = None
         self.view = ClassView()
-        self._wake = threading.Event()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, daemon=True, name="ddc-class-feed")
-        self._thread.start()
+        self.start_polling()
 
     def request(self, method: str, path: str, **kwargs) -> httpx.Response:
         """One call of the API with this feed's key."""
@@ -81,16 +78,6 @@ class ClassFeed:
             self.view = ClassView(version=self.view.version + 1)
             self._wake.set()
 
-    def refresh_soon(self) -> None:
-        """Fetch now rather than at the end of the period."""
-        self._wake.set()
-
-    def stop(self) -> None:
-        """End the thread."""
-        self._stop.set()
-        self._wake.set()
-        self._thread.join(timeout=5)
-
     def _fetch(self) -> ClassView:
         status = self.request("GET", "/v1/challenge")
         status.raise_for_status()
@@ -102,24 +89,17 @@ class ClassFeed:
         ranking.raise_for_status()
         return ClassView(status.json(), True, tuple(tries.json()), tuple(ranking.json()))
 
-    def _loop(self) -> None:
-        while not self._stop.is_set():
-            if self.key is not None:
-                try:
-                    new = self._fetch()
-                except (httpx.HTTPError, ValueError) as exc:
-                    new = ClassView(error=f"class not reachable: {exc}")
-                old = self.view
-                if (new.status, new.lecturer, new.tries, new.ranking, new.error) != (
-                    old.status,
-                    old.lecturer,
-                    old.tries,
-                    old.ranking,
-                    old.error,
-                ):
-                    self.view = ClassView(**{**new.__dict__, "version": old.version + 1})
-            self._wake.wait(self.period_s)
-            self._wake.clear()
+    def poll(self) -> None:
+        """Fetch with the key in use; the view changes only when what it shows did."""
+        if self.key is None:
+            return
+        try:
+            new = self._fetch()
+        except (httpx.HTTPError, ValueError) as exc:
+            new = ClassView(error=f"class not reachable: {exc}")
+        old = self.view
+        if replace(new, version=old.version) != old:
+            self.view = replace(new, version=old.version + 1)
 
 
 def chart_data(

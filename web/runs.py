@@ -24,6 +24,8 @@ import httpx
 
 from ddc_core.config import SimulationConfig
 
+from .poller import Poller
+
 __all__ = ["KeyRefused", "RunsClient", "RunsPoller", "RunsView", "format_runs_markdown"]
 
 
@@ -96,7 +98,7 @@ class RunsView:
     version: int = 0
 
 
-class RunsPoller:
+class RunsPoller(Poller):
     """Keeps each key's recent-runs list fresh in one background thread.
 
     Parameters
@@ -119,18 +121,15 @@ class RunsPoller:
     def __init__(self, client: RunsClient, period_s: float = 3.0, limit: int = 10):
         if period_s <= 0:
             raise ValueError(f"runs_period_s: must be > 0, got {period_s}")
+        super().__init__(period_s, "ddc-runs-poller", min_gap_s=0.05)
         self.client = client
-        self.period_s = period_s
         self.limit = limit
         self.keys_required: bool | None = None
         self.requests = 0
         self._users: Counter[str | None] = Counter()
         self._views: dict[str | None, RunsView] = {}
         self._lock = threading.Lock()
-        self._wake = threading.Event()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="ddc-runs-poller", daemon=True)
-        self._thread.start()
+        self.start_polling()
 
     def subscribe(self, key: str | None) -> None:
         """A session lists with ``key`` (None: without a key) from now on."""
@@ -151,16 +150,6 @@ class RunsPoller:
         with self._lock:
             return self._views.get(key, RunsView())
 
-    def refresh_soon(self) -> None:
-        """Fetch now instead of at the end of the period (after a submit)."""
-        self._wake.set()
-
-    def stop(self) -> None:
-        """End the thread."""
-        self._stop.set()
-        self._wake.set()
-        self._thread.join(timeout=5)
-
     def _fetch(self, key: str | None) -> tuple[tuple[dict, ...] | None, str]:
         self.requests += 1
         try:
@@ -175,24 +164,20 @@ class RunsPoller:
             self.keys_required = False
         return runs, ""
 
-    def _loop(self) -> None:
-        while not self._stop.is_set():
+    def poll(self) -> None:
+        """Fetch every key in use once (and no key, until the API said whether it wants
+        keys); a view changes only when its list or error did."""
+        with self._lock:
+            keys = list(self._users)
+        if self.keys_required is None and None not in keys:
+            keys.append(None)  # learn whether the API wants keys
+        for key in keys:
+            runs, error = self._fetch(key)
             with self._lock:
-                keys = list(self._users)
-            if self.keys_required is None and None not in keys:
-                keys.append(None)  # learn whether the API wants keys
-            for key in keys:
-                runs, error = self._fetch(key)
-                with self._lock:
-                    old = self._views.get(key, RunsView())
-                    runs = old.runs if runs is None else runs
-                    if (runs, error) != (old.runs, old.error) and (
-                        key in self._users or key is None
-                    ):
-                        self._views[key] = RunsView(runs, error, old.version + 1)
-            self._wake.wait(self.period_s)
-            self._wake.clear()
-            self._stop.wait(0.05)
+                old = self._views.get(key, RunsView())
+                runs = old.runs if runs is None else runs
+                if (runs, error) != (old.runs, old.error) and (key in self._users or key is None):
+                    self._views[key] = RunsView(runs, error, old.version + 1)
 
 
 def _metric(run: dict, key: str, fmt: str) -> str:
