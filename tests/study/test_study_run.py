@@ -99,13 +99,7 @@ def test_the_cli_refuses_a_bad_study_file_naming_the_field(tmp_path):
 
 @pytest.mark.slow
 def test_a_study_killed_mid_way_resumes_losing_and_repeating_nothing(tmp_path):
-    spec_data = TINY | {"draws": 6, "base": TINY["base"] | {"duration_s": 3.0}}
-    spec = StudySpec.model_validate(spec_data)
-    path = tmp_path / "study.json"
-    path.write_text(json.dumps(spec_data))
-    out = tmp_path / "out"
-    command = [sys.executable, "-m", "ddc_cli", "study", str(path), "--out", str(out)]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    spec, command, env, out = _six_draw_study(tmp_path)
     process = _start_until(
         [*command, "--workers", "1", "--no-report"], env, out, rows=3, start_new_session=True
     )
@@ -128,6 +122,18 @@ def test_a_study_killed_mid_way_resumes_losing_and_repeating_nothing(tmp_path):
     reference = tmp_path / "reference"
     _run(spec, reference)
     assert numbers(after) == numbers(_rows(spec, reference))
+
+
+def _six_draw_study(folder: Path) -> tuple[StudySpec, list[str], dict[str, str], Path]:
+    """A six-draw study file in ``folder``: its spec, the ``ddc study`` command line, its
+    environment and its output folder."""
+    spec_data = TINY | {"draws": 6, "base": TINY["base"] | {"duration_s": 3.0}}
+    path = folder / "study.json"
+    path.write_text(json.dumps(spec_data))
+    out = folder / "out"
+    command = [sys.executable, "-m", "ddc_cli", "study", str(path), "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return StudySpec.model_validate(spec_data), command, env, out
 
 
 def _start_until(command, env, out: Path, rows: int, **popen) -> subprocess.Popen:
@@ -170,12 +176,7 @@ def test_the_same_numbers_on_a_real_dask_scheduler_with_two_workers(tiny_spec, t
 
 @pytest.mark.slow
 def test_ctrl_c_stops_after_the_runs_in_flight_and_the_rerun_finishes(tmp_path):
-    spec_data = TINY | {"draws": 6, "base": TINY["base"] | {"duration_s": 3.0}}
-    path = tmp_path / "study.json"
-    path.write_text(json.dumps(spec_data))
-    out = tmp_path / "out"
-    command = [sys.executable, "-m", "ddc_cli", "study", str(path), "--out", str(out)]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    _, command, env, out = _six_draw_study(tmp_path)
     process = _start_until(
         [*command, "--workers", "1"],
         env,
