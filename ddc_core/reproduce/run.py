@@ -111,10 +111,12 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 
 class _Progress:
-    """Counts finished runs against an estimated total for ``progress(done, total)``."""
+    """Counts finished runs against an estimated total for ``progress(done, total)``;
+    reports 0 done at once, since the first runs take a while to finish."""
 
     def __init__(self, total: int, progress: Callable[[int, int], None] | None):
         self.done, self.total, self.progress = 0, total, progress
+        self.tick(0)
 
     def tick(self, count: int = 1) -> None:
         self.done += count

@@ -119,6 +119,9 @@ def test_quick_reproduction_end_to_end(tmp_path):
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
+    # The progress shows at once, before the first run has finished.
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("reproduce:")]
+    assert lines[0] == "reproduce:   0.0% in 0 s", proc.stderr
     report = (out / "report.md").read_text()
     assert "**Smoke test**" in report and "indicative only" in report
     for name in ("fig3.png", "fig4.png", "fig6.png", "fig7.png", "fig8.png", "pareto.png"):
