@@ -24,6 +24,7 @@ from ddc_core.errors import InputError
 from ddc_core.simulate_args import price_run
 
 
+@pytest.mark.slow  # runs and times a grid of short runs
 def test_the_estimate_stays_within_the_stated_factor_of_the_measured_work():
     warm_up()
     rows, off = [], []

@@ -132,6 +132,7 @@ def test_bad_try_is_422_naming_the_field(server):
         assert answer.status_code == 405
 
 
+@pytest.mark.slow  # real servers
 def test_the_challenge_ranks_exactly_the_students_tries_that_meet_it(tmp_path):
     keys = tmp_path / "keys.txt"
     keys.write_text(KEYS)

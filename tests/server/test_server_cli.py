@@ -91,6 +91,7 @@ def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     )
 
 
+@pytest.mark.slow  # real servers
 def test_busy_ports_exit_2_naming_the_flag(tmp_path):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
@@ -120,6 +121,7 @@ def test_corrupt_database_is_one_line_naming_the_file(tmp_path):
     one_line_error(serve(tmp_path), str(db))
 
 
+@pytest.mark.slow  # real servers
 def test_port_0_hands_the_sidecar_the_bound_port_and_sigterm_stops_cleanly(tmp_path):
     result = run_cli("-m", "tests.support.serve_with_probe", str(tmp_path / "data"), timeout_s=90)
     assert "sidecar port" in result.stdout, result.stdout + result.stderr
@@ -131,6 +133,7 @@ def test_port_0_hands_the_sidecar_the_bound_port_and_sigterm_stops_cleanly(tmp_p
     assert not wal.exists() or wal.stat().st_size == 0  # checkpointed on the way out
 
 
+@pytest.mark.slow  # real servers
 def test_non_loopback_without_keys_warns_and_docs_work_offline(tmp_path):
     with ServerProcess(
         tmp_path / "data",
@@ -145,6 +148,7 @@ def test_non_loopback_without_keys_warns_and_docs_work_offline(tmp_path):
     assert "without API keys" in server.log_path.read_text()
 
 
+@pytest.mark.slow  # real servers
 def test_a_second_server_on_one_data_dir_exits_2_naming_the_holder(tmp_path):
     with ServerProcess(tmp_path / "data", ["--workers", "1"]) as first:
         second = serve(tmp_path, "--port", "0")
@@ -154,6 +158,7 @@ def test_a_second_server_on_one_data_dir_exits_2_naming_the_holder(tmp_path):
     again.stop()
 
 
+@pytest.mark.slow  # real servers
 def test_workers_shut_down_while_starting_leave_no_traceback(tmp_path):
     # A server that fails right after creating its pool (a busy dashboard port) shuts the
     # slots down while their processes may still be starting.
