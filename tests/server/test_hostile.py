@@ -17,6 +17,7 @@ import time
 import httpx
 import pytest
 
+from tests.support.dashboard_probe import wait_until
 from tests.support.server_process import ServerProcess, wait_run
 
 pytestmark = pytest.mark.slow  # real uvicorn servers with worker processes, probed throughout
@@ -88,7 +89,7 @@ def server(tmp_path_factory):
 @pytest.fixture(scope="module")
 def prober(server):
     probe = HealthProber(server.url)
-    time.sleep(1.0)  # its connection made, the workers started
+    wait_until(lambda: probe.latencies, 30, "the prober's first answer")
     probe.reset()
     yield probe
     probe.stop()

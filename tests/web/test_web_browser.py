@@ -2,7 +2,6 @@
 
 import io
 import shutil
-import time
 
 import numpy as np
 import pytest
@@ -42,21 +41,24 @@ def test_dashboard_renders_tunes_and_keeps_tabs_apart(tmp_path):
             first = open_tab(context, dashboard, 1)
             session_1 = dashboard.sessions[max(dashboard.sessions)]
             wait_until(lambda: session_1.simulation.t_s > 1.0, what="simulation running")
-            time.sleep(0.5)
 
             # The 3D view is drawn: the canvas area is far from one flat colour.
             box = first.locator("canvas").first.bounding_box()
-            shot = first.screenshot(path=str(tmp_path / "dashboard.png"))
-            img = pixels(shot)
-            canvas = img[
-                int(box["y"]) : int(box["y"] + box["height"]),
-                int(box["x"]) : int(box["x"] + box["width"]),
-            ]
-            assert canvas.std() > 10
-            assert len(np.unique(canvas.reshape(-1, 3)[::7], axis=0)) > 50
+
+            def drawn() -> bool:
+                img = pixels(first.screenshot(path=str(tmp_path / "dashboard.png")))
+                canvas = img[
+                    int(box["y"]) : int(box["y"] + box["height"]),
+                    int(box["x"]) : int(box["x"] + box["width"]),
+                ]
+                return canvas.std() > 10 and len(np.unique(canvas.reshape(-1, 3)[::7], axis=0)) > 50
+
+            wait_until(drawn, 60, "the 3D view drawn")
+            img = pixels((tmp_path / "dashboard.png").read_bytes())
             # ...and it changes as the simulation moves the piston.
-            time.sleep(1.0)
-            assert np.abs(pixels(first.screenshot()) - img).mean() > 0.05
+            wait_until(
+                lambda: np.abs(pixels(first.screenshot()) - img).mean() > 0.05, 30, "view moving"
+            )
 
             # Move the W4 slider with the keyboard, as a user would: End puts it at
             # its top, 10 ** 4 N/J. (W1 is the MPC1 slider; MPC is not merged yet, so
