@@ -76,6 +76,19 @@ def in_viewport(page, locator, height):
     return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height
 
 
+_NAMES = """() => {
+  const shown = (e) => e.offsetParent !== null && e.getBoundingClientRect().height > 0;
+  return {
+    sliders: Array.from(document.querySelectorAll('[role="slider"]')).filter(shown)
+      .map(e => [e.getAttribute('aria-label'), e.getAttribute('aria-valuetext')]),
+    inputs: Array.from(document.querySelectorAll('input:not([type="hidden"])')).filter(shown)
+      .map(e => e.getAttribute('aria-label') || (e.labels && e.labels.length ? 'label' : '')),
+    buttons: Array.from(document.querySelectorAll('button')).filter(shown)
+      .map(e => e.textContent.trim() || e.getAttribute('aria-label') || ''),
+  };
+}"""
+
+
 _VISIBLE_CONTROLS = """() => Array.from(document.querySelectorAll(
     'label, input, [role="slider"], button, .mantine-Slider-root'))
   .filter(e => e.offsetParent !== null && e.getBoundingClientRect().height > 0
@@ -84,10 +97,31 @@ _VISIBLE_CONTROLS = """() => Array.from(document.querySelectorAll(
               return [e.tagName, (e.innerText || '').slice(0, 30), r.top, r.bottom]; })"""
 
 
-@pytest.mark.parametrize("controller", ["pid", "mpc1", "mpc2"])
-def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, controller):
+# Per controller: a query that opens it, the labels of its tuning controls, and sliders
+# that must be named with their value and unit (W4 75 N/J has no slider position of its
+# own: the slider shows the nearest).
+_TUNE_PAGES = {
+    "pid": ("preset=paper-pid", {"W4 slider", "W4 (N/J)"}, {("W4 slider", "79.43 N/J")}),
+    "mpc1": (
+        "controller=mpc1&w1=1e-5",
+        {"W1 slider", "W1 (1/J)", "T_s (s)", "T_H (s)"},
+        {("W1 slider", "0.00001 1/J")},
+    ),
+    "mpc2": (
+        "controller=mpc2",
+        {"delta (mm)", "T_s (s)", "T_H (s)"},
+        {("delta (mm)", "3 mm"), ("T_s (s)", "0.1 s"), ("T_H (s)", "0.5 s")},
+    ),
+}
+
+
+@pytest.mark.parametrize("controller", list(_TUNE_PAGES))
+def test_every_tune_control_is_inside_1366x768_and_named_with_its_unit(
+    browser, dashboard, controller
+):
+    query, labels_expected, sliders_expected = _TUNE_PAGES[controller]
     d = dashboard()
-    page = open_page(browser, d.url + f"/?controller={controller}", 1366, 768)
+    page = open_page(browser, d.url + "/?" + query, 1366, 768)
     try:
         session = newest_session(d)
         kind = {"pid": "PID", "mpc1": "MPC1", "mpc2": "MPC2"}[controller]
@@ -105,14 +139,20 @@ def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, c
         wait_until(inside, 30, "every control inside 768 px")
         controls = page.evaluate(_VISIBLE_CONTROLS)
         labels = {c[1] for c in controls if c[0] == "LABEL"}
-        expected = {
-            "pid": {"W4 slider", "W4 (N/J)"},
-            "mpc1": {"W1 slider", "W1 (1/J)", "T_s (s)", "T_H (s)"},
-            "mpc2": {"delta (mm)", "T_s (s)", "T_H (s)"},
-        }[controller]
-        assert expected | {"Run", "Speed", "Controller", "Plant", "Trajectory"} <= labels
+        assert labels_expected | {"Run", "Speed", "Controller", "Plant", "Trajectory"} <= labels
         outside = [c for c in controls if c[2] < 0 or c[3] > 768]
         assert not outside, outside
+
+        # Every slider is named with its value and unit, every box and icon button named.
+        def named():
+            found = page.evaluate(_NAMES)
+            return sliders_expected <= {tuple(s) for s in found["sliders"]} and found
+
+        wait_until(named, 30, "sliders named with their units")
+        found = named()
+        assert all(label and text for label, text in found["sliders"]), found["sliders"]
+        assert all(found["inputs"]), found["inputs"]
+        assert all(found["buttons"]), found["buttons"]
         # viser's software-WebGL toast is closed; the status line says it instead.
         page.get_by_text("software WebGL: the 3D view is updated once a second").first.wait_for(
             timeout=30000
@@ -257,47 +297,6 @@ def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser
         page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
         page.get_by_text("plant and trajectory kept as they were").first.wait_for(timeout=30000)
         assert session.simulation.config.plant.kind == "hydraulic"
-    finally:
-        page.close()
-
-
-_NAMES = """() => {
-  const shown = (e) => e.offsetParent !== null && e.getBoundingClientRect().height > 0;
-  return {
-    sliders: Array.from(document.querySelectorAll('[role="slider"]')).filter(shown)
-      .map(e => [e.getAttribute('aria-label'), e.getAttribute('aria-valuetext')]),
-    inputs: Array.from(document.querySelectorAll('input:not([type="hidden"])')).filter(shown)
-      .map(e => e.getAttribute('aria-label') || (e.labels && e.labels.length ? 'label' : '')),
-    buttons: Array.from(document.querySelectorAll('button')).filter(shown)
-      .map(e => e.textContent.trim() || e.getAttribute('aria-label') || ''),
-  };
-}"""
-
-
-@pytest.mark.parametrize(
-    "query, expected",
-    [
-        ("controller=mpc2", {("delta (mm)", "3 mm"), ("T_s (s)", "0.1 s"), ("T_H (s)", "0.5 s")}),
-        ("preset=paper-pid", {("W4 slider", "79.43 N/J")}),  # the nearest position to 75
-        ("controller=mpc1&w1=1e-5", {("W1 slider", "0.00001 1/J")}),
-    ],
-)
-def test_sliders_boxes_and_icon_buttons_have_names_and_units(browser, dashboard, query, expected):
-    d = dashboard()
-    page = open_page(browser, d.url + "/?" + query)
-    try:
-        session = newest_session(d)
-        wait_until(lambda: session.scene is not None, 60, "scene built")
-
-        def named():
-            found = page.evaluate(_NAMES)
-            return expected <= {tuple(s) for s in found["sliders"]} and found
-
-        wait_until(named, 30, "sliders named with their units")
-        found = named()
-        assert all(label and text for label, text in found["sliders"]), found["sliders"]
-        assert all(found["inputs"]), found["inputs"]
-        assert all(found["buttons"]), found["buttons"]
     finally:
         page.close()
 
