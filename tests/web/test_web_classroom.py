@@ -3,7 +3,6 @@
 import io
 import shutil
 import threading
-import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import httpx
@@ -254,20 +253,24 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
         # Type once the 3D scene is built (software GL stalls the page while it compiles
         # the scene's shaders, and keystrokes may then queue past the waits below).
         wait_until(lambda: session.scene is not None, what="scene built")
+        sim = session.simulation
+        requests = sim.settings_version
         box = page.locator(".mantine-NumberInput-input").first
         clear_and_type(page, box, "1000")
         assert box.input_value() == "1000"
-        time.sleep(1.0)  # keystrokes alone apply nothing
-        assert session.simulation.requested_config.controller.delta_m == pytest.approx(3e-3)
         box.press("Enter")
         page.get_by_text("delta: 1000 mm is outside 0.5..20 mm; set to 20 mm").first.wait_for(
             timeout=30000
         )
         page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=30000)
+        # Keystrokes alone applied nothing: the whole entry made one request, no 1, 10
+        # or 100 mm before it (the page sends its messages in order).
+        assert sim.settings_version == requests + 1
         # A value applies on blur too.
         clear_and_type(page, box, "7")
         page.get_by_text("Controller").first.click()
         page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=30000)
+        assert sim.settings_version == requests + 2
     finally:
         page.close()
 
