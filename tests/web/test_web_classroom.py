@@ -1,5 +1,15 @@
-"""The dashboard as a class uses it, in headless chromium (SwiftShader, no GPU)."""
+"""The dashboard as a class uses it, in headless chromium (SwiftShader, no GPU).
 
+Chromium's work grows with the pages open, the time each stays open and the frames a
+second its session sends. So one page per controller shows both its layout and its
+controls' names, and the tests whose subject does not depend on the frame rate run their
+sessions at a low one (:func:`calm_dashboard`). The export of a whole loop is among
+them: its rows are the simulation's recorded samples, whatever the frames. The band
+test keeps the default rate: its subject is the live chart as a class sees it drawn,
+band and sample marks against time, at the pace users get.
+"""
+
+import functools
 import io
 import shutil
 import threading
@@ -22,6 +32,11 @@ from tests.support.dashboard_probe import (  # noqa: E402
     wait_until,
 )
 from tests.support.server_process import ServerProcess  # noqa: E402
+from web.session import SessionOptions  # noqa: E402
+
+# A frame period shorter than a session's lag cap (max_lag_s), so that a calm session
+# still runs at the speed asked and is not shown as behind.
+CALM = SessionOptions(frame_rate_hz=5.0)
 
 
 @pytest.fixture(scope="module")
@@ -30,6 +45,13 @@ def browser():
         b = launch_chromium(p)
         yield b
         b.close()
+
+
+@pytest.fixture
+def calm_dashboard(dashboard):
+    """Like ``dashboard``, with sessions paced at :data:`CALM`: for tests whose subject
+    does not depend on the frame rate, while chromium draws fewer frames."""
+    return functools.partial(dashboard, options=CALM)
 
 
 def open_page(browser, url, width=1366, height=768):
@@ -116,10 +138,10 @@ _TUNE_PAGES = {
 
 @pytest.mark.parametrize("controller", list(_TUNE_PAGES))
 def test_every_tune_control_is_inside_1366x768_and_named_with_its_unit(
-    browser, dashboard, controller
+    browser, calm_dashboard, controller
 ):
     query, labels_expected, sliders_expected = _TUNE_PAGES[controller]
-    d = dashboard()
+    d = calm_dashboard()
     page = open_page(browser, d.url + "/?" + query, 1366, 768)
     try:
         session = newest_session(d)
@@ -161,8 +183,8 @@ def test_every_tune_control_is_inside_1366x768_and_named_with_its_unit(
         page.close()
 
 
-def test_in_a_900_px_iframe_the_whole_machine_stays_in_view(browser, dashboard):
-    d = dashboard()
+def test_in_a_900_px_iframe_the_whole_machine_stays_in_view(browser, calm_dashboard):
+    d = calm_dashboard()
     page = browser.new_page(viewport={"width": 1000, "height": 900})
     try:
         page.set_content(
@@ -244,8 +266,8 @@ def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_tim
         page.close()
 
 
-def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
-    d = dashboard()
+def test_typed_values_apply_on_enter_clamped_with_a_message(browser, calm_dashboard):
+    d = calm_dashboard()
     page = open_page(browser, d.url + "/?controller=mpc2")
     try:
         session = newest_session(d)
@@ -275,8 +297,8 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
         page.close()
 
 
-def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser, dashboard):
-    d = dashboard()
+def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser, calm_dashboard):
+    d = calm_dashboard()
     page = open_page(browser, d.url + "/?plant=hydraulic")
     try:
         session = newest_session(d)
@@ -304,8 +326,8 @@ def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser
         page.close()
 
 
-def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser, dashboard):
-    d = dashboard()
+def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser, calm_dashboard):
+    d = calm_dashboard()
     page = open_page(browser, d.url + "/?speed=4x")
     try:
         session = newest_session(d)
@@ -336,13 +358,15 @@ def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser,
         page.close()
 
 
-def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashboard, tmp_path):
+def test_a_keyless_session_cannot_submit_when_keys_are_configured(
+    browser, calm_dashboard, tmp_path
+):
     keys = tmp_path / "keys.txt"
     keys.write_text("student-key-0001\n")
     server = ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)})
     server.start(timeout_s=300)  # a first start compiles the numba kernels
     try:
-        d = dashboard(api_url=server.url, runs_period_s=0.5)
+        d = calm_dashboard(api_url=server.url, runs_period_s=0.5)
         page = open_page(browser, d.url)
         try:
             page.get_by_role("tab", name="Runs").click()
@@ -391,10 +415,10 @@ _OPEN_WS = """async (url) => await new Promise((done) => {
 })"""
 
 
-def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
+def test_a_websocket_from_a_foreign_origin_is_refused(browser, calm_dashboard):
     import viser
 
-    d = dashboard()
+    d = calm_dashboard()
     foreign = ThreadingHTTPServer(("127.0.0.1", 0), _ForeignPage)
     threading.Thread(target=foreign.serve_forever, daemon=True).start()
     page = browser.new_page()
@@ -411,8 +435,8 @@ def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
         foreign.shutdown()
 
 
-def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
-    d = dashboard(max_sessions=1, idle_timeout_s=3600.0)
+def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, calm_dashboard):
+    d = calm_dashboard(max_sessions=1, idle_timeout_s=3600.0)
     first = open_page(browser, d.url)
     session = newest_session(d)
     second = browser.new_page()
