@@ -226,13 +226,13 @@ def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_tim
     browser, dashboard
 ):
     d = dashboard()
-    page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=0.5x")
+    page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=2x")
     try:
         session = newest_session(d)
         sim = session.simulation
         page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(timeout=30000)
         assert sim.config.controller.delta_m == pytest.approx(3e-3)
-        assert session.speed == 0.5
+        assert session.speed == 2.0
         page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
         wait_until(lambda: sim.t_s > sim.spans[-1].start_s + 2.0, 120, "2 s of MPC2")
         # delta 3 -> 1 mm: the band is drawn at the delta of each time.
