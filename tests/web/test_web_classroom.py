@@ -2,11 +2,12 @@
 
 Chromium's work grows with the pages open, the time each stays open and the frames a
 second its session sends. So one page per controller shows both its layout and its
-controls' names, and the tests whose subject does not depend on the frame rate run their
-sessions at a low one (:func:`calm_dashboard`). The export of a whole loop is among
-them: its rows are the simulation's recorded samples, whatever the frames. The band
-test keeps the default rate: its subject is the live chart as a class sees it drawn,
-band and sample marks against time, at the pace users get.
+controls' names, one page every kind of typed value, and the tests whose subject does
+not depend on the frame rate run their sessions at a low one (:func:`calm_dashboard`).
+The export of a whole loop is among them: its rows are the simulation's recorded
+samples, whatever the frames. The band test keeps the default rate: its subject is the
+live chart as a class sees it drawn, band and sample marks against time, at the pace
+users get.
 """
 
 import functools
@@ -266,16 +267,30 @@ def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_tim
         page.close()
 
 
-def test_typed_values_apply_on_enter_clamped_with_a_message(browser, calm_dashboard):
+def test_typed_values_apply_exactly_on_enter_or_blur_clamped_and_a_preset_keeps_the_plant(
+    browser, calm_dashboard
+):
     d = calm_dashboard()
-    page = open_page(browser, d.url + "/?controller=mpc2")
+    page = open_page(browser, d.url + "/?plant=hydraulic")
     try:
         session = newest_session(d)
-        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
+        sim = session.simulation
+        page.get_by_text("in effect: PID W4 0 N/J, hydraulic plant").first.wait_for(timeout=30000)
         # Type once the 3D scene is built (software GL stalls the page while it compiles
         # the scene's shaders, and keystrokes may then queue past the waits below).
         wait_until(lambda: session.scene is not None, what="scene built")
-        sim = session.simulation
+        # 75 typed in W4 applies 75 N/J exactly (the slider has no position there).
+        box = input_of(page, session.controls.w4_box)
+        assert box.input_value() == "0"
+        clear_and_type(page, box, "75")
+        box.press("Enter")
+        page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        assert sim.config.controller.w4 == 75.0
+        assert box.input_value() == "75"
+
+        # A slider's box: a value out of range is clamped, with a message in its unit.
+        session.controls.controller.value = "MPC2"
+        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
         requests = sim.settings_version
         box = page.locator(".mantine-NumberInput-input").first
         clear_and_type(page, box, "1000")
@@ -293,35 +308,15 @@ def test_typed_values_apply_on_enter_clamped_with_a_message(browser, calm_dashbo
         page.get_by_text("Controller").first.click()
         page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=30000)
         assert sim.settings_version == requests + 2
-    finally:
-        page.close()
-
-
-def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser, calm_dashboard):
-    d = calm_dashboard()
-    page = open_page(browser, d.url + "/?plant=hydraulic")
-    try:
-        session = newest_session(d)
-        page.get_by_text("in effect: PID W4 0 N/J, hydraulic plant").first.wait_for(timeout=30000)
-        wait_until(lambda: session.scene is not None, what="scene built")
-        box = input_of(page, session.controls.w4_box)
-        assert box.input_value() == "0"
-        clear_and_type(page, box, "75")
-        box.press("Enter")
-        page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
-        assert session.simulation.config.controller.w4 == 75.0
-        assert box.input_value() == "75"
 
         # The paper's PID+FSA preset, from MPC2 on the hydraulic plant: W4 75 N/J exactly,
         # and the plant stays hydraulic.
-        session.controls.controller.value = "MPC2"
-        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
         page.get_by_role("tab", name="Lab").click()
         input_of(page, session.lab.preset).click()
         page.get_by_role("option", name="PID+FSA, W4 = 75 N/J (paper, starred)").click()
         page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
         page.get_by_text("plant and trajectory kept as they were").first.wait_for(timeout=30000)
-        assert session.simulation.config.plant.kind == "hydraulic"
+        assert sim.config.plant.kind == "hydraulic"
     finally:
         page.close()
 
