@@ -1,9 +1,19 @@
-"""The dashboard as a class uses it, in headless chromium (SwiftShader, no GPU)."""
+"""The dashboard as a class uses it, in headless chromium (SwiftShader, no GPU).
 
+Chromium's work grows with the pages open, the time each stays open and the frames a
+second its session sends. So one page per controller shows both its layout and its
+controls' names, one page every kind of typed value, and the tests whose subject does
+not depend on the frame rate run their sessions at a low one (:func:`calm_dashboard`).
+The export of a whole loop is among them: its rows are the simulation's recorded
+samples, whatever the frames. The band test keeps the default rate: its subject is the
+live chart as a class sees it drawn, band and sample marks against time, at the pace
+users get.
+"""
+
+import functools
 import io
 import shutil
 import threading
-import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import httpx
@@ -23,6 +33,11 @@ from tests.support.dashboard_probe import (  # noqa: E402
     wait_until,
 )
 from tests.support.server_process import ServerProcess  # noqa: E402
+from web.session import SessionOptions  # noqa: E402
+
+# A frame period shorter than a session's lag cap (max_lag_s), so that a calm session
+# still runs at the speed asked and is not shown as behind.
+CALM = SessionOptions(frame_rate_hz=5.0)
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +46,13 @@ def browser():
         b = launch_chromium(p)
         yield b
         b.close()
+
+
+@pytest.fixture
+def calm_dashboard(dashboard):
+    """Like ``dashboard``, with sessions paced at :data:`CALM`: for tests whose subject
+    does not depend on the frame rate, while chromium draws fewer frames."""
+    return functools.partial(dashboard, options=CALM)
 
 
 def open_page(browser, url, width=1366, height=768):
@@ -76,6 +98,19 @@ def in_viewport(page, locator, height):
     return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= height
 
 
+_NAMES = """() => {
+  const shown = (e) => e.offsetParent !== null && e.getBoundingClientRect().height > 0;
+  return {
+    sliders: Array.from(document.querySelectorAll('[role="slider"]')).filter(shown)
+      .map(e => [e.getAttribute('aria-label'), e.getAttribute('aria-valuetext')]),
+    inputs: Array.from(document.querySelectorAll('input:not([type="hidden"])')).filter(shown)
+      .map(e => e.getAttribute('aria-label') || (e.labels && e.labels.length ? 'label' : '')),
+    buttons: Array.from(document.querySelectorAll('button')).filter(shown)
+      .map(e => e.textContent.trim() || e.getAttribute('aria-label') || ''),
+  };
+}"""
+
+
 _VISIBLE_CONTROLS = """() => Array.from(document.querySelectorAll(
     'label, input, [role="slider"], button, .mantine-Slider-root'))
   .filter(e => e.offsetParent !== null && e.getBoundingClientRect().height > 0
@@ -84,10 +119,31 @@ _VISIBLE_CONTROLS = """() => Array.from(document.querySelectorAll(
               return [e.tagName, (e.innerText || '').slice(0, 30), r.top, r.bottom]; })"""
 
 
-@pytest.mark.parametrize("controller", ["pid", "mpc1", "mpc2"])
-def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, controller):
-    d = dashboard()
-    page = open_page(browser, d.url + f"/?controller={controller}", 1366, 768)
+# Per controller: a query that opens it, the labels of its tuning controls, and sliders
+# that must be named with their value and unit (W4 75 N/J has no slider position of its
+# own: the slider shows the nearest).
+_TUNE_PAGES = {
+    "pid": ("preset=paper-pid", {"W4 slider", "W4 (N/J)"}, {("W4 slider", "79.43 N/J")}),
+    "mpc1": (
+        "controller=mpc1&w1=1e-5",
+        {"W1 slider", "W1 (1/J)", "T_s (s)", "T_H (s)"},
+        {("W1 slider", "0.00001 1/J")},
+    ),
+    "mpc2": (
+        "controller=mpc2",
+        {"delta (mm)", "T_s (s)", "T_H (s)"},
+        {("delta (mm)", "3 mm"), ("T_s (s)", "0.1 s"), ("T_H (s)", "0.5 s")},
+    ),
+}
+
+
+@pytest.mark.parametrize("controller", list(_TUNE_PAGES))
+def test_every_tune_control_is_inside_1366x768_and_named_with_its_unit(
+    browser, calm_dashboard, controller
+):
+    query, labels_expected, sliders_expected = _TUNE_PAGES[controller]
+    d = calm_dashboard()
+    page = open_page(browser, d.url + "/?" + query, 1366, 768)
     try:
         session = newest_session(d)
         kind = {"pid": "PID", "mpc1": "MPC1", "mpc2": "MPC2"}[controller]
@@ -105,14 +161,20 @@ def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, c
         wait_until(inside, 30, "every control inside 768 px")
         controls = page.evaluate(_VISIBLE_CONTROLS)
         labels = {c[1] for c in controls if c[0] == "LABEL"}
-        expected = {
-            "pid": {"W4 slider", "W4 (N/J)"},
-            "mpc1": {"W1 slider", "W1 (1/J)", "T_s (s)", "T_H (s)"},
-            "mpc2": {"delta (mm)", "T_s (s)", "T_H (s)"},
-        }[controller]
-        assert expected | {"Run", "Speed", "Controller", "Plant", "Trajectory"} <= labels
+        assert labels_expected | {"Run", "Speed", "Controller", "Plant", "Trajectory"} <= labels
         outside = [c for c in controls if c[2] < 0 or c[3] > 768]
         assert not outside, outside
+
+        # Every slider is named with its value and unit, every box and icon button named.
+        def named():
+            found = page.evaluate(_NAMES)
+            return sliders_expected <= {tuple(s) for s in found["sliders"]} and found
+
+        wait_until(named, 30, "sliders named with their units")
+        found = named()
+        assert all(label and text for label, text in found["sliders"]), found["sliders"]
+        assert all(found["inputs"]), found["inputs"]
+        assert all(found["buttons"]), found["buttons"]
         # viser's software-WebGL toast is closed; the status line says it instead.
         page.get_by_text("software WebGL: the 3D view is updated once a second").first.wait_for(
             timeout=30000
@@ -122,8 +184,8 @@ def test_every_tune_control_and_readout_is_inside_1366x768(browser, dashboard, c
         page.close()
 
 
-def test_in_a_900_px_iframe_the_whole_machine_stays_in_view(browser, dashboard):
-    d = dashboard()
+def test_in_a_900_px_iframe_the_whole_machine_stays_in_view(browser, calm_dashboard):
+    d = calm_dashboard()
     page = browser.new_page(viewport={"width": 1000, "height": 900})
     try:
         page.set_content(
@@ -165,13 +227,13 @@ def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_tim
     browser, dashboard
 ):
     d = dashboard()
-    page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=0.5x")
+    page = open_page(browser, d.url + "/?preset=paper-mpc2&ts=0.2&speed=2x")
     try:
         session = newest_session(d)
         sim = session.simulation
         page.get_by_text("in effect: MPC2 delta 3 mm, T_s 0.2 s").first.wait_for(timeout=30000)
         assert sim.config.controller.delta_m == pytest.approx(3e-3)
-        assert session.speed == 0.5
+        assert session.speed == 2.0
         page.get_by_text("keeps abs(e) < 3 mm at its samples").first.wait_for(timeout=30000)
         wait_until(lambda: sim.t_s > sim.spans[-1].start_s + 2.0, 120, "2 s of MPC2")
         # delta 3 -> 1 mm: the band is drawn at the delta of each time.
@@ -205,105 +267,62 @@ def test_a_preset_url_opens_with_its_settings_and_the_band_follows_delta_per_tim
         page.close()
 
 
-def test_typed_values_apply_on_enter_clamped_with_a_message(browser, dashboard):
-    d = dashboard()
-    page = open_page(browser, d.url + "/?controller=mpc2")
-    try:
-        session = newest_session(d)
-        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
-        # Type once the 3D scene is built (software GL stalls the page while it compiles
-        # the scene's shaders, and keystrokes may then queue past the waits below).
-        wait_until(lambda: session.scene is not None, what="scene built")
-        box = page.locator(".mantine-NumberInput-input").first
-        clear_and_type(page, box, "1000")
-        assert box.input_value() == "1000"
-        time.sleep(1.0)  # keystrokes alone apply nothing
-        assert session.simulation.requested_config.controller.delta_m == pytest.approx(3e-3)
-        box.press("Enter")
-        page.get_by_text("delta: 1000 mm is outside 0.5..20 mm; set to 20 mm").first.wait_for(
-            timeout=30000
-        )
-        page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=30000)
-        # A value applies on blur too.
-        clear_and_type(page, box, "7")
-        page.get_by_text("Controller").first.click()
-        page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=30000)
-    finally:
-        page.close()
-
-
-def test_typing_75_in_w4_applies_75_n_per_j_and_a_preset_keeps_the_plant(browser, dashboard):
-    d = dashboard()
+def test_typed_values_apply_exactly_on_enter_or_blur_clamped_and_a_preset_keeps_the_plant(
+    browser, calm_dashboard
+):
+    d = calm_dashboard()
     page = open_page(browser, d.url + "/?plant=hydraulic")
     try:
         session = newest_session(d)
+        sim = session.simulation
         page.get_by_text("in effect: PID W4 0 N/J, hydraulic plant").first.wait_for(timeout=30000)
+        # Type once the 3D scene is built (software GL stalls the page while it compiles
+        # the scene's shaders, and keystrokes may then queue past the waits below).
         wait_until(lambda: session.scene is not None, what="scene built")
+        # 75 typed in W4 applies 75 N/J exactly (the slider has no position there).
         box = input_of(page, session.controls.w4_box)
         assert box.input_value() == "0"
         clear_and_type(page, box, "75")
         box.press("Enter")
         page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
-        assert session.simulation.config.controller.w4 == 75.0
+        assert sim.config.controller.w4 == 75.0
         assert box.input_value() == "75"
+
+        # A slider's box: a value out of range is clamped, with a message in its unit.
+        session.controls.controller.value = "MPC2"
+        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
+        requests = sim.settings_version
+        box = page.locator(".mantine-NumberInput-input").first
+        clear_and_type(page, box, "1000")
+        assert box.input_value() == "1000"
+        box.press("Enter")
+        page.get_by_text("delta: 1000 mm is outside 0.5..20 mm; set to 20 mm").first.wait_for(
+            timeout=30000
+        )
+        page.get_by_text("in effect: MPC2 delta 20 mm").first.wait_for(timeout=30000)
+        # Keystrokes alone applied nothing: the whole entry made one request, no 1, 10
+        # or 100 mm before it (the page sends its messages in order).
+        assert sim.settings_version == requests + 1
+        # A value applies on blur too.
+        clear_and_type(page, box, "7")
+        page.get_by_text("Controller").first.click()
+        page.get_by_text("in effect: MPC2 delta 7 mm").first.wait_for(timeout=30000)
+        assert sim.settings_version == requests + 2
 
         # The paper's PID+FSA preset, from MPC2 on the hydraulic plant: W4 75 N/J exactly,
         # and the plant stays hydraulic.
-        session.controls.controller.value = "MPC2"
-        page.get_by_text("in effect: MPC2").first.wait_for(timeout=30000)
         page.get_by_role("tab", name="Lab").click()
         input_of(page, session.lab.preset).click()
         page.get_by_role("option", name="PID+FSA, W4 = 75 N/J (paper, starred)").click()
         page.get_by_text("in effect: PID W4 75 N/J, hydraulic plant").first.wait_for(timeout=30000)
         page.get_by_text("plant and trajectory kept as they were").first.wait_for(timeout=30000)
-        assert session.simulation.config.plant.kind == "hydraulic"
+        assert sim.config.plant.kind == "hydraulic"
     finally:
         page.close()
 
 
-_NAMES = """() => {
-  const shown = (e) => e.offsetParent !== null && e.getBoundingClientRect().height > 0;
-  return {
-    sliders: Array.from(document.querySelectorAll('[role="slider"]')).filter(shown)
-      .map(e => [e.getAttribute('aria-label'), e.getAttribute('aria-valuetext')]),
-    inputs: Array.from(document.querySelectorAll('input:not([type="hidden"])')).filter(shown)
-      .map(e => e.getAttribute('aria-label') || (e.labels && e.labels.length ? 'label' : '')),
-    buttons: Array.from(document.querySelectorAll('button')).filter(shown)
-      .map(e => e.textContent.trim() || e.getAttribute('aria-label') || ''),
-  };
-}"""
-
-
-@pytest.mark.parametrize(
-    "query, expected",
-    [
-        ("controller=mpc2", {("delta (mm)", "3 mm"), ("T_s (s)", "0.1 s"), ("T_H (s)", "0.5 s")}),
-        ("preset=paper-pid", {("W4 slider", "79.43 N/J")}),  # the nearest position to 75
-        ("controller=mpc1&w1=1e-5", {("W1 slider", "0.00001 1/J")}),
-    ],
-)
-def test_sliders_boxes_and_icon_buttons_have_names_and_units(browser, dashboard, query, expected):
-    d = dashboard()
-    page = open_page(browser, d.url + "/?" + query)
-    try:
-        session = newest_session(d)
-        wait_until(lambda: session.scene is not None, 60, "scene built")
-
-        def named():
-            found = page.evaluate(_NAMES)
-            return expected <= {tuple(s) for s in found["sliders"]} and found
-
-        wait_until(named, 30, "sliders named with their units")
-        found = named()
-        assert all(label and text for label, text in found["sliders"]), found["sliders"]
-        assert all(found["inputs"]), found["inputs"]
-        assert all(found["buttons"]), found["buttons"]
-    finally:
-        page.close()
-
-
-def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser, dashboard):
-    d = dashboard()
+def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser, calm_dashboard):
+    d = calm_dashboard()
     page = open_page(browser, d.url + "/?speed=4x")
     try:
         session = newest_session(d)
@@ -334,13 +353,15 @@ def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser,
         page.close()
 
 
-def test_a_keyless_session_cannot_submit_when_keys_are_configured(browser, dashboard, tmp_path):
+def test_a_keyless_session_cannot_submit_when_keys_are_configured(
+    browser, calm_dashboard, tmp_path
+):
     keys = tmp_path / "keys.txt"
     keys.write_text("student-key-0001\n")
     server = ServerProcess(tmp_path / "data", env={"DDC_API_KEYS": str(keys)})
     server.start(timeout_s=300)  # a first start compiles the numba kernels
     try:
-        d = dashboard(api_url=server.url, runs_period_s=0.5)
+        d = calm_dashboard(api_url=server.url, runs_period_s=0.5)
         page = open_page(browser, d.url)
         try:
             page.get_by_role("tab", name="Runs").click()
@@ -389,10 +410,10 @@ _OPEN_WS = """async (url) => await new Promise((done) => {
 })"""
 
 
-def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
+def test_a_websocket_from_a_foreign_origin_is_refused(browser, calm_dashboard):
     import viser
 
-    d = dashboard()
+    d = calm_dashboard()
     foreign = ThreadingHTTPServer(("127.0.0.1", 0), _ForeignPage)
     threading.Thread(target=foreign.serve_forever, daemon=True).start()
     page = browser.new_page()
@@ -409,8 +430,8 @@ def test_a_websocket_from_a_foreign_origin_is_refused(browser, dashboard):
         foreign.shutdown()
 
 
-def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, dashboard):
-    d = dashboard(max_sessions=1, idle_timeout_s=3600.0)
+def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, calm_dashboard):
+    d = calm_dashboard(max_sessions=1, idle_timeout_s=3600.0)
     first = open_page(browser, d.url)
     session = newest_session(d)
     second = browser.new_page()
