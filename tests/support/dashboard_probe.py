@@ -31,13 +31,16 @@ __all__ = [
 ]
 
 
-def wait_until(predicate, timeout_s: float = 30.0, what: str = "condition") -> None:
-    """Poll ``predicate`` until it is true; TimeoutError naming ``what`` after ``timeout_s``."""
+def wait_until(
+    predicate, timeout_s: float = 30.0, what: str = "condition", interval_s: float = 0.02
+) -> None:
+    """Poll ``predicate`` every ``interval_s`` until it is true; TimeoutError naming
+    ``what`` after ``timeout_s``."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if predicate():
             return
-        time.sleep(0.02)
+        time.sleep(interval_s)
     raise TimeoutError(f"{what} not reached within {timeout_s} s")
 
 
