@@ -2,12 +2,15 @@
 
 One real ``ddc serve`` subprocess (job API, SQLite, a key file with roles, and its
 dashboard); one chromium, one browser context per person so they share nothing. Each
-student opens the dashboard (low graphics), enters their key, lets the simulation run one
-whole loop of the default trajectory (a try), then pauses. The lecturer's page shows all
-three on the chart (read from the websocket frames the page receives) and in the table,
-beside the paper's stars and the project's fronts; projector mode hides the names; the
-CSV export has exactly three rows, units in the header. A reload keeps a student's try; a
-student's Class tab gives a rank under a challenge and nobody's names.
+student opens the dashboard (low graphics, slow motion), pauses, chooses 4x and enters
+their key; once all three are in, they play, each for one whole loop of the default
+trajectory (a try, about 10 s at 4x), and each pauses as soon as the try is kept. The
+lecturer's page shows all three on the chart (read from the websocket frames the page
+receives) and in the table, beside the paper's stars and the project's fronts; projector
+mode hides the names; the CSV export has exactly three rows, units in the header. A
+reload keeps a student's try; a student's Class tab gives a rank under a challenge and
+nobody's names. Each page is closed once nothing more is asked of it: an open page costs
+chromium CPU even when paused.
 
 The default trajectory, not a shorter preset: switching trajectory restarts the loop, and
 on a loaded machine the frame that sees the switch can come later than the tracker's
@@ -41,11 +44,19 @@ from web.presets import DEFAULT_TRAJECTORY  # noqa: E402
 STUDENTS = {"key-ada-0001": "Ada", "key-bo-0002": "Bo", "key-cy-0003": "Cy"}
 LECTURER = "key-lee-0004"
 TITLE = "class: energy against error"
+# Every page opens in slow motion (from its first report on), so that no loop can end
+# before its Pause lands, however busy the machine.
+SLOW_PAGE = "/?graphics=low&speed=0.05x"
 
 
 def _get(server, key, path):
     answer = httpx.get(f"{server.url}{path}", headers={"Authorization": f"Bearer {key}"})
     return answer.raise_for_status()
+
+
+def _tries(server, key):
+    """The tries the job API keeps for ``key``."""
+    return _get(server, key, "/v1/tries").json()
 
 
 def _input(page, label):
@@ -78,6 +89,19 @@ def _pause(page):
     page.get_by_role("tab", name="Tune").click()
     page.get_by_role("button", name="Pause", exact=True).click()
     page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30000)
+
+
+def _speed(page, speed):
+    """Choose ``speed`` in the Speed dropdown (of the Tune tab, which the page shows)."""
+    _input(page, "Speed").click()
+    page.get_by_role("option", name=speed, exact=True).click()
+
+
+def _play(page):
+    """Play the simulation with the Tune tab's Play button (at the speed chosen)."""
+    page.get_by_role("tab", name="Tune").click()
+    page.get_by_role("button", name="Play", exact=True).click()
+    page.get_by_role("button", name="Pause", exact=True).wait_for(timeout=30000)
 
 
 def _row_shown(page, kept):
@@ -142,32 +166,39 @@ def test_three_students_and_a_lecturer_on_one_ddc_serve(tmp_path):
 def _class(browser, server, dashboard):
     lee_context, lee = _open(browser)
     chart = ChartWatch(lee)
-    _go(lee, dashboard + "/?graphics=low")
+    _go(lee, dashboard + SLOW_PAGE)
     _pause(lee)  # the projector's page tunes nothing: it keeps no tries of its own
     _use_key(lee, LECTURER)
     lee.get_by_role("tab", name="Class").click()
     lee.get_by_text("no tries in the class yet").first.wait_for(timeout=30000)
     students = {}
-    for key in STUDENTS:  # the class arrives; each student's loop starts with the page
+    for key in STUDENTS:  # the class arrives; each page waits, paused, for the others
         context, page = _open(browser)
-        _go(page, dashboard + "/?graphics=low")
+        _go(page, dashboard + SLOW_PAGE)
+        _pause(page)
+        _speed(page, "4x")  # for when it plays: a loop of 38 s in about 10 s
         _use_key(page, key)
         students[key] = (context, page)
-    waiting = list(STUDENTS)
+    here = list(STUDENTS)
 
     def pause_each_on_its_try() -> bool:
-        """One whole loop from the page's start, then the dashboard keeps the try: pause
-        that page at once, so that no further loop makes another."""
-        for key in [k for k in waiting if _get(server, k, "/v1/tries").json()]:
-            _pause(students[key][1])
-            waiting.remove(key)
-        return not waiting
+        """One whole loop from the page's start, then the dashboard keeps the try: press
+        that page's Pause at once (not waiting on a busy page's animation frames, as
+        an ordinary click does), so that no further loop makes another."""
+        for key in [k for k in here if _tries(server, k)]:
+            students[key][1].get_by_role("button", name="Pause", exact=True).click(force=True)
+            here.remove(key)
+        return not here
 
-    wait_until(pause_each_on_its_try, 240, "each student's try")
+    for _, page in students.values():  # the students play
+        _play(page)
+        pause_each_on_its_try()  # a page that ended its loop does not wait for the others
+    wait_until(pause_each_on_its_try, 240, "each student's try", interval_s=0.1)
     kept = {}
     for key, name in STUDENTS.items():
-        _, page = students[key]
-        tries = _get(server, key, "/v1/tries").json()
+        context, page = students[key]
+        page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30000)  # paused
+        tries = _tries(server, key)
         assert len(tries) == 1, tries
         kept[key] = tries[0]
         assert kept[key]["whole_loop"], kept[key]
@@ -176,19 +207,14 @@ def _class(browser, server, dashboard):
         _row_shown(page, kept[key])
         # The lecturer's table has it within a few seconds (a generous liveness bound).
         lee.get_by_role("cell", name=name, exact=True).first.wait_for(timeout=30000)
-    _, ada = students["key-ada-0001"]
-    ada.reload()  # the key is kept for this browser session, the try by the API
-    ada.get_by_text("in effect:").first.wait_for(timeout=120000)
-    _pause(ada)
-    ada.get_by_role("tab", name="Runs").click()
-    ada.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
-    _row_shown(ada, kept["key-ada-0001"])
+        if name == "Bo":
+            context.close()  # Bo leaves: nothing more is asked of his page
     # Under a challenge all three meet, Cy's Class tab gives a rank and nobody's names.
     lecturer = {"Authorization": f"Bearer {LECTURER}"}
     challenge = {"plant": kept["key-cy-0003"]["settings"]["plant"], "e_max_mm": 1000.0}
     answer = httpx.put(f"{server.url}/v1/class/challenge", json=challenge, headers=lecturer)
     answer.raise_for_status()
-    _, cy = students["key-cy-0003"]
+    cy_context, cy = students["key-cy-0003"]
     cy.get_by_role("tab", name="Class").click()
     cy.get_by_text("3 tries meet it").first.wait_for(timeout=30000)
     cy.get_by_text("your rank: ").first.wait_for(timeout=30000)
@@ -196,8 +222,15 @@ def _class(browser, server, dashboard):
     for other in ("Ada", "Bo"):
         assert cy.get_by_text(other, exact=True).count() == 0
     assert not cy.get_by_role("cell").count()
-    for context, _ in students.values():
-        context.close()  # the students leave: no further try is kept
+    cy_context.close()  # Cy leaves
+    ada_context, ada = students["key-ada-0001"]
+    ada.reload()  # the key is kept for this browser session, the try by the API
+    ada.get_by_text("in effect:").first.wait_for(timeout=120000)
+    _pause(ada)
+    ada.get_by_role("tab", name="Runs").click()
+    ada.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
+    _row_shown(ada, kept["key-ada-0001"])
+    ada_context.close()  # the last student leaves: no further try is kept
 
     # The lecturer's chart carries all three, beside the paper's stars and our fronts.
     expected = sorted((t["e_rms_mm"], t["p_used_kw"]) for t in kept.values())
