@@ -7,6 +7,8 @@ import pytest
 
 from tests.support.server_process import ServerProcess, wait_run
 
+pytestmark = pytest.mark.slow  # a real server
+
 # Within the 10 s duration limit below, but at a 2 us step (about 0.2 s of wall time per
 # simulated second) it outlasts the test's cancel by far.
 LONG = {
