@@ -72,21 +72,19 @@ class _TerminalStream:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Mark browser, dask and scip tests slow, group and order them for the workers, and
     skip those whose real part is missing."""
-    grouped = set()
     for item in items:
         if any(marker in item.keywords for marker in _SLOW_BY_NATURE):
             item.add_marker(pytest.mark.slow)
         group = _worker_group(item)
         if group is not None:
             item.add_marker(pytest.mark.xdist_group(group))
-            grouped.add(item.nodeid)
     # Within a tier, a module that shares a server goes first: it runs on one worker, and
     # coming last it would leave the other worker idle at the end.
     items.sort(
         key=lambda item: (
             "browser" not in item.keywords,
             "slow" not in item.keywords,
-            item.nodeid not in grouped,
+            item.get_closest_marker("xdist_group") is None,
         )
     )
     for marker, (available, reason) in _NEEDS.items():

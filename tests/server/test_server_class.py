@@ -69,7 +69,7 @@ def test_key_file_roles_and_names(tmp_path):
         read_key_file(path)
 
 
-@pytest.mark.slow  # real servers
+@pytest.mark.slow  # the module's real server
 def test_students_get_403_on_lecturer_routes(server):
     challenge = {"plant": "hydraulic", "e_max_mm": 3.0}
     with client_for(server, "key-ada") as ada, client_for(server, "key-lee") as lee:
@@ -84,7 +84,7 @@ def test_students_get_403_on_lecturer_routes(server):
             assert lee.request(method, path, json=body).status_code in (200, 204), path
 
 
-@pytest.mark.slow  # real servers
+@pytest.mark.slow  # the module's real server
 def test_a_students_tries_survive_a_reload_and_a_restart(server):
     with client_for(server, "key-cy") as cy:
         posted = [cy.post("/v1/tries", json=a_try(p_used_kw=p)).json() for p in (1.5, 1.2)]
@@ -97,7 +97,7 @@ def test_a_students_tries_survive_a_reload_and_a_restart(server):
     assert [(t["id"], t["p_used_kw"]) for t in kept] == [(t["id"], t["p_used_kw"]) for t in posted]
 
 
-@pytest.mark.slow  # real servers
+@pytest.mark.slow  # the module's real server
 def test_a_student_never_receives_another_students_settings(server):
     with client_for(server, "key-ada") as ada, client_for(server, "key-bo") as bo:
         secret = ada.post("/v1/tries", json=a_try(w4=123.25, e_max_mm=0.5, p_used_kw=0.01))
@@ -121,7 +121,7 @@ def test_a_student_never_receives_another_students_settings(server):
     assert all("settings" not in text for text in seen[1:])  # status and 403s only
 
 
-@pytest.mark.slow  # real servers
+@pytest.mark.slow  # the module's real server
 def test_bad_try_is_422_naming_the_field(server):
     with client_for(server, "key-bo") as bo:
         answer = bo.post("/v1/tries", json={**a_try(), "e_max_mm": -1})
@@ -136,7 +136,7 @@ def test_bad_try_is_422_naming_the_field(server):
         assert answer.status_code == 405
 
 
-@pytest.mark.slow  # real servers
+@pytest.mark.slow  # a server of its own
 def test_the_challenge_ranks_exactly_the_students_tries_that_meet_it(tmp_path):
     keys = tmp_path / "keys.txt"
     keys.write_text(KEYS)
