@@ -84,24 +84,18 @@ def _use_key(page, key):
     page.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
 
 
-def _pause(page):
-    """Pause the simulation with the Tune tab's Pause button."""
+def _press(page, button):
+    """Press the Tune tab's ``button`` (Pause or Play) and wait until the other one shows."""
+    other = {"Pause": "Play", "Play": "Pause"}[button]
     page.get_by_role("tab", name="Tune").click()
-    page.get_by_role("button", name="Pause", exact=True).click()
-    page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30000)
+    page.get_by_role("button", name=button, exact=True).click()
+    page.get_by_role("button", name=other, exact=True).wait_for(timeout=30000)
 
 
 def _speed(page, speed):
     """Choose ``speed`` in the Speed dropdown (of the Tune tab, which the page shows)."""
     _input(page, "Speed").click()
     page.get_by_role("option", name=speed, exact=True).click()
-
-
-def _play(page):
-    """Play the simulation with the Tune tab's Play button (at the speed chosen)."""
-    page.get_by_role("tab", name="Tune").click()
-    page.get_by_role("button", name="Play", exact=True).click()
-    page.get_by_role("button", name="Pause", exact=True).wait_for(timeout=30000)
 
 
 def _row_shown(page, kept):
@@ -167,7 +161,7 @@ def _class(browser, server, dashboard):
     lee_context, lee = _open(browser)
     chart = ChartWatch(lee)
     _go(lee, dashboard + SLOW_PAGE)
-    _pause(lee)  # the projector's page tunes nothing: it keeps no tries of its own
+    _press(lee, "Pause")  # the projector's page tunes nothing: it keeps no tries of its own
     _use_key(lee, LECTURER)
     lee.get_by_role("tab", name="Class").click()
     lee.get_by_text("no tries in the class yet").first.wait_for(timeout=30000)
@@ -175,7 +169,7 @@ def _class(browser, server, dashboard):
     for key in STUDENTS:  # the class arrives; each page waits, paused, for the others
         context, page = _open(browser)
         _go(page, dashboard + SLOW_PAGE)
-        _pause(page)
+        _press(page, "Pause")
         _speed(page, "4x")  # for when it plays: a loop of 38 s in about 10 s
         _use_key(page, key)
         students[key] = (context, page)
@@ -191,7 +185,7 @@ def _class(browser, server, dashboard):
         return not here
 
     for _, page in students.values():  # the students play
-        _play(page)
+        _press(page, "Play")  # at the speed chosen
         pause_each_on_its_try()  # a page that ended its loop does not wait for the others
     wait_until(pause_each_on_its_try, 240, "each student's try", interval_s=0.1)
     kept = {}
@@ -226,7 +220,7 @@ def _class(browser, server, dashboard):
     ada_context, ada = students["key-ada-0001"]
     ada.reload()  # the key is kept for this browser session, the try by the API
     ada.get_by_text("in effect:").first.wait_for(timeout=120000)
-    _pause(ada)
+    _press(ada, "Pause")
     ada.get_by_role("tab", name="Runs").click()
     ada.get_by_text("key accepted (ending").first.wait_for(timeout=30000)
     _row_shown(ada, kept["key-ada-0001"])
