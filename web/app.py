@@ -255,6 +255,8 @@ class Dashboard:
             session.stop()
         if self.runs_poller is not None:
             self.runs_poller.stop()
+        if self.runs_client is not None:
+            self.runs_client.close()
         self.server.stop()
 
 

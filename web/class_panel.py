@@ -28,6 +28,7 @@ from ddc_core.reproduce.paper_data import TABLE3
 
 from .class_fronts import FRONTS_CAPTION, TUNING_HISTORY, project_fronts
 from .poller import Poller
+from .runs import RunsClient
 
 __all__ = ["ClassFeed", "ClassPanel", "ClassView", "class_table", "chart_data", "FAMILIES", "STARS"]
 
@@ -54,22 +55,19 @@ class ClassView:
 
 
 class ClassFeed(Poller):
-    """Fetches the class's state for one key in its own thread."""
+    """Fetches the class's state for one key in its own thread, through ``api`` (the
+    dashboard's :class:`~web.runs.RunsClient`) every ``period_s``."""
 
-    def __init__(self, api_url: str, period_s: float = 2.0, timeout_s: float = 3.0):
+    def __init__(self, api: RunsClient, period_s: float = 2.0):
         super().__init__(period_s, "ddc-class-feed")
-        self.api_url = api_url.rstrip("/")
-        self.timeout_s = timeout_s
+        self.api = api
         self.key: str | None = None
         self.view = ClassView()
         self.start_polling()
 
     def request(self, method: str, path: str, **kwargs) -> httpx.Response:
         """One call of the API with this feed's key."""
-        headers = {"Authorization": f"Bearer {self.key}"} if self.key else {}
-        return httpx.request(
-            method, self.api_url + path, headers=headers, timeout=self.timeout_s, **kwargs
-        )
+        return self.api.request(method, path, self.key, **kwargs)
 
     def use_key(self, key: str | None) -> None:
         """Fetch with ``key`` from now on (None: fetch nothing)."""

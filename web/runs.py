@@ -47,10 +47,18 @@ class RunsClient:
     def __init__(self, api_url: str, timeout_s: float = 3.0):
         self.api_url = api_url.rstrip("/")
         self.timeout_s = timeout_s
+        # One connection pool for every thread of the dashboard: a client per request
+        # would build a TLS context each time, tens of milliseconds of CPU.
+        self._http = httpx.Client(base_url=self.api_url, timeout=timeout_s)
 
-    @staticmethod
-    def _headers(key: str | None) -> dict[str, str]:
-        return {"Authorization": f"Bearer {key}"} if key else {}
+    def request(self, method: str, path: str, key: str | None = None, **kwargs) -> httpx.Response:
+        """One call of the API, as ``key`` (None: without a key); any thread may call."""
+        headers = {"Authorization": f"Bearer {key}"} if key else {}
+        return self._http.request(method, path, headers=headers, **kwargs)
+
+    def close(self) -> None:
+        """Close the connections."""
+        self._http.close()
 
     @staticmethod
     def _check(response: httpx.Response, what: str) -> None:
@@ -68,23 +76,13 @@ class RunsClient:
 
         Raises :class:`KeyRefused` on 401, RuntimeError on another error answer.
         """
-        response = httpx.post(
-            f"{self.api_url}/v1/runs",
-            json=config.model_dump(mode="json"),
-            headers=self._headers(key),
-            timeout=self.timeout_s,
-        )
+        response = self.request("POST", "/v1/runs", key, json=config.model_dump(mode="json"))
         self._check(response, "POST /v1/runs")
         return response.json()
 
     def recent(self, limit: int = 10, key: str | None = None) -> list[dict]:
         """The ``limit`` most recent runs of ``key``, newest first as the API orders them."""
-        response = httpx.get(
-            f"{self.api_url}/v1/runs",
-            params={"limit": limit},
-            headers=self._headers(key),
-            timeout=self.timeout_s,
-        )
+        response = self.request("GET", "/v1/runs", key, params={"limit": limit})
         self._check(response, "GET /v1/runs")
         return list(response.json().get("data", []))
 

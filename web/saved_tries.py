@@ -20,6 +20,7 @@ from dataclasses import asdict, fields
 import httpx
 
 from .controls import ControlValues
+from .runs import RunsClient
 from .trials import Trial, TrialTracker
 
 __all__ = ["SavedTries", "try_body", "trial_from_body"]
@@ -63,15 +64,12 @@ class SavedTries:
 
     Parameters
     ----------
-    api_url : str
-        Base URL of the job API.
-    timeout_s : float
-        Per-request timeout.
+    api : RunsClient
+        The job API (the dashboard's client, shared by its sessions).
     """
 
-    def __init__(self, api_url: str, timeout_s: float = 3.0):
-        self.api_url = api_url.rstrip("/")
-        self.timeout_s = timeout_s
+    def __init__(self, api: RunsClient):
+        self.api = api
         self.key: str | None = None
         self.error = ""
         self._jobs: queue.Queue[tuple[str, str, object] | None] = queue.Queue()
@@ -114,21 +112,18 @@ class SavedTries:
     def close(self) -> None:
         """End the thread once the tries handed over are sent."""
         self._jobs.put(None)
-        self._thread.join(timeout=self.timeout_s * 2)
+        self._thread.join(timeout=self.api.timeout_s * 2)
 
     def _loop(self) -> None:
         while (job := self._jobs.get()) is not None:
             key, what, body = job
-            headers = {"Authorization": f"Bearer {key}"}
-            url = f"{self.api_url}/v1/tries"
             try:
                 if what == "load":
-                    answer = httpx.get(url, headers=headers, timeout=self.timeout_s)
+                    answer = self.api.request("GET", "/v1/tries", key)
                     answer.raise_for_status()
                     self._loaded.put(list(answer.json()))
                 else:
-                    answer = httpx.post(url, json=body, headers=headers, timeout=self.timeout_s)
-                    answer.raise_for_status()
+                    self.api.request("POST", "/v1/tries", key, json=body).raise_for_status()
                 self.error = ""
             except (httpx.HTTPError, ValueError) as exc:
                 self.error = f"tries not kept by the job API: {exc}"

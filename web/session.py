@@ -174,7 +174,7 @@ class DashboardSession:
         self.frame_times: deque[float] = deque(maxlen=600)
         self.latencies_s: deque[float] = deque(maxlen=200)
         self.trials = TrialTracker()
-        self.saved = SavedTries(runs_client.api_url) if runs_client is not None else None
+        self.saved = SavedTries(runs_client) if runs_client is not None else None
         self._values_of: dict[int, ControlValues] = {0: ControlValues()}
         self._step_pending = False
         self._requested_at: dict[int, float] = {}
@@ -206,7 +206,7 @@ class DashboardSession:
             with tabs.add_tab("Lab", icons["Lab"]):
                 self.lab = LabPanel(gui, self._apply_preset, self._export_window)
             with tabs.add_tab("Class", icons["Class"]):
-                feed = ClassFeed(runs_client.api_url) if runs_client is not None else None
+                feed = ClassFeed(runs_client) if runs_client is not None else None
                 self.class_panel = ClassPanel(gui, feed, self.touch, self._send_file)
             self.bridge = ClientBridge(
                 gui,

@@ -19,6 +19,12 @@ def make_fake_api():
     """The two routes of the job API contract, keeping runs in a list."""
     app = FastAPI()
     app.state.runs = []
+    app.state.peers = []  # each request's (host, port): one port per TCP connection
+
+    @app.middleware("http")
+    async def note_peer(request, call_next):
+        app.state.peers.append((request.client.host, request.client.port))
+        return await call_next(request)
 
     @app.post("/v1/runs", status_code=202)
     def create(config: SimulationConfig):
@@ -66,6 +72,23 @@ def test_client_submits_a_config_and_lists_runs(fake_api):
     runs = client.recent(limit=10)
     assert [r["id"] for r in runs] == [answer["id"]]
     assert SimulationConfig.model_validate(app.state.runs[0]["config"]) == config
+
+
+def test_the_poller_and_a_submit_share_one_connection_to_the_api(fake_api):
+    app, url = fake_api
+    client = RunsClient(url)
+    poller = RunsPoller(client, period_s=0.05)
+    poller.subscribe(None)  # a keyless session lists every round
+    try:
+        end = time.monotonic() + 30
+        while poller.requests < 5 and time.monotonic() < end:
+            time.sleep(0.05)
+        client.submit(SimulationConfig())
+    finally:
+        poller.stop()
+        client.close()
+    assert len(app.state.peers) >= 6
+    assert len(set(app.state.peers)) == 1, app.state.peers
 
 
 def test_poller_reports_an_unreachable_api():
