@@ -186,7 +186,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .warmup import TASKS, warm
 
     warm(TASKS, sys.stderr)
-    from .reproduce import reproduce
+    from .reproduce.run import reproduce
 
     with Progress(sys.stderr, args.progress, "reproduce") as progress:
         rep = reproduce(

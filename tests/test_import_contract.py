@@ -246,3 +246,9 @@ def test_help_loads_nothing_heavy(argv):
     loaded = _loaded_after(code)
     assert "ddc_cli" in loaded
     assert loaded & set(HEAVY) == set()
+
+
+def test_the_dashboard_and_the_api_load_no_reproduction_plotting_or_python_control():
+    loaded = _loaded_after("import web.app, server.app")
+    assert {"viser", "fastapi", "numba"} <= loaded  # both really came up
+    assert loaded & {"control", "matplotlib"} == set()

@@ -1,6 +1,7 @@
-"""The paper's reproduction: Fig. 6-8, Table 3 re-tuned, claims, report."""
+"""The paper's reproduction: Fig. 6-8, Table 3 re-tuned, claims, report.
 
-from .claims import Claim, judge_claims
-from .run import TARGET_E_MSE_MM2, Reproduction, reproduce
-
-__all__ = ["Claim", "Reproduction", "TARGET_E_MSE_MM2", "judge_claims", "reproduce"]
+Import from the modules: :mod:`.run` (``reproduce``), :mod:`.claims` (``judge_claims``),
+:mod:`.paper_data` (the paper's numbers). The package imports none of them, so that a
+reader of the paper's numbers alone (the dashboard) loads no solver, python-control or
+matplotlib.
+"""

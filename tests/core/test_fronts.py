@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from ddc_core.reproduce import judge_claims
+from ddc_core.reproduce.claims import judge_claims
 from ddc_core.reproduce.fronts import (
     Run,
     energy_at_error,

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from ddc_core.reproduce import judge_claims
+from ddc_core.reproduce.claims import judge_claims
 
 
 def _rows(values, mse, power, e_max=None):
