@@ -5,11 +5,11 @@ from __future__ import annotations
 import signal
 import socket
 
-import httpx
 import pytest
 
 from ddc_cli import main
 from ddc_core import stops
+from tests.support.loopback import loopback
 
 from .terminal import Terminal, descendants, still_running
 
@@ -38,7 +38,7 @@ def serve(tmp_path, *flags: str) -> Terminal:
 def test_ctrl_c_on_serve_exits_130_without_traceback_or_children(tmp_path):
     with serve(tmp_path, "--dashboard-port", "0") as term:
         assert term.wait_for("API http://", START_S), term.text
-        assert httpx.get(api_url(term.text) + "/v1/health", timeout=10).status_code == 200
+        assert loopback.get(api_url(term.text) + "/v1/health", timeout=10).status_code == 200
         children = descendants(term.pid)
         assert children, "the local worker pool should be running"
         term.ctrl_c()
@@ -56,11 +56,11 @@ def test_serve_prints_the_real_api_and_dashboard_urls_and_both_answer(tmp_path):
         url = api_url(term.text)
         assert url.startswith("http://127.0.0.1:") and not url.endswith(":0"), url
         assert f"API {url} (docs /docs)" in term.text
-        assert httpx.get(url + "/v1/health", timeout=10).status_code == 200
-        assert httpx.get(url + "/docs", timeout=10).status_code == 200
+        assert loopback.get(url + "/v1/health", timeout=10).status_code == 200
+        assert loopback.get(url + "/docs", timeout=10).status_code == 200
         dashboard = f"http://127.0.0.1:{dashboard_port}"
         assert f"dashboard {dashboard}" in term.text, term.text
-        assert httpx.get(dashboard, timeout=10).status_code == 200
+        assert loopback.get(dashboard, timeout=10).status_code == 200
         term.signal(signal.SIGTERM)
         assert term.wait(STOP_S) == 143, term.text
         assert "Traceback" not in term.text, term.text
@@ -123,7 +123,7 @@ def test_ctrl_c_on_dashboard_is_one_line_and_exit_130():
     port = free_port()
     with Terminal("dashboard", "--port", str(port)) as term:
         assert term.wait_for(f"ddc dashboard on http://127.0.0.1:{port}", START_S), term.text
-        assert httpx.get(f"http://127.0.0.1:{port}", timeout=10).status_code == 200
+        assert loopback.get(f"http://127.0.0.1:{port}", timeout=10).status_code == 200
         term.ctrl_c()
         assert term.wait(STOP_S) == 130, term.text
         assert "Traceback" not in term.text, term.text

@@ -18,6 +18,7 @@ import httpx
 import pytest
 
 from tests.support.dashboard_probe import wait_until
+from tests.support.loopback import loopback
 from tests.support.server_process import ServerProcess, wait_run
 
 pytestmark = pytest.mark.slow  # real uvicorn servers with worker processes, probed throughout
@@ -319,11 +320,11 @@ def test_empty_segments_unknown_sweep_fields_and_empty_idempotency_key(alice):
 
 
 def test_health_without_a_key_is_liveness_only(alice, server):
-    assert httpx.get(server.url + "/v1/health").json() == {"status": "ok"}
+    assert loopback.get(server.url + "/v1/health").json() == {"status": "ok"}
     detail = alice.get("/v1/health").json()
     assert detail["executor"] == "local" and detail["executor_state"] == "ok"
     assert detail["workers"] == 2 and {"queued", "running", "version"} <= set(detail)
-    assert httpx.get(server.url + "/metrics").status_code == 401
+    assert loopback.get(server.url + "/metrics").status_code == 401
     metrics = alice.get("/metrics")
     assert metrics.headers["content-type"].startswith("text/plain")
     for name in (

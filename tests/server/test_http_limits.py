@@ -6,9 +6,9 @@ import socket
 import threading
 import time
 
-import httpx
 import pytest
 
+from tests.support.loopback import NEW_CONNECTION, loopback
 from tests.support.server_process import ServerProcess
 
 pytestmark = pytest.mark.slow  # a real uvicorn server, raw sockets
@@ -54,7 +54,7 @@ def test_oversized_requests_are_refused_before_the_app(server, request_bytes, st
     except ConnectionResetError:  # refused while the rest was still being sent
         return
     assert answer.startswith(b"HTTP/1.1 %d" % status), answer[:200]
-    assert httpx.get(server.url + "/v1/health").status_code == 200
+    assert loopback.get(server.url + "/v1/health", headers=NEW_CONNECTION).status_code == 200
 
 
 SLOW_STARTS = {  # what is sent at once, then the byte dripped (a header name, JSON space)
@@ -91,11 +91,11 @@ def test_slow_drip_connections_are_dropped_by_the_timeout(server, part):
         thread.start()
     dripping.wait(timeout=30)  # all 20 connections hold a started request
     while any(thread.is_alive() for thread in threads):
-        health.append(httpx.get(server.url + "/v1/health", timeout=30).status_code)
+        health.append(loopback.get(server.url + "/v1/health", headers=NEW_CONNECTION).status_code)
         time.sleep(0.05)
     for thread in threads:
         thread.join(timeout=60)
     assert health and set(health) == {200}
     assert len(dropped) == 20, dropped
     assert all(d.startswith(b"HTTP/1.1 408") and part.encode() in d for d in dropped), dropped
-    assert httpx.get(server.url + "/v1/health", timeout=30).status_code == 200
+    assert loopback.get(server.url + "/v1/health", headers=NEW_CONNECTION).status_code == 200

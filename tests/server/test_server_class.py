@@ -10,6 +10,7 @@ import httpx
 import pytest
 
 from server.roles import read_key_file
+from tests.support.loopback import loopback
 from tests.support.server_process import ServerProcess
 
 KEYS = (
@@ -78,7 +79,7 @@ def test_students_get_403_on_lecturer_routes(server):
             answer = ada.request(method, path, json=body)
             assert answer.status_code == 403, (method, path, answer.text)
             assert "lecturer" in answer.json()["detail"]
-        assert httpx.get(server.url + "/v1/class/tries").status_code == 401
+        assert loopback.get(server.url + "/v1/class/tries").status_code == 401
         for method, path in LECTURER_ROUTES:
             body = challenge if method == "PUT" else None
             assert lee.request(method, path, json=body).status_code in (200, 204), path

@@ -8,9 +8,9 @@ import subprocess
 import sys
 import time
 
-import httpx
 import pytest
 
+from tests.support.loopback import loopback
 from tests.support.server_process import ServerProcess, free_port
 
 
@@ -139,10 +139,10 @@ def test_non_loopback_without_keys_warns_and_docs_work_offline(tmp_path):
         tmp_path / "data",
         ["--workers", "1", "--host", "0.0.0.0", "--allow-keyless", "--log-level", "warning"],
     ) as server:
-        docs = httpx.get(server.url + "/docs")
+        docs = loopback.get(server.url + "/docs")
         assert docs.status_code == 200 and "/docs/static/swagger-ui-bundle.js" in docs.text
         assert "cdn" not in docs.text.lower()
-        bundle = httpx.get(server.url + "/docs/static/swagger-ui-bundle.js")
+        bundle = loopback.get(server.url + "/docs/static/swagger-ui-bundle.js")
         assert bundle.status_code == 200 and len(bundle.content) > 100_000
         time.sleep(0.2)
     assert "without API keys" in server.log_path.read_text()
@@ -153,7 +153,7 @@ def test_a_second_server_on_one_data_dir_exits_2_naming_the_holder(tmp_path):
     with ServerProcess(tmp_path / "data", ["--workers", "1"]) as first:
         second = serve(tmp_path, "--port", "0")
         one_line_error(second, "in use by another ddc serve", f"pid {first.pid}")
-        assert httpx.get(first.url + "/v1/health").status_code == 200
+        assert loopback.get(first.url + "/v1/health").status_code == 200
     again = ServerProcess(tmp_path / "data", ["--workers", "1"]).start()  # released at exit
     again.stop()
 

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 
-import httpx
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from schemathesis.checks import negative_data_rejection, positive_data_acceptance
 
+from tests.support.loopback import loopback
 from tests.support.server_process import ServerProcess
 
 pytestmark = pytest.mark.slow  # every API operation fuzzed against a real server
@@ -82,7 +82,7 @@ _BODIES = st.one_of(
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
 def test_lone_surrogates_anywhere_in_a_body_are_4xx(server, body, path):
     content = json.dumps(body)  # ASCII, the surrogates as \\u escapes
-    answer = httpx.post(
+    answer = loopback.post(
         server.url + path,
         content=content,
         headers={"Content-Type": "application/json", **AUTH},

@@ -16,6 +16,7 @@ import threading
 import httpx
 
 from server.cli import add_serve_args, run_serve
+from tests.support.loopback import loopback
 
 
 class ProbingSidecar:
@@ -29,11 +30,11 @@ class ProbingSidecar:
         url = f"http://127.0.0.1:{self.port}"
         while True:
             try:
-                httpx.get(url + "/v1/health", timeout=1)
+                loopback.get(url + "/v1/health", timeout=1)
                 break
             except httpx.HTTPError:
                 pass
-        status = httpx.post(url + "/v1/runs", json={"duration_s": 1}).status_code
+        status = loopback.post(url + "/v1/runs", json={"duration_s": 1}).status_code
         print("sidecar port", self.port, status, flush=True)
         os.kill(os.getpid(), signal.SIGTERM)
 

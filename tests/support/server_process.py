@@ -1,6 +1,6 @@
 """Run the API as a real subprocess on a free loopback port (tests, benchmarks).
 
-``with ServerProcess(data_dir) as server: httpx.get(server.url + "/v1/health")``.
+``with ServerProcess(data_dir) as server: loopback.get(server.url + "/v1/health")``.
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ import time
 from pathlib import Path
 
 import httpx
+
+from tests.support.loopback import loopback
 
 __all__ = ["ServerProcess", "free_port", "wait_run"]
 
@@ -109,7 +111,7 @@ class ServerProcess:
                     f"{self.log_path.read_text()[-3000:]}"
                 )
             try:
-                if httpx.get(self.url + "/v1/health", timeout=1.0).status_code == 200:
+                if loopback.get(self.url + "/v1/health", timeout=1.0).status_code == 200:
                     return self
             except httpx.HTTPError:
                 pass

@@ -11,6 +11,7 @@ import httpx
 import pytest
 
 from tests.support.dashboard_probe import ProbeClient, wait_until
+from tests.support.loopback import loopback
 from tests.support.server_process import keyed_with_dashboard
 from web.app import Dashboard
 
@@ -34,13 +35,13 @@ def api_with_keys(tmp_path_factory):
 
 def _listening(port):
     try:
-        return httpx.get(f"http://127.0.0.1:{port}/", timeout=1).status_code == 200
+        return loopback.get(f"http://127.0.0.1:{port}/", timeout=1).status_code == 200
     except httpx.HTTPError:
         return False
 
 
 def _runs(server, key):
-    answer = httpx.get(f"{server.url}/v1/runs", headers={"Authorization": f"Bearer {key}"})
+    answer = loopback.get(f"{server.url}/v1/runs", headers={"Authorization": f"Bearer {key}"})
     return answer.raise_for_status().json()["data"]
 
 

@@ -16,7 +16,6 @@ import shutil
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
-import httpx
 import numpy as np
 import pytest
 from PIL import Image
@@ -32,6 +31,7 @@ from tests.support.dashboard_probe import (  # noqa: E402
     newest_session,
     wait_until,
 )
+from tests.support.loopback import loopback  # noqa: E402
 from tests.support.server_process import ServerProcess  # noqa: E402
 from web.session import SessionOptions  # noqa: E402
 
@@ -368,7 +368,7 @@ def test_a_keyless_session_cannot_submit_when_keys_are_configured(
             page.get_by_text("enter your API key").first.wait_for(timeout=20000)
             page.get_by_role("button", name="Submit run").click()
             page.get_by_text("the job API needs a key").first.wait_for(timeout=10000)
-            runs = httpx.get(
+            runs = loopback.get(
                 f"{server.url}/v1/runs", headers={"Authorization": "Bearer student-key-0001"}
             ).json()
             assert runs["count"] == 0
