@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import time
 
-import httpx
 import pytest
 
 from tests.support.dashboard_probe import ProbeClient, wait_until
+from tests.support.loopback import loopback
 from tests.support.server_process import keyed_with_dashboard
 
 pytestmark = pytest.mark.slow  # a real job API with keys and its dashboard
@@ -19,7 +19,7 @@ TABLE_HEAD = "| # | settings | span s |"
 
 
 def _tries(server, key):
-    answer = httpx.get(f"{server.url}/v1/tries", headers={"Authorization": f"Bearer {key}"})
+    answer = loopback.get(f"{server.url}/v1/tries", headers={"Authorization": f"Bearer {key}"})
     return answer.raise_for_status().json()
 
 
@@ -93,31 +93,44 @@ def test_a_try_survives_a_new_tab_and_stays_with_its_key(serve):
 
 def _lecturer_sees_the_class(port, student, server):
     """The lecturer's Class tab: every try by name, none in projector mode, a challenge
-    that the student's Class tab then ranks."""
-    n = len(_tries(server, KEY_A)) + len(_tries(server, KEY_B))
+    that the student's Class tab then ranks. The students' tabs still run, so a try can
+    end meanwhile: each check counts the tries the API holds at that moment."""
+
+    def class_size() -> int:
+        return len(_tries(server, KEY_A)) + len(_tries(server, KEY_B))
+
+    def rows_are_the_class(head: str) -> bool:
+        return len(_rows(lee.markdown_containing(head) or "")) == class_size()
+
     lee = _tab(port, "key-lee")
     try:
-        wait_until(
-            lambda: len(_rows(lee.markdown_containing("| student | controller |") or "")) == n,
-            what="the class table with every try",
-        )
+        wait_until(lambda: rows_are_the_class("| student | controller |"), what="every try")
         table = lee.markdown_containing("| student | controller |")
         assert "| Ada |" in table and "| Bo |" in table
         lee.set_value("Projector mode (hide names)", True)
-        shown = lee.wait_for_markdown("| # | controller |")
-        assert "Ada" not in shown and "Bo" not in shown and len(_rows(shown)) == n
+        wait_until(lambda: rows_are_the_class("| # | controller |"), what="every try, unnamed")
+        shown = lee.markdown_containing("| # | controller |")
+        assert "Ada" not in shown and "Bo" not in shown
         lee.set_value("Challenge plant", "ideal")
         lee.set_value("Challenge e_max (mm)", 1000.0)
         lee.set_value("Challenge: whole loops only", False)
         lee.wait_for_gui("Challenge")
         wait_until(lambda: lee.set_value("Challenge", "Set") and _challenge(server)["challenge"])
-        assert f"{n} tries meet it" in lee.wait_for_markdown("**Challenge:** ideal plant")
-        assert "your rank: " in student.wait_for_markdown(f"{n} tries meet it", timeout_s=30)
-        assert "none of your tries" not in student.markdown_containing(f"{n} tries meet it")
+        wait_until(
+            lambda: (
+                f"{class_size()} tries meet it"
+                in (lee.markdown_containing("**Challenge:** ideal plant") or "")
+            ),
+            what="every try meeting the challenge",
+        )
+        ranked = student.wait_for_markdown("tries meet it", timeout_s=30)
+        assert "your rank: " in ranked and "none of your tries" not in ranked
     finally:
         lee.close()
 
 
 def _challenge(server):
-    answer = httpx.get(f"{server.url}/v1/challenge", headers={"Authorization": f"Bearer {KEY_A}"})
+    answer = loopback.get(
+        f"{server.url}/v1/challenge", headers={"Authorization": f"Bearer {KEY_A}"}
+    )
     return answer.raise_for_status().json()
