@@ -26,6 +26,7 @@ __all__ = [
     "CHROMIUM_ARGS",
     "decode_frame",
     "launch_chromium",
+    "minimize",
     "newest_session",
     "wait_until",
 ]
@@ -248,3 +249,17 @@ def launch_chromium(playwright):
     if path is None:
         raise FileNotFoundError("chromium: not installed (apt-get install -y chromium)")
     return playwright.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)
+
+
+def minimize(page, minimized: bool = True) -> None:
+    """Minimize the window of the Playwright ``page`` (or restore it): chromium then
+    draws no frames for it, as for a student's window behind another, while its
+    websocket and scripts go on. Restore a page before acting on it: an ordinary click
+    waits for animation frames."""
+    cdp = page.context.new_cdp_session(page)
+    try:
+        window = cdp.send("Browser.getWindowForTarget")["windowId"]
+        state = "minimized" if minimized else "normal"
+        cdp.send("Browser.setWindowBounds", {"windowId": window, "bounds": {"windowState": state}})
+    finally:
+        cdp.detach()

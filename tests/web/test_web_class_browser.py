@@ -24,7 +24,6 @@ import math
 import re
 import shutil
 
-import httpx
 import numpy as np
 import pytest
 import zstandard
@@ -35,7 +34,13 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 if shutil.which("chromium") is None:
     pytest.skip("chromium is not installed", allow_module_level=True)
 
-from tests.support.dashboard_probe import decode_frame, launch_chromium, wait_until  # noqa: E402
+from tests.support.dashboard_probe import (  # noqa: E402
+    decode_frame,
+    launch_chromium,
+    minimize,
+    wait_until,
+)
+from tests.support.loopback import loopback  # noqa: E402
 from tests.support.server_process import keyed_with_dashboard  # noqa: E402
 from web.class_fronts import project_fronts  # noqa: E402
 from web.class_panel import FAMILIES, STARS  # noqa: E402
@@ -50,7 +55,7 @@ SLOW_PAGE = "/?graphics=low&speed=0.05x"
 
 
 def _get(server, key, path):
-    answer = httpx.get(f"{server.url}{path}", headers={"Authorization": f"Bearer {key}"})
+    answer = loopback.get(f"{server.url}{path}", headers={"Authorization": f"Bearer {key}"})
     return answer.raise_for_status()
 
 
@@ -165,6 +170,7 @@ def _class(browser, server, dashboard):
     _use_key(lee, LECTURER)
     lee.get_by_role("tab", name="Class").click()
     lee.get_by_text("no tries in the class yet").first.wait_for(timeout=30000)
+    minimize(lee)  # until the students' tries are in: its frames are read off the wire
     students = {}
     for key in STUDENTS:  # the class arrives; each page waits, paused, for the others
         context, page = _open(browser)
@@ -172,6 +178,7 @@ def _class(browser, server, dashboard):
         _press(page, "Pause")
         _speed(page, "4x")  # for when it plays: a loop of 38 s in about 10 s
         _use_key(page, key)
+        minimize(page)  # while the others arrive
         students[key] = (context, page)
     here = list(STUDENTS)
 
@@ -180,14 +187,19 @@ def _class(browser, server, dashboard):
         that page's Pause at once (not waiting on a busy page's animation frames, as
         an ordinary click does), so that no further loop makes another."""
         for key in [k for k in here if _tries(server, k)]:
-            students[key][1].get_by_role("button", name="Pause", exact=True).click(force=True)
+            page = students[key][1]
+            minimize(page, False)
+            page.get_by_role("button", name="Pause", exact=True).click(force=True)
             here.remove(key)
         return not here
 
-    for _, page in students.values():  # the students play
+    for _, page in students.values():  # the students play, their windows in the background
+        minimize(page, False)
         _press(page, "Play")  # at the speed chosen
+        minimize(page)
         pause_each_on_its_try()  # a page that ended its loop does not wait for the others
     wait_until(pause_each_on_its_try, 240, "each student's try", interval_s=0.1)
+    minimize(lee, False)
     kept = {}
     for key, name in STUDENTS.items():
         context, page = students[key]
@@ -206,7 +218,7 @@ def _class(browser, server, dashboard):
     # Under a challenge all three meet, Cy's Class tab gives a rank and nobody's names.
     lecturer = {"Authorization": f"Bearer {LECTURER}"}
     challenge = {"plant": kept["key-cy-0003"]["settings"]["plant"], "e_max_mm": 1000.0}
-    answer = httpx.put(f"{server.url}/v1/class/challenge", json=challenge, headers=lecturer)
+    answer = loopback.put(f"{server.url}/v1/class/challenge", json=challenge, headers=lecturer)
     answer.raise_for_status()
     cy_context, cy = students["key-cy-0003"]
     cy.get_by_role("tab", name="Class").click()
