@@ -240,9 +240,10 @@ def test_a_controller_that_cannot_be_built_is_status_error_not_a_dead_thread():
 
 
 @pytest.mark.slow
-def test_a_frame_costs_the_same_after_100000_mpc_steps_as_after_100():
+def test_a_frame_costs_the_same_after_10000_mpc_steps_as_after_100():
     """Whole-history work per frame would make the long session's frames dearer: the
-    two sessions' frames are timed in turns, in one run, and compared as a ratio."""
+    two sessions' frames are timed in turns, in one run, and compared as a ratio. The
+    long session holds 100 times the short one's steps, ten times its 10 s window."""
     import time
 
     from ddc_core.controllers.mpc import Mpc
@@ -255,10 +256,11 @@ def test_a_frame_costs_the_same_after_100000_mpc_steps_as_after_100():
     )
     short, long = LiveSimulation(config), LiveSimulation(config)
     short.advance(1.0)
-    long.advance(1000.0)  # 100,000 MPC steps
+    long.advance(100.0)  # 10,000 MPC steps
     assert isinstance(long.controller, Mpc)
     assert short.controller.stats()["steps"] == 100
-    assert long.controller.stats()["steps"] == 100_000
+    assert long.controller.stats()["steps"] == 10_000
+    assert long.window_s == 10.0
 
     def cost(sim) -> float:
         start = time.perf_counter()
@@ -270,4 +272,4 @@ def test_a_frame_costs_the_same_after_100000_mpc_steps_as_after_100():
         for sim in (short, long):
             times[id(sim)].append(cost(sim))
     ratio = np.median(times[id(long)]) / np.median(times[id(short)])
-    assert ratio < 2.0, f"frame after 100,000 steps costs {ratio:.2f}x the frame after 100"
+    assert ratio < 2.0, f"frame after 10,000 steps costs {ratio:.2f}x the frame after 100"
