@@ -9,8 +9,9 @@ lecturer's page shows all three on the chart (read from the websocket frames the
 receives) and in the table, beside the paper's stars and the project's fronts; projector
 mode hides the names; the CSV export has exactly three rows, units in the header. A
 reload keeps a student's try; a student's Class tab gives a rank under a challenge and
-nobody's names. Each page is closed once nothing more is asked of it: an open page costs
-chromium CPU even when paused.
+nobody's names. An open page costs chromium CPU even when paused: a page that waits is
+minimized (chromium draws no frames for it; its websocket and scripts go on) and
+restored before it is acted on, and each page is closed once nothing more is asked of it.
 
 The default trajectory, not a shorter preset: switching trajectory restarts the loop, and
 on a loaded machine the frame that sees the switch can come later than the tracker's

@@ -7,7 +7,8 @@ not depend on the frame rate run their sessions at a low one (:func:`calm_dashbo
 The export of a whole loop is among them: its rows are the simulation's recorded
 samples, whatever the frames. The band test keeps the default rate: its subject is the
 live chart as a class sees it drawn, band and sample marks against time, at the pace
-users get.
+users get. A page that only waits is minimized meanwhile (chromium draws no frames for
+it).
 """
 
 import functools
@@ -28,6 +29,7 @@ if shutil.which("chromium") is None:
 
 from tests.support.dashboard_probe import (  # noqa: E402
     launch_chromium,
+    minimize,
     newest_session,
     wait_until,
 )
@@ -339,7 +341,9 @@ def test_export_downloads_a_csv_of_the_live_window_and_of_the_last_loop(browser,
         assert len(text) > 20
         assert all(len(row.split(",")) == len(text[0].split(",")) for row in text[1:])
         # The whole last loop (0..38 s), once the trajectory has run through once.
+        minimize(page)  # while it runs: nothing is read from the page meanwhile
         wait_until(lambda: session.simulation.t_s > 38.5, 180, "a whole loop run")
+        minimize(page, False)
         with page.expect_download(timeout=20000) as info:
             page.get_by_role("button", name="CSV").nth(1).click()
         lines = open(info.value.path()).read().splitlines()
@@ -434,6 +438,7 @@ def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, calm_dashboard
     d = calm_dashboard(max_sessions=1, idle_timeout_s=3600.0)
     first = open_page(browser, d.url)
     session = newest_session(d)
+    minimize(first)  # a tab left in the background: it sends no input
     second = browser.new_page()
     try:
         second.goto(d.url)
@@ -443,6 +448,7 @@ def test_the_idle_timeout_frees_a_slot_for_a_waiting_tab(browser, calm_dashboard
         d.idle_timeout_s = 3.0  # read live: the first tab has been idle longer
         wait_until(lambda: not session.alive, timeout_s=30, what="idle session ended")
         d.idle_timeout_s = 3600.0  # so that the admitted tab is not idle at once
+        minimize(first, False)
         first.get_by_text("Session ended").first.wait_for(timeout=30000)
         second.get_by_text("in effect:").first.wait_for(timeout=60000)
         assert len(d.sessions) == 1 and session not in d.sessions.values()
