@@ -121,7 +121,7 @@ class ProbeClient:
             url,
             subprotocols=[f"viser-v{viser.__version__}"],
             max_size=None,
-            open_timeout=10,
+            open_timeout=60,  # a liveness bound: a loaded dashboard answers late
             origin=origin,
         )
         self.closed = threading.Event()
