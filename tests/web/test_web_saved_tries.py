@@ -123,7 +123,15 @@ def _lecturer_sees_the_class(port, student, server):
             ),
             what="every try meeting the challenge",
         )
-        ranked = student.wait_for_markdown("tries meet it", timeout_s=30)
+        wait_until(
+            lambda: (
+                f"{class_size()} tries meet it"
+                in (student.markdown_containing("tries meet it") or "")
+            ),
+            timeout_s=30,
+            what="the student's Class tab counting every try",
+        )
+        ranked = student.markdown_containing("tries meet it")
         assert "your rank: " in ranked and "none of your tries" not in ranked
     finally:
         lee.close()
